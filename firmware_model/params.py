@@ -1,0 +1,104 @@
+"""Configuration sections of the firmware model: robot, controller, scenario.
+
+Each is a frozen dataclass validated on construction; the TOML keys are the
+field names (``[robot] wheel_radius_m`` ...). "Disabled" is ``None``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from firmware_model.config import Violations, check, finite_positive, raise_if
+
+LAWS = ("paper",)
+SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv")
+
+
+@dataclass(frozen=True, slots=True)
+class RobotConfig:
+    """Geometry and wheel limits of the differential-drive robot."""
+
+    wheel_radius_m: float = 0.05
+    track_width_m: float = 0.30
+    max_wheel_speed_radps: float | None = 12.0
+    max_wheel_accel_radps2: float | None = 60.0
+
+    def __post_init__(self) -> None:
+        v: Violations = []
+        check(v, "wheel_radius_m", finite_positive(self.wheel_radius_m), "must be > 0")
+        check(v, "track_width_m", finite_positive(self.track_width_m), "must be > 0")
+        for name in ("max_wheel_speed_radps", "max_wheel_accel_radps2"):
+            val = getattr(self, name)
+            check(v, name, val is None or finite_positive(val), "must be > 0 or absent (no limit)")
+        raise_if(v)
+
+
+def _poles_ok(poles: tuple[float, ...]) -> bool:
+    return all(isinstance(p, float) and math.isfinite(p) and 0.0 < p < 1.0 for p in poles)
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerConfig:
+    """The tracking controller: period, law, poles of (12) and (16), eps of (17).
+
+    Notes
+    -----
+    Poles must be real and in (0, 1) (the paper's Assumption 4.1); the gains
+    are computed from them by :mod:`firmware_model.gains`.
+    """
+
+    period_s: float = 0.05
+    law: str = "paper"
+    poles_full_1: tuple[float, float] = (0.6, 0.7)
+    poles_full_2: tuple[float, float, float] = (0.6, 0.65, 0.7)
+    pole_comp_1: float = 0.7
+    poles_comp_2: tuple[float, float, float] = (0.6, 0.65, 0.7)
+    switch_epsilon: float = 0.02
+
+    def __post_init__(self) -> None:
+        v: Violations = []
+        check(v, "period_s", finite_positive(self.period_s) and self.period_s <= 1.0,
+              f"must be in (0, 1] s, got {self.period_s!r}")
+        check(v, "law", self.law in LAWS, f"must be one of {LAWS}, got {self.law!r}")
+        for name in ("poles_full_1", "poles_full_2", "poles_comp_2"):
+            poles = getattr(self, name)
+            check(v, name, _poles_ok(poles), f"poles must be real and in (0, 1), got {list(poles)!r}")
+        check(v, "pole_comp_1", _poles_ok((self.pole_comp_1,)),
+              f"pole must be real and in (0, 1), got {self.pole_comp_1!r}")
+        check(v, "switch_epsilon", isinstance(self.switch_epsilon, float)
+              and 0.0 <= self.switch_epsilon < 1.0, f"must be in [0, 1), got {self.switch_epsilon!r}")
+        raise_if(v)
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioConfig:
+    """The reference trajectory and the robot's start offset from it."""
+
+    kind: str = "figure8"
+    duration_s: float = 20.0
+    speed_mps: float = 0.3
+    radius_m: float = 1.0
+    figure8_size_m: float = 1.5
+    line_heading_rad: float = 0.0
+    waypoints: tuple[tuple[float, float], ...] = field(
+        default=((0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)))
+    corner_radius_m: float = 0.3
+    csv_path: str = ""
+    initial_offset_x1_m: float = 0.0
+    initial_offset_x2_m: float = 0.1
+    initial_offset_theta_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        v: Violations = []
+        check(v, "kind", self.kind in SCENARIO_KINDS, f"must be one of {SCENARIO_KINDS}, got {self.kind!r}")
+        check(v, "duration_s", finite_positive(self.duration_s), "must be > 0")
+        check(v, "speed_mps", finite_positive(self.speed_mps), "must be > 0")
+        check(v, "radius_m", finite_positive(self.radius_m), "must be > 0")
+        check(v, "figure8_size_m", finite_positive(self.figure8_size_m), "must be > 0")
+        check(v, "corner_radius_m", finite_positive(self.corner_radius_m), "must be > 0")
+        if self.kind == "waypoints":
+            check(v, "waypoints", len(self.waypoints) >= 2, "needs at least two [x, y] points")
+        if self.kind == "csv":
+            check(v, "csv_path", bool(self.csv_path), "needed when kind = \"csv\"")
+        raise_if(v)

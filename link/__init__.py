@@ -1,0 +1,1 @@
+"""difftrack link: CAN (ODrive CANSimple over python-can) and MAVLink (pymavlink)."""
