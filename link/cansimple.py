@@ -1,0 +1,555 @@
+"""ODrive CANSimple codec for both sides of the wire (host and drive emulator).
+
+The project's own DBCs (``link/dbc/odrive-0.6.dbc``, ``link/dbc/odrive-0.5.6.dbc``,
+rendered by :mod:`link.dbcgen`) are loaded with cantools once per profile; the
+DBC is the source of truth for layouts, DLCs and the legal values of every
+enumeration. Frames are python-can :class:`can.Message` objects with standard
+11-bit ids ``node_id << 5 | cmd_id``, little-endian, float32 in turns and
+turns/s.
+
+API summary
+-----------
+``get_codec(profile="odrive-0.6") -> Codec``
+    Cached: one compiled database per profile and process.
+``Codec.decode(msg) -> Decoded | None``
+    ``None`` for an id that is not a CANSimple message of this profile (and for
+    29-bit ids). :class:`~link.errors.DecodeError` for a malformed frame: wrong
+    DLC, NaN/inf float, value outside the protocol's range (enumerations,
+    limits >= 0), RTR where a data frame is expected, error or CAN FD frame.
+    An RTR frame (any DLC) or an empty data frame on a requestable drive->host
+    id (the Get_ messages, not Heartbeat) decodes as a request:
+    ``Decoded(is_request=True, values={})``.
+``Decoded(node_id, cmd, values, is_request)``
+    Frozen. ``cmd`` is a :class:`Cmd` (a ``str``: ``"Set_Input_Vel"``...),
+    ``values`` a read-only mapping of snake_case signal names to numbers:
+    ints for integer fields, floats for float32 fields (in turns, turns/s,
+    Nm, A, V as the protocol defines them).
+``Codec.encode(node_id, cmd, values) -> can.Message``
+    Generic, through cantools; ``values`` must name every signal of ``cmd``
+    (snake_case, as ``decode`` returns them). :class:`EncodeError` on a bad
+    node id, unknown command, missing/extra key or illegal value.
+Typed encoders (struct-packed, checked against cantools in the tests)
+    host->drive: ``set_axis_state(node_id, state)``,
+    ``set_controller_mode(node_id, control_mode, input_mode)``,
+    ``set_input_vel(node_id, vel_turns_per_s, torque_ff_nm=0.0)`` (the hot path),
+    ``set_limits(node_id, vel_limit_turns_per_s, current_limit_a)``,
+    ``clear_errors(node_id, *, identify=False)`` (0.6: 1-byte payload; 0.5.6: none),
+    ``estop(node_id)``, ``request(node_id, cmd)`` (RTR, DLC = reply length);
+    drive->host: ``heartbeat(node_id, axis_error, axis_state, *, ...)``,
+    ``encoder_estimates(node_id, pos_turns, vel_turns_per_s)`` (hot path),
+    ``bus_voltage_current(node_id, bus_voltage_v, bus_current_a)``.
+Field names per message (snake_case)
+    Heartbeat 0.6: axis_error, axis_state, procedure_result, trajectory_done_flag;
+    Heartbeat 0.5.6: axis_error, axis_state, motor_error_flag, encoder_error_flag,
+    controller_error_flag, trajectory_done_flag; Get_Encoder_Estimates:
+    pos_estimate, vel_estimate; Get_Bus_Voltage_Current: bus_voltage,
+    bus_current; Get_Error (0.6): active_errors, disarm_reason; Get_Motor_Error
+    (0.5.6): motor_error (64 bit); Get_Version (0.6): protocol_version,
+    hw_version_major/_minor/_variant, fw_version_major/_minor/_revision,
+    fw_version_unreleased; Set_Axis_State: axis_requested_state;
+    Set_Controller_Mode: control_mode, input_mode; Set_Input_Vel: input_vel,
+    input_torque_ff; Set_Limits: velocity_limit, current_limit; Clear_Errors
+    (0.6): identify; Estop: none.
+
+Notes
+-----
+cantools has no notion of RTR, so requests are built by hand as
+``can.Message(is_remote_frame=True, dlc=<reply length>)`` (the collision-safe
+choice, reference section 1.6). Both firmware lines also answer an empty data
+frame; :meth:`Codec.decode` reports that as a request too, so an emulator can
+answer it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import IntEnum, IntFlag, StrEnum
+from pathlib import Path
+from types import MappingProxyType
+from typing import Final
+
+import can
+import cantools
+from cantools.database.can import Message as DbcMessage
+
+from link.errors import DecodeError, LinkError
+
+PROFILES: Final = ("odrive-0.6", "odrive-0.5.6")
+DEFAULT_PROFILE: Final = "odrive-0.6"
+MAX_NODE_ID: Final = 63
+
+
+class EncodeError(LinkError, ValueError):
+    """A frame could not be encoded (bad node id, command or value)."""
+
+
+class Cmd(StrEnum):
+    """CANSimple command names (the DBC message names without ``AxisN_``)."""
+
+    GET_VERSION = "Get_Version"                    # 0x00, 0.6 only
+    HEARTBEAT = "Heartbeat"                        # 0x01
+    ESTOP = "Estop"                                # 0x02
+    GET_ERROR = "Get_Error"                        # 0x03, 0.6
+    GET_MOTOR_ERROR = "Get_Motor_Error"            # 0x03, 0.5.6
+    SET_AXIS_STATE = "Set_Axis_State"              # 0x07
+    GET_ENCODER_ESTIMATES = "Get_Encoder_Estimates"  # 0x09
+    SET_CONTROLLER_MODE = "Set_Controller_Mode"    # 0x0B
+    SET_INPUT_VEL = "Set_Input_Vel"                # 0x0D
+    SET_LIMITS = "Set_Limits"                      # 0x0F
+    GET_BUS_VOLTAGE_CURRENT = "Get_Bus_Voltage_Current"  # 0x17
+    CLEAR_ERRORS = "Clear_Errors"                  # 0x18
+
+
+CMD_IDS: Final[Mapping[Cmd, int]] = MappingProxyType({
+    Cmd.GET_VERSION: 0x00, Cmd.HEARTBEAT: 0x01, Cmd.ESTOP: 0x02, Cmd.GET_ERROR: 0x03,
+    Cmd.GET_MOTOR_ERROR: 0x03, Cmd.SET_AXIS_STATE: 0x07, Cmd.GET_ENCODER_ESTIMATES: 0x09,
+    Cmd.SET_CONTROLLER_MODE: 0x0B, Cmd.SET_INPUT_VEL: 0x0D, Cmd.SET_LIMITS: 0x0F,
+    Cmd.GET_BUS_VOLTAGE_CURRENT: 0x17, Cmd.CLEAR_ERRORS: 0x18,
+})
+
+
+class AxisState(IntEnum):
+    """AxisState (u32 in Set_Axis_State, u8 in Heartbeat); see the DBC for each profile's set."""
+
+    UNDEFINED = 0
+    IDLE = 1
+    STARTUP_SEQUENCE = 2
+    FULL_CALIBRATION_SEQUENCE = 3
+    MOTOR_CALIBRATION = 4
+    SENSORLESS_CONTROL = 5  # 0.6 only
+    ENCODER_INDEX_SEARCH = 6
+    ENCODER_OFFSET_CALIBRATION = 7
+    CLOSED_LOOP_CONTROL = 8
+    LOCKIN_SPIN = 9
+    ENCODER_DIR_FIND = 10
+    HOMING = 11
+    ENCODER_HALL_POLARITY_CALIBRATION = 12
+    ENCODER_HALL_PHASE_CALIBRATION = 13
+    ANTICOGGING_CALIBRATION = 14  # 0.6 only
+    HARMONIC_CALIBRATION = 15  # 0.6 only
+    HARMONIC_CALIBRATION_COMMUTATION = 16  # 0.6 only
+
+
+class ControlMode(IntEnum):
+    """Controller control mode (Set_Controller_Mode bytes 0..3)."""
+
+    VOLTAGE_CONTROL = 0
+    TORQUE_CONTROL = 1
+    VELOCITY_CONTROL = 2
+    POSITION_CONTROL = 3
+
+
+class InputMode(IntEnum):
+    """Controller input mode (Set_Controller_Mode bytes 4..7)."""
+
+    INACTIVE = 0
+    PASSTHROUGH = 1
+    VEL_RAMP = 2
+    POS_FILTER = 3
+    MIX_CHANNELS = 4
+    TRAP_TRAJ = 5
+    TORQUE_RAMP = 6
+    MIRROR = 7
+    TUNING = 8
+
+
+class ProcedureResult(IntEnum):
+    """0.6 Heartbeat byte 5."""
+
+    SUCCESS = 0
+    BUSY = 1
+    CANCELLED = 2
+    DISARMED = 3
+    NO_RESPONSE = 4
+    POLE_PAIR_CPR_MISMATCH = 5
+    PHASE_RESISTANCE_OUT_OF_RANGE = 6
+    PHASE_INDUCTANCE_OUT_OF_RANGE = 7
+    UNBALANCED_PHASES = 8
+    INVALID_MOTOR_TYPE = 9
+    ILLEGAL_HALL_STATE = 10
+    TIMEOUT = 11
+    HOMING_WITHOUT_ENDSTOP = 12
+    INVALID_STATE = 13
+    NOT_CALIBRATED = 14
+    NOT_CONVERGING = 15
+
+
+class AxisError056(IntFlag):
+    """0.5.6 axis error word (Heartbeat bytes 0..3)."""
+
+    INVALID_STATE = 0x1
+    MOTOR_FAILED = 0x40
+    SENSORLESS_ESTIMATOR_FAILED = 0x80
+    ENCODER_FAILED = 0x100
+    CONTROLLER_FAILED = 0x200
+    WATCHDOG_TIMER_EXPIRED = 0x800
+    MIN_ENDSTOP_PRESSED = 0x1000
+    MAX_ENDSTOP_PRESSED = 0x2000
+    ESTOP_REQUESTED = 0x4000
+    HOMING_WITHOUT_ENDSTOP = 0x20000
+    OVER_TEMP = 0x40000
+    UNKNOWN_POSITION = 0x80000
+
+
+class ODriveError06(IntFlag):
+    """0.6 ODriveError word (Heartbeat bytes 0..3, both Get_Error words)."""
+
+    INITIALIZING = 0x1
+    SYSTEM_LEVEL = 0x2
+    TIMING_ERROR = 0x4
+    MISSING_ESTIMATE = 0x8
+    BAD_CONFIG = 0x10
+    DRV_FAULT = 0x20
+    MISSING_INPUT = 0x40
+    DC_BUS_OVER_VOLTAGE = 0x100
+    DC_BUS_UNDER_VOLTAGE = 0x200
+    DC_BUS_OVER_CURRENT = 0x400
+    DC_BUS_OVER_REGEN_CURRENT = 0x800
+    CURRENT_LIMIT_VIOLATION = 0x1000
+    MOTOR_OVER_TEMP = 0x2000
+    INVERTER_OVER_TEMP = 0x4000
+    VELOCITY_LIMIT_VIOLATION = 0x8000
+    POSITION_LIMIT_VIOLATION = 0x10000
+    WATCHDOG_TIMER_EXPIRED = 0x01000000
+    ESTOP_REQUESTED = 0x02000000
+    SPINOUT_DETECTED = 0x04000000
+    BRAKE_RESISTOR_DISARMED = 0x08000000
+    THERMISTOR_DISCONNECTED = 0x10000000
+    CALIBRATION_ERROR = 0x40000000
+
+
+#: Drive->host messages that do not answer a request (the heartbeat is cyclic only).
+_NOT_REQUESTABLE: Final = frozenset({Cmd.HEARTBEAT})
+
+_EMPTY: Final[Mapping[str, int | float]] = MappingProxyType({})
+
+_F32X2 = struct.Struct("<ff")
+_U32X2 = struct.Struct("<II")
+_U32_PAD = struct.Struct("<I4x")
+
+
+@dataclass(frozen=True, slots=True)
+class Decoded:
+    """One decoded CANSimple frame.
+
+    Attributes
+    ----------
+    node_id
+        0..63 (upper 6 bits of the id).
+    cmd
+        The command (a :class:`Cmd`, which is also a ``str``).
+    values
+        Read-only mapping of snake_case signal name to value; empty for
+        requests and payload-less commands.
+    is_request
+        An RTR (or empty data) frame asking the drive for this message.
+    """
+
+    node_id: int
+    cmd: Cmd
+    values: Mapping[str, int | float]
+    is_request: bool = False
+
+
+def dbc_path(profile: str = DEFAULT_PROFILE) -> Path:
+    """Path of the project's DBC for ``profile`` (for cantools decode, plotting...)."""
+    if profile not in PROFILES:
+        raise LinkError(f"unknown CANSimple profile {profile!r} (known: {', '.join(PROFILES)})")
+    return Path(__file__).resolve().parent / "dbc" / f"{profile}.dbc"
+
+
+@dataclass(frozen=True, slots=True)
+class _Entry:
+    """Everything the codec needs about one frame id, derived from the DBC."""
+
+    node_id: int
+    cmd: Cmd
+    dlc: int
+    host_to_drive: bool
+    requestable: bool
+    message: DbcMessage
+    names: tuple[tuple[str, str], ...]  # (dbc name, snake name)
+    floats: frozenset[str]  # snake names of float32 signals
+    choices: Mapping[str, frozenset[int]]  # enumerations: legal set
+    ranges: Mapping[str, tuple[float, float]]  # enforced [min, max]
+
+
+def _build_entry(msg: DbcMessage) -> _Entry:
+    prefix, _, name = msg.name.partition("_")
+    node_id = int(prefix.removeprefix("Axis"))
+    cmd = Cmd(name)
+    if msg.frame_id != (node_id << 5 | CMD_IDS[cmd]):  # the DBC must follow the id rule
+        raise LinkError(f"DBC message {msg.name} has id {msg.frame_id:#x}, expected "
+                        f"{node_id << 5 | CMD_IDS[cmd]:#x}")
+    host_to_drive = list(msg.senders) == ["Master"]
+    names = tuple((s.name, s.name.lower()) for s in msg.signals)
+    floats = frozenset(s.name.lower() for s in msg.signals if s.is_float)
+    choices: dict[str, frozenset[int]] = {}
+    ranges: dict[str, tuple[float, float]] = {}
+    for s in msg.signals:
+        if s.choices:
+            choices[s.name.lower()] = frozenset(int(k) for k in s.choices)
+        elif s.minimum is not None and s.maximum is not None:
+            ranges[s.name.lower()] = (float(s.minimum), float(s.maximum))
+    return _Entry(node_id, cmd, msg.length, host_to_drive,
+                  not host_to_drive and cmd not in _NOT_REQUESTABLE, msg, names, floats,
+                  MappingProxyType(choices), MappingProxyType(ranges))
+
+
+def _check_values(entry: _Entry, values: Mapping[str, int | float]) -> str | None:
+    """Return why ``values`` are illegal for ``entry``, or None if they are fine."""
+    for key, val in values.items():
+        if key in entry.floats:
+            if not math.isfinite(val):
+                return f"{entry.cmd}.{key} is not finite ({val!r})"
+        allowed = entry.choices.get(key)
+        if allowed is not None and val not in allowed:
+            return f"{entry.cmd}.{key} = {val!r} is not a legal value"
+        rng = entry.ranges.get(key)
+        if rng is not None and not rng[0] <= val <= rng[1]:
+            return f"{entry.cmd}.{key} = {val!r} outside [{rng[0]:g}, {rng[1]:g}]"
+    return None
+
+
+def _finite(*xs: float) -> bool:
+    return all(math.isfinite(x) for x in xs)
+
+
+class Codec:
+    """CANSimple encoder/decoder for one protocol profile. Get one with :func:`get_codec`."""
+
+    def __init__(self, profile: str = DEFAULT_PROFILE) -> None:
+        self.profile: str = profile
+        self.database = cantools.database.load_file(str(dbc_path(profile)), strict=True)
+        self._by_id: dict[int, _Entry] = {}
+        for msg in self.database.messages:
+            entry = _build_entry(msg)
+            self._by_id[msg.frame_id] = entry
+        self.commands: frozenset[Cmd] = frozenset(e.cmd for e in self._by_id.values())
+        self._clear_errors_dlc = self._by_id[CMD_IDS[Cmd.CLEAR_ERRORS]].dlc
+
+    # ------------------------------------------------------------------ lookup
+    def _entry(self, node_id: int, cmd: Cmd | str) -> _Entry:
+        if isinstance(node_id, bool) or not isinstance(node_id, int) or not 0 <= node_id <= MAX_NODE_ID:
+            raise EncodeError(f"node_id must be an int in 0..{MAX_NODE_ID}, got {node_id!r}")
+        try:
+            c = Cmd(cmd)
+        except ValueError:
+            raise EncodeError(f"unknown command {cmd!r}") from None
+        entry = self._by_id.get(node_id << 5 | CMD_IDS[c])
+        if entry is None or entry.cmd != c:
+            raise EncodeError(f"{c} is not a message of profile {self.profile}")
+        return entry
+
+    def frame_id(self, node_id: int, cmd: Cmd | str) -> int:
+        """The 11-bit id of ``cmd`` for ``node_id`` (checked against this profile)."""
+        return self._entry(node_id, cmd).message.frame_id
+
+    def dlc(self, cmd: Cmd | str) -> int:
+        """Data length of ``cmd`` in this profile."""
+        return self._entry(0, cmd).dlc
+
+    def fields(self, cmd: Cmd | str) -> tuple[str, ...]:
+        """snake_case signal names of ``cmd`` (the keys of ``encode``/``decode``)."""
+        return tuple(snake for _, snake in self._entry(0, cmd).names)
+
+    # ------------------------------------------------------------------ decode
+    def decode(self, msg: can.Message) -> Decoded | None:
+        """Decode one frame; see the module docstring for the rules.
+
+        Raises
+        ------
+        DecodeError
+            Malformed frame of a known id (never for an unknown id).
+        """
+        if msg.is_error_frame:
+            raise DecodeError("error frame")
+        if msg.is_extended_id:
+            return None
+        entry = self._by_id.get(msg.arbitration_id)
+        if entry is None:
+            return None
+        if msg.is_fd:
+            raise DecodeError(f"{entry.cmd} (id {msg.arbitration_id:#05x}): CAN FD frame")
+        if msg.is_remote_frame:
+            if entry.requestable:
+                return Decoded(entry.node_id, entry.cmd, _EMPTY, True)
+            raise DecodeError(f"{entry.cmd} (id {msg.arbitration_id:#05x}): remote frame where "
+                              f"a data frame is expected")
+        data = bytes(msg.data)
+        if len(data) != entry.dlc:
+            if not data and entry.requestable:
+                return Decoded(entry.node_id, entry.cmd, _EMPTY, True)
+            raise DecodeError(f"{entry.cmd} (id {msg.arbitration_id:#05x}): DLC {len(data)}, "
+                              f"expected {entry.dlc}")
+        if not entry.names:
+            return Decoded(entry.node_id, entry.cmd, _EMPTY, False)
+        raw = entry.message.decode(data, decode_choices=False, scaling=True)
+        values = {snake: raw[dbc] for dbc, snake in entry.names}
+        why = _check_values(entry, values)  # type: ignore[arg-type]
+        if why is not None:
+            raise DecodeError(why)
+        return Decoded(entry.node_id, entry.cmd, MappingProxyType(values), False)  # type: ignore[arg-type]
+
+    def is_host_to_drive(self, cmd: Cmd | str) -> bool:
+        """True for commands the host sends (Set_*, Estop, Clear_Errors)."""
+        return self._entry(0, cmd).host_to_drive
+
+    # ------------------------------------------------------------------ encode
+    def encode(self, node_id: int, cmd: Cmd | str,
+               values: Mapping[str, int | float] | None = None) -> can.Message:
+        """Encode a data frame through cantools (all signals of ``cmd`` required).
+
+        Raises
+        ------
+        EncodeError
+            Bad node id, unknown command, missing or extra key, illegal value.
+        """
+        entry = self._entry(node_id, cmd)
+        vals = dict(values or {})
+        expected = {snake for _, snake in entry.names}
+        if set(vals) != expected:
+            raise EncodeError(f"{entry.cmd} needs exactly {sorted(expected)}, got {sorted(vals)}")
+        for key, val in vals.items():
+            if isinstance(val, bool) or not isinstance(val, (int, float)):
+                raise EncodeError(f"{entry.cmd}.{key} must be a number, got {val!r}")
+            if key not in entry.floats and not float(val).is_integer():
+                raise EncodeError(f"{entry.cmd}.{key} must be an integer, got {val!r}")
+        why = _check_values(entry, vals)
+        if why is not None:
+            raise EncodeError(why)
+        try:
+            data = entry.message.encode({dbc: vals[snake] for dbc, snake in entry.names},
+                                        scaling=True, strict=True) if entry.names else b""
+        except (cantools.database.EncodeError, OverflowError, ValueError) as exc:
+            raise EncodeError(f"{entry.cmd}: {exc}") from exc
+        return can.Message(arbitration_id=entry.message.frame_id, data=data,
+                           is_extended_id=False)
+
+    def request(self, node_id: int, cmd: Cmd | str) -> can.Message:
+        """RTR request for a Get_ message, DLC = the reply's length."""
+        entry = self._entry(node_id, cmd)
+        if not entry.requestable:
+            raise EncodeError(f"{entry.cmd} cannot be requested")
+        return can.Message(arbitration_id=entry.message.frame_id, is_remote_frame=True,
+                           dlc=entry.dlc, is_extended_id=False)
+
+    # ---------------------------------------------------- typed, host -> drive
+    @staticmethod
+    def _node(node_id: int) -> int:
+        if isinstance(node_id, bool) or not isinstance(node_id, int) or not 0 <= node_id <= MAX_NODE_ID:
+            raise EncodeError(f"node_id must be an int in 0..{MAX_NODE_ID}, got {node_id!r}")
+        return node_id << 5
+
+    def set_input_vel(self, node_id: int, vel_turns_per_s: float,
+                      torque_ff_nm: float = 0.0) -> can.Message:
+        """Set_Input_Vel (0x0D): velocity setpoint and torque feed-forward."""
+        if not _finite(vel_turns_per_s, torque_ff_nm):
+            raise EncodeError(f"Set_Input_Vel values must be finite, got "
+                              f"{vel_turns_per_s!r}, {torque_ff_nm!r}")
+        try:
+            data = _F32X2.pack(vel_turns_per_s, torque_ff_nm)
+        except (OverflowError, struct.error) as exc:
+            raise EncodeError(f"Set_Input_Vel: {exc}") from exc
+        return can.Message(arbitration_id=self._node(node_id) | 0x0D, data=data,
+                           is_extended_id=False)
+
+    def set_axis_state(self, node_id: int, state: int) -> can.Message:
+        """Set_Axis_State (0x07): requested AxisState."""
+        entry = self._entry(node_id, Cmd.SET_AXIS_STATE)
+        if state not in entry.choices["axis_requested_state"] or isinstance(state, bool):
+            raise EncodeError(f"Set_Axis_State: {state!r} is not an AxisState of {self.profile}")
+        return can.Message(arbitration_id=entry.message.frame_id, data=_U32_PAD.pack(state),
+                           is_extended_id=False)
+
+    def set_controller_mode(self, node_id: int, control_mode: int,
+                            input_mode: int) -> can.Message:
+        """Set_Controller_Mode (0x0B)."""
+        entry = self._entry(node_id, Cmd.SET_CONTROLLER_MODE)
+        if control_mode not in entry.choices["control_mode"] or \
+                input_mode not in entry.choices["input_mode"]:
+            raise EncodeError(f"Set_Controller_Mode: illegal modes {control_mode!r}, {input_mode!r}")
+        return can.Message(arbitration_id=entry.message.frame_id,
+                           data=_U32X2.pack(control_mode, input_mode), is_extended_id=False)
+
+    def set_limits(self, node_id: int, vel_limit_turns_per_s: float,
+                   current_limit_a: float) -> can.Message:
+        """Set_Limits (0x0F): velocity limit and current limit, both >= 0."""
+        if not (_finite(vel_limit_turns_per_s, current_limit_a)
+                and vel_limit_turns_per_s >= 0.0 and current_limit_a >= 0.0):
+            raise EncodeError(f"Set_Limits values must be finite and >= 0, got "
+                              f"{vel_limit_turns_per_s!r}, {current_limit_a!r}")
+        try:
+            data = _F32X2.pack(vel_limit_turns_per_s, current_limit_a)
+        except (OverflowError, struct.error) as exc:
+            raise EncodeError(f"Set_Limits: {exc}") from exc
+        return can.Message(arbitration_id=self._node(node_id) | 0x0F, data=data,
+                           is_extended_id=False)
+
+    def clear_errors(self, node_id: int, *, identify: bool = False) -> can.Message:
+        """Clear_Errors (0x18): 0.6 carries the identify byte, 0.5.6 no payload."""
+        if self._clear_errors_dlc == 0:
+            if identify:
+                raise EncodeError(f"Clear_Errors has no identify flag in {self.profile}")
+            data = b""
+        else:
+            data = b"\x01" if identify else b"\x00"
+        return can.Message(arbitration_id=self._node(node_id) | 0x18, data=data,
+                           is_extended_id=False)
+
+    def estop(self, node_id: int) -> can.Message:
+        """Estop (0x02), no payload."""
+        return can.Message(arbitration_id=self._node(node_id) | 0x02, data=b"",
+                           is_extended_id=False)
+
+    # ---------------------------------------------------- typed, drive -> host
+    def encoder_estimates(self, node_id: int, pos_turns: float,
+                          vel_turns_per_s: float) -> can.Message:
+        """Get_Encoder_Estimates (0x09) reply / cyclic frame."""
+        if not _finite(pos_turns, vel_turns_per_s):
+            raise EncodeError(f"Get_Encoder_Estimates values must be finite, got "
+                              f"{pos_turns!r}, {vel_turns_per_s!r}")
+        try:
+            data = _F32X2.pack(pos_turns, vel_turns_per_s)
+        except (OverflowError, struct.error) as exc:
+            raise EncodeError(f"Get_Encoder_Estimates: {exc}") from exc
+        return can.Message(arbitration_id=self._node(node_id) | 0x09, data=data,
+                           is_extended_id=False)
+
+    def bus_voltage_current(self, node_id: int, bus_voltage_v: float,
+                            bus_current_a: float) -> can.Message:
+        """Get_Bus_Voltage_Current (0x17) reply / cyclic frame."""
+        return self.encode(node_id, Cmd.GET_BUS_VOLTAGE_CURRENT,
+                           {"bus_voltage": bus_voltage_v, "bus_current": bus_current_a})
+
+    def heartbeat(self, node_id: int, axis_error: int, axis_state: int, *,
+                  procedure_result: int = 0, trajectory_done: bool = False,
+                  motor_error_flag: bool = False, encoder_error_flag: bool = False,
+                  controller_error_flag: bool = False) -> can.Message:
+        """Heartbeat (0x01). ``procedure_result`` is 0.6 only; the three error
+        flags are 0.5.6 only (a non-default value for the other profile raises)."""
+        values: dict[str, int | float] = {"axis_error": axis_error, "axis_state": axis_state,
+                                          "trajectory_done_flag": int(trajectory_done)}
+        if self.profile == "odrive-0.6":
+            if motor_error_flag or encoder_error_flag or controller_error_flag:
+                raise EncodeError("the 0.6 heartbeat has no error flags")
+            values["procedure_result"] = procedure_result
+        else:
+            if procedure_result:
+                raise EncodeError("the 0.5.6 heartbeat has no procedure_result")
+            values.update(motor_error_flag=int(motor_error_flag),
+                          encoder_error_flag=int(encoder_error_flag),
+                          controller_error_flag=int(controller_error_flag))
+        return self.encode(node_id, Cmd.HEARTBEAT, values)
+
+
+@functools.cache
+def get_codec(profile: str = DEFAULT_PROFILE) -> Codec:
+    """The process-wide :class:`Codec` of ``profile`` (the DBC is compiled once)."""
+    if profile not in PROFILES:
+        raise LinkError(f"unknown CANSimple profile {profile!r} (known: {', '.join(PROFILES)})")
+    return Codec(profile)

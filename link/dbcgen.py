@@ -1,0 +1,245 @@
+"""The project's own CANSimple DBCs, written from the protocol facts.
+
+This module is the protocol table (messages, signals, value tables) for the
+two profiles and renders it as DBC text. The rendered files are committed as
+``link/dbc/odrive-0.6.dbc`` and ``link/dbc/odrive-0.5.6.dbc``; at run time
+:mod:`link.cansimple` loads those files with cantools and nothing here.
+Regenerate after editing the table with::
+
+    python -m link.dbcgen
+
+(a test fails when the committed files and this table disagree).
+
+Sources (summarised in ``shared/reference/odrive-cansimple-and-peers.md``,
+sections 1.3-1.5): the 0.5.x protocol doc and firmware, ODrive's 0.5.6 DBC,
+and for 0.6 the layouts of ``ros_odrive``'s ``can_simple_messages.hpp``. The
+0.5.6 DBC here differs from ODrive's own on purpose: Estop (0x02) is present,
+Set_Input_Vel's unit strings are right, Get_Motor_Error is 64 bits wide (as
+the firmware sends it) and every node id 0..63 is covered.
+
+Notes
+-----
+* Frame id = ``node_id << 5 | cmd_id`` (standard 11-bit), all signals
+  little-endian (``@1``), floats are IEEE float32 (``SIG_VALTYPE_ ... 1``).
+* Value tables (``VAL_``) are written for enumerations only (AxisState,
+  ControlMode, InputMode, ProcedureResult); the codec treats them as the
+  legal set. Error words are bitfields and get no value table.
+* ``[min|max]`` is written only where the protocol has a range the codec
+  enforces (limits are >= 0, 1-bit and 8-bit flags); ``[0|0]`` means none.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+NODE_IDS = range(64)
+HOST = "Master"
+PROFILES = ("odrive-0.6", "odrive-0.5.6")
+
+AXIS_STATES_056: dict[int, str] = {
+    0: "UNDEFINED", 1: "IDLE", 2: "STARTUP_SEQUENCE", 3: "FULL_CALIBRATION_SEQUENCE",
+    4: "MOTOR_CALIBRATION", 6: "ENCODER_INDEX_SEARCH", 7: "ENCODER_OFFSET_CALIBRATION",
+    8: "CLOSED_LOOP_CONTROL", 9: "LOCKIN_SPIN", 10: "ENCODER_DIR_FIND", 11: "HOMING",
+    12: "ENCODER_HALL_POLARITY_CALIBRATION", 13: "ENCODER_HALL_PHASE_CALIBRATION",
+}
+AXIS_STATES_06: dict[int, str] = {
+    **AXIS_STATES_056, 5: "SENSORLESS_CONTROL", 14: "ANTICOGGING_CALIBRATION",
+    15: "HARMONIC_CALIBRATION", 16: "HARMONIC_CALIBRATION_COMMUTATION",
+}
+CONTROL_MODES: dict[int, str] = {
+    0: "VOLTAGE_CONTROL", 1: "TORQUE_CONTROL", 2: "VELOCITY_CONTROL", 3: "POSITION_CONTROL",
+}
+INPUT_MODES: dict[int, str] = {
+    0: "INACTIVE", 1: "PASSTHROUGH", 2: "VEL_RAMP", 3: "POS_FILTER", 4: "MIX_CHANNELS",
+    5: "TRAP_TRAJ", 6: "TORQUE_RAMP", 7: "MIRROR", 8: "TUNING",
+}
+PROCEDURE_RESULTS: dict[int, str] = {
+    0: "SUCCESS", 1: "BUSY", 2: "CANCELLED", 3: "DISARMED", 4: "NO_RESPONSE",
+    5: "POLE_PAIR_CPR_MISMATCH", 6: "PHASE_RESISTANCE_OUT_OF_RANGE",
+    7: "PHASE_INDUCTANCE_OUT_OF_RANGE", 8: "UNBALANCED_PHASES", 9: "INVALID_MOTOR_TYPE",
+    10: "ILLEGAL_HALL_STATE", 11: "TIMEOUT", 12: "HOMING_WITHOUT_ENDSTOP", 13: "INVALID_STATE",
+    14: "NOT_CALIBRATED", 15: "NOT_CONVERGING",
+}
+
+F32_MAX = "3.4028235E+38"
+
+
+@dataclass(frozen=True, slots=True)
+class SignalDef:
+    """One signal: little-endian, ``kind`` is ``"uint"`` or ``"float"`` (f32)."""
+
+    name: str
+    start: int
+    length: int
+    kind: str = "uint"
+    unit: str = ""
+    minimum: str = "0"
+    maximum: str = "0"
+    choices: dict[int, str] | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class MessageDef:
+    """One CANSimple message; ``sender`` is ``"host"`` or ``"drive"``."""
+
+    cmd_id: int
+    name: str
+    dlc: int
+    sender: str
+    signals: tuple[SignalDef, ...] = ()
+    cycle_time_ms: int | None = None
+
+
+def _f32(name: str, start: int, unit: str, *, non_negative: bool = False) -> SignalDef:
+    return SignalDef(name, start, 32, "float", unit,
+                     "0" if non_negative else "-" + F32_MAX, F32_MAX)
+
+
+def _u32(name: str, start: int, choices: dict[int, str] | None = None) -> SignalDef:
+    if choices is None:
+        return SignalDef(name, start, 32)
+    return SignalDef(name, start, 32, minimum=str(min(choices)), maximum=str(max(choices)),
+                     choices=choices)
+
+
+def _u8(name: str, start: int, choices: dict[int, str] | None = None) -> SignalDef:
+    lo, hi = (min(choices), max(choices)) if choices else (0, 255)
+    return SignalDef(name, start, 8, minimum=str(lo), maximum=str(hi), choices=choices)
+
+
+def _flag(name: str, start: int) -> SignalDef:
+    return SignalDef(name, start, 1, minimum="0", maximum="1")
+
+
+def _common(axis_states: dict[int, str]) -> list[MessageDef]:
+    """Messages with the same id and layout in both profiles."""
+    return [
+        MessageDef(0x02, "Estop", 0, "host"),
+        MessageDef(0x07, "Set_Axis_State", 8, "host",
+                   (_u32("Axis_Requested_State", 0, axis_states),)),
+        MessageDef(0x09, "Get_Encoder_Estimates", 8, "drive",
+                   (_f32("Pos_Estimate", 0, "turns"), _f32("Vel_Estimate", 32, "turns/s")),
+                   cycle_time_ms=10),
+        MessageDef(0x0B, "Set_Controller_Mode", 8, "host",
+                   (_u32("Control_Mode", 0, CONTROL_MODES), _u32("Input_Mode", 32, INPUT_MODES))),
+        MessageDef(0x0D, "Set_Input_Vel", 8, "host",
+                   (_f32("Input_Vel", 0, "turns/s"), _f32("Input_Torque_FF", 32, "Nm"))),
+        MessageDef(0x0F, "Set_Limits", 8, "host",
+                   (_f32("Velocity_Limit", 0, "turns/s", non_negative=True),
+                    _f32("Current_Limit", 32, "A", non_negative=True))),
+        MessageDef(0x17, "Get_Bus_Voltage_Current", 8, "drive",
+                   (_f32("Bus_Voltage", 0, "V"), _f32("Bus_Current", 32, "A"))),
+    ]
+
+
+def messages(profile: str) -> list[MessageDef]:
+    """The message table of ``profile``, sorted by command id."""
+    if profile == "odrive-0.6":
+        msgs = _common(AXIS_STATES_06) + [
+            MessageDef(0x00, "Get_Version", 8, "drive", tuple(
+                _u8(n, 8 * i) for i, n in enumerate((
+                    "Protocol_Version", "Hw_Version_Major", "Hw_Version_Minor",
+                    "Hw_Version_Variant", "Fw_Version_Major", "Fw_Version_Minor",
+                    "Fw_Version_Revision", "Fw_Version_Unreleased"))),
+            ),
+            MessageDef(0x01, "Heartbeat", 8, "drive", (
+                _u32("Axis_Error", 0),
+                _u8("Axis_State", 32, AXIS_STATES_06),
+                _u8("Procedure_Result", 40, PROCEDURE_RESULTS),
+                _flag("Trajectory_Done_Flag", 48),
+            ), cycle_time_ms=100),
+            MessageDef(0x03, "Get_Error", 8, "drive",
+                       (_u32("Active_Errors", 0), _u32("Disarm_Reason", 32))),
+            MessageDef(0x18, "Clear_Errors", 1, "host",
+                       (SignalDef("Identify", 0, 8, minimum="0", maximum="1"),)),
+        ]
+    elif profile == "odrive-0.5.6":
+        msgs = _common(AXIS_STATES_056) + [
+            MessageDef(0x01, "Heartbeat", 8, "drive", (
+                _u32("Axis_Error", 0),
+                _u8("Axis_State", 32, AXIS_STATES_056),
+                _flag("Motor_Error_Flag", 40),
+                _flag("Encoder_Error_Flag", 48),
+                _flag("Controller_Error_Flag", 56),
+                _flag("Trajectory_Done_Flag", 63),
+            ), cycle_time_ms=100),
+            MessageDef(0x03, "Get_Motor_Error", 8, "drive",
+                       (SignalDef("Motor_Error", 0, 64),)),
+            MessageDef(0x18, "Clear_Errors", 0, "host"),
+        ]
+    else:
+        raise ValueError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
+    return sorted(msgs, key=lambda m: m.cmd_id)
+
+
+_NS = """NS_ :
+\tNS_DESC_
+\tCM_
+\tBA_DEF_
+\tBA_
+\tVAL_
+\tBA_DEF_DEF_
+\tSIG_VALTYPE_
+"""
+
+
+def render(profile: str) -> str:
+    """DBC text of ``profile`` for node ids 0..63."""
+    msgs = messages(profile)
+    drive = [f"ODrive_Axis{n}" for n in NODE_IDS]
+    out = [f'VERSION "difftrack {profile}"', "", "", _NS, "BS_:", "",
+           "BU_: " + " ".join([HOST, *drive]), "", ""]
+    for node in NODE_IDS:
+        for m in msgs:
+            fid = node << 5 | m.cmd_id
+            sender, receiver = (HOST, drive[node]) if m.sender == "host" else (drive[node], HOST)
+            out.append(f"BO_ {fid} Axis{node}_{m.name}: {m.dlc} {sender}")
+            for s in m.signals:
+                sign = "-" if s.kind == "float" else "+"
+                out.append(f' SG_ {s.name} : {s.start}|{s.length}@1{sign} (1,0) '
+                           f'[{s.minimum}|{s.maximum}] "{s.unit}" {receiver}')
+            out.append("")
+    out.append("")
+    out.append(f'CM_ "ODrive CANSimple, profile {profile}, written by difftrack from the '
+               f'protocol facts; frame id = node_id << 5 | cmd_id; little-endian; float32 in '
+               f'turns and turns/s. Requests are RTR frames with the reply DLC.";')
+    out.append('BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;')
+    out.append('BA_DEF_DEF_ "GenMsgCycleTime" 0;')
+    for node in NODE_IDS:
+        for m in msgs:
+            if m.cycle_time_ms is not None:
+                out.append(f'BA_ "GenMsgCycleTime" BO_ {node << 5 | m.cmd_id} {m.cycle_time_ms};')
+    for node in NODE_IDS:
+        for m in msgs:
+            for s in m.signals:
+                if s.choices:
+                    pairs = " ".join(f'{k} "{v}"' for k, v in sorted(s.choices.items()))
+                    out.append(f"VAL_ {node << 5 | m.cmd_id} {s.name} {pairs} ;")
+    for node in NODE_IDS:
+        for m in msgs:
+            for s in m.signals:
+                if s.kind == "float":
+                    out.append(f"SIG_VALTYPE_ {node << 5 | m.cmd_id} {s.name} : 1;")
+    out.append("")
+    return "\n".join(out)
+
+
+def dbc_dir() -> Path:
+    """Directory of the committed DBC files."""
+    return Path(__file__).resolve().parent / "dbc"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write both profiles' DBCs into :func:`dbc_dir`."""
+    del argv
+    for profile in PROFILES:
+        path = dbc_dir() / f"{profile}.dbc"
+        path.write_text(render(profile), encoding="ascii")
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
