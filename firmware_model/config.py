@@ -46,8 +46,8 @@ def _convert(value: Any, hint: Any, key: str) -> Any:
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
     if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
+        if type(None) in args and (value is None or value == "none"):
+            return None  # TOML has no null: the string "none" disables
         errors: list[str] = []
         for arm in args:
             if arm is type(None):
