@@ -6,13 +6,13 @@ field names (``[robot] wheel_radius_m`` ...). "Disabled" is ``None``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from firmware_model.config import Violations, check, finite_positive, raise_if
+from firmware_model.gains import pole_violations
 
 LAWS = ("paper",)
-SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv")
+SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv", "scurve")
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,10 +34,6 @@ class RobotConfig:
         raise_if(v)
 
 
-def _poles_ok(poles: tuple[float, ...]) -> bool:
-    return all(isinstance(p, float) and math.isfinite(p) and 0.0 < p < 1.0 for p in poles)
-
-
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
     """The tracking controller: period, law, poles of (12) and (16), eps of (17).
@@ -54,18 +50,16 @@ class ControllerConfig:
     poles_full_2: tuple[float, float, float] = (0.6, 0.65, 0.7)
     pole_comp_1: float = 0.7
     poles_comp_2: tuple[float, float, float] = (0.6, 0.65, 0.7)
-    switch_epsilon: float = 0.02
+    switch_epsilon: float = 0.005  # against T*w: see firmware_model.paper_controller
 
     def __post_init__(self) -> None:
         v: Violations = []
         check(v, "period_s", finite_positive(self.period_s) and self.period_s <= 1.0,
               f"must be in (0, 1] s, got {self.period_s!r}")
         check(v, "law", self.law in LAWS, f"must be one of {LAWS}, got {self.law!r}")
-        for name in ("poles_full_1", "poles_full_2", "poles_comp_2"):
-            poles = getattr(self, name)
-            check(v, name, _poles_ok(poles), f"poles must be real and in (0, 1), got {list(poles)!r}")
-        check(v, "pole_comp_1", _poles_ok((self.pole_comp_1,)),
-              f"pole must be real and in (0, 1), got {self.pole_comp_1!r}")
+        for name, count in (("poles_full_1", 2), ("poles_full_2", 3), ("poles_comp_2", 3)):
+            v += pole_violations(name, getattr(self, name), count)
+        v += [("pole_comp_1", m) for _, m in pole_violations("pole_comp_1", (self.pole_comp_1,), 1)]
         check(v, "switch_epsilon", isinstance(self.switch_epsilon, float)
               and 0.0 <= self.switch_epsilon < 1.0, f"must be in [0, 1), got {self.switch_epsilon!r}")
         raise_if(v)

@@ -1,0 +1,154 @@
+"""The interface every tracking controller implements, and its factory.
+
+One step of the loop, for any controller::
+
+    out = controller.step(k, x1_m, x2_m, theta_rad, reference)   # control law
+    u1, u2, saturated = limits(out.u1_mps, out.u2_radps)          # wheel limits
+    controller.applied(u1, u2)                                    # what was applied
+
+``out`` is the command for the period ``[k T, (k+1) T)``. ``applied`` tells
+the controller what the wheels were actually asked for after the limits; a
+controller with internal state driven by its own output (the paper's dynamic
+extension: ``xi2`` *is* the applied angular speed) must use it, and without
+the call it assumes its output was applied unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from firmware_model.params import ControllerConfig
+    from firmware_model.reference import Reference
+
+LAW_FULL = "full"
+LAW_COMPLEMENTARY = "complementary"
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """Result of one controller step; every float is finite.
+
+    Attributes
+    ----------
+    u1_mps
+        Linear speed to apply over this period (m/s).
+    u2_radps
+        Angular speed to apply over this period (rad/s). For the paper's
+        controller this is ``xi2``, chosen one step earlier (Eq. (8)).
+    law
+        ``"full"`` (w_bar, Eq. (11)), ``"complementary"`` (w_tilde, Eq. (15))
+        or a peer controller's name. On a fallback step: the law (17) chose.
+    e1_full, e2_full, e1_comp
+        The paper's output errors at step k, ``ybar1 - y1d``, ``ybar2 - y2d``
+        (Eq. (7)) and ``ytilde1 - y1d_tilde`` (Eq. (13)), measured (not
+        predicted), whichever law is active; see :func:`paper_output_errors`.
+        0.0 when they cannot be formed (non-finite pose on a fallback step).
+    fallback
+        True when the law's command was replaced by the safe command
+        ``(0, 0)`` (non-finite input, or a singular denominator in both laws).
+    """
+
+    u1_mps: float
+    u2_radps: float
+    law: str
+    e1_full: float
+    e2_full: float
+    e1_comp: float
+    fallback: bool
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerCounters:
+    """Counts since the last reset.
+
+    ``steps_full + steps_complementary + fallbacks`` is the number of steps.
+    ``switches`` counts changes of law between consecutive non-fallback steps.
+    ``reference_clamps`` counts steps whose look-ahead ran past the sampled
+    reference (the reference was then read at its end).
+    """
+
+    switches: int = 0
+    steps_full: int = 0
+    steps_complementary: int = 0
+    fallbacks: int = 0
+    reference_clamps: int = 0
+
+
+@runtime_checkable
+class TrackingController(Protocol):
+    """A discrete-time tracking controller driven by the fixed-step loop."""
+
+    name: str
+
+    def reset(self, x1_m: float, x2_m: float, theta_rad: float) -> None:
+        """Start afresh with the robot at rest at this pose; zero the counters."""
+        ...
+
+    def step(self, k: int, x1_m: float, x2_m: float, theta_rad: float,
+             reference: Reference) -> ControlOutput:
+        """Command for period k from the pose measured at ``t = k T``.
+
+        Never raises on bad numbers and never returns NaN or infinity: a
+        non-finite pose gives the safe command, counted as a fallback.
+        """
+        ...
+
+    def applied(self, u1_mps: float, u2_radps: float) -> None:
+        """The command actually applied over period k (after wheel limits)."""
+        ...
+
+    def counters(self) -> ControllerCounters:
+        """Counters since the last reset."""
+        ...
+
+
+def paper_output_errors(k: int, x1_m: float, x2_m: float, theta_rad: float,
+                        prev_theta_rad: float,
+                        reference: Reference) -> tuple[float, float, float]:
+    """The paper's output errors ``(e1_full, e2_full, e1_comp)`` at step k.
+
+    For peers, so that every controller's trace carries the same columns.
+
+    Parameters
+    ----------
+    k
+        Step index, inside the reference's sampled range (clamped otherwise).
+    x1_m, x2_m, theta_rad
+        Pose at step k, heading continuous (on the reference's branch).
+    prev_theta_rad
+        Heading at step k-1 (``xi1``); the current heading at rest.
+    reference
+        The sampled reference.
+
+    Notes
+    -----
+    ``gamma- = (theta + prev_theta)/2``; ``e1_full = x1 sin(gamma-) -
+    x2 cos(gamma-) - y1d[k]`` (Eq. (7)), ``e2_full = prev_theta - thd[k-1]``,
+    ``e1_comp = x1 cos(gamma-) + x2 sin(gamma-) - y1d_tilde[k]`` (Eq. (13)).
+    """
+    i = min(max(k - reference.k_min, 1), len(reference.thd) - 1)
+    gm = 0.5 * (theta_rad + prev_theta_rad)
+    s, c = math.sin(gm), math.cos(gm)
+    return (x1_m * s - x2_m * c - reference.y1d[i],
+            prev_theta_rad - reference.thd[i - 1],
+            x1_m * c + x2_m * s - reference.y1d_tilde[i])
+
+
+def make_controller(cfg: ControllerConfig) -> TrackingController:
+    """The controller named by ``cfg.law``.
+
+    Raises
+    ------
+    ParameterError
+        On bad gains (poles), naming the key.
+    """
+    from firmware_model.errors import ParameterError
+
+    if cfg.law == "paper":
+        from firmware_model.paper_controller import PaperController
+
+        return PaperController(cfg)
+    raise ParameterError([("controller.law", f"no controller named {cfg.law!r}")])

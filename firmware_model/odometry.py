@@ -1,0 +1,127 @@
+"""Encoder odometry by exact arcs: the model (6) driven by wheel increments.
+
+Over one update the wheels turn by ``dphi_left, dphi_right`` (rad at the
+wheel). Assuming each wheel's speed constant over the interval (the same
+zero-order hold as (6)), the axle midpoint runs a circular arc of length
+``d = r (dphi_left + dphi_right) / 2`` while the heading turns by
+``dtheta = r (dphi_right - dphi_left) / b``. That is (6) with ``u1 T = d``
+and ``u2 T = dtheta``:
+
+    x1+ = x1 + 2 d psi1(dtheta) cos(theta + dtheta / 2),   (and sin for x2)
+    theta+ = theta + dtheta,
+
+where ``2 psi1(dtheta) = 2 sin(dtheta / 2) / dtheta`` is
+:func:`~firmware_model.plant.psi` at ``T = 1`` (1 at ``dtheta = 0``, no
+branch). Straight runs, arcs, spins in place (``d = 0``) and reversing are
+one formula; heading stays continuous (not wrapped).
+"""
+
+from __future__ import annotations
+
+import math
+
+from firmware_model.plant import psi
+
+_isfinite = math.isfinite
+Pose = tuple[float, float, float]
+
+
+def integrate_arc(x1: float, x2: float, theta: float, dphi_left_rad: float,
+                  dphi_right_rad: float, wheel_radius_m: float,
+                  track_width_m: float) -> Pose:
+    """Pose after the wheels turned by ``(dphi_left, dphi_right)`` rad.
+
+    Notes
+    -----
+    Exact for constant wheel speeds over the interval, for any increment.
+    """
+    d_left = wheel_radius_m * dphi_left_rad
+    d_right = wheel_radius_m * dphi_right_rad
+    d = 0.5 * (d_left + d_right)
+    dth = (d_right - d_left) / track_width_m
+    chord = 2.0 * d * psi(dth, 1.0)
+    g = theta + 0.5 * dth
+    return x1 + chord * math.cos(g), x2 + chord * math.sin(g), theta + dth
+
+
+def wrapped_delta(new: float, old: float, modulus: float | None) -> float:
+    """``new - old`` for a counter that wraps every ``modulus`` units.
+
+    The result is brought into ``[-modulus/2, modulus/2)``, so it is right
+    whenever the true change is less than half a modulus in magnitude.
+    ``modulus = None``: no wrap, the plain difference.
+
+    Examples: a signed int32 count ``2**31 - 10 -> -2**31 + 5`` with modulus
+    ``2**32`` gives ``+15``; an angle in turns kept in ``[0, 1)``,
+    ``0.98 -> 0.01`` with modulus ``1.0`` gives ``+0.03``.
+    """
+    d = new - old
+    if modulus is None:
+        return d
+    half = 0.5 * modulus
+    if -half <= d < half:
+        return d
+    if isinstance(new, int) and isinstance(old, int) and isinstance(modulus, int):
+        return (d + modulus // 2) % modulus - modulus // 2    # exact for integer counters
+    return (d + half) % modulus - half
+
+
+class EncoderOdometry:
+    """Pose from two wheel counters by exact arcs.
+
+    Parameters
+    ----------
+    wheel_radius_m, track_width_m
+        Geometry.
+    rad_per_unit
+        Wheel radians per counter unit: 1.0 for counters already in rad at
+        the wheel; ``2 pi`` for turns; ``2 pi / (cpr * gear)`` for counts.
+        Direction signs belong in the counters (or a negative value here).
+    counter_modulus
+        Counter wrap period in counter units, ``None`` if the counters never
+        wrap (e.g. ``2**32`` for int32/uint32 counts, ``1.0`` for an angle in
+        turns kept in ``[0, 1)``). Updates must then come often enough that a
+        wheel turns less than half a modulus between them.
+
+    Notes
+    -----
+    The first :meth:`update` after :meth:`reset` only takes the counters as
+    the origin. Non-finite counter values are rejected (counted in
+    :attr:`rejected`) and the pose is kept; the next good reading then
+    carries the whole increment since the last good one.
+    """
+
+    def __init__(self, wheel_radius_m: float, track_width_m: float, *,
+                 rad_per_unit: float = 1.0, counter_modulus: float | None = None) -> None:
+        self.wheel_radius_m = wheel_radius_m
+        self.track_width_m = track_width_m
+        self.rad_per_unit = rad_per_unit
+        self.counter_modulus = counter_modulus
+        self.rejected = 0
+        self.reset(0.0, 0.0, 0.0)
+
+    def reset(self, x1_m: float, x2_m: float, theta_rad: float) -> None:
+        """Set the pose; the next update's counters become the origin."""
+        self._pose: Pose = (x1_m, x2_m, theta_rad)
+        self._last: tuple[float, float] | None = None
+
+    @property
+    def pose(self) -> Pose:
+        """Current ``(x1_m, x2_m, theta_rad)``."""
+        return self._pose
+
+    def update(self, left_count: float, right_count: float) -> Pose:
+        """Integrate the counters' change since the previous update."""
+        if not (_isfinite(left_count) and _isfinite(right_count)):
+            self.rejected += 1
+            return self._pose
+        if self._last is None:
+            self._last = (left_count, right_count)
+            return self._pose
+        m = self.counter_modulus
+        dl = wrapped_delta(left_count, self._last[0], m) * self.rad_per_unit
+        dr = wrapped_delta(right_count, self._last[1], m) * self.rad_per_unit
+        self._last = (left_count, right_count)
+        x1, x2, th = self._pose
+        self._pose = integrate_arc(x1, x2, th, dl, dr, self.wheel_radius_m, self.track_width_m)
+        return self._pose

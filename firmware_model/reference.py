@@ -1,0 +1,404 @@
+"""Reference trajectories sampled at the control period, with look-ahead.
+
+The paper's laws read the reference one step back and up to three steps ahead
+(``y2d[3] = thd[k+2]``, Eq. (11)); :class:`Reference` holds the samples
+``(x1d, x2d, thd)`` for ``k = k_min .. k_max`` with ``k_min = -2`` and
+``k_max = n_steps + 4``, the heading continuous (unwrapped), plus the
+reference outputs of Eqs. (7) and (13) and a feed-forward ``(u1d, u2d)``.
+
+Shapes (``ScenarioConfig.kind``), all starting at ``t = 0``:
+
+``line``
+    From the origin along ``line_heading_rad`` at ``speed_mps``.
+``circle``
+    Radius ``radius_m``, counter-clockwise, from the origin heading +X1
+    (centre ``(0, radius_m)``).
+``figure8``
+    Lemniscate of Gerono ``(a sin p, a sin p cos p)``, ``a =
+    figure8_size_m`` (half-width; the lobes' tip radius is ``a``), from the
+    origin heading 45 degrees, re-parametrised to constant speed.
+``waypoints``
+    The polyline through ``waypoints`` with each corner replaced by a
+    clothoid / arc of ``corner_radius_m`` / clothoid blend (curvature
+    continuous, half the turn in the clothoids), at constant speed; before
+    the first and past the last waypoint it continues straight.
+``scurve``
+    A straight of ``radius_m``, a 90-degree left turn and a 90-degree right
+    turn (each blended like a waypoint corner, radius ``radius_m``), then
+    straight on; from the origin heading +X1.
+``csv``
+    Poses from text (see :func:`parse_pose_csv`); the caller reads the file
+    (this package does no I/O) and passes its text to :func:`build_reference`.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from firmware_model.errors import ParameterError
+from firmware_model.params import ScenarioConfig
+from firmware_model.plant import psi
+from firmware_model.reference_paths import CurvaturePath, Gerono, scurve_path, waypoint_path
+
+K_MIN = -2
+K_AFTER_END = 4
+XTE_WINDOW = 200
+_TWO_PI = 2.0 * math.pi
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Reference:
+    """A reference sampled at ``period_s``; index ``i`` holds step ``k = i + k_min``.
+
+    Attributes
+    ----------
+    kind
+        The shape's name.
+    period_s
+        Sampling (control) period T.
+    n_steps
+        Control steps of the scenario, ``k = 0 .. n_steps - 1``.
+    k_min
+        Step index of the first sample (``-2``).
+    x1d, x2d, thd
+        Reference pose per sample; ``thd`` continuous.
+    y1d, y1d_tilde
+        Reference outputs: ``y1d[k] = x1d sin(gd-) - x2d cos(gd-)`` and
+        ``y1d_tilde[k] = x1d cos(gd-) + x2d sin(gd-)``,
+        ``gd-[k] = (thd[k] + thd[k-1]) / 2`` (Eqs. (7), (13)); at the first
+        sample ``thd[k-1]`` is taken as ``thd[k]``.
+    u1d, u2d
+        Feed-forward: the constant ``(u1, u2)`` that moves the exact model
+        (6) from sample k to sample k+1 (heading exactly, chord projected on
+        ``gamma``); exactly ``(v, w)`` on lines and arcs. The last sample
+        repeats the previous one.
+    natural_duration_s
+        Time at which the shape itself ends (waypoints, scurve, csv), else
+        ``None``.
+    """
+
+    kind: str
+    period_s: float
+    n_steps: int
+    k_min: int
+    x1d: tuple[float, ...]
+    x2d: tuple[float, ...]
+    thd: tuple[float, ...]
+    y1d: tuple[float, ...]
+    y1d_tilde: tuple[float, ...]
+    u1d: tuple[float, ...]
+    u2d: tuple[float, ...]
+    natural_duration_s: float | None = None
+
+    @classmethod
+    def from_samples(cls, kind: str, period_s: float, n_steps: int, k_min: int,
+                     x1d: Sequence[float], x2d: Sequence[float], thd: Sequence[float],
+                     natural_duration_s: float | None = None) -> Reference:
+        """Build from pose samples, computing the derived sequences.
+
+        Raises
+        ------
+        ParameterError
+            On unequal lengths, too few samples or non-finite values.
+        """
+        n = len(x1d)
+        if len(x2d) != n or len(thd) != n:
+            raise ParameterError([("reference", "x1d, x2d, thd must have equal lengths")])
+        if n < 4 or n_steps + 2 > n + k_min:
+            raise ParameterError([("reference", f"{n} samples do not cover {n_steps} steps")])
+        if not all(math.isfinite(v) for seq in (x1d, x2d, thd) for v in seq):
+            raise ParameterError([("reference", "samples must be finite")])
+        xs, ys, ts = tuple(map(float, x1d)), tuple(map(float, x2d)), tuple(map(float, thd))
+        y1, y1t = [], []
+        for i in range(n):
+            gm = 0.5 * (ts[i] + ts[i - 1 if i > 0 else 0])
+            s, c = math.sin(gm), math.cos(gm)
+            y1.append(xs[i] * s - ys[i] * c)
+            y1t.append(xs[i] * c + ys[i] * s)
+        u1, u2 = [], []
+        for i in range(n - 1):
+            w = (ts[i + 1] - ts[i]) / period_s
+            g = ts[i] + 0.5 * period_s * w
+            u1.append(((xs[i + 1] - xs[i]) * math.cos(g) + (ys[i + 1] - ys[i]) * math.sin(g))
+                      / (2.0 * psi(w, period_s)))
+            u2.append(w)
+        u1.append(u1[-1])
+        u2.append(u2[-1])
+        return cls(kind, period_s, n_steps, k_min, xs, ys, ts, tuple(y1), tuple(y1t),
+                   tuple(u1), tuple(u2), natural_duration_s)
+
+    @property
+    def k_max(self) -> int:
+        """Step index of the last sample."""
+        return self.k_min + len(self.x1d) - 1
+
+    def index(self, k: int) -> int:
+        """Sample index of step k, clamped to the sampled range."""
+        return min(max(k - self.k_min, 0), len(self.x1d) - 1)
+
+    def pose(self, k: int) -> Pose:
+        """Reference pose ``(x1d, x2d, thd)`` at step k (clamped)."""
+        i = self.index(k)
+        return self.x1d[i], self.x2d[i], self.thd[i]
+
+    def speeds(self, k: int) -> tuple[float, float]:
+        """Feed-forward ``(u1d_mps, u2d_radps)`` over period k (clamped)."""
+        i = self.index(k)
+        return self.u1d[i], self.u2d[i]
+
+    def cross_track_error(self, x1: float, x2: float, k_hint: int, *,
+                          window: int = XTE_WINDOW) -> float:
+        """Distance (m) from ``(x1, x2)`` to the reference path near ``k_hint``.
+
+        The path is the polyline through the samples; segments within
+        ``window`` samples of ``k_hint`` are searched, so a self-crossing
+        path (figure-eight) is not confused with its other branch.
+
+        Notes
+        -----
+        The polyline departs from a curved path by at most its sagitta
+        ``(u1d T)**2 kappa / 8`` (2.8e-5 m at 0.3 m/s, T = 0.05 s, 1 m
+        radius); at the samples themselves it is exact.
+        """
+        last = len(self.x1d) - 2
+        i_hint = k_hint - self.k_min
+        i0 = min(max(i_hint - window, 0), last)
+        i1 = min(max(i_hint + window, 0), last)
+        xs, ys = self.x1d, self.x2d
+        best = math.inf
+        for i in range(i0, i1 + 1):
+            ax, ay = xs[i], ys[i]
+            dx, dy = xs[i + 1] - ax, ys[i + 1] - ay
+            px, py = x1 - ax, x2 - ay
+            den = dx * dx + dy * dy
+            t = 0.0 if den == 0.0 else min(max((px * dx + py * dy) / den, 0.0), 1.0)
+            ex, ey = px - t * dx, py - t * dy
+            d2 = ex * ex + ey * ey
+            if d2 < best:
+                best = d2
+        return math.sqrt(best)
+
+
+def initial_pose(scenario: ScenarioConfig, reference: Reference) -> Pose:
+    """The robot's start: the reference pose at k = 0 plus the world-frame offsets."""
+    x, y, th = reference.pose(0)
+    return (x + scenario.initial_offset_x1_m, y + scenario.initial_offset_x2_m,
+            th + scenario.initial_offset_theta_rad)
+
+
+# ---------------------------------------------------------------- CSV poses
+
+_ALIASES = {
+    "t": ("t", "t_s", "time", "time_s"),
+    "x": ("x", "x1", "x_m", "x1_m"),
+    "y": ("y", "x2", "y_m", "x2_m"),
+    "theta": ("theta", "th", "theta_rad", "heading", "heading_rad", "yaw"),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class PoseTable:
+    """Poses parsed from CSV text; ``t_s`` is ``None`` when the text had no times."""
+
+    t_s: tuple[float, ...] | None
+    x_m: tuple[float, ...]
+    y_m: tuple[float, ...]
+    theta_rad: tuple[float, ...]
+
+
+def parse_pose_csv(text: str, *, key: str = "scenario.csv_path") -> PoseTable:
+    """Parse poses from CSV text.
+
+    Format: comma-separated rows ``t,x,y,theta`` (s, m, m, rad) or
+    ``x,y,theta``; blank lines and lines starting with ``#`` are skipped; an
+    optional header names the columns in any order (``t``/``t_s``/``time``,
+    ``x``/``x1``/``x1_m``, ``y``/``x2``/``x2_m``, ``theta``/``th``/
+    ``theta_rad``/``heading``/``yaw``). Without times, row i is the pose at
+    step i (``t = i T``). Times must increase strictly; headings may be
+    wrapped (they are unwrapped afterwards).
+
+    Raises
+    ------
+    ParameterError
+        Under ``key``, with the line number of the first bad row.
+    """
+    cols: list[str] | None = None
+    rows: list[list[float]] = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = [f.strip() for f in line.split(",")]
+        if cols is None and not rows:
+            try:
+                [float(f) for f in fields]
+            except ValueError:
+                cols = [_column_name(f, key, lineno) for f in fields]
+                if len(set(cols)) != len(cols) or not {"x", "y", "theta"} <= set(cols):
+                    raise ParameterError([(key, f"line {lineno}: header needs x, y, theta "
+                                           f"(and optionally t), each once: {line!r}")]) from None
+                continue
+        width = len(cols) if cols is not None else len(fields)
+        if len(fields) != width or width not in (3, 4):
+            raise ParameterError([(key, f"line {lineno}: expected {'3 or 4' if cols is None else width}"
+                                   f" fields, got {len(fields)}")])
+        try:
+            vals = [float(f) for f in fields]
+        except ValueError:
+            raise ParameterError([(key, f"line {lineno}: not a number in {line!r}")]) from None
+        if not all(math.isfinite(v) for v in vals):
+            raise ParameterError([(key, f"line {lineno}: values must be finite")])
+        rows.append(vals)
+    if cols is None:
+        cols = ["x", "y", "theta"] if (rows and len(rows[0]) == 3) else ["t", "x", "y", "theta"]
+    if len(rows) < 2:
+        raise ParameterError([(key, "needs at least two poses")])
+    col = {name: [r[j] for r in rows] for j, name in enumerate(cols)}
+    t = col.get("t")
+    if t is not None and any(b <= a for a, b in zip(t, t[1:])):
+        raise ParameterError([(key, "times must increase strictly")])
+    return PoseTable(tuple(t) if t is not None else None, tuple(col["x"]), tuple(col["y"]),
+                     tuple(_unwrap(col["theta"])))
+
+
+def _column_name(field: str, key: str, lineno: int) -> str:
+    name = field.lower()
+    for canon, aliases in _ALIASES.items():
+        if name in aliases:
+            return canon
+    raise ParameterError([(key, f"line {lineno}: unknown column {field!r}")])
+
+
+def _unwrap(angles: Sequence[float]) -> list[float]:
+    """Continuous copy of ``angles``: each step is brought into [-pi, pi)."""
+    out: list[float] = []
+    for a in angles:
+        if out:
+            n = round((a - out[-1]) / _TWO_PI)
+            a = a - n * _TWO_PI if n else a
+        out.append(a)
+    return out
+
+
+def _csv_sampler(table: PoseTable, period_s: float) -> tuple[Callable[[float], Pose], float]:
+    """Pose at time t by linear interpolation, held before start and after end."""
+    if table.t_s is None:
+        times = [i * period_s for i in range(len(table.x_m))]
+    else:
+        times = [t - table.t_s[0] for t in table.t_s]
+    xs, ys, ths = table.x_m, table.y_m, table.theta_rad
+
+    def at(t: float) -> Pose:
+        if t <= 0.0:
+            return xs[0], ys[0], ths[0]
+        if t >= times[-1]:
+            return xs[-1], ys[-1], ths[-1]
+        j = bisect.bisect_right(times, t) - 1
+        f = (t - times[j]) / (times[j + 1] - times[j])
+        return (xs[j] + f * (xs[j + 1] - xs[j]), ys[j] + f * (ys[j + 1] - ys[j]),
+                ths[j] + f * (ths[j + 1] - ths[j]))
+
+    return at, times[-1]
+
+
+# ---------------------------------------------------------------- builder
+
+def build_reference(scenario: ScenarioConfig, period_s: float, *,
+                    csv_text: str | None = None) -> Reference:
+    """Sample the scenario's reference at ``period_s``.
+
+    Parameters
+    ----------
+    scenario
+        The scenario; ``kind`` picks the shape.
+    period_s
+        Control period T (s).
+    csv_text
+        For ``kind = "csv"``: the text of the file ``scenario.csv_path``.
+
+    Raises
+    ------
+    ParameterError
+        When the shape cannot be built (corner radius too large for the
+        waypoints, CSV text missing or malformed, ...), naming the key.
+    """
+    if not (math.isfinite(period_s) and period_s > 0.0):
+        raise ParameterError([("controller.period_s", f"must be > 0, got {period_s!r}")])
+    n_steps = max(1, round(scenario.duration_s / period_s))
+    v = scenario.speed_mps
+    natural: float | None = None
+    unwrap = False
+    at: Callable[[float], Pose]
+    if scenario.kind == "line":
+        h = scenario.line_heading_rad
+        ch, sh = math.cos(h), math.sin(h)
+
+        def at(t: float) -> Pose:
+            return v * t * ch, v * t * sh, h
+    elif scenario.kind == "circle":
+        r = scenario.radius_m
+        w = v / r
+
+        def at(t: float) -> Pose:
+            return r * math.sin(w * t), r * (1.0 - math.cos(w * t)), w * t
+    elif scenario.kind == "figure8":
+        curve = Gerono(scenario.figure8_size_m)
+        unwrap = True
+
+        def at(t: float) -> Pose:
+            return curve.at_arclength(v * t)
+    elif scenario.kind in ("waypoints", "scurve"):
+        path: CurvaturePath = (waypoint_path(scenario.waypoints, scenario.corner_radius_m)
+                               if scenario.kind == "waypoints" else scurve_path(scenario.radius_m))
+        natural = path.length_m / v
+
+        def at(t: float) -> Pose:
+            return path.at_arclength(v * t)
+    elif scenario.kind == "csv":
+        if csv_text is None:
+            raise ParameterError([("scenario.csv_path", "kind = \"csv\" needs the file's text "
+                                   "(csv_text); firmware_model does no file I/O")])
+        at, natural = _csv_sampler(parse_pose_csv(csv_text), period_s)
+    else:  # ScenarioConfig validates kind; a new kind without a builder is a bug here
+        raise ParameterError([("scenario.kind", f"no reference builder for {scenario.kind!r}")])
+    ks = range(K_MIN, n_steps + K_AFTER_END + 1)
+    poses = [at(k * period_s) for k in ks]
+    xs, ys, ths = [p[0] for p in poses], [p[1] for p in poses], [p[2] for p in poses]
+    if unwrap:
+        ths = _unwrap(ths)
+    if scenario.kind not in ("line", "circle"):  # lines and arcs are exact chords already
+        xs, ys = plant_consistent(xs, ys, ths, period_s)
+    return Reference.from_samples(scenario.kind, period_s, n_steps, K_MIN, xs, ys, ths, natural)
+
+
+def plant_consistent(xs: Sequence[float], ys: Sequence[float], ths: Sequence[float],
+                     period_s: float) -> tuple[list[float], list[float]]:
+    """Positions re-integrated so the samples are a trajectory of the model (6).
+
+    The robot's chord over a period always points along its mid heading
+    ``gamma = (th[k] + th[k+1]) / 2``; samples of a curve whose curvature
+    varies do not quite (by about ``ds**2 dkappa/ds / 12`` rad), and then no
+    law can null every error: w_bar (11) nulls ``e1`` and ``e2`` and the
+    along-track error is left to wander (~1e-5 m on the default figure-eight).
+    So the reference is a *robot* driven by (6) from the first sample:
+    ``u2 = (th[k+1] - th[k]) / T`` keeps the headings exactly, and ``u1`` is
+    chosen each step so the chord ends level (along ``gamma``) with the
+    target sample; what is left is a lateral departure from the target curve
+    that grows with the curvature rate (about 1e-7 m per step on the default
+    figure-eight).
+    """
+    T = period_s
+    qx, qy = [float(xs[0])], [float(ys[0])]
+    for k in range(len(xs) - 1):
+        w = (ths[k + 1] - ths[k]) / T
+        g = ths[k] + 0.5 * T * w
+        cg, sg = math.cos(g), math.sin(g)
+        along = (xs[k + 1] - qx[-1]) * cg + (ys[k + 1] - qy[-1]) * sg   # = 2 u1 psi
+        qx.append(qx[-1] + along * cg)
+        qy.append(qy[-1] + along * sg)
+    return qx, qy
