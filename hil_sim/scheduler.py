@@ -1,0 +1,543 @@
+"""Fixed-rate scheduling of the loop: wall clock with absolute deadlines, or lock-step.
+
+:class:`FixedRateScheduler` runs a cycle on the grid ``start + k * T`` of the
+monotonic clock (``time.monotonic_ns``, CLOCK_MONOTONIC, system-wide so an
+emulator in another process shares the time base). It sleeps to each absolute
+deadline with ``clock_nanosleep(TIMER_ABSTIME)``, never ``sleep(T)``, and
+optionally spins the last ``spin_s`` before it. When a cycle ends after the
+next deadline, or a wake-up comes a whole period late, the slots already in
+the past are skipped: the next cycle runs at the next slot still ahead, is
+handed the *measured* time, and no burst of catch-up cycles is ever run.
+
+:class:`LockstepScheduler` is the same interface in simulated time: cycle
+``k`` runs at ``start_s + k * T`` at once, without sleeping.
+
+Operating-system options (:class:`~hil_sim.timing_params.LoopTimingConfig`)
+are applied by :func:`apply_loop_options` just before the first cycle and
+undone after the last; each one requested is reported, and one that is not
+permitted fails soft with its reason. :func:`limit_numpy_threads` should be
+called before numpy is first imported (first thing in the CLI).
+
+Definitions
+-----------
+lateness
+    wake-up time - the deadline slept for (can exceed T when the wake-up
+    itself came a whole period late; the cycle then takes the newest slot
+    not after the wake-up).
+overrun
+    a cycle started after at least one slot was skipped, counted once per
+    cycle whatever the number of slots; ``skipped_slots`` counts the slots.
+consecutive_overruns
+    overruns in a row up to and including the current cycle (0 when this
+    cycle started on its own slot); read it inside the cycle.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import errno
+import gc
+import os
+import struct
+import sys
+import time
+from collections.abc import Callable
+from typing import Protocol
+
+from firmware_model.errors import ParameterError
+from hil_sim.timing import TimingLog
+from hil_sim.timing_params import LoopTimingConfig
+
+Cycle = Callable[[float, int], bool]
+"""``cycle(now_s, k) -> keep_going``: ``now_s`` is the measured time, ``k`` the slot index."""
+
+OptionReport = dict[str, dict[str, object]]
+
+_NS = 1_000_000_000
+_PR_SET_TIMERSLACK = 29
+_PR_GET_TIMERSLACK = 30
+_MCL_CURRENT_FUTURE = 1 | 2
+_TIMER_ABSTIME = 1
+_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+_BLAS_SETTERS = ("openblas_set_num_threads", "scipy_openblas_set_num_threads64_",
+                 "scipy_openblas_set_num_threads", "openblas_set_num_threads64_")
+
+
+class Scheduler(Protocol):
+    """What the harness needs from either scheduler."""
+
+    period_s: float
+    clock_name: str
+    start_s: float | None
+    consecutive_overruns: int
+    timing: TimingLog | None
+    options_report: OptionReport
+
+    def now_s(self) -> float: ...
+
+    def run(self, cycle: Cycle, max_cycles: int | None = None) -> TimingLog: ...
+
+
+# -- operating-system options ------------------------------------------------------------
+
+
+def _libc() -> ctypes.CDLL | None:
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return None
+
+
+def _errno_text() -> str:
+    code = ctypes.get_errno()
+    return f"{errno.errorcode.get(code, code)}: {os.strerror(code)}"
+
+
+def _thread_count() -> int | None:
+    try:
+        return len(os.listdir("/proc/self/task"))
+    except OSError:
+        return None
+
+
+def _blas_runtime_limit() -> tuple[str, Callable[[], None] | None]:
+    """Limit an already-loaded BLAS to one thread; (detail, undo)."""
+    try:
+        from threadpoolctl import threadpool_limits  # optional: not a dependency
+    except ImportError:
+        pass
+    else:
+        limits = threadpool_limits(limits=1, user_api="blas")
+        return "threadpoolctl limited BLAS to 1 thread", limits.restore_original_limits
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.rsplit("/", 1)[-1].lower()})
+    except OSError:
+        paths = []
+    undo: list[Callable[[], None]] = []
+    names: list[str] = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for setter in _BLAS_SETTERS:
+            fn = getattr(lib, setter, None)
+            getter = getattr(lib, setter.replace("set_num", "get_num"), None)
+            if fn is None:
+                continue
+            before = int(getter()) if getter is not None else None
+            fn(1)
+            names.append(f"{os.path.basename(path)} ({before} -> 1)")
+            if before is not None:
+                undo.append(lambda fn=fn, before=before: fn(before))
+            break
+    if not names:
+        return "numpy already imported and no BLAS thread setter found: not limited", None
+
+    def _undo_all() -> None:
+        for u in undo:
+            u()
+    return "numpy already imported; limited at run time: " + ", ".join(names), _undo_all
+
+
+def limit_numpy_threads() -> tuple[dict[str, object], Callable[[], None] | None]:
+    """Keep numpy's BLAS single-threaded; returns (report entry, undo or None).
+
+    Sets ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` and ``MKL_NUM_THREADS``
+    to 1 (``OPENBLAS_CORETYPE`` is never touched). Before numpy is imported
+    this is all it takes and no helper thread is ever started. After, the
+    loaded BLAS is limited at run time (threadpoolctl when installed, else
+    OpenBLAS's own ``*_set_num_threads`` through ctypes); its idle pool
+    threads then exist but get no work. The variables also reach child
+    processes, such as an out-of-process emulator.
+    """
+    changed = [f"{var} was {os.environ[var]!r}" for var in _THREAD_ENV
+               if os.environ.get(var, "1") != "1"]
+    for var in _THREAD_ENV:
+        os.environ[var] = "1"
+    if "numpy" not in sys.modules:
+        detail, undo, applied = "thread variables set to 1 before numpy was imported", None, True
+    else:
+        detail, undo = _blas_runtime_limit()
+        applied = undo is not None or detail.startswith("threadpoolctl")
+    if changed:
+        detail += " (" + "; ".join(changed) + ")"
+    return {"requested": True, "applied": applied, "detail": detail,
+            "threads_in_process": _thread_count()}, undo
+
+
+class AppliedOptions:
+    """The options applied for one run: the report, and how to undo them."""
+
+    def __init__(self) -> None:
+        self.report: OptionReport = {}
+        self._undo: list[tuple[str, Callable[[], None]]] = []
+
+    def record(self, name: str, requested: object, applied: bool, detail: str) -> None:
+        """Add one option's line to the report."""
+        self.report[name] = {"requested": requested, "applied": applied, "detail": detail}
+
+    def on_restore(self, name: str, undo: Callable[[], None]) -> None:
+        """Register how to undo option ``name``."""
+        self._undo.append((name, undo))
+
+    def restore(self) -> None:
+        """Undo every applied option, newest first; failures are noted, never raised."""
+        while self._undo:
+            name, undo = self._undo.pop()
+            try:
+                undo()
+            except (OSError, ValueError) as exc:
+                self.report.setdefault(name, {})["restore_error"] = f"{type(exc).__name__}: {exc}"
+
+
+def apply_loop_options(options: LoopTimingConfig) -> AppliedOptions:
+    """Apply the requested options to the calling thread / process, failing soft.
+
+    Every option appears in the report with ``requested``, ``applied`` and a
+    ``detail`` (the reason when not applied). The garbage collector is
+    frozen last, after everything else has allocated.
+    """
+    out = AppliedOptions()
+    if options.numpy_single_thread:
+        entry, undo = limit_numpy_threads()
+        out.report["numpy_single_thread"] = entry
+        if undo is not None:
+            out.on_restore("numpy_single_thread", undo)
+    else:
+        out.record("numpy_single_thread", False, False, "off")
+    libc = _libc()
+    _apply_affinity(out, options.cpu_affinity)
+    _apply_mlockall(out, libc, options.mlockall)
+    _apply_timer_slack(out, libc, options.timer_slack_ns)
+    _apply_fifo(out, options.sched_fifo_priority)
+    _apply_pm_qos(out, options.cpu_dma_latency_us)
+    spin = options.spin_s
+    out.record("spin_s", spin, spin is not None,
+               "off" if spin is None else f"busy-wait the last {spin * 1e6:.0f} us before each deadline")
+    if options.gc_freeze:
+        was_enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        out.record("gc_freeze", True, True, f"collected, froze {gc.get_freeze_count()} objects, disabled")
+
+        def _gc_undo() -> None:
+            gc.unfreeze()
+            if was_enabled:
+                gc.enable()
+        out.on_restore("gc_freeze", _gc_undo)
+    else:
+        out.record("gc_freeze", False, False, "off")
+    return out
+
+
+def _apply_affinity(out: AppliedOptions, cpus: tuple[int, ...] | None) -> None:
+    if cpus is None:
+        out.record("cpu_affinity", None, False, "off")
+        return
+    try:
+        before = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, cpus)
+    except (OSError, AttributeError) as exc:
+        out.record("cpu_affinity", list(cpus), False, f"{type(exc).__name__}: {exc}")
+        return
+    out.record("cpu_affinity", list(cpus), True, f"loop thread pinned (was {sorted(before)})")
+    out.on_restore("cpu_affinity", lambda: os.sched_setaffinity(0, before))
+
+
+def _apply_mlockall(out: AppliedOptions, libc: ctypes.CDLL | None, wanted: bool) -> None:
+    if not wanted:
+        out.record("mlockall", False, False, "off")
+    elif libc is None:
+        out.record("mlockall", True, False, "not supported on this platform")
+    elif libc.mlockall(_MCL_CURRENT_FUTURE) != 0:
+        out.record("mlockall", True, False, f"mlockall failed: {_errno_text()}")
+    else:
+        out.record("mlockall", True, True, "MCL_CURRENT | MCL_FUTURE")
+
+        def _unlock() -> None:
+            libc.munlockall()
+        out.on_restore("mlockall", _unlock)
+
+
+def _prctl(libc: ctypes.CDLL, option: int, value: int) -> int:
+    zero = ctypes.c_ulong(0)
+    return int(libc.prctl(option, ctypes.c_ulong(value), zero, zero, zero))
+
+
+def _apply_timer_slack(out: AppliedOptions, libc: ctypes.CDLL | None, slack_ns: int | None) -> None:
+    if slack_ns is None:
+        out.record("timer_slack_ns", None, False, "off (kernel default)")
+        return
+    if libc is None:
+        out.record("timer_slack_ns", slack_ns, False, "not supported on this platform")
+        return
+    before = _prctl(libc, _PR_GET_TIMERSLACK, 0)
+    if _prctl(libc, _PR_SET_TIMERSLACK, slack_ns) != 0:
+        out.record("timer_slack_ns", slack_ns, False, f"prctl(PR_SET_TIMERSLACK) failed: {_errno_text()}")
+        return
+    out.record("timer_slack_ns", slack_ns, True, f"loop thread's timer slack (was {before} ns)")
+    if before > 0:  # 0 would mean "reset to default", which is what `before` already was
+        def _undo() -> None:
+            _prctl(libc, _PR_SET_TIMERSLACK, before)
+        out.on_restore("timer_slack_ns", _undo)
+
+
+def _apply_fifo(out: AppliedOptions, priority: int | None) -> None:
+    if priority is None:
+        out.record("sched_fifo_priority", None, False, "off (SCHED_OTHER)")
+        return
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        out.record("sched_fifo_priority", priority, False, f"{type(exc).__name__}: {exc}")
+        return
+    out.record("sched_fifo_priority", priority, True, "loop thread runs SCHED_FIFO")
+    out.on_restore("sched_fifo_priority", lambda: os.sched_setscheduler(0, policy, param))
+
+
+def _apply_pm_qos(out: AppliedOptions, latency_us: int | None) -> None:
+    if latency_us is None:
+        out.record("cpu_dma_latency_us", None, False, "off")
+        return
+    try:
+        fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
+    except OSError as exc:
+        out.record("cpu_dma_latency_us", latency_us, False, f"{type(exc).__name__}: {exc}")
+        return
+    try:
+        os.write(fd, struct.pack("i", latency_us))
+    except OSError as exc:
+        os.close(fd)
+        out.record("cpu_dma_latency_us", latency_us, False, f"{type(exc).__name__}: {exc}")
+        return
+    out.record("cpu_dma_latency_us", latency_us, True, "held open for the run (system-wide)")
+    out.on_restore("cpu_dma_latency_us", lambda: os.close(fd))
+
+
+# -- waiting for a deadline ------------------------------------------------------------
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+def absolute_sleeper() -> Callable[[int], None] | None:
+    """``sleep_until_ns(deadline)`` on CLOCK_MONOTONIC with TIMER_ABSTIME, or ``None``.
+
+    The deadline is in ``time.monotonic_ns()`` units. A signal (EINTR)
+    resumes the same absolute sleep, so it never sleeps past the deadline by
+    more than the kernel's wake-up latency.
+    """
+    libc = _libc()
+    fn = getattr(libc, "clock_nanosleep", None) if libc is not None else None
+    if fn is None:
+        return None
+    fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(_Timespec), ctypes.c_void_p]
+    fn.restype = ctypes.c_int
+    ts = _Timespec()
+    ref = ctypes.byref(ts)
+    clock_id = time.CLOCK_MONOTONIC
+
+    def sleep_until_ns(deadline_ns: int) -> None:
+        ts.tv_sec, ts.tv_nsec = divmod(deadline_ns, _NS)
+        while fn(clock_id, _TIMER_ABSTIME, ref, None) == errno.EINTR:
+            pass
+    return sleep_until_ns
+
+
+def _relative_sleeper(clock_ns: Callable[[], int]) -> Callable[[int], None]:
+    def sleep_until_ns(deadline_ns: int) -> None:
+        remaining = deadline_ns - clock_ns()
+        if remaining > 0:
+            time.sleep(remaining / _NS)
+    return sleep_until_ns
+
+
+# -- the schedulers ---------------------------------------------------------------------
+
+
+def _check_period(period_s: float, spin_s: float | None) -> None:
+    v: list[tuple[str, str]] = []
+    ok = isinstance(period_s, (int, float)) and not isinstance(period_s, bool) and 0 < period_s <= 1.0
+    if not ok:
+        v.append(("period_s", f"must be in (0, 1] s, got {period_s!r}"))
+    elif spin_s is not None and spin_s >= period_s:
+        v.append(("loop.spin_s", f"must be below the period {period_s} s, got {spin_s}"))
+    if v:
+        raise ParameterError(v)
+
+
+def _log_capacity(max_cycles: int | None, configured: int) -> int:
+    if max_cycles is not None and (not isinstance(max_cycles, int) or max_cycles < 0):
+        raise ValueError(f"max_cycles must be an integer >= 0 or None, got {max_cycles!r}")
+    return configured if max_cycles is None else max(1, min(max_cycles, configured))
+
+
+class FixedRateScheduler:
+    """Wall-clock fixed-rate loop on absolute deadlines (see the module docstring).
+
+    Parameters
+    ----------
+    period_s
+        The period T.
+    options
+        Waiting and operating-system options; defaults when omitted.
+    clock_ns
+        Monotonic clock in ns (tests inject a fake one).
+    sleep_until_ns
+        Sleeps until an absolute time of ``clock_ns``. Default: the absolute
+        ``clock_nanosleep`` when ``clock_ns`` is ``time.monotonic_ns``, else
+        ``time.sleep`` of the remaining time on ``clock_ns`` (right only for
+        a clock that runs with CLOCK_MONOTONIC).
+    apply_os_options
+        Apply the operating-system options in ``run`` (tests with a fake
+        clock switch this off; ``spin_s`` applies either way).
+    """
+
+    clock_name = "wall"
+
+    def __init__(self, period_s: float, options: LoopTimingConfig | None = None, *,
+                 clock_ns: Callable[[], int] = time.monotonic_ns,
+                 sleep_until_ns: Callable[[int], None] | None = None,
+                 apply_os_options: bool = True) -> None:
+        self.options = options if options is not None else LoopTimingConfig()
+        _check_period(period_s, self.options.spin_s)
+        self.period_s = float(period_s)
+        self._period_ns = round(period_s * _NS)
+        self._spin_ns = 0 if self.options.spin_s is None else round(self.options.spin_s * _NS)
+        self._clock = clock_ns
+        if sleep_until_ns is None:
+            sleep_until_ns = absolute_sleeper() if clock_ns is time.monotonic_ns else None
+        self._sleep_until = sleep_until_ns if sleep_until_ns is not None else _relative_sleeper(clock_ns)
+        self._apply_os = apply_os_options
+        self.consecutive_overruns = 0
+        self.start_s: float | None = None
+        self.timing: TimingLog | None = None
+        self.options_report: OptionReport = {}
+
+    def now_s(self) -> float:
+        """The scheduler's clock now, in s (the time base handed to cycles)."""
+        return self._clock() / _NS
+
+    def run(self, cycle: Cycle, max_cycles: int | None = None) -> TimingLog:
+        """Run ``cycle(now_s, k)`` once per slot until it returns False or ``max_cycles`` ran.
+
+        Returns the run's :class:`~hil_sim.timing.TimingLog` (also kept as
+        ``self.timing``); ``self.options_report`` says what was applied.
+        Exceptions from ``cycle`` propagate after the options are undone.
+        """
+        log = TimingLog(_log_capacity(max_cycles, self.options.timing_log_cycles), self.period_s, "wall")
+        self.timing = log
+        applied = apply_loop_options(self.options) if self._apply_os else AppliedOptions()
+        if not self._apply_os:
+            spin = self.options.spin_s
+            applied.record("spin_s", spin, spin is not None, "operating-system options not applied")
+        self.options_report = applied.report
+        try:
+            self._loop(cycle, max_cycles, log)
+        finally:
+            applied.restore()
+        return log
+
+    def _wait(self, deadline: int) -> None:
+        clock, sleep_until = self._clock, self._sleep_until
+        target = deadline - self._spin_ns
+        while clock() < target:
+            sleep_until(target)
+        while clock() < deadline:
+            pass
+
+    def _loop(self, cycle: Cycle, max_cycles: int | None, log: TimingLog) -> None:
+        period, clock = self._period_ns, self._clock
+        start = clock() + period
+        self.start_s = start / _NS
+        slot = pending = consecutive = done = 0
+        while max_cycles is None or done < max_cycles:
+            deadline = start + slot * period
+            self._wait(deadline)
+            wake = clock()
+            late = wake - deadline
+            if late >= period:  # woke a whole period late: take the newest slot not after now
+                missed = late // period
+                slot += missed
+                pending += missed
+            if pending:
+                log.add_overrun(pending)
+                consecutive += 1
+                pending = 0
+            else:
+                consecutive = 0
+            self.consecutive_overruns = consecutive
+            log.begin_cycle(slot, wake / _NS, late / _NS)
+            keep = cycle(wake / _NS, slot)
+            end = clock()
+            log.end_cycle((end - wake) / _NS)
+            done += 1
+            if not keep:
+                break
+            slot += 1
+            over = end - (start + slot * period)
+            if over > 0:  # the next slot is already past: skip to the next one ahead
+                missed = (over - 1) // period + 1
+                slot += missed
+                pending += missed
+
+
+class LockstepScheduler:
+    """Simulated-time scheduler: cycle ``k`` runs at ``start_s + k * T`` at once, no sleep.
+
+    Parameters
+    ----------
+    period_s
+        The period T.
+    start_s
+        Time of cycle 0.
+    timing_log_cycles
+        Capacity of the timing log when ``max_cycles`` is not given.
+    measure_compute
+        Record each cycle's compute time on ``time.perf_counter_ns``
+        (off by default so a simulated run's report is deterministic; the
+        compute figures are then ``None``).
+    """
+
+    clock_name = "sim"
+
+    def __init__(self, period_s: float, *, start_s: float = 0.0, timing_log_cycles: int = 100_000,
+                 measure_compute: bool = False) -> None:
+        _check_period(period_s, None)
+        self.period_s = float(period_s)
+        self.start_s = float(start_s)
+        self._capacity = timing_log_cycles
+        self._measure = measure_compute
+        self._k = 0
+        self.consecutive_overruns = 0
+        self.timing: TimingLog | None = None
+        self.options_report: OptionReport = {}
+
+    def now_s(self) -> float:
+        """Simulated time of the cycle in progress (or the next one)."""
+        return self.start_s + self._k * self.period_s
+
+    def run(self, cycle: Cycle, max_cycles: int | None = None) -> TimingLog:
+        """Run ``cycle(now_s, k)`` for k = 0, 1, ... until it returns False or ``max_cycles`` ran."""
+        log = TimingLog(_log_capacity(max_cycles, self._capacity), self.period_s, "sim")
+        self.timing = log
+        perf = time.perf_counter_ns
+        self._k = 0
+        while max_cycles is None or self._k < max_cycles:
+            k = self._k
+            now = self.start_s + k * self.period_s
+            log.begin_cycle(k, now, 0.0)
+            t0 = perf() if self._measure else 0
+            keep = cycle(now, k)
+            log.end_cycle((perf() - t0) / _NS if self._measure else float("nan"))
+            self._k = k + 1
+            if not keep:
+                break
+        return log

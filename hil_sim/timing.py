@@ -1,0 +1,219 @@
+"""Per-cycle timing measurements of the fixed-rate loop, and their summary.
+
+:class:`TimingLog` keeps, in storage allocated once before the loop starts
+(``array`` buffers, used as a ring when a run outlasts them), for every
+cycle: the slot on the grid ``start + k * T``, the wake-up time, the wake-up
+lateness, the compute time, the age of the encoder sample used and the time
+the commands left. The scheduler writes the first four; the loop body writes
+the other two through :meth:`TimingLog.note_sensor_age` and
+:meth:`TimingLog.note_command_sent`. :meth:`TimingLog.summary` gives the
+report's ``timing`` section; :func:`timing_section` adds the figures the
+emulator measures on its side of the bus.
+
+Percentiles
+-----------
+Nearest rank, no interpolation: the p-th percentile of ``n`` samples is the
+``ceil(p / 100 * n)``-th smallest (the smallest sample with at least p % of
+the samples at or below it), so every figure is a value that was observed.
+With fewer than 1000 samples the p99.9 is therefore the maximum. Missing
+samples (NaN: no encoder sample used, no command sent) are left out; a
+figure with no sample is ``None``.
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from collections.abc import Iterable, Sequence
+
+from firmware_model.config import Violations, check, finite_positive, raise_if
+
+SERIES = ("slot", "wake_s", "lateness_s", "compute_s", "sensor_age_s", "command_time_s")
+
+SUMMARY_KEYS = ("clock", "period_s", "cycles", "overruns", "skipped_slots", "lateness_p50_s",
+                "lateness_p99_s", "lateness_p999_s", "lateness_max_s", "compute_p50_s",
+                "compute_p99_s", "sensor_age_p99_s")
+
+EMULATOR_KEYS = ("command_interval_p50_s", "command_interval_p99_abs_error_s", "watchdog_trips")
+
+_NAN = math.nan
+
+
+def percentile(values: Iterable[float], p: float) -> float | None:
+    """Nearest-rank percentile (see the module docstring); NaNs are dropped.
+
+    Parameters
+    ----------
+    values
+        Samples in any order.
+    p
+        Percentile in [0, 100]; 0 gives the minimum, 100 the maximum.
+
+    Returns
+    -------
+    float or None
+        ``None`` when there is no finite-or-infinite (non-NaN) sample.
+    """
+    if not 0.0 <= p <= 100.0:
+        raise ValueError(f"percentile must be in [0, 100], got {p!r}")
+    data = sorted(v for v in values if not math.isnan(v))
+    if not data:
+        return None
+    rank = max(1, math.ceil(p / 100.0 * len(data)))
+    return data[rank - 1]
+
+
+class TimingLog:
+    """Preallocated per-cycle timing storage for one run.
+
+    Parameters
+    ----------
+    capacity
+        Cycles kept; later cycles overwrite the oldest.
+    period_s
+        The loop period T.
+    clock
+        ``"wall"`` (monotonic clock) or ``"sim"`` (lock-step simulated time).
+    """
+
+    def __init__(self, capacity: int, period_s: float, clock: str) -> None:
+        v: Violations = []
+        check(v, "capacity", isinstance(capacity, int) and capacity >= 1, f"must be >= 1, got {capacity!r}")
+        check(v, "period_s", finite_positive(period_s), f"must be > 0, got {period_s!r}")
+        raise_if(v)
+        self.capacity = capacity
+        self.period_s = float(period_s)
+        self.clock = clock
+        self.cycles = 0
+        self.overruns = 0
+        self.skipped_slots = 0
+        self.lateness_max_s: float | None = None
+        self._row = -1
+        self._slot = array("q", bytes(8 * capacity))
+        self._wake = array("d", bytes(8 * capacity))
+        self._late = array("d", bytes(8 * capacity))
+        self._compute = array("d", [_NAN]) * capacity
+        self._age = array("d", [_NAN]) * capacity
+        self._cmd = array("d", [_NAN]) * capacity
+
+    # -- writers (scheduler) ---------------------------------------------------
+
+    def begin_cycle(self, slot: int, wake_s: float, lateness_s: float) -> None:
+        """Open the row of a new cycle (called by the scheduler at wake-up)."""
+        i = self.cycles % self.capacity
+        self._row = i
+        self.cycles += 1
+        self._slot[i] = slot
+        self._wake[i] = wake_s
+        self._late[i] = lateness_s
+        self._compute[i] = _NAN
+        self._age[i] = _NAN
+        self._cmd[i] = _NAN
+        if self.lateness_max_s is None or lateness_s > self.lateness_max_s:
+            self.lateness_max_s = lateness_s
+
+    def end_cycle(self, compute_s: float) -> None:
+        """Close the current row with the cycle's compute time (NaN: not measured)."""
+        if self._row >= 0:
+            self._compute[self._row] = compute_s
+
+    def add_overrun(self, skipped_slots: int) -> None:
+        """Count one overrun that skipped ``skipped_slots`` (>= 1) grid slots."""
+        self.overruns += 1
+        self.skipped_slots += skipped_slots
+
+    # -- writers (loop body) -----------------------------------------------------
+
+    def note_sensor_age(self, age_s: float) -> None:
+        """Age of the encoder sample this cycle used (the older of the two wheels)."""
+        if self._row >= 0:
+            self._age[self._row] = age_s
+
+    def note_command_sent(self, time_s: float) -> None:
+        """When this cycle's wheel commands left (after the last one), on the loop's time base."""
+        if self._row >= 0:
+            self._cmd[self._row] = time_s
+
+    # -- readers -------------------------------------------------------------------
+
+    @property
+    def recorded(self) -> int:
+        """Cycles whose rows are still held (the newest ``capacity``)."""
+        return min(self.cycles, self.capacity)
+
+    def series(self, name: str) -> list[float]:
+        """One per-cycle series, oldest first, for plots and analysis.
+
+        ``name`` is one of :data:`SERIES`; ``slot`` values are returned as floats.
+        """
+        buffers = {"slot": self._slot, "wake_s": self._wake, "lateness_s": self._late,
+                   "compute_s": self._compute, "sensor_age_s": self._age, "command_time_s": self._cmd}
+        if name not in buffers:
+            raise KeyError(f"unknown series {name!r} (known: {', '.join(SERIES)})")
+        buf, n = buffers[name], self.recorded
+        if self.cycles <= self.capacity:
+            return [float(x) for x in buf[:n]]
+        start = self.cycles % self.capacity
+        return [float(x) for x in buf[start:]] + [float(x) for x in buf[:start]]
+
+    def summary(self) -> dict[str, object]:
+        """The report's ``timing`` section, loop side (keys :data:`SUMMARY_KEYS`).
+
+        Percentiles cover the cycles held (all of them unless the run
+        outlasted ``capacity``); counts and ``lateness_max_s`` cover the run.
+        """
+        n = self.recorded
+        late, compute, age = self._late[:n], self._compute[:n], self._age[:n]
+        return {
+            "clock": self.clock,
+            "period_s": self.period_s,
+            "cycles": self.cycles,
+            "overruns": self.overruns,
+            "skipped_slots": self.skipped_slots,
+            "lateness_p50_s": percentile(late, 50.0),
+            "lateness_p99_s": percentile(late, 99.0),
+            "lateness_p999_s": percentile(late, 99.9),
+            "lateness_max_s": self.lateness_max_s,
+            "compute_p50_s": percentile(compute, 50.0),
+            "compute_p99_s": percentile(compute, 99.0),
+            "sensor_age_p99_s": percentile(age, 99.0),
+        }
+
+
+def command_interval_stats(intervals_s: Sequence[float], period_s: float) -> dict[str, float | None]:
+    """Figures of the command intervals the emulator saw on its side of the bus.
+
+    Parameters
+    ----------
+    intervals_s
+        Time between successive wheel commands as received by the emulator.
+    period_s
+        The loop period T.
+
+    Returns
+    -------
+    dict
+        ``command_interval_p50_s`` (nearest-rank median of the intervals) and
+        ``command_interval_p99_abs_error_s`` (nearest-rank p99 of
+        ``|interval - T|``); ``None`` when there is no interval.
+    """
+    return {
+        "command_interval_p50_s": percentile(intervals_s, 50.0),
+        "command_interval_p99_abs_error_s": percentile((abs(x - period_s) for x in intervals_s), 99.0),
+    }
+
+
+def timing_section(log: TimingLog, *, command_intervals_s: Sequence[float] | None,
+                   watchdog_trips: int | None) -> dict[str, object]:
+    """The whole ``timing`` section: the loop's summary plus the emulator's figures.
+
+    ``command_intervals_s`` and ``watchdog_trips`` are ``None`` when no
+    emulator measured them (a real robot); their keys are then ``None``.
+    """
+    section = log.summary()
+    if command_intervals_s is None:
+        section.update({"command_interval_p50_s": None, "command_interval_p99_abs_error_s": None})
+    else:
+        section.update(command_interval_stats(command_intervals_s, log.period_s))
+    section["watchdog_trips"] = watchdog_trips
+    return section
