@@ -1,0 +1,449 @@
+"""One ODrive-like axis: state machine, watchdog, limits, wheel dynamics, encoder.
+
+The axis lives in the drive's own units (turns and turns/s of the motor
+shaft, as on the wire) and in integer sub-step *ticks*: every event method
+takes the tick it happens at, and :meth:`DriveAxis.step` advances the wheel
+by one sub-step. It knows nothing of CAN frames (see
+:mod:`hil_sim.emulator.node`) nor of the robot (see
+:mod:`hil_sim.emulator.robot`), and never reads a clock.
+
+Behaviour follows the ODrive CANSimple reference notes (section 1.8 and
+5.2), per protocol profile: ``odrive-0.6`` keeps ``active_errors`` and
+``disarm_reason`` (ODriveError bits) and a ``procedure_result``;
+``odrive-0.5.6`` keeps the axis error word plus motor, encoder and
+controller error words.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from hil_sim.emulator.params import EmulatorConfig
+
+PROFILE_06 = "odrive-0.6"
+PROFILE_056 = "odrive-0.5.6"
+
+AXIS_STATE_IDLE = 1
+AXIS_STATE_FULL_CALIBRATION_SEQUENCE = 3
+AXIS_STATE_MOTOR_CALIBRATION = 4
+AXIS_STATE_ENCODER_INDEX_SEARCH = 6
+AXIS_STATE_ENCODER_OFFSET_CALIBRATION = 7
+AXIS_STATE_CLOSED_LOOP_CONTROL = 8
+CALIBRATION_STATES = frozenset((AXIS_STATE_FULL_CALIBRATION_SEQUENCE, AXIS_STATE_MOTOR_CALIBRATION,
+                                AXIS_STATE_ENCODER_INDEX_SEARCH, AXIS_STATE_ENCODER_OFFSET_CALIBRATION))
+
+CONTROL_MODE_VELOCITY = 2
+INPUT_MODE_PASSTHROUGH = 1
+INPUT_MODE_VEL_RAMP = 2
+
+PROCEDURE_SUCCESS = 0
+PROCEDURE_BUSY = 1
+PROCEDURE_CANCELLED = 2
+PROCEDURE_INVALID_STATE = 13
+PROCEDURE_NOT_CALIBRATED = 14
+
+CONTROLLER_ERROR_OVERSPEED = 0x1  # 0.5.6 Get_Controller_Error
+MOTOR_ERROR_DRV_FAULT = 0x8  # 0.5.6 Get_Motor_Error
+
+
+@dataclass(frozen=True, slots=True)
+class ProfileErrors:
+    """Error bits of the axis word (heartbeat bytes 0..3) for one profile."""
+
+    watchdog: int
+    estop: int
+    overspeed: int
+    invalid_state: int
+    default_fault: int
+
+
+PROFILE_ERRORS = {
+    # ODriveError: WATCHDOG_TIMER_EXPIRED, ESTOP_REQUESTED, VELOCITY_LIMIT_VIOLATION, -, DRV_FAULT.
+    PROFILE_06: ProfileErrors(0x01000000, 0x02000000, 0x8000, 0, 0x20),
+    # Axis error: WATCHDOG_TIMER_EXPIRED, ESTOP_REQUESTED, CONTROLLER_FAILED (+ OVERSPEED in the
+    # controller word), INVALID_STATE, MOTOR_FAILED (+ DRV_FAULT in the motor word).
+    PROFILE_056: ProfileErrors(0x800, 0x4000, 0x200, 0x1, 0x40),
+}
+
+
+class DriveAxis:
+    """One axis of an ODrive-like drive, in motor turns and sub-step ticks.
+
+    Parameters
+    ----------
+    cfg
+        The emulator configuration (limits, dynamics, watchdog, encoder).
+    profile
+        ``"odrive-0.6"`` or ``"odrive-0.5.6"``: which error words exist.
+    rng
+        The axis's own random generator (encoder noise); seeded by the caller.
+    watchdog_timeout_s
+        Comms watchdog timeout, ``None`` = watchdog off.
+    vel_ramp_rate_turns_per_s2
+        VEL_RAMP slew rate; ``None`` = ``cfg.vel_ramp_rate_turns_per_s2``.
+
+    Attributes
+    ----------
+    state
+        Current AxisState (IDLE, CLOSED_LOOP_CONTROL or a calibration state).
+    axis_error
+        The heartbeat's error word: 0.6 ``active_errors``, 0.5.6 axis error.
+    disarm_reason, procedure_result
+        0.6 only (``Get_Error`` word 2, heartbeat byte 5).
+    motor_error, encoder_error, controller_error
+        0.5.6 only (Get_Motor_Error, Get_Encoder_Error, Get_Controller_Error).
+    pos_turns, vel_turns_per_s, accel_turns_per_s2
+        True motor shaft position, velocity and acceleration of the newest
+        sub-step.
+    watchdog_trips, refused_requests, rejected_inputs, unsupported_mode_steps
+        Counters.
+    """
+
+    __slots__ = (
+        "cfg", "profile", "errors", "rng", "state", "axis_error", "disarm_reason", "procedure_result",
+        "motor_error", "encoder_error", "controller_error", "control_mode", "input_mode",
+        "input_vel_turns_per_s", "input_torque_nm", "vel_setpoint_turns_per_s", "vel_limit_turns_per_s",
+        "current_limit_a", "pos_turns", "vel_turns_per_s", "accel_turns_per_s2", "calibrated",
+        "persistent_errors", "watchdog_trips", "refused_requests", "rejected_inputs",
+        "unsupported_mode_steps", "_h", "_half_h", "_alpha", "_accel_step", "_decel_step", "_ramp_step",
+        "_target", "_supported", "_pending_state", "_pending_tick", "_watchdog_ticks", "_watchdog_deadline",
+        "_entry_ticks", "_calibration_ticks", "_feed_any", "_watchdog_on",
+    )
+
+    def __init__(self, cfg: EmulatorConfig, profile: str, rng: random.Random, *,
+                 watchdog_timeout_s: float | None, vel_ramp_rate_turns_per_s2: float | None = None) -> None:
+        if profile not in PROFILE_ERRORS:
+            raise ValueError(f"unknown protocol profile {profile!r} (known: {', '.join(PROFILE_ERRORS)})")
+        self.cfg = cfg
+        self.profile = profile
+        self.errors = PROFILE_ERRORS[profile]
+        self.rng = rng
+        h = cfg.substep_s
+        self._h = h
+        self._half_h = 0.5 * h
+        # Exact discretisation of a first-order lag with the input held over the sub-step.
+        self._alpha = 1.0 if cfg.vel_lag_tau_s is None else -math.expm1(-h / cfg.vel_lag_tau_s)
+        self._accel_step = math.inf if cfg.accel_limit_turns_per_s2 is None else cfg.accel_limit_turns_per_s2 * h
+        self._decel_step = math.inf if cfg.idle_decel_turns_per_s2 is None else cfg.idle_decel_turns_per_s2 * h
+        ramp = cfg.vel_ramp_rate_turns_per_s2 if vel_ramp_rate_turns_per_s2 is None else vel_ramp_rate_turns_per_s2
+        self._ramp_step = ramp * h
+        self._watchdog_on = watchdog_timeout_s is not None
+        self._watchdog_ticks = 0 if watchdog_timeout_s is None else max(1, math.ceil(watchdog_timeout_s / h - 1e-9))
+        self._entry_ticks = max(0, math.ceil(cfg.closed_loop_entry_delay_s / h - 1e-9))
+        self._calibration_ticks = max(1, math.ceil(cfg.calibration_duration_s / h - 1e-9))
+        self._feed_any = cfg.watchdog_feed_policy == "any_frame_to_node"
+        self.state = AXIS_STATE_IDLE
+        self.axis_error = 0
+        self.disarm_reason = 0
+        self.procedure_result = PROCEDURE_SUCCESS
+        self.motor_error = 0
+        self.encoder_error = 0
+        self.controller_error = 0
+        self.control_mode = CONTROL_MODE_VELOCITY
+        self.input_mode = INPUT_MODE_PASSTHROUGH
+        self._supported = True
+        self.input_vel_turns_per_s = 0.0
+        self.input_torque_nm = 0.0
+        self.vel_setpoint_turns_per_s = 0.0
+        self.vel_limit_turns_per_s = cfg.vel_limit_turns_per_s
+        self.current_limit_a = cfg.current_limit_a
+        self._target = 0.0
+        self.pos_turns = 0.0
+        self.vel_turns_per_s = 0.0
+        self.accel_turns_per_s2 = 0.0
+        self.calibrated = cfg.calibrated
+        self.persistent_errors = 0
+        self._pending_state: int | None = None
+        self._pending_tick = 0
+        self._watchdog_deadline = 0
+        self.watchdog_trips = 0
+        self.refused_requests = 0
+        self.rejected_inputs = 0
+        self.unsupported_mode_steps = 0
+
+    # ------------------------------------------------------------------ state machine
+
+    @property
+    def armed(self) -> bool:
+        """True in CLOSED_LOOP_CONTROL (the motor is driven)."""
+        return self.state == AXIS_STATE_CLOSED_LOOP_CONTROL
+
+    @property
+    def has_errors(self) -> bool:
+        """Any latched error in any of the profile's words."""
+        return bool(self.axis_error or self.motor_error or self.encoder_error or self.controller_error)
+
+    def request_state(self, requested: int, tick: int) -> None:
+        """Set_Axis_State: IDLE at once; CLOSED_LOOP after the entry delay; calibration BUSY then IDLE.
+
+        Refused (0.5.6: axis error INVALID_STATE; 0.6: procedure_result
+        INVALID_STATE or NOT_CALIBRATED) when errors are latched, the axis is
+        not calibrated, or the state is not one the emulator models.
+        """
+        if requested == AXIS_STATE_IDLE:
+            if self.state in CALIBRATION_STATES:
+                self.procedure_result = PROCEDURE_CANCELLED
+            elif self._pending_state is not None:
+                self.procedure_result = PROCEDURE_CANCELLED
+            self._pending_state = None
+            self.state = AXIS_STATE_IDLE
+            return
+        if requested == self.state or requested == self._pending_state:
+            return
+        if requested == AXIS_STATE_CLOSED_LOOP_CONTROL and self.state == AXIS_STATE_IDLE:
+            if self.has_errors:
+                self._refuse(PROCEDURE_INVALID_STATE)
+            elif not self.calibrated:
+                self._refuse(PROCEDURE_NOT_CALIBRATED)
+            else:
+                self.procedure_result = PROCEDURE_BUSY
+                self._pending_state = AXIS_STATE_CLOSED_LOOP_CONTROL
+                self._pending_tick = tick + self._entry_ticks
+                if self._entry_ticks == 0:
+                    self.on_tick(tick)
+            return
+        if requested in CALIBRATION_STATES and self.state == AXIS_STATE_IDLE and not self.has_errors:
+            self.procedure_result = PROCEDURE_BUSY
+            self.state = requested
+            self._pending_state = AXIS_STATE_IDLE
+            self._pending_tick = tick + self._calibration_ticks
+            return
+        self._refuse(PROCEDURE_INVALID_STATE)
+
+    def _refuse(self, reason: int) -> None:
+        self.refused_requests += 1
+        if self.profile == PROFILE_06:
+            self.procedure_result = reason
+        else:
+            self.axis_error |= self.errors.invalid_state
+
+    def next_event_tick(self) -> int | None:
+        """The next tick at which :meth:`on_tick` has something to do, if any."""
+        nxt: int | None = self._pending_tick if self._pending_state is not None else None
+        if self.state == AXIS_STATE_CLOSED_LOOP_CONTROL and self._watchdog_on:
+            if nxt is None or self._watchdog_deadline < nxt:
+                nxt = self._watchdog_deadline
+        return nxt
+
+    def on_tick(self, tick: int) -> None:
+        """Complete a due state transition; trip the watchdog when it has expired."""
+        if self._pending_state is not None and tick >= self._pending_tick:
+            target = self._pending_state
+            self._pending_state = None
+            if target == AXIS_STATE_CLOSED_LOOP_CONTROL:
+                self.state = AXIS_STATE_CLOSED_LOOP_CONTROL
+                self.procedure_result = PROCEDURE_SUCCESS
+                self.vel_setpoint_turns_per_s = self.vel_turns_per_s
+                self._watchdog_deadline = tick + self._watchdog_ticks  # entering closed loop feeds it
+            else:  # a calibration ran to its end
+                self.state = AXIS_STATE_IDLE
+                self.calibrated = True
+                self.procedure_result = PROCEDURE_SUCCESS
+        if (self.state == AXIS_STATE_CLOSED_LOOP_CONTROL and self._watchdog_on
+                and tick >= self._watchdog_deadline):
+            self.watchdog_trips += 1
+            self.fault(self.errors.watchdog)
+
+    def fault(self, bits: int) -> None:
+        """Latch ``bits`` in the axis error word and disarm (IDLE), as any ODrive error does."""
+        self.axis_error |= bits
+        if self.profile == PROFILE_06:
+            self.disarm_reason |= bits
+        self._pending_state = None
+        self.state = AXIS_STATE_IDLE
+
+    def raise_fault(self, bits: int, *, persistent: bool) -> None:
+        """Injected error: ``bits`` (0 = the profile's default fault), kept set while ``persistent``."""
+        bits = bits or self.errors.default_fault
+        if self.profile == PROFILE_056 and bits & PROFILE_ERRORS[PROFILE_056].default_fault:
+            self.motor_error |= MOTOR_ERROR_DRV_FAULT
+        self.persistent_errors = bits if persistent else 0
+        self.fault(bits)
+
+    def end_persistent_fault(self) -> None:
+        """The injected error's cause is gone: Clear_Errors can now clear it."""
+        self.persistent_errors = 0
+
+    def silent_idle(self) -> None:
+        """Fall to IDLE with no error word (ODrive #700: an unplugged motor)."""
+        self._pending_state = None
+        self.state = AXIS_STATE_IDLE
+
+    def estop(self) -> None:
+        """Estop: latch ESTOP_REQUESTED and disarm."""
+        self.fault(self.errors.estop)
+
+    def clear_errors(self) -> None:
+        """Clear_Errors: every latched word (not the state); injected persistent bits stay."""
+        keep = self.persistent_errors
+        self.axis_error = keep
+        self.disarm_reason = keep if self.profile == PROFILE_06 else 0
+        self.controller_error = 0
+        self.encoder_error = 0
+        self.motor_error = MOTOR_ERROR_DRV_FAULT if (keep and self.motor_error & MOTOR_ERROR_DRV_FAULT) else 0
+        if self.profile == PROFILE_06 and self._pending_state is None:
+            self.procedure_result = PROCEDURE_SUCCESS
+
+    # ------------------------------------------------------------------ inputs
+
+    def feed_watchdog(self, tick: int) -> None:
+        """Reload the watchdog (its deadline is ``watchdog_timeout_s`` from ``tick``)."""
+        self._watchdog_deadline = tick + self._watchdog_ticks
+
+    def frame_received(self, tick: int, *, is_setpoint: bool) -> None:
+        """Any frame addressed to this node arrived: feed the watchdog per the feed policy."""
+        if is_setpoint or self._feed_any:
+            self._watchdog_deadline = tick + self._watchdog_ticks
+
+    def set_controller_mode(self, control_mode: int, input_mode: int) -> None:
+        """Set_Controller_Mode: VELOCITY with PASSTHROUGH or VEL_RAMP is modelled; other
+        modes are accepted, flagged unsupported, and hold the wheel at zero speed."""
+        self.control_mode = control_mode
+        self.input_mode = input_mode
+        self._supported = control_mode == CONTROL_MODE_VELOCITY and input_mode in (
+            INPUT_MODE_PASSTHROUGH, INPUT_MODE_VEL_RAMP)
+        self._update_target()
+
+    @property
+    def mode_supported(self) -> bool:
+        """The current control/input mode is one the emulator models."""
+        return self._supported
+
+    def set_input_vel(self, vel_turns_per_s: float, torque_ff_nm: float) -> bool:
+        """Set_Input_Vel; a non-finite value is refused (counted) and the old one kept."""
+        if not (math.isfinite(vel_turns_per_s) and math.isfinite(torque_ff_nm)):
+            self.rejected_inputs += 1
+            return False
+        self.input_vel_turns_per_s = vel_turns_per_s
+        self.input_torque_nm = torque_ff_nm
+        self._update_target()
+        return True
+
+    def set_limits(self, vel_limit_turns_per_s: float, current_limit_a: float) -> bool:
+        """Set_Limits; non-finite or non-positive limits are refused (counted)."""
+        if not (math.isfinite(vel_limit_turns_per_s) and vel_limit_turns_per_s > 0
+                and math.isfinite(current_limit_a) and current_limit_a > 0):
+            self.rejected_inputs += 1
+            return False
+        self.vel_limit_turns_per_s = vel_limit_turns_per_s
+        self.current_limit_a = current_limit_a
+        self._update_target()
+        return True
+
+    def _update_target(self) -> None:
+        lim = self.vel_limit_turns_per_s
+        u = self.input_vel_turns_per_s if self._supported else 0.0
+        self._target = lim if u > lim else (-lim if u < -lim else u)
+
+    # ------------------------------------------------------------------ physics
+
+    def step(self) -> float:
+        """Advance the wheel by one sub-step; return its mean velocity over it (turns/s)."""
+        return self.run(1)[0]
+
+    def run(self, n: int) -> list[float]:
+        """Advance the wheel by ``n`` sub-steps; return the mean velocity of each (turns/s).
+
+        Armed: the setpoint is the clamped input (ramped at
+        ``vel_ramp_rate`` in VEL_RAMP), the velocity follows it through the
+        first-order lag, its change limited by the acceleration limit; an
+        overspeed (``|vel| > tolerance * vel_limit``) faults and disarms at
+        once. Disarmed: the wheel coasts down at ``idle_decel``. Position is
+        integrated with the trapezoid rule; the mean velocities returned are
+        the ones that rule used, so the robot and the encoder see the same
+        motion.
+
+        Notes
+        -----
+        The loop works on locals (no attribute access per sub-step): this is
+        the emulator's hot path (issue 7's throughput target).
+        """
+        out = [0.0] * n
+        v = self.vel_turns_per_s
+        p = self.pos_turns
+        h = self._h
+        dv = 0.0
+        i = 0
+        if self.state == AXIS_STATE_CLOSED_LOOP_CONTROL:
+            target = self._target
+            ramp = self.input_mode == INPUT_MODE_VEL_RAMP
+            r = self._ramp_step
+            sp = self.vel_setpoint_turns_per_s
+            alpha = self._alpha
+            a = self._accel_step
+            tol = self.cfg.overspeed_tolerance
+            lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
+            tripped = False
+            while i < n:
+                if ramp:
+                    sp = sp + r if target > sp + r else (sp - r if target < sp - r else target)
+                else:
+                    sp = target
+                dv = (sp - v) * alpha
+                if dv > a:
+                    dv = a
+                elif dv < -a:
+                    dv = -a
+                nv = v + dv
+                m = 0.5 * (v + nv)
+                out[i] = m
+                p += m * h
+                v = nv
+                i += 1
+                if nv > lim or nv < -lim:
+                    tripped = True
+                    break
+            self.vel_setpoint_turns_per_s = sp
+            if not self._supported:
+                self.unsupported_mode_steps += i
+            if tripped:
+                if self.profile == PROFILE_056:
+                    self.controller_error |= CONTROLLER_ERROR_OVERSPEED
+                self.fault(self.errors.overspeed)
+        if i < n:
+            d = self._decel_step
+            while i < n:
+                dv = -d if v > d else (d if v < -d else -v)
+                nv = v + dv
+                m = 0.5 * (v + nv)
+                out[i] = m
+                p += m * h
+                v = nv
+                i += 1
+        self.pos_turns = p
+        self.vel_turns_per_s = v
+        self.accel_turns_per_s2 = dv / self._h
+        return out
+
+    @property
+    def at_rest(self) -> bool:
+        """Disarmed and stopped: :meth:`step` would change nothing."""
+        return self.state != AXIS_STATE_CLOSED_LOOP_CONTROL and self.vel_turns_per_s == 0.0
+
+    # ------------------------------------------------------------------ outputs
+
+    def encoder_estimates(self) -> tuple[float, float]:
+        """(pos_estimate turns, vel_estimate turns/s) as the drive reports them: with the
+        configured noise, the position quantised to whole encoder counts."""
+        cfg = self.cfg
+        pos = self.pos_turns
+        vel = self.vel_turns_per_s
+        cpr = cfg.counts_per_turn
+        if cfg.encoder_pos_noise_counts:
+            pos += self.rng.gauss(0.0, cfg.encoder_pos_noise_counts) / (cpr or 1)
+        if cfg.encoder_vel_noise_turns_per_s:
+            vel += self.rng.gauss(0.0, cfg.encoder_vel_noise_turns_per_s)
+        if cpr is not None:
+            pos = round(pos * cpr) / cpr
+        return pos, vel
+
+    def bus_current_a(self) -> float:
+        """This drive's draw from the DC bus: constant, plus speed and acceleration terms while armed."""
+        cfg = self.cfg
+        i = cfg.bus_current_idle_a
+        if self.state == AXIS_STATE_CLOSED_LOOP_CONTROL:
+            i += (cfg.bus_current_per_turn_per_s_a * abs(self.vel_turns_per_s)
+                  + cfg.bus_current_per_turn_per_s2_a * abs(self.accel_turns_per_s2))
+        return i

@@ -1,0 +1,147 @@
+"""The robot the two drives move: its true pose, from the actual wheel speeds.
+
+The pose is integrated every physics sub-step from the wheels' actual
+angular speeds (not the commands, not the reported estimates), with the
+*true* geometry, which may differ from the nominal one the controller uses
+(``wheel_radius_scale``, ``track_width_scale``), and optional longitudinal
+slip. Over one sub-step the wheel speeds are taken as constant and the
+unicycle is moved along the exact circular arc, so the only integration
+error is that of holding the wheel speeds over the sub-step.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+from firmware_model.params import RobotConfig
+from hil_sim.emulator.params import EmulatorConfig
+
+#: Below this heading change per sub-step the arc's chord factor
+#: sin(d/2)/(d/2) is taken from its series 1 - d^2/24 (error < d^4/1920).
+_SMALL_TURN_RAD = 1e-2
+
+
+class RobotBody:
+    """True planar pose of a differential-drive robot.
+
+    Parameters
+    ----------
+    robot_cfg
+        The nominal geometry (what the controller believes).
+    emulator_cfg
+        The true-geometry scales and the slip model.
+    rng
+        Generator for the slip noise (seeded by the caller; unused when
+        ``slip_noise`` is 0).
+    initial_pose
+        (x_m, y_m, theta_rad) at time 0.
+
+    Attributes
+    ----------
+    x_m, y_m, theta_rad
+        The true pose; theta is continuous (never wrapped).
+    speed_mps, yaw_rate_radps
+        Body twist over the newest sub-step.
+    distance_m
+        Path length travelled (sum of |ds|).
+    """
+
+    __slots__ = ("x_m", "y_m", "theta_rad", "speed_mps", "yaw_rate_radps", "distance_m",
+                 "wheel_radius_m", "track_width_m", "_k", "_slip", "_slip_noise", "_inv_b", "_rng")
+
+    def __init__(self, robot_cfg: RobotConfig, emulator_cfg: EmulatorConfig, rng: random.Random,
+                 initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        r = robot_cfg.wheel_radius_m
+        sl, sr = emulator_cfg.wheel_radius_scale
+        #: True wheel radii (left, right) and track width.
+        self.wheel_radius_m = (r * sl, r * sr)
+        self.track_width_m = robot_cfg.track_width_m * emulator_cfg.track_width_scale
+        self._slip = emulator_cfg.slip_ratio
+        self._slip_noise = emulator_cfg.slip_noise
+        # Ground speed per wheel rad/s with the mean slip folded in.
+        self._k = (self.wheel_radius_m[0] * (1.0 - self._slip[0]), self.wheel_radius_m[1] * (1.0 - self._slip[1]))
+        self._inv_b = 1.0 / self.track_width_m
+        self._rng = rng
+        self.x_m, self.y_m, self.theta_rad = (float(c) for c in initial_pose)
+        self.speed_mps = 0.0
+        self.yaw_rate_radps = 0.0
+        self.distance_m = 0.0
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """(x_m, y_m, theta_rad)."""
+        return (self.x_m, self.y_m, self.theta_rad)
+
+    def set_pose(self, x_m: float, y_m: float, theta_rad: float) -> None:
+        """Place the robot (for the start of a scenario)."""
+        self.x_m, self.y_m, self.theta_rad = float(x_m), float(y_m), float(theta_rad)
+
+    def step(self, omega_left_radps: float, omega_right_radps: float, h_s: float) -> None:
+        """Move along the exact arc of one sub-step of constant wheel speeds.
+
+        Parameters
+        ----------
+        omega_left_radps, omega_right_radps
+            Actual wheel angular speeds over the sub-step (rad/s at the wheel).
+        h_s
+            Sub-step length.
+
+        Notes
+        -----
+        Unicycle kinematics: ``v = (v_r + v_l) / 2``, ``w = (v_r - v_l) / b``;
+        over ``h`` the heading turns by ``d = w h`` and the robot moves by the
+        chord ``v h sin(d/2)/(d/2)`` in the direction ``theta + d/2``.
+        """
+        self.run([omega_left_radps], [omega_right_radps], h_s)
+
+    def run(self, omega_left_radps: list[float], omega_right_radps: list[float], h_s: float, *,
+            scale: tuple[float, float] = (1.0, 1.0)) -> None:
+        """:meth:`step` over consecutive sub-steps, one wheel-speed pair each.
+
+        ``scale`` multiplies the (left, right) inputs first (the emulator
+        passes motor turns/s and the turns -> wheel rad/s factors). The loop
+        works on locals: this is the emulator's hot path.
+        """
+        x = self.x_m
+        y = self.y_m
+        th = self.theta_rad
+        dist = 0.0
+        inv_b = self._inv_b
+        cos = math.cos
+        sin = math.sin
+        small = _SMALL_TURN_RAD
+        noise = self._slip_noise
+        g = self._rng.gauss
+        r0 = self.wheel_radius_m[0] * scale[0]
+        r1 = self.wheel_radius_m[1] * scale[1]
+        s0, s1 = self._slip
+        k0 = self._k[0] * scale[0]
+        k1 = self._k[1] * scale[1]
+        v = w = 0.0
+        for wl, wr in zip(omega_left_radps, omega_right_radps):
+            if noise:
+                vl = wl * r0 * (1.0 - (s0 + g(0.0, noise)))
+                vr = wr * r1 * (1.0 - (s1 + g(0.0, noise)))
+            else:
+                vl = wl * k0
+                vr = wr * k1
+            v = 0.5 * (vl + vr)
+            w = (vr - vl) * inv_b
+            d = w * h_s
+            ds = v * h_s
+            if -small < d < small:
+                chord = ds * (1.0 - d * d / 24.0)
+            else:
+                chord = ds * sin(0.5 * d) / (0.5 * d)
+            m = th + 0.5 * d
+            x += chord * cos(m)
+            y += chord * sin(m)
+            th += d
+            dist += abs(ds)
+        self.x_m = x
+        self.y_m = y
+        self.theta_rad = th
+        self.speed_mps = v
+        self.yaw_rate_radps = w
+        self.distance_m += dist

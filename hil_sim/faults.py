@@ -1,0 +1,328 @@
+"""Fault injection on the wire: a python-can bus that loses, delays, duplicates,
+reorders and corrupts frames, goes bus-off, and mixes in garbage.
+
+:class:`FaultyBus` wraps any ``can.BusABC`` and is one itself (python-can's
+pattern: it implements ``send`` and ``_recv_internal``), so the code above it
+cannot tell it from a plain bus. Time comes from a clock callable passed in
+(the simulated clock in lockstep, ``time.monotonic`` in wall time); every
+random choice comes from generators seeded with the run seed, one per
+direction and kind of fault, each drawn once per frame whether or not an
+earlier stage already took the frame, so turning one fault on leaves the
+others' draws unchanged.
+
+Held frames (delayed, reordered) and garbage are released whenever the bus
+is used (``send``, ``recv``) or :meth:`FaultyBus.poll` is called: in
+lockstep, a frame due between two calls is released at the next call.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import random
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import can
+
+from hil_sim.emulator.params import FaultConfig, in_window
+
+
+@dataclass(slots=True)
+class FaultCounts:
+    """What one direction of a :class:`FaultyBus` did to its frames."""
+
+    passed: int = 0
+    dropped: int = 0
+    dropped_burst: int = 0
+    dropped_window: int = 0
+    delayed: int = 0
+    duplicated: int = 0
+    reordered: int = 0
+    corrupted: int = 0
+    garbage: int = 0
+    bus_off_refused: int = 0
+    bus_off_lost: int = 0
+    release_errors: int = 0
+
+
+def copy_message(msg: can.Message, data: bytes | bytearray | None = None) -> can.Message:
+    """A new :class:`can.Message` equal to ``msg`` (with ``data`` replaced when given)."""
+    return can.Message(
+        timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
+        is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame, channel=msg.channel,
+        dlc=msg.dlc, data=bytearray(msg.data if data is None else data), is_fd=msg.is_fd, is_rx=msg.is_rx,
+        bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator)
+
+
+class _Direction:
+    """State of one direction (tx or rx): random streams, held frames, counters."""
+
+    __slots__ = ("name", "counts", "burst_left", "held", "held_at", "heap", "ready", "next_garbage_s",
+                 "r_drop", "r_burst", "r_delay", "r_dup", "r_reorder", "r_corrupt", "r_garbage")
+
+    def __init__(self, name: str, seed: int, now_s: float, garbage_rate: float) -> None:
+        self.name = name
+        self.counts = FaultCounts()
+        self.burst_left = 0
+        self.held: can.Message | None = None
+        self.held_at = 0.0
+        self.heap: list[tuple[float, int, can.Message]] = []
+        self.ready: deque[can.Message] = deque()
+        # str seeds are hashed with SHA-512 by random.seed: stable across runs and platforms.
+        self.r_drop = random.Random(f"{seed}:{name}:drop")
+        self.r_burst = random.Random(f"{seed}:{name}:burst")
+        self.r_delay = random.Random(f"{seed}:{name}:delay")
+        self.r_dup = random.Random(f"{seed}:{name}:duplicate")
+        self.r_reorder = random.Random(f"{seed}:{name}:reorder")
+        self.r_corrupt = random.Random(f"{seed}:{name}:corrupt")
+        self.r_garbage = random.Random(f"{seed}:{name}:garbage")
+        self.next_garbage_s = now_s + self.r_garbage.expovariate(garbage_rate) if garbage_rate > 0 else None
+
+
+class FaultyBus(can.BusABC):
+    """A python-can bus wrapping another one and injecting the faults of a :class:`FaultConfig`.
+
+    Parameters
+    ----------
+    bus
+        The bus to wrap; it is shut down with this one.
+    cfg
+        The faults (``drop_*``, ``delay_*``, ``duplicate_rate``,
+        ``reorder_*``, ``corrupt_rate``, ``bus_off_*``, ``garbage_*`` and
+        ``bus_directions``); the emulator faults in it are ignored here.
+    clock
+        Returns the current time in seconds on the run's time base; fault
+        windows are on that base.
+    seed
+        Seeds every random stream.
+
+    Notes
+    -----
+    Bus-off applies to both directions whatever ``bus_directions`` says:
+    ``send`` raises :class:`can.CanOperationError`, ``recv`` returns nothing,
+    frames arriving meanwhile and held frames falling due are lost (counted).
+    Timestamps are left as they are (a delayed frame keeps its own).
+    """
+
+    def __init__(self, bus: can.BusABC, cfg: FaultConfig, clock: Callable[[], float], seed: int) -> None:
+        self._inner = bus
+        self._cfg = cfg
+        self._clock = clock
+        self._seq = itertools.count()
+        now = clock()
+        self._tx = _Direction("tx", seed, now, cfg.garbage_frames_per_s)
+        self._rx = _Direction("rx", seed, now, cfg.garbage_frames_per_s)
+        self._tx_on = cfg.bus_directions in ("both", "tx")
+        self._rx_on = cfg.bus_directions in ("both", "rx")
+        self._excluded = frozenset(cfg.garbage_exclude_nodes)
+        self.channel_info = f"FaultyBus({bus.channel_info})"
+        super().__init__(channel=None)
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def inner(self) -> can.BusABC:
+        """The wrapped bus."""
+        return self._inner
+
+    @property
+    def counts_tx(self) -> FaultCounts:
+        """Counters of the frames sent through this bus."""
+        return self._tx.counts
+
+    @property
+    def counts_rx(self) -> FaultCounts:
+        """Counters of the frames received through this bus."""
+        return self._rx.counts
+
+    def counts(self) -> dict[str, int]:
+        """Every counter, flattened: ``{"tx_dropped": n, "rx_delayed": m, ...}``."""
+        out: dict[str, int] = {}
+        for d in (self._tx, self._rx):
+            for k, n in asdict(d.counts).items():
+                out[f"{d.name}_{k}"] = n
+        return out
+
+    def bus_off(self, now_s: float | None = None) -> bool:
+        """True while the injected bus-off window is open."""
+        t = self._clock() if now_s is None else now_s
+        return in_window(t, self._cfg.bus_off_start_s, self._cfg.bus_off_duration_s)
+
+    def poll(self) -> None:
+        """Release the held frames now due and the garbage now due (also done by send/recv)."""
+        self._poll(self._clock())
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send ``msg`` through the faults of the tx direction.
+
+        Raises
+        ------
+        can.CanOperationError
+            During an injected bus-off, or when the wrapped bus raises it.
+        """
+        now = self._clock()
+        self._poll(now)
+        if self.bus_off(now):
+            self._tx.counts.bus_off_refused += 1
+            raise can.CanOperationError("bus-off (injected fault)")
+        if not self._tx_on:
+            self._tx.counts.passed += 1
+            self._inner.send(msg, timeout)
+            return
+        for m in self._process(self._tx, msg, now):
+            self._inner.send(m, timeout)
+
+    def shutdown(self) -> None:
+        """Shut down this bus and the wrapped one."""
+        if not self._is_shutdown:
+            self._inner.shutdown()
+        super().shutdown()
+
+    # ------------------------------------------------------------------ receive
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        now = self._clock()
+        self._poll(now)
+        rx = self._rx
+        if self.bus_off(now):
+            self._lose_arrivals(timeout)
+            return None, False
+        if rx.ready:
+            return rx.ready.popleft(), False
+        if rx.heap and rx.heap[0][0] <= now:
+            return heapq.heappop(rx.heap)[2], False
+        wait = timeout
+        while True:
+            if rx.heap:
+                until_due = max(0.0, rx.heap[0][0] - now)
+                wait = until_due if wait is None else min(wait, until_due)
+            msg = self._inner.recv(wait)
+            if msg is None:
+                now = self._clock()
+                if rx.heap and rx.heap[0][0] <= now:
+                    return heapq.heappop(rx.heap)[2], False
+                return None, False
+            if not self._rx_on:
+                rx.counts.passed += 1
+                return msg, False
+            out = self._process(rx, msg, now)
+            if out:
+                rx.ready.extend(out[1:])
+                return out[0], False
+            wait = 0.0  # the frame was taken: look for the next one without blocking
+
+    def _lose_arrivals(self, timeout: float | None) -> None:
+        """During bus-off, what arrives is lost; block at most a little to avoid a busy loop."""
+        wait = 0.0 if not timeout else min(timeout, 0.01)
+        msg = self._inner.recv(wait)
+        while msg is not None:
+            self._rx.counts.bus_off_lost += 1
+            msg = self._inner.recv(0.0)
+
+    # ------------------------------------------------------------------ the faults
+
+    def _process(self, d: _Direction, msg: can.Message, now: float) -> list[can.Message]:
+        """Apply the faults to one frame; return what passes now (in order)."""
+        cfg = self._cfg
+        # One draw per enabled fault for every frame, so the streams stay aligned with the traffic.
+        u_drop = d.r_drop.random() if cfg.drop_rate else 1.0
+        u_burst = d.r_burst.random() if cfg.drop_burst_rate else 1.0
+        u_corrupt = d.r_corrupt.random() if cfg.corrupt_rate else 1.0
+        bit = d.r_corrupt.randrange(64) if cfg.corrupt_rate else 0
+        u_dup = d.r_dup.random() if cfg.duplicate_rate else 1.0
+        u_delay = d.r_delay.random() if cfg.delay_rate else 1.0
+        delay_s = d.r_delay.uniform(0.0, cfg.delay_max_s) if cfg.delay_rate else 0.0
+        u_reorder = d.r_reorder.random() if cfg.reorder_rate else 1.0
+        c = d.counts
+        if in_window(now, cfg.drop_window_start_s, cfg.drop_window_duration_s):
+            c.dropped_window += 1
+            return []
+        if d.burst_left > 0:
+            d.burst_left -= 1
+            c.dropped_burst += 1
+            return []
+        if u_burst < cfg.drop_burst_rate:
+            d.burst_left = cfg.drop_burst_frames - 1
+            c.dropped_burst += 1
+            return []
+        if u_drop < cfg.drop_rate:
+            c.dropped += 1
+            return []
+        if u_corrupt < cfg.corrupt_rate and msg.dlc > 0 and not msg.is_remote_frame:
+            data = bytearray(msg.data)
+            n_bits = 8 * len(data)
+            if n_bits:
+                b = bit % n_bits
+                data[b // 8] ^= 1 << (b % 8)
+                msg = copy_message(msg, data)
+                c.corrupted += 1
+        frames = [msg]
+        if u_dup < cfg.duplicate_rate:
+            frames.append(copy_message(msg))
+            c.duplicated += 1
+        if u_delay < cfg.delay_rate:
+            # The upper end is included, never zero: uniform(0, max) may return 0.0.
+            due = now + (delay_s if delay_s > 0.0 else cfg.delay_max_s)
+            for m in frames:
+                heapq.heappush(d.heap, (due, next(self._seq), m))
+            c.delayed += 1
+            return []
+        if u_reorder < cfg.reorder_rate and d.held is None:
+            d.held = frames[0]
+            d.held_at = now
+            c.reordered += 1
+            return frames[1:]
+        c.passed += 1
+        if d.held is not None:
+            frames.append(d.held)
+            d.held = None
+        return frames
+
+    def _poll(self, now: float) -> None:
+        off = self.bus_off(now)
+        for d in (self._tx, self._rx):
+            if d.held is not None and now - d.held_at >= self._cfg.reorder_hold_s:
+                self._release(d, d.held, off)
+                d.held = None
+            if d is self._tx:
+                while d.heap and d.heap[0][0] <= now:
+                    self._release(d, heapq.heappop(d.heap)[2], off)
+            elif off:
+                while d.heap and d.heap[0][0] <= now:
+                    heapq.heappop(d.heap)
+                    d.counts.bus_off_lost += 1
+            if d.next_garbage_s is not None and ((d is self._tx and self._tx_on) or (d is self._rx and self._rx_on)):
+                while d.next_garbage_s <= now:
+                    if not off:
+                        d.counts.garbage += 1
+                        self._release(d, self._garbage(d, d.next_garbage_s), off)
+                    d.next_garbage_s += d.r_garbage.expovariate(self._cfg.garbage_frames_per_s)
+
+    def _release(self, d: _Direction, msg: can.Message, off: bool) -> None:
+        """Pass a held or generated frame on: tx to the wrapped bus, rx to the ready queue."""
+        if off:
+            d.counts.bus_off_lost += 1
+            return
+        if d is self._rx:
+            d.ready.append(msg)
+            return
+        try:
+            self._inner.send(msg)
+        except can.CanError:
+            d.counts.release_errors += 1
+
+    def _garbage(self, d: _Direction, t_s: float) -> can.Message:
+        """A random standard frame: random id (off the excluded nodes), length and payload."""
+        r = d.r_garbage
+        while True:
+            arb = r.randrange(0x800)
+            if (arb >> 5) not in self._excluded:
+                break
+        dlc = r.randrange(9)
+        if r.random() < 0.1:
+            return can.Message(timestamp=t_s, arbitration_id=arb, is_extended_id=False,
+                               is_remote_frame=True, dlc=dlc)
+        return can.Message(timestamp=t_s, arbitration_id=arb, is_extended_id=False,
+                           data=bytes(r.randrange(256) for _ in range(dlc)))
