@@ -21,12 +21,21 @@ from typing import Any
 from firmware_model.config import section_from_mapping
 from firmware_model.errors import ParameterError
 from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
+from firmware_model.supervisor_params import FailsafeConfig
+from hil_sim.emulator.params import EmulatorConfig, FaultConfig
+from hil_sim.timing_params import LoopTimingConfig
+from link.params import DrivesConfig
 
 #: Section name -> dataclass. Order is the order of the dumped file.
 SECTIONS: dict[str, type] = {
     "robot": RobotConfig,
     "controller": ControllerConfig,
     "scenario": ScenarioConfig,
+    "failsafe": FailsafeConfig,
+    "loop": LoopTimingConfig,
+    "drives": DrivesConfig,
+    "emulator": EmulatorConfig,
+    "faults": FaultConfig,
 }
 
 
@@ -37,6 +46,11 @@ class RunConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    loop: LoopTimingConfig = field(default_factory=LoopTimingConfig)
+    drives: DrivesConfig = field(default_factory=DrivesConfig)
+    emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
+    faults: FaultConfig = field(default_factory=FaultConfig)
     seed: int = 1
 
     def as_dict(self) -> dict[str, Any]:

@@ -1,0 +1,97 @@
+"""``plot.png`` of a run: path against reference, errors, wheel speeds, timing.
+
+Drawn with matplotlib's non-interactive Agg backend from the written
+``trace.csv`` (so the picture shows exactly what the trace holds).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from firmware_model.reference import Reference
+from hil_sim.timing import TimingLog
+from hil_sim.trace import read_trace
+
+
+def _col(rows: list[dict[str, str]], name: str) -> list[float]:
+    out = []
+    for r in rows:
+        v = r.get(name, "")
+        try:
+            out.append(float(v))
+        except ValueError:
+            out.append(math.nan)
+    return out
+
+
+def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: TimingLog | None,
+             *, title: str) -> None:
+    """Write a four-panel figure of one run to ``png_path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_trace(trace_path)
+    t = _col(rows, "t_s")
+    fig, axes = plt.subplots(2, 2, figsize=(13, 9))
+    ax = axes[0][0]
+    ax.plot(reference.x1d, reference.x2d, color="0.6", lw=2.5, label="reference path")
+    ax.plot(_col(rows, "x1_m"), _col(rows, "x2_m"), color="C0", lw=1.2, label="robot (true)")
+    ax.plot(_col(rows, "x1_est_m"), _col(rows, "x2_est_m"), color="C1", lw=0.8, ls="--",
+            label="robot (odometry)")
+    if rows:
+        ax.plot([float(rows[0]["x1_m"])], [float(rows[0]["x2_m"])], "o", color="C0", label="start")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x1 [m]")
+    ax.set_ylabel("x2 [m]")
+    ax.set_title("path")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+
+    ax = axes[0][1]
+    pos = _col(rows, "position_error_m")
+    xte = _col(rows, "cross_track_error_m")
+    ax.plot(t, pos, label="position error (vs time-parametrised reference)")
+    ax.plot(t, xte, label="cross-track error (vs path)")
+    finite = [v for v in pos + xte if math.isfinite(v) and v > 0]
+    if finite and max(finite) / max(min(finite), 1e-300) > 1e3:
+        ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("error [m]")
+    ax.set_title("tracking errors")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+
+    ax = axes[1][0]
+    ax.plot(t, _col(rows, "wheel_left_cmd_radps"), color="C0", lw=1.0, label="left commanded")
+    ax.plot(t, _col(rows, "wheel_left_actual_radps"), color="C0", lw=0.8, ls=":", label="left actual")
+    ax.plot(t, _col(rows, "wheel_right_cmd_radps"), color="C3", lw=1.0, label="right commanded")
+    ax.plot(t, _col(rows, "wheel_right_actual_radps"), color="C3", lw=0.8, ls=":", label="right actual")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("wheel speed [rad/s]")
+    ax.set_title("wheel speeds")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+
+    ax = axes[1][1]
+    period = reference.period_s
+    if timing is not None and timing.clock == "wall" and timing.recorded:
+        late_ms = [1e3 * x for x in timing.series("lateness_s")]
+        ax.hist(late_ms, bins=60, color="C2", log=True)
+        ax.axvline(1e3 * period, color="k", ls="--", label=f"T = {1e3 * period:g} ms")
+        ax.set_xlabel("wake-up lateness [ms]")
+        ax.set_ylabel("cycles")
+        ax.set_title(f"timing: {timing.cycles} cycles, {timing.overruns} overruns")
+        ax.legend(loc="best", fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "simulated time (lockstep):\nno wall-clock lateness to show",
+                ha="center", va="center", transform=ax.transAxes)
+        ax.set_title("timing")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=90)
+    plt.close(fig)
