@@ -62,9 +62,9 @@ answer it.
 
 from __future__ import annotations
 
-import functools
 import math
 import struct
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag, StrEnum
@@ -330,6 +330,8 @@ class Codec:
             entry = _build_entry(msg)
             self._by_id[msg.frame_id] = entry
         self.commands: frozenset[Cmd] = frozenset(e.cmd for e in self._by_id.values())
+        self.host_commands: frozenset[Cmd] = frozenset(
+            e.cmd for e in self._by_id.values() if e.host_to_drive)
         self._clear_errors_dlc = self._by_id[CMD_IDS[Cmd.CLEAR_ERRORS]].dlc
 
     # ------------------------------------------------------------------ lookup
@@ -547,9 +549,18 @@ class Codec:
         return self.encode(node_id, Cmd.HEARTBEAT, values)
 
 
-@functools.cache
+_CODECS: dict[str, Codec] = {}
+_CODECS_LOCK = threading.Lock()
+
+
 def get_codec(profile: str = DEFAULT_PROFILE) -> Codec:
     """The process-wide :class:`Codec` of ``profile`` (the DBC is compiled once)."""
+    codec = _CODECS.get(profile)
+    if codec is not None:
+        return codec
     if profile not in PROFILES:
         raise LinkError(f"unknown CANSimple profile {profile!r} (known: {', '.join(PROFILES)})")
-    return Codec(profile)
+    with _CODECS_LOCK:  # an emulator thread and the loop may ask at the same time
+        if profile not in _CODECS:
+            _CODECS[profile] = Codec(profile)
+        return _CODECS[profile]

@@ -1,0 +1,126 @@
+"""Frame log of both directions, written with python-can's own writers.
+
+The format follows the file suffix, as :func:`can.Logger` chooses it:
+``.log`` (candump ``-L``, the project default), ``.asc``, ``.blf`` (and the
+other formats python-can writes). Every record carries the timestamp the
+caller supplies (simulated time in lock-step runs, so a ``.log`` is
+byte-for-byte reproducible) and its direction (``is_rx``; candump ``R``/``T``,
+ASC ``Rx``/``Tx``). Such files are readable by ``python -m can.player``,
+``python -m can.logconvert`` and ``cantools decode <project DBC>``.
+
+Notes
+-----
+* The candump format does not store an RTR frame's DLC (python-can writes
+  ``123#R``), so requests read back from a ``.log`` have DLC 0; ``.asc`` and
+  ``.blf`` keep it.
+* python-can's writers clamp a timestamp that goes backwards to the previous
+  one; the project's callers pass a non-decreasing time.
+* ``.asc`` puts the date of the first timestamp in its header, ``.blf`` wall
+  time in its file header; only ``.log`` is fully deterministic.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from types import TracebackType
+
+import can
+
+from link.errors import LinkError
+
+
+class LogFormatError(LinkError, ValueError):
+    """The log file suffix is not a format python-can can write."""
+
+
+class CanLogger:
+    """Write CAN frames (both directions) to a python-can log file.
+
+    Parameters
+    ----------
+    path
+        Destination; the suffix chooses the writer (``.log`` for candump).
+    channel
+        Channel written with every record; ``None`` lets the writer choose
+        (``vcan0`` for ``.log``, 1 for ``.asc``).
+
+    Attributes
+    ----------
+    records_written
+        Frames handed to the writer without error; each :meth:`write` call
+        adds at most one, so the count is exact (no duplicate, no drop).
+    write_errors
+        :meth:`write` calls whose writer raised (the frame is not in the file).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, channel: str | int | None = None) -> None:
+        self.path = os.fspath(path)
+        self.channel = channel
+        try:
+            self._writer: can.io.MessageWriter = can.Logger(self.path)  # type: ignore[assignment]
+        except ValueError as exc:
+            raise LogFormatError(f"cannot write a CAN log to {self.path!r}: {exc}") from exc
+        self._lock = threading.Lock()
+        self._closed = False
+        self.records_written = 0
+        self.write_errors = 0
+
+    def write(self, msg: can.Message, timestamp_s: float, *, is_rx: bool) -> bool:
+        """Append one record; return True when it was written.
+
+        ``msg`` is not modified (a copy carries ``timestamp_s`` and ``is_rx``).
+        Writer errors (disk full...) are counted in :attr:`write_errors`, not
+        raised, since this runs inside the control loop.
+
+        Raises
+        ------
+        LinkError
+            The logger was closed (a programming error).
+        """
+        record = can.Message(
+            timestamp=float(timestamp_s), arbitration_id=msg.arbitration_id,
+            is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+            is_error_frame=msg.is_error_frame, dlc=msg.dlc,
+            data=None if msg.is_remote_frame else msg.data, is_fd=msg.is_fd,
+            bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
+            is_rx=is_rx, channel=self.channel if self.channel is not None else None,
+        )
+        with self._lock:
+            if self._closed:
+                raise LinkError(f"CAN log {self.path!r} is closed")
+            try:
+                self._writer.on_message_received(record)
+            except (OSError, ValueError, TypeError):
+                self.write_errors += 1
+                return False
+            self.records_written += 1
+            return True
+
+    def flush(self) -> None:
+        """Push buffered records to the file (where the writer supports it)."""
+        with self._lock:
+            if not self._closed:
+                file = getattr(self._writer, "file", None)
+                if file is not None and hasattr(file, "flush"):
+                    file.flush()
+
+    def close(self) -> None:
+        """Finish the file (writes trailers, e.g. BLF). Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._writer.stop()
+
+    @property
+    def closed(self) -> bool:
+        """True after :meth:`close`."""
+        return self._closed
+
+    def __enter__(self) -> CanLogger:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()

@@ -1,0 +1,438 @@
+"""The wheel drives as the firmware loop sees them: two ODrive axes on one bus.
+
+:class:`DrivePair` owns the bus traffic of the left and right drive
+(:class:`DriveClient`, one per wheel): it drains received frames without
+blocking, dispatches them by node id, sends the arming sequence, one
+Set_Input_Vel per wheel per cycle while armed, Estop and disarm, and keeps a
+:class:`firmware_model.feedback.DriveFeedback` per wheel. It never reads a
+clock: every call takes ``now_s`` from the caller (simulated or monotonic
+time), which stamps received feedback and log records.
+
+Typical cycle (PX4 order: inputs first, outputs last)::
+
+    pair.poll(now_s)                       # newest feedback, never blocks
+    left_fb, right_fb = pair.snapshot()
+    faults = pair.faults(now_s)
+    ...                                    # control law -> wheel speeds
+    pair.command((w_left_radps, w_right_radps), now_s)
+
+Unit conversion at this boundary only (wheel radius is not needed):
+motor turns/s = direction * wheel rad/s * gear_ratio / (2 pi), and back.
+
+Notes
+-----
+* Arming confirmation (ros_odrive#26): the heartbeat has no sequence number,
+  so :meth:`DrivePair.arm` first drains the frames already received, then
+  sends the requests; only a heartbeat processed afterwards *and* stamped
+  with a ``now_s`` later than the request confirms CLOSED_LOOP_CONTROL.
+* Until confirmed, :meth:`DrivePair.command` sends zero setpoints (the drive
+  watchdog is fed, nothing moves).
+* A drive armed and confirmed whose heartbeat no longer shows
+  CLOSED_LOOP_CONTROL is reported as :attr:`DriveFault.NOT_CLOSED_LOOP` even
+  with a zero error word (ODrive#700).
+* Buses that loop a node's own frames back (``udp``) are handled: received
+  copies of frames this pair sent are recognised, counted as
+  ``frames_echo`` and neither logged nor dispatched.
+* Nothing here raises into the loop: bad frames are counted
+  (``frames_rejected``, ``frames_unknown``), bus send errors are counted
+  (``send_errors``), non-finite setpoints are replaced by zero and counted
+  (``setpoints_invalid``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from enum import IntFlag
+
+import can
+
+from firmware_model.feedback import AXIS_STATE_CLOSED_LOOP_CONTROL, DriveFeedback
+from firmware_model.params import RobotConfig
+from link.canlog import CanLogger
+from link.cansimple import (
+    AxisState,
+    Cmd,
+    Codec,
+    ControlMode,
+    Decoded,
+    EncodeError,
+    InputMode,
+    get_codec,
+)
+from link.errors import DecodeError
+from link.params import DrivesConfig
+
+TWO_PI = 2.0 * math.pi
+_ECHO_MEMORY = 128  # frames remembered for echo recognition (a few cycles' worth)
+
+
+class DriveFault(IntFlag):
+    """Why a drive cannot be trusted right now (0 = no fault)."""
+
+    NONE = 0
+    AXIS_ERROR = 1        # the newest heartbeat's error word is not zero
+    NOT_CLOSED_LOOP = 2   # armed and confirmed, but the heartbeat left CLOSED_LOOP_CONTROL
+    ARM_TIMEOUT = 4       # armed, no confirming heartbeat within arm_timeout_s
+
+
+def wheel_to_motor_turns_per_s(wheel_speed_radps: float, gear_ratio: float,
+                               direction: int) -> float:
+    """Wheel rad/s -> motor turns/s (also rad -> turns for angles)."""
+    return direction * wheel_speed_radps * gear_ratio / TWO_PI
+
+
+def motor_to_wheel_radps(motor_turns_per_s: float, gear_ratio: float, direction: int) -> float:
+    """Motor turns/s -> wheel rad/s (also turns -> rad for angles); inverse of the above."""
+    return direction * motor_turns_per_s * TWO_PI / gear_ratio
+
+
+class DriveClient:
+    """One wheel's drive (one CANSimple node): its frames and its feedback.
+
+    Does no I/O; :class:`DrivePair` sends what it builds and feeds it what
+    arrives.
+
+    Parameters
+    ----------
+    codec
+        Codec of the drive's protocol profile.
+    node_id
+        CAN node id of the axis.
+    gear_ratio
+        Motor turns per wheel turn.
+    direction
+        +1 or -1 (wheel forward -> motor sign).
+    arm_timeout_s
+        Time allowed for the confirming heartbeat.
+    """
+
+    def __init__(self, codec: Codec, node_id: int, *, gear_ratio: float, direction: int,
+                 arm_timeout_s: float) -> None:
+        self.codec = codec
+        self.node_id = node_id
+        self.gear_ratio = gear_ratio
+        self.direction = direction
+        self.arm_timeout_s = arm_timeout_s
+        self.armed = False
+        self._confirmed = False
+        self._arm_time_s: float | None = None
+        self._hb_time_s: float | None = None
+        self._axis_state = int(AxisState.UNDEFINED)
+        self._axis_error = 0
+        self._enc_time_s: float | None = None
+        self._angle_rad = 0.0
+        self._speed_radps = 0.0
+        self._bus_time_s: float | None = None
+        self._bus_v: float | None = None
+        self._bus_a: float | None = None
+        self._latest: dict[Cmd, Decoded] = {}
+
+    # ---------------------------------------------------------------- frames
+    def arming_frames(self, *, input_mode: InputMode, vel_limit_turns_per_s: float | None,
+                      current_limit_a: float) -> list[can.Message]:
+        """Clear_Errors, Set_Controller_Mode(VELOCITY, input_mode), Set_Limits
+        (when a velocity limit is given), Set_Axis_State(CLOSED_LOOP_CONTROL)."""
+        c, n = self.codec, self.node_id
+        frames = [c.clear_errors(n),
+                  c.set_controller_mode(n, ControlMode.VELOCITY_CONTROL, input_mode)]
+        if vel_limit_turns_per_s is not None:
+            frames.append(c.set_limits(n, vel_limit_turns_per_s, current_limit_a))
+        frames.append(c.set_axis_state(n, AxisState.CLOSED_LOOP_CONTROL))
+        return frames
+
+    def setpoint_frame(self, wheel_speed_radps: float) -> can.Message:
+        """Set_Input_Vel for a wheel speed; zero until arming is confirmed.
+
+        Raises
+        ------
+        EncodeError
+            Non-finite or float32-overflowing speed (the pair replaces it by 0).
+        """
+        if not self._confirmed:
+            wheel_speed_radps = 0.0
+        return self.codec.set_input_vel(
+            self.node_id, wheel_to_motor_turns_per_s(wheel_speed_radps, self.gear_ratio,
+                                                     self.direction))
+
+    # ----------------------------------------------------------------- state
+    def mark_arm_requested(self, now_s: float) -> None:
+        """The arming frames were sent at ``now_s``."""
+        self.armed = True
+        self._confirmed = False
+        self._arm_time_s = now_s
+
+    def mark_disarmed(self) -> None:
+        """Disarm or Estop was sent; stop streaming setpoints."""
+        self.armed = False
+        self._confirmed = False
+
+    @property
+    def closed_loop_confirmed(self) -> bool:
+        """A heartbeat after the newest arming request showed CLOSED_LOOP_CONTROL."""
+        return self._confirmed
+
+    def handle(self, decoded: Decoded, now_s: float) -> None:
+        """Take one decoded drive->host frame of this node, received at ``now_s``."""
+        self._latest[decoded.cmd] = decoded
+        v = decoded.values
+        if decoded.cmd == Cmd.HEARTBEAT:
+            self._hb_time_s = now_s
+            self._axis_state = int(v["axis_state"])
+            self._axis_error = int(v["axis_error"])
+            if (self.armed and not self._confirmed and self._arm_time_s is not None
+                    and now_s > self._arm_time_s
+                    and self._axis_state == AXIS_STATE_CLOSED_LOOP_CONTROL):
+                self._confirmed = True
+        elif decoded.cmd == Cmd.GET_ENCODER_ESTIMATES:
+            self._enc_time_s = now_s
+            self._angle_rad = motor_to_wheel_radps(float(v["pos_estimate"]), self.gear_ratio,
+                                                   self.direction)
+            self._speed_radps = motor_to_wheel_radps(float(v["vel_estimate"]), self.gear_ratio,
+                                                     self.direction)
+        elif decoded.cmd == Cmd.GET_BUS_VOLTAGE_CURRENT:
+            self._bus_time_s = now_s
+            self._bus_v = float(v["bus_voltage"])
+            self._bus_a = float(v["bus_current"])
+
+    def latest(self, cmd: Cmd) -> Decoded | None:
+        """Newest decoded frame of ``cmd`` from this drive (Get_Error, Get_Version...)."""
+        return self._latest.get(cmd)
+
+    def feedback(self) -> DriveFeedback:
+        """Frozen snapshot of the newest feedback."""
+        return DriveFeedback(
+            heartbeat_time_s=self._hb_time_s, axis_state=self._axis_state,
+            axis_error=self._axis_error, closed_loop_confirmed=self._confirmed,
+            arm_request_time_s=self._arm_time_s, encoder_time_s=self._enc_time_s,
+            wheel_angle_rad=self._angle_rad, wheel_speed_radps=self._speed_radps,
+            bus_time_s=self._bus_time_s, bus_voltage_v=self._bus_v, bus_current_a=self._bus_a)
+
+    def fault(self, now_s: float) -> DriveFault:
+        """Faults at ``now_s`` (staleness is left to the caller, who has the times)."""
+        f = DriveFault.NONE
+        if self._axis_error != 0:
+            f |= DriveFault.AXIS_ERROR
+        if self.armed:
+            if self._confirmed:
+                if self._axis_state != AXIS_STATE_CLOSED_LOOP_CONTROL:
+                    f |= DriveFault.NOT_CLOSED_LOOP
+            elif self._arm_time_s is not None and now_s - self._arm_time_s > self.arm_timeout_s:
+                f |= DriveFault.ARM_TIMEOUT
+        return f
+
+
+class DrivePair:
+    """Left and right drive on one bus; the only object the loop talks to.
+
+    Parameters
+    ----------
+    bus
+        Any python-can bus (see :func:`link.bus.open_bus`); the caller owns it
+        and shuts it down.
+    drives
+        Node ids, profile, gear ratio, direction signs, input mode, limits.
+    robot
+        Wheel limits: ``max_wheel_speed_radps`` becomes the drives' velocity
+        limit (Set_Limits at arming; not sent when ``None``).
+    logger
+        Optional frame log; every frame sent and received (except own echoes)
+        is written with the caller's ``now_s``.
+    max_frames_per_poll
+        Bound on frames drained by one :meth:`poll`; the rest wait for the next.
+    """
+
+    def __init__(self, bus: can.BusABC, drives: DrivesConfig, robot: RobotConfig, *,
+                 logger: CanLogger | None = None, max_frames_per_poll: int = 256) -> None:
+        if max_frames_per_poll < 1:
+            raise ValueError("max_frames_per_poll must be >= 1")
+        self.bus = bus
+        self.config = drives
+        self.codec = get_codec(drives.profile)
+        self.logger = logger
+        self.max_frames_per_poll = max_frames_per_poll
+        self.left = DriveClient(self.codec, drives.node_id_left, gear_ratio=drives.gear_ratio,
+                                direction=drives.direction_left,
+                                arm_timeout_s=drives.arm_timeout_s)
+        self.right = DriveClient(self.codec, drives.node_id_right, gear_ratio=drives.gear_ratio,
+                                 direction=drives.direction_right,
+                                 arm_timeout_s=drives.arm_timeout_s)
+        self._by_node = {self.left.node_id: self.left, self.right.node_id: self.right}
+        self._input_mode = (InputMode.VEL_RAMP if drives.input_mode == "vel_ramp"
+                            else InputMode.PASSTHROUGH)
+        self._vel_limit_turns_per_s = (
+            None if robot.max_wheel_speed_radps is None
+            else abs(wheel_to_motor_turns_per_s(robot.max_wheel_speed_radps,
+                                                drives.gear_ratio, 1)))
+        self._sent: deque[tuple[int, bool, int, bytes]] = deque(maxlen=_ECHO_MEMORY)
+        self.frames_tx = 0
+        self.frames_rx = 0
+        self.frames_rejected = 0
+        self.frames_unknown = 0
+        self.frames_echo = 0
+        self.send_errors = 0
+        self.setpoints_invalid = 0
+
+    @property
+    def clients(self) -> tuple[DriveClient, DriveClient]:
+        """(left, right)."""
+        return (self.left, self.right)
+
+    # ------------------------------------------------------------------- rx
+    def poll(self, now_s: float) -> int:
+        """Drain up to ``max_frames_per_poll`` received frames without blocking.
+
+        Returns the number of frames taken from the bus. Never raises for bad
+        frames or receive errors (they are counted).
+        """
+        taken = 0
+        while taken < self.max_frames_per_poll:
+            try:
+                msg = self.bus.recv(timeout=0.0)
+            except (can.CanError, OSError):
+                self.frames_rejected += 1  # e.g. an undecodable udp datagram; retry next poll
+                break
+            if msg is None:
+                break
+            taken += 1
+            self._receive(msg, now_s)
+        return taken
+
+    @staticmethod
+    def _key(msg: can.Message) -> tuple[int, bool, int, bytes]:
+        return (msg.arbitration_id, msg.is_remote_frame, msg.dlc,
+                b"" if msg.is_remote_frame else bytes(msg.data))
+
+    def _receive(self, msg: can.Message, now_s: float) -> None:
+        try:
+            decoded = self.codec.decode(msg)
+        except DecodeError:
+            decoded = None
+            rejected = True
+        except Exception:  # noqa: BLE001 - a bad frame must never reach the loop
+            decoded = None
+            rejected = True
+        else:
+            rejected = False
+        from_host = decoded is not None and (decoded.is_request
+                                             or decoded.cmd in self.codec.host_commands)
+        if from_host:
+            key = self._key(msg)
+            if key in self._sent:  # our own frame, looped back by the bus
+                self._sent.remove(key)
+                self.frames_echo += 1
+                return
+        self.frames_rx += 1
+        if self.logger is not None:
+            self.logger.write(msg, now_s, is_rx=True)
+        if rejected:
+            self.frames_rejected += 1
+            return
+        if decoded is None:
+            self.frames_unknown += 1
+            return
+        if from_host:
+            return  # another host's command or request: not feedback
+        client = self._by_node.get(decoded.node_id)
+        if client is not None:
+            client.handle(decoded, now_s)
+
+    # ------------------------------------------------------------------- tx
+    def _send(self, msg: can.Message, now_s: float) -> bool:
+        try:
+            self.bus.send(msg, timeout=0.0)
+        except (can.CanError, OSError):
+            self.send_errors += 1
+            return False
+        self.frames_tx += 1
+        self._sent.append(self._key(msg))
+        if self.logger is not None:
+            self.logger.write(msg, now_s, is_rx=False)
+        return True
+
+    def arm(self, now_s: float) -> None:
+        """Send the arming sequence to both drives (non-blocking).
+
+        Frames already received are drained first so that no heartbeat from
+        before the request can confirm it; watch
+        :attr:`closed_loop_confirmed` and :meth:`faults` afterwards.
+        """
+        self.poll(now_s)
+        for client in self.clients:
+            for frame in client.arming_frames(input_mode=self._input_mode,
+                                              vel_limit_turns_per_s=self._vel_limit_turns_per_s,
+                                              current_limit_a=self.config.current_limit_a):
+                self._send(frame, now_s)
+            client.mark_arm_requested(now_s)
+
+    def command(self, wheel_speed_radps: tuple[float, float], now_s: float) -> bool:
+        """One Set_Input_Vel per wheel, (left, right) in rad/s at the wheel.
+
+        Does nothing (returns False) unless armed; sends zeros until arming is
+        confirmed. A non-finite speed is replaced by 0 and counted.
+        """
+        if not (self.left.armed and self.right.armed):
+            return False
+        ok = True
+        for client, speed in zip(self.clients, wheel_speed_radps):
+            try:
+                frame = client.setpoint_frame(speed)
+            except EncodeError:
+                self.setpoints_invalid += 1
+                frame = client.setpoint_frame(0.0)
+            ok = self._send(frame, now_s) and ok
+        return ok
+
+    def disarm(self, now_s: float) -> None:
+        """Set_Axis_State(IDLE) to both drives; setpoints stop."""
+        for client in self.clients:
+            self._send(self.codec.set_axis_state(client.node_id, AxisState.IDLE), now_s)
+            client.mark_disarmed()
+
+    def estop(self, now_s: float) -> None:
+        """Estop to both drives (they latch ESTOP_REQUESTED and go IDLE); setpoints stop."""
+        for client in self.clients:
+            self._send(self.codec.estop(client.node_id), now_s)
+            client.mark_disarmed()
+
+    def request(self, cmd: Cmd, now_s: float) -> None:
+        """RTR request of a Get_ message from both drives (the reply arrives in a later poll).
+
+        Raises
+        ------
+        EncodeError
+            ``cmd`` is not requestable in this profile (a programming error).
+        """
+        for client in self.clients:
+            self._send(self.codec.request(client.node_id, cmd), now_s)
+
+    # ------------------------------------------------------------- snapshot
+    def snapshot(self) -> tuple[DriveFeedback, DriveFeedback]:
+        """(left, right) newest feedback."""
+        return (self.left.feedback(), self.right.feedback())
+
+    def faults(self, now_s: float) -> tuple[DriveFault, DriveFault]:
+        """(left, right) faults at ``now_s``."""
+        return (self.left.fault(now_s), self.right.fault(now_s))
+
+    @property
+    def armed(self) -> bool:
+        """Both drives were sent the arming sequence and not disarmed since."""
+        return self.left.armed and self.right.armed
+
+    @property
+    def closed_loop_confirmed(self) -> bool:
+        """Both drives confirmed CLOSED_LOOP_CONTROL after the newest arming."""
+        return self.left.closed_loop_confirmed and self.right.closed_loop_confirmed
+
+    def counters(self) -> dict[str, int]:
+        """The run report's ``can`` section."""
+        return {
+            "frames_tx": self.frames_tx,
+            "frames_rx": self.frames_rx,
+            "frames_rejected": self.frames_rejected,
+            "frames_unknown": self.frames_unknown,
+            "frames_echo": self.frames_echo,
+            "send_errors": self.send_errors,
+            "setpoints_invalid": self.setpoints_invalid,
+        }

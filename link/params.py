@@ -1,0 +1,109 @@
+"""Configuration section of the wheel drives: TOML table ``[drives]``.
+
+Validated like :mod:`firmware_model.params` (frozen dataclass, every violation
+named by its key, "disabled" is ``None``). Build it from TOML with
+``firmware_model.config.section_from_mapping(DrivesConfig, table, "drives")``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from firmware_model.config import Violations, check, finite_positive, raise_if
+
+PROFILES = ("odrive-0.6", "odrive-0.5.6")
+INPUT_MODES = ("passthrough", "vel_ramp")
+SECTION = "drives"
+
+
+def _node_ok(x: object) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and 0 <= x <= 63
+
+
+@dataclass(frozen=True, slots=True)
+class DrivesConfig:
+    """The two ODrive axes that drive the wheels (left, right).
+
+    Attributes
+    ----------
+    profile
+        CANSimple protocol profile: ``"odrive-0.6"`` (Pro/S1/Micro) or
+        ``"odrive-0.5.6"`` (v3.x).
+    node_id_left, node_id_right
+        CAN node ids (0..63, distinct).
+    gear_ratio
+        Motor turns per wheel turn (> 0); encoder estimates are at the motor.
+        Wheel rad/s * gear_ratio / (2 pi) = motor turns/s.
+    direction_left, direction_right
+        +1 or -1: sign from "wheel forward" to "motor positive" (mirrored
+        motors on a diff-drive need -1 on one side).
+    input_mode
+        ``"passthrough"`` (our own limiter shapes the setpoint) or
+        ``"vel_ramp"`` (the drive also ramps, as a second line).
+    vel_ramp_rate_radps2
+        The drive's vel_ramp_rate at the wheel, for ``vel_ramp``; ``None`` =
+        the drive's own setting. CANSimple 0.5.6 cannot set it (USB only), so
+        the link does not send it: it configures the emulator and documents
+        what the real drive must be set to.
+    current_limit_a
+        Motor current limit sent with Set_Limits at arming.
+    arm_timeout_s
+        How long arming may wait for a heartbeat showing CLOSED_LOOP_CONTROL
+        before the drive reports ARM_TIMEOUT.
+    watchdog_timeout_s
+        The drive's comms watchdog timeout, ``None`` = watchdog off. Not sent
+        over CANSimple (0.5.6 has no setter): the emulator uses it and the real
+        drive must be configured to it. Keep it above the control period and
+        at least twice the heartbeat period (100 ms by default) so arming can
+        be confirmed before it fires.
+    """
+
+    profile: str = "odrive-0.6"
+    node_id_left: int = 0
+    node_id_right: int = 1
+    gear_ratio: float = 1.0
+    direction_left: int = 1
+    direction_right: int = 1
+    input_mode: str = "passthrough"
+    vel_ramp_rate_radps2: float | None = None
+    current_limit_a: float = 10.0
+    arm_timeout_s: float = 1.0
+    watchdog_timeout_s: float | None = 0.25
+
+    def __post_init__(self) -> None:
+        v: Violations = []
+        check(v, "profile", self.profile in PROFILES,
+              f"must be one of {PROFILES}, got {self.profile!r}")
+        check(v, "node_id_left", _node_ok(self.node_id_left),
+              f"must be an integer in 0..63, got {self.node_id_left!r}")
+        check(v, "node_id_right", _node_ok(self.node_id_right),
+              f"must be an integer in 0..63, got {self.node_id_right!r}")
+        check(v, "node_id_right", self.node_id_left != self.node_id_right,
+              "must differ from node_id_left (duplicate node ids crash the bus)")
+        check(v, "gear_ratio", finite_positive(self.gear_ratio), "must be > 0")
+        for name in ("direction_left", "direction_right"):
+            val = getattr(self, name)
+            check(v, name, val in (1, -1) and not isinstance(val, bool),
+                  f"must be +1 or -1, got {val!r}")
+        check(v, "input_mode", self.input_mode in INPUT_MODES,
+              f"must be one of {INPUT_MODES}, got {self.input_mode!r}")
+        check(v, "vel_ramp_rate_radps2",
+              self.vel_ramp_rate_radps2 is None or finite_positive(self.vel_ramp_rate_radps2),
+              "must be > 0 or absent (the drive's own setting)")
+        check(v, "current_limit_a", finite_positive(self.current_limit_a), "must be > 0")
+        check(v, "arm_timeout_s", finite_positive(self.arm_timeout_s), "must be > 0")
+        check(v, "watchdog_timeout_s",
+              self.watchdog_timeout_s is None or finite_positive(self.watchdog_timeout_s),
+              "must be > 0 or absent (watchdog off)")
+        raise_if(v)
+
+    @property
+    def node_ids(self) -> tuple[int, int]:
+        """(left, right) node ids."""
+        return (self.node_id_left, self.node_id_right)
+
+    @property
+    def directions(self) -> tuple[int, int]:
+        """(left, right) direction signs."""
+        return (self.direction_left, self.direction_right)
+

@@ -1,0 +1,362 @@
+"""CANSimple codec: golden vectors computed by hand, cross-check with ODrive's DBC, decode rules."""
+
+from __future__ import annotations
+
+import math
+import struct
+from pathlib import Path
+
+import can
+import cantools
+import pytest
+
+from link import dbcgen
+from link.cansimple import (
+    PROFILES,
+    AxisState,
+    Cmd,
+    ControlMode,
+    EncodeError,
+    InputMode,
+    dbc_path,
+    get_codec,
+)
+from link.errors import DecodeError, LinkError
+
+from link_helpers import frame
+
+VENDOR_DBC = Path("/work/shared/external/odrive-cansimple-0.5.6.dbc")
+
+
+# Golden vectors: (profile or None for both, node, cmd, values, id, data hex).
+# Derivations (f32 bit patterns, little-endian byte order on the wire):
+#   id = node << 5 | cmd_id.
+#   1.5   = 0x3FC00000 -> 00 00 c0 3f      2.0  = 0x40000000 -> 00 00 00 40
+#   10.0  = 0x41200000 -> 00 00 20 41      -2.5 = 0xC0200000 -> 00 00 20 c0
+#   0.25  = 0x3E800000 -> 00 00 80 3e      24.0 = 0x41C00000 -> 00 00 c0 41
+#   -1.5  = 0xBFC00000 -> 00 00 c0 bf      0.0  -> 00 00 00 00
+#   u32 8 -> 08 00 00 00; u32 0x800 -> 00 08 00 00; u32 0x02000000 -> 00 00 00 02.
+GOLDEN = [
+    # Set_Input_Vel 1.5 turns/s to node 1: id 1<<5|0x0D = 0x02D (the issue's own example).
+    (None, 1, Cmd.SET_INPUT_VEL, {"input_vel": 1.5, "input_torque_ff": 0.0},
+     0x02D, "0000c03f00000000"),
+    # Set_Axis_State(CLOSED_LOOP_CONTROL=8) to node 0: id 0x007, u32 then 4 pad bytes.
+    (None, 0, Cmd.SET_AXIS_STATE, {"axis_requested_state": 8}, 0x007, "0800000000000000"),
+    # Set_Axis_State(IDLE=1) to node 1: id 0x027.
+    (None, 1, Cmd.SET_AXIS_STATE, {"axis_requested_state": 1}, 0x027, "0100000000000000"),
+    # Set_Controller_Mode(VELOCITY=2, VEL_RAMP=2) to node 1: id 0x02B.
+    (None, 1, Cmd.SET_CONTROLLER_MODE, {"control_mode": 2, "input_mode": 2},
+     0x02B, "0200000002000000"),
+    # Set_Limits(2.0 turns/s, 10.0 A) to node 0: id 0x00F.
+    (None, 0, Cmd.SET_LIMITS, {"velocity_limit": 2.0, "current_limit": 10.0},
+     0x00F, "0000004000002041"),
+    # Estop to node 1: id 1<<5|0x02 = 0x022, no payload.
+    (None, 1, Cmd.ESTOP, {}, 0x022, ""),
+    # Get_Encoder_Estimates(-2.5 turns, 0.25 turns/s) from node 1: id 0x029.
+    (None, 1, Cmd.GET_ENCODER_ESTIMATES, {"pos_estimate": -2.5, "vel_estimate": 0.25},
+     0x029, "000020c00000803e"),
+    # Get_Bus_Voltage_Current(24.0 V, -1.5 A) from node 0: id 0x017.
+    (None, 0, Cmd.GET_BUS_VOLTAGE_CURRENT, {"bus_voltage": 24.0, "bus_current": -1.5},
+     0x017, "0000c0410000c0bf"),
+    # 0.6 Clear_Errors(identify=0) to node 1: id 1<<5|0x18 = 0x038, one byte.
+    ("odrive-0.6", 1, Cmd.CLEAR_ERRORS, {"identify": 0}, 0x038, "00"),
+    # 0.5.6 Clear_Errors to node 1: same id, no payload.
+    ("odrive-0.5.6", 1, Cmd.CLEAR_ERRORS, {}, 0x038, ""),
+    # 0.6 Heartbeat from node 1: error ESTOP_REQUESTED 0x02000000, state IDLE 1,
+    # procedure_result DISARMED 3, trajectory_done bit 48 (byte 6 bit 0): id 0x021.
+    ("odrive-0.6", 1, Cmd.HEARTBEAT, {"axis_error": 0x02000000, "axis_state": 1,
+                                      "procedure_result": 3, "trajectory_done_flag": 1},
+     0x021, "0000000201030100"),
+    # 0.5.6 Heartbeat from node 0: error WATCHDOG 0x800, state IDLE, motor flag (byte 5
+    # bit 0) 1, encoder flag 0, controller flag (byte 7 bit 0) 1, trajectory done (byte 7
+    # bit 7) 1 -> byte 7 = 0x81: id 0x001.
+    ("odrive-0.5.6", 0, Cmd.HEARTBEAT, {"axis_error": 0x800, "axis_state": 1,
+                                        "motor_error_flag": 1, "encoder_error_flag": 0,
+                                        "controller_error_flag": 1, "trajectory_done_flag": 1},
+     0x001, "0008000001010081"),
+    # 0.6 Get_Error from node 1: active WATCHDOG 0x01000000, disarm_reason the same: id 0x023.
+    ("odrive-0.6", 1, Cmd.GET_ERROR, {"active_errors": 0x01000000, "disarm_reason": 0x01000000},
+     0x023, "0000000100000001"),
+    # 0.5.6 Get_Motor_Error from node 0, 64 bit: bit 32 and bit 1 = 0x1_0000_0002: id 0x003.
+    ("odrive-0.5.6", 0, Cmd.GET_MOTOR_ERROR, {"motor_error": 0x1_0000_0002},
+     0x003, "0200000001000000"),
+    # 0.6 Get_Version from node 0: protocol 2, hw 4.4.58 (0x3a), fw 0.6.10 (0x0a), released.
+    ("odrive-0.6", 0, Cmd.GET_VERSION, {
+        "protocol_version": 2, "hw_version_major": 4, "hw_version_minor": 4,
+        "hw_version_variant": 58, "fw_version_major": 0, "fw_version_minor": 6,
+        "fw_version_revision": 10, "fw_version_unreleased": 0},
+     0x000, "0204043a00060a00"),
+]
+
+
+def _golden_cases() -> list[tuple[str, int, Cmd, dict[str, float], int, str]]:
+    cases = []
+    for prof, node, cmd, values, fid, data in GOLDEN:
+        for p in PROFILES if prof is None else (prof,):
+            cases.append((p, node, cmd, values, fid, data))
+    return cases
+
+
+GOLDEN_IDS = [f"{c[0]}-{c[2]}-node{c[1]}" for c in _golden_cases()]
+
+
+@pytest.mark.parametrize(("profile", "node", "cmd", "values", "fid", "data"), _golden_cases(),
+                         ids=GOLDEN_IDS)
+def test_encode_golden_vector_matches_hand_computed_bytes(profile, node, cmd, values, fid, data):
+    msg = get_codec(profile).encode(node, cmd, values)
+    assert msg.arbitration_id == fid
+    assert not msg.is_extended_id and not msg.is_remote_frame
+    assert bytes(msg.data).hex() == data
+
+
+@pytest.mark.parametrize(("profile", "node", "cmd", "values", "fid", "data"), _golden_cases(),
+                         ids=GOLDEN_IDS)
+def test_decode_golden_vector_gives_hand_computed_values(profile, node, cmd, values, fid, data):
+    d = get_codec(profile).decode(frame(fid, bytes.fromhex(data)))
+    assert d is not None
+    assert (d.node_id, d.cmd, d.is_request) == (node, cmd, False)
+    assert dict(d.values) == values
+
+
+def test_every_message_of_every_profile_has_a_golden_vector():
+    covered = {(c[0], c[2]) for c in _golden_cases()}
+    for p in PROFILES:
+        assert {(p, cmd) for cmd in get_codec(p).commands} <= covered
+
+
+# --------------------------------------------------------------- vendor DBC
+def _vendor_db() -> cantools.database.can.Database:
+    if not VENDOR_DBC.exists():
+        pytest.skip(f"ODrive's vendor DBC not found at {VENDOR_DBC} (shared/external missing)")
+    return cantools.database.load_file(str(VENDOR_DBC))
+
+
+# Messages the vendor 0.5.6 DBC describes with the same layout as ours.  For 0.6 only
+# the common subset applies, and the heartbeat only in bytes 0..4.
+_VENDOR_SAME = {Cmd.SET_INPUT_VEL, Cmd.SET_AXIS_STATE, Cmd.SET_CONTROLLER_MODE, Cmd.SET_LIMITS,
+                Cmd.GET_ENCODER_ESTIMATES, Cmd.GET_BUS_VOLTAGE_CURRENT}
+
+
+_VENDOR_CASES = [c for c in _golden_cases()
+                 if c[0] == "odrive-0.5.6" or c[2] in _VENDOR_SAME | {Cmd.HEARTBEAT, Cmd.ESTOP}]
+
+
+@pytest.mark.parametrize(("profile", "node", "cmd", "values", "fid", "data"), _VENDOR_CASES,
+                         ids=[f"{c[0]}-{c[2]}-node{c[1]}" for c in _VENDOR_CASES])
+def test_golden_frame_decodes_to_same_values_with_odrive_vendor_dbc(profile, node, cmd, values,
+                                                                    fid, data):
+    vendor = _vendor_db()
+    if cmd == Cmd.ESTOP:
+        with pytest.raises(KeyError):  # documented quirk 1: Estop is missing from the vendor DBC
+            vendor.get_message_by_frame_id(fid)
+        return
+    vmsg = vendor.get_message_by_frame_id(fid)
+    assert vmsg.name == f"Axis{node}_{cmd}"
+    got = {k.lower(): v for k, v in
+           vmsg.decode(bytes.fromhex(data), decode_choices=False).items()}
+    if profile == "odrive-0.6" and cmd == Cmd.HEARTBEAT:
+        expected = {k: values[k] for k in ("axis_error", "axis_state")}
+        got = {k: got[k] for k in expected}
+    elif cmd == Cmd.GET_MOTOR_ERROR:
+        # quirk 3: the vendor DBC declares 32 bits; it sees the low half of our 64.
+        expected = {"motor_error": values["motor_error"] & 0xFFFF_FFFF}
+    else:
+        expected = values
+    assert got == expected
+
+
+def test_vendor_dbc_encodes_set_input_vel_like_ours():
+    vendor = _vendor_db()
+    data = vendor.encode_message("Axis1_Set_Input_Vel", {"Input_Vel": 1.5, "Input_Torque_FF": 0.0})
+    assert bytes(data) == bytes(get_codec("odrive-0.5.6").set_input_vel(1, 1.5).data)
+
+
+# ------------------------------------------------------------- DBC contents
+@pytest.mark.parametrize("profile", PROFILES)
+def test_committed_dbc_equals_generator_output(profile):
+    # fails when link/dbcgen.py was edited without `python -m link.dbcgen`
+    assert dbc_path(profile).read_text(encoding="ascii") == dbcgen.render(profile)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_dbc_covers_every_node_with_the_id_rule(profile):
+    db = cantools.database.load_file(str(dbc_path(profile)), strict=True)
+    cmds = {m.cmd_id for m in dbcgen.messages(profile)}
+    assert {m.frame_id for m in db.messages} == {n << 5 | c for n in range(64) for c in cmds}
+    assert all(not m.is_extended_frame for m in db.messages)
+    assert db.get_message_by_name("Axis63_Estop").frame_id == 63 << 5 | 0x02
+
+
+def test_dbc_0_5_6_fixes_vendor_quirks():
+    db = cantools.database.load_file(str(dbc_path("odrive-0.5.6")))
+    sig = {s.name: s for s in db.get_message_by_name("Axis0_Set_Input_Vel").signals}
+    assert (sig["Input_Vel"].unit, sig["Input_Torque_FF"].unit) == ("turns/s", "Nm")
+    assert db.get_message_by_name("Axis0_Get_Motor_Error").signals[0].length == 64
+    assert db.get_message_by_name("Axis0_Estop").length == 0
+
+
+def test_get_codec_compiles_once_per_profile():
+    assert get_codec("odrive-0.6") is get_codec("odrive-0.6")
+    assert get_codec("odrive-0.6") is not get_codec("odrive-0.5.6")
+    assert get_codec() is get_codec("odrive-0.6")
+
+
+def test_unknown_profile_raises_link_error():
+    with pytest.raises(LinkError):
+        get_codec("odrive-9")
+
+
+# ----------------------------------------------------- typed encoders agree
+@pytest.mark.parametrize("profile", PROFILES)
+def test_typed_encoders_equal_generic_cantools_encode(profile):
+    c = get_codec(profile)
+    pairs = [
+        (c.set_input_vel(5, -3.25, 0.5),
+         c.encode(5, Cmd.SET_INPUT_VEL, {"input_vel": -3.25, "input_torque_ff": 0.5})),
+        (c.set_axis_state(63, AxisState.CLOSED_LOOP_CONTROL),
+         c.encode(63, Cmd.SET_AXIS_STATE, {"axis_requested_state": 8})),
+        (c.set_controller_mode(2, ControlMode.VELOCITY_CONTROL, InputMode.PASSTHROUGH),
+         c.encode(2, Cmd.SET_CONTROLLER_MODE, {"control_mode": 2, "input_mode": 1})),
+        (c.set_limits(7, 3.0, 12.5),
+         c.encode(7, Cmd.SET_LIMITS, {"velocity_limit": 3.0, "current_limit": 12.5})),
+        (c.estop(9), c.encode(9, Cmd.ESTOP, {})),
+        (c.encoder_estimates(1, 100.5, -0.125),
+         c.encode(1, Cmd.GET_ENCODER_ESTIMATES, {"pos_estimate": 100.5, "vel_estimate": -0.125})),
+        (c.bus_voltage_current(1, 48.0, 2.0),
+         c.encode(1, Cmd.GET_BUS_VOLTAGE_CURRENT, {"bus_voltage": 48.0, "bus_current": 2.0})),
+        (c.clear_errors(3),
+         c.encode(3, Cmd.CLEAR_ERRORS, {"identify": 0} if profile == "odrive-0.6" else {})),
+    ]
+    for typed, generic in pairs:
+        assert typed.arbitration_id == generic.arbitration_id
+        assert bytes(typed.data) == bytes(generic.data)
+        assert typed.dlc == generic.dlc
+
+
+def test_clear_errors_identify_only_in_0_6():
+    assert bytes(get_codec("odrive-0.6").clear_errors(0, identify=True).data) == b"\x01"
+    with pytest.raises(EncodeError):
+        get_codec("odrive-0.5.6").clear_errors(0, identify=True)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_heartbeat_encoder_rejects_fields_of_the_other_profile(profile):
+    c = get_codec(profile)
+    with pytest.raises(EncodeError):
+        if profile == "odrive-0.6":
+            c.heartbeat(0, 0, 1, motor_error_flag=True)
+        else:
+            c.heartbeat(0, 0, 1, procedure_result=1)
+
+
+# ------------------------------------------------------------------ requests
+@pytest.mark.parametrize("profile", PROFILES)
+def test_request_is_rtr_with_reply_dlc_and_decodes_as_request(profile):
+    c = get_codec(profile)
+    for cmd in (Cmd.GET_ENCODER_ESTIMATES, Cmd.GET_BUS_VOLTAGE_CURRENT):
+        req = c.request(1, cmd)
+        assert req.is_remote_frame and req.dlc == 8 and req.arbitration_id == 1 << 5 | int(
+            {Cmd.GET_ENCODER_ESTIMATES: 0x09, Cmd.GET_BUS_VOLTAGE_CURRENT: 0x17}[cmd])
+        d = c.decode(req)
+        assert d is not None and d.is_request and d.cmd == cmd and d.node_id == 1
+        assert dict(d.values) == {}
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_empty_data_frame_on_get_id_decodes_as_request(profile):
+    # both firmware lines answer a DLC-0 data frame like an RTR (reference 1.6)
+    d = get_codec(profile).decode(frame(0x029, b""))
+    assert d is not None and d.is_request and d.cmd == Cmd.GET_ENCODER_ESTIMATES
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_request_of_heartbeat_or_command_is_refused(profile):
+    c = get_codec(profile)
+    for cmd in (Cmd.HEARTBEAT, Cmd.SET_INPUT_VEL, Cmd.ESTOP):
+        with pytest.raises(EncodeError):
+            c.request(0, cmd)
+
+
+# -------------------------------------------------------------- decode rules
+@pytest.mark.parametrize("profile", PROFILES)
+def test_unknown_and_extended_ids_decode_to_none(profile):
+    c = get_codec(profile)
+    assert c.decode(frame(0x1E, bytes(8))) is None            # cmd 0x1E: unused in both lines
+    assert c.decode(frame(0x014, bytes(8))) is None           # Get_Iq: not in our DBCs
+    assert c.decode(frame(0x02D, bytes(8), extended=True)) is None  # 29-bit: not CANSimple here
+
+
+def test_profile_specific_ids_are_unknown_in_the_other_profile():
+    assert get_codec("odrive-0.5.6").decode(frame(0x000, bytes(8))) is None  # Get_Version
+    d6 = get_codec("odrive-0.6").decode(frame(0x003, bytes(8)))
+    d5 = get_codec("odrive-0.5.6").decode(frame(0x003, bytes(8)))
+    assert d6 is not None and d6.cmd == Cmd.GET_ERROR
+    assert d5 is not None and d5.cmd == Cmd.GET_MOTOR_ERROR
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_error_frame_and_fd_frame_raise_decode_error(profile):
+    c = get_codec(profile)
+    with pytest.raises(DecodeError):
+        c.decode(can.Message(is_error_frame=True))
+    with pytest.raises(DecodeError):
+        c.decode(can.Message(arbitration_id=0x02D, data=bytes(8), is_fd=True,
+                             is_extended_id=False))
+
+
+def test_axis_state_5_is_legal_in_0_6_and_not_in_0_5_6():
+    # 5 (SENSORLESS_CONTROL) exists only in the 0.6 enumeration (vendor 0.5.6 table skips it)
+    hb = bytes([0, 0, 0, 0, 5, 0, 0, 0])
+    assert get_codec("odrive-0.6").decode(frame(0x001, hb)).values["axis_state"] == 5
+    with pytest.raises(DecodeError):
+        get_codec("odrive-0.5.6").decode(frame(0x001, hb))
+
+
+@pytest.mark.parametrize(("profile", "fid", "data"), [
+    ("odrive-0.6", 0x001, struct.pack("<IBBBB", 0, 17, 0, 0, 0)),    # axis_state 17 > 16
+    ("odrive-0.5.6", 0x001, struct.pack("<IBBBB", 0, 14, 0, 0, 0)),  # axis_state 14 > 13
+    ("odrive-0.6", 0x001, struct.pack("<IBBBB", 0, 8, 16, 0, 0)),    # procedure_result 16
+    ("odrive-0.6", 0x007, struct.pack("<II", 99, 0)),                # requested state 99
+    ("odrive-0.6", 0x00B, struct.pack("<II", 4, 1)),                 # control_mode 4
+    ("odrive-0.5.6", 0x00B, struct.pack("<II", 2, 9)),               # input_mode 9
+    ("odrive-0.6", 0x00F, struct.pack("<ff", -1.0, 10.0)),           # negative vel limit
+    ("odrive-0.5.6", 0x00F, struct.pack("<ff", 2.0, -0.5)),          # negative current limit
+    ("odrive-0.6", 0x018, b"\x02"),                                  # identify must be 0/1
+])
+def test_out_of_range_value_raises_decode_error(profile, fid, data):
+    with pytest.raises(DecodeError):
+        get_codec(profile).decode(frame(fid, data))
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_encode_rejects_bad_node_command_keys_and_values(profile):
+    c = get_codec(profile)
+    bad = [
+        (64, Cmd.ESTOP, {}), (-1, Cmd.ESTOP, {}), (True, Cmd.ESTOP, {}),
+        (0, "Set_Input_Torque", {"input_torque": 1.0}),
+        (0, Cmd.SET_INPUT_VEL, {"input_vel": 1.0}),
+        (0, Cmd.SET_INPUT_VEL, {"input_vel": 1.0, "input_torque_ff": 0.0, "x": 1}),
+        (0, Cmd.SET_INPUT_VEL, {"input_vel": math.nan, "input_torque_ff": 0.0}),
+        (0, Cmd.SET_INPUT_VEL, {"input_vel": math.inf, "input_torque_ff": 0.0}),
+        (0, Cmd.SET_INPUT_VEL, {"input_vel": 1e39, "input_torque_ff": 0.0}),
+        (0, Cmd.SET_AXIS_STATE, {"axis_requested_state": 42}),
+        (0, Cmd.SET_AXIS_STATE, {"axis_requested_state": 8.5}),
+        (0, Cmd.SET_LIMITS, {"velocity_limit": -1.0, "current_limit": 1.0}),
+    ]
+    for node, cmd, values in bad:
+        with pytest.raises(EncodeError):
+            c.encode(node, cmd, values)
+    with pytest.raises(EncodeError):
+        c.set_input_vel(0, math.nan)
+    with pytest.raises(EncodeError):
+        c.set_input_vel(0, 1e39)
+    with pytest.raises(EncodeError):
+        c.set_input_vel(64, 1.0)
+    with pytest.raises(EncodeError):
+        c.set_limits(0, -1.0, 1.0)
+    with pytest.raises(EncodeError):
+        c.set_axis_state(0, 42)
+    with pytest.raises(EncodeError):
+        c.set_controller_mode(0, 2, 9)
+    with pytest.raises(EncodeError):
+        c.encoder_estimates(0, math.inf, 0.0)
