@@ -1,0 +1,102 @@
+"""End-to-end runs of the harness: ideal and realistic plants in simulated time."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+import can
+from hil_sim.cli import main
+from hil_sim.config import load_config
+from hil_sim.harness import RunOptions, run
+from hil_sim.trace import TRACE_COLUMNS
+
+CONTRACT_COLUMNS = ("k", "t_s", "law", "x1_m", "x2_m", "theta_rad", "x1_est_m", "x2_est_m",
+                    "theta_est_rad", "x1d_m", "x2d_m", "thetad_rad", "e1_full", "e2_full", "e1_comp",
+                    "u1_mps", "u2_radps", "wheel_left_cmd_radps", "wheel_right_cmd_radps")
+
+NO_LIMITS = ["robot.max_wheel_speed_radps=none", "robot.max_wheel_accel_radps2=none"]
+
+
+def _run(tmp_path: Path, name: str, overrides: list[str], *, plant: str = "ideal") -> dict:
+    cfg = load_config(None, overrides)
+    result = run(cfg, RunOptions(plant=plant, clock="sim", out_dir=tmp_path / name,
+                                 progress=False, plot=False))
+    return result.report
+
+
+def test_run_cli_ideal_sim_writes_report_and_trace_with_contract_names(tmp_path: Path) -> None:
+    out = tmp_path / "cli"
+    rc = main(["run", "--plant", "ideal", "--clock", "sim", "--no-progress", "--no-plot",
+               "--out", str(out), "--set", "scenario.duration_s=3.0",
+               "--set", "controller.poles_full_1=[0.3,0.7]"])
+    assert rc == 0
+    report = json.loads((out / "report.json").read_text())
+    for key in ("scenario", "controller", "period_s", "steps", "tracking", "commutation", "limits"):
+        assert key in report
+    for key in ("rms_position_error_m", "max_position_error_m", "final_position_error_m",
+                "rms_cross_track_error_m", "max_cross_track_error_m", "final_cross_track_error_m",
+                "rms_heading_error_rad"):
+        assert isinstance(report["tracking"][key], float)
+    assert set(report["commutation"]) >= {"switches", "steps_full", "steps_complementary"}
+    assert set(report["limits"]) >= {"saturated_steps", "peak_wheel_speed_radps"}
+    assert report["config"]["controller"]["poles_full_1"] == [0.3, 0.7]
+    with open(out / "trace.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0].keys())[:len(CONTRACT_COLUMNS)] == CONTRACT_COLUMNS
+    assert tuple(rows[0].keys()) == TRACE_COLUMNS
+    # One row per cycle, k = 0, 1, 2, ... with no gap; 3 s at T = 0.05 s is 60 steps.
+    assert [int(r["k"]) for r in rows] == list(range(len(rows)))
+    assert report["steps"] == 60
+
+
+@pytest.mark.parametrize("kind", ["circle", "figure8"])
+def test_ideal_plant_without_limits_tracks_to_rounding_from_an_offset(tmp_path: Path, kind: str) -> None:
+    report = _run(tmp_path, kind, [f"scenario.kind={kind}", "scenario.initial_offset_x2_m=0.1",
+                                   *NO_LIMITS])
+    assert report["completed"]
+    assert report["tracking"]["final_position_error_m"] < 1e-9
+    assert report["commutation"]["switches"] < 50
+
+
+def test_ideal_plant_on_a_line_keeps_the_lateral_offset(tmp_path: Path) -> None:
+    # Theorem 4.7 case 1: w_tilde is active on a straight line and the
+    # cross-track offset is never corrected (equations.md).
+    report = _run(tmp_path, "line", ["scenario.kind=line", "scenario.initial_offset_x2_m=0.1", *NO_LIMITS])
+    assert report["tracking"]["final_cross_track_error_m"] == pytest.approx(0.1, abs=1e-9)
+
+
+def test_bad_config_value_exits_2_naming_the_key(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["run", "--plant", "ideal", "--clock", "sim", "--out", str(tmp_path / "x"),
+               "--set", "controller.poles_full_2=[0.5,1.5,0.2]"])
+    assert rc == 2
+    assert "controller.poles_full_2" in capsys.readouterr().err
+
+
+def test_realistic_sim_twice_with_one_seed_gives_byte_identical_traces(tmp_path: Path) -> None:
+    noise = ["scenario.duration_s=4.0", "emulator.encoder_pos_noise_counts=2.0", "seed=7"]
+    _run(tmp_path, "a", noise, plant="realistic")
+    _run(tmp_path, "b", noise, plant="realistic")
+    _run(tmp_path, "c", [*noise[:-1], "seed=8"], plant="realistic")
+    a = (tmp_path / "a" / "trace.csv").read_bytes()
+    assert a == (tmp_path / "b" / "trace.csv").read_bytes()
+    assert a != (tmp_path / "c" / "trace.csv").read_bytes()
+
+
+def test_realistic_can_counters_match_the_can_log(tmp_path: Path) -> None:
+    report = _run(tmp_path, "log", ["scenario.duration_s=2.0"], plant="realistic")
+    c = report["can"]
+    records = list(can.LogReader(str(tmp_path / "log" / "can.log")))
+    tx = [m for m in records if not m.is_rx]
+    rx = [m for m in records if m.is_rx]
+    # Every frame the firmware sent is in the log once, and every frame it
+    # received (decoded, rejected or unknown) likewise.
+    assert len(tx) == c["frames_tx"]
+    assert len(rx) == c["frames_rx"] + c["frames_rejected"] + c["frames_unknown"]
+    assert c["log_records"] == len(records)
+    # The log is in time order.
+    stamps = [m.timestamp for m in records]
+    assert stamps == sorted(stamps)
