@@ -349,8 +349,8 @@ class DriveAxis:
         Armed: the setpoint is the clamped input (ramped at
         ``vel_ramp_rate`` in VEL_RAMP), the velocity follows it through the
         first-order lag, its change limited by the acceleration limit; an
-        overspeed (``|vel| > tolerance * vel_limit``) faults and disarms at
-        once. Disarmed: the wheel coasts down at ``idle_decel``. Position is
+        overspeed (``|vel| > tolerance * vel_limit`` entering a sub-step)
+        faults and disarms at once. Disarmed: the wheel coasts down at ``idle_decel``. Position is
         integrated with the trapezoid rule; the mean velocities returned are
         the ones that rule used, so the robot and the encoder see the same
         motion.
@@ -377,6 +377,9 @@ class DriveAxis:
             lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
             tripped = False
             while i < n:
+                if v > lim or v < -lim:  # the speed the drive measures entering this sub-step
+                    tripped = True
+                    break
                 if ramp:
                     sp = sp + r if target > sp + r else (sp - r if target < sp - r else target)
                 else:
@@ -392,9 +395,6 @@ class DriveAxis:
                 p += m * h
                 v = nv
                 i += 1
-                if nv > lim or nv < -lim:
-                    tripped = True
-                    break
             self.vel_setpoint_turns_per_s = sp
             if not self._supported:
                 self.unsupported_mode_steps += i
