@@ -130,10 +130,12 @@ def poles_from_gains_3(m2: float, m1: float, m0: float) -> tuple[float, float, f
     a, b, c = m2, -m1, m0  # z^3 + a z^2 + b z + c
     p = b - a * a / 3.0
     q = 2.0 * a * a * a / 27.0 - a * b / 3.0 + c
-    if p > 0.0 or 4.0 * p * p * p + 27.0 * q * q > 1e-12 * max(1.0, abs(p) ** 3):
+    # Three real roots iff 4 p^3 + 27 q^2 <= 0; the tolerance admits the
+    # rounding of (near-)repeated roots, where it is ~0 either side.
+    if 4.0 * p * p * p + 27.0 * q * q > 1e-12:
         raise ParameterError([("gains", f"m2={m2!r}, m1={m1!r}, m0={m0!r} give complex poles")])
     roots: list[float] = []
-    if p == 0.0:
+    if p >= 0.0:  # then p ~ 0 and q ~ 0: a triple root
         roots = [-a / 3.0 + math.copysign(abs(q) ** (1.0 / 3.0), -q)] * 3
     else:
         m = 2.0 * math.sqrt(-p / 3.0)

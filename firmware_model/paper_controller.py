@@ -197,6 +197,8 @@ class PaperController:
         self._th_last = th
         self._v2 = v2
         self._xi2 = w2
+        if not _isfinite(e1 + e2 + et1):  # only with absurd poses (~1e308 m)
+            e1, e2, et1 = (e if _isfinite(e) else 0.0 for e in (e1, e2, et1))
         return ControlOutput(w1, xi2, law, e1, e2, et1, False)
 
     def _fallback(self, law: str, e1: float, e2: float, et1: float) -> ControlOutput:

@@ -29,6 +29,14 @@ Shapes (``ScenarioConfig.kind``), all starting at ``t = 0``:
 ``csv``
     Poses from text (see :func:`parse_pose_csv`); the caller reads the file
     (this package does no I/O) and passes its text to :func:`build_reference`.
+    Interpolated linearly at ``k T``, the end poses held outside the file's
+    time span.
+
+The generated smooth shapes (figure8, waypoints, scurve) are made exact
+trajectories of the model (6) by :func:`plant_consistent`; lines and circles
+are exactly so already. CSV poses are used as given: if they are not a
+trajectory of (6) at period T (a pose sequence a differential drive cannot
+follow, or coarse samples interpolated), no law can null every error.
 """
 
 from __future__ import annotations
@@ -371,13 +379,13 @@ def build_reference(scenario: ScenarioConfig, period_s: float, *,
     xs, ys, ths = [p[0] for p in poses], [p[1] for p in poses], [p[2] for p in poses]
     if unwrap:
         ths = _unwrap(ths)
-    if scenario.kind not in ("line", "circle"):  # lines and arcs are exact chords already
-        xs, ys = plant_consistent(xs, ys, ths, period_s)
+    if scenario.kind not in ("line", "circle", "csv"):  # lines, arcs: exact chords already
+        xs, ys = plant_consistent(xs, ys, ths, anchor=-K_MIN)
     return Reference.from_samples(scenario.kind, period_s, n_steps, K_MIN, xs, ys, ths, natural)
 
 
 def plant_consistent(xs: Sequence[float], ys: Sequence[float], ths: Sequence[float],
-                     period_s: float) -> tuple[list[float], list[float]]:
+                     anchor: int = 0) -> tuple[list[float], list[float]]:
     """Positions re-integrated so the samples are a trajectory of the model (6).
 
     The robot's chord over a period always points along its mid heading
@@ -385,20 +393,24 @@ def plant_consistent(xs: Sequence[float], ys: Sequence[float], ths: Sequence[flo
     varies do not quite (by about ``ds**2 dkappa/ds / 12`` rad), and then no
     law can null every error: w_bar (11) nulls ``e1`` and ``e2`` and the
     along-track error is left to wander (~1e-5 m on the default figure-eight).
-    So the reference is a *robot* driven by (6) from the first sample:
-    ``u2 = (th[k+1] - th[k]) / T`` keeps the headings exactly, and ``u1`` is
-    chosen each step so the chord ends level (along ``gamma``) with the
-    target sample; what is left is a lateral departure from the target curve
-    that grows with the curvature rate (about 1e-7 m per step on the default
-    figure-eight).
+    So the reference is a *robot* driven by (6) through sample ``anchor``
+    (kept exactly), forward and backward: ``u2 = (th[k+1] - th[k]) / T`` keeps
+    the headings exactly, and ``u1`` is chosen each step so the chord ends
+    level (along ``gamma``) with the target sample. What is left is a lateral
+    departure from the target curve that grows with its curvature rate
+    (about 1e-7 m per step on the default figure-eight, 4e-6 m after the
+    default waypoints' two corners).
     """
-    T = period_s
-    qx, qy = [float(xs[0])], [float(ys[0])]
-    for k in range(len(xs) - 1):
-        w = (ths[k + 1] - ths[k]) / T
-        g = ths[k] + 0.5 * T * w
+    n = len(xs)
+    qx, qy = [float(v) for v in xs], [float(v) for v in ys]
+    for k in range(anchor, n - 1):          # forward from the anchor
+        g = 0.5 * (ths[k] + ths[k + 1])     # = th[k] + T u2 / 2
         cg, sg = math.cos(g), math.sin(g)
-        along = (xs[k + 1] - qx[-1]) * cg + (ys[k + 1] - qy[-1]) * sg   # = 2 u1 psi
-        qx.append(qx[-1] + along * cg)
-        qy.append(qy[-1] + along * sg)
+        along = (xs[k + 1] - qx[k]) * cg + (ys[k + 1] - qy[k]) * sg   # = 2 u1 psi
+        qx[k + 1], qy[k + 1] = qx[k] + along * cg, qy[k] + along * sg
+    for k in range(anchor - 1, -1, -1):     # backward from the anchor
+        g = 0.5 * (ths[k] + ths[k + 1])
+        cg, sg = math.cos(g), math.sin(g)
+        along = (qx[k + 1] - xs[k]) * cg + (qy[k + 1] - ys[k]) * sg
+        qx[k], qy[k] = qx[k + 1] - along * cg, qy[k + 1] - along * sg
     return qx, qy

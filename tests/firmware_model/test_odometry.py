@@ -1,0 +1,121 @@
+"""Golden and property tests of exact-arc encoder odometry.
+
+Geometry throughout: wheel radius r = 0.05 m, track width b = 0.30 m, so a
+wheel angle of phi rad rolls r phi metres, and the heading turns by
+r (phi_right - phi_left) / b.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from firmware_model.odometry import EncoderOdometry, integrate_arc, wrapped_delta
+
+R, B = 0.05, 0.30
+
+
+def approx_pose(x1: float, x2: float, th: float) -> tuple:
+    return (pytest.approx(x1, abs=1e-12), pytest.approx(x2, abs=1e-12), pytest.approx(th, abs=1e-12))
+
+
+@pytest.mark.parametrize("phi, heading, expected", [
+    # Both wheels +2 rad: 0.1 m along the heading, no turn.
+    (2.0, 0.0, (0.1, 0.0, 0.0)),
+    (2.0, math.pi / 2, (0.0, 0.1, math.pi / 2)),
+    # Both wheels -2 rad: 0.1 m backwards.
+    (-2.0, 0.0, (-0.1, 0.0, 0.0)),
+])
+def test_straight_runs_both_directions(phi: float, heading: float, expected: tuple) -> None:
+    assert integrate_arc(0.0, 0.0, heading, phi, phi, R, B) == approx_pose(*expected)
+
+
+@pytest.mark.parametrize("left, right, dth", [(-3.0, 3.0, 1.0), (3.0, -3.0, -1.0)])
+def test_spin_in_place_both_directions(left: float, right: float, dth: float) -> None:
+    # Mean arc 0, dtheta = 0.05 * (right - left) / 0.3 = +-1 rad; position fixed.
+    assert integrate_arc(0.2, -0.1, 0.5, left, right, R, B) == approx_pose(0.2, -0.1, 0.5 + dth)
+
+
+def test_quarter_arc_forward_left() -> None:
+    # Midpoint radius 1 m, quarter turn: the right wheel runs (1 + b/2) pi/2,
+    # the left (1 - b/2) pi/2, so dtheta = (pi/2)(1.15 - 0.85)/0.3 = pi/2 and
+    # the mean arc is pi/2. Around the centre (0, 1) from the origin heading
+    # +X1: ends at (1, 1) heading pi/2.
+    right = 1.15 * (math.pi / 2) / R
+    left = 0.85 * (math.pi / 2) / R
+    assert integrate_arc(0.0, 0.0, 0.0, left, right, R, B) == approx_pose(1.0, 1.0, math.pi / 2)
+
+
+def test_quarter_arc_reversing() -> None:
+    # The same wheel angles negated: mean arc -pi/2, dtheta = -pi/2. The chord
+    # is 2 d sin(dth/2)/dth = 2 (-pi/2)(-sqrt(2)/2)/(-pi/2) = -sqrt(2), along
+    # gamma = -pi/4: (-1, +1). Backing round the same circle (centre (0, 1)),
+    # heading -pi/2.
+    right = -1.15 * (math.pi / 2) / R
+    left = -0.85 * (math.pi / 2) / R
+    assert integrate_arc(0.0, 0.0, 0.0, left, right, R, B) == approx_pose(-1.0, 1.0, -math.pi / 2)
+
+
+def test_quarter_arc_forward_right() -> None:
+    # Mirror image of the left arc: left wheel on the outside; centre (0, -1):
+    # ends at (1, -1) heading -pi/2.
+    left = 1.15 * (math.pi / 2) / R
+    right = 0.85 * (math.pi / 2) / R
+    assert integrate_arc(0.0, 0.0, 0.0, left, right, R, B) == approx_pose(1.0, -1.0, -math.pi / 2)
+
+
+def test_int32_counter_wrap_forward_and_backward() -> None:
+    # Signed int32 counts, 8192 counts per wheel turn. Forward: 2**31 - 100 ->
+    # -2**31 + 100 is +200 counts (through the wrap), i.e. 200/8192 turn =
+    # 0.15340 rad, rolling 0.05 * 0.15340 = 7.670e-3 m straight ahead.
+    rad_per_count = 2 * math.pi / 8192
+    odo = EncoderOdometry(R, B, rad_per_unit=rad_per_count, counter_modulus=2 ** 32)
+    odo.update(2 ** 31 - 100, 2 ** 31 - 100)
+    x1, x2, th = odo.update(-2 ** 31 + 100, -2 ** 31 + 100)
+    assert (x1, x2, th) == approx_pose(R * 200 * rad_per_count, 0.0, 0.0)
+    # And back through the wrap the other way: -200 counts, home again.
+    assert odo.update(2 ** 31 - 100, 2 ** 31 - 100) == approx_pose(0.0, 0.0, 0.0)
+
+
+def test_turns_counter_in_unit_interval_wraps_both_ways() -> None:
+    # Angle in turns kept in [0, 1): 0.95 -> 0.05 is +0.1 turn (0.2 pi rad,
+    # 0.05 * 0.2 pi = 0.031416 m); 0.05 -> 0.95 is -0.1 turn.
+    odo = EncoderOdometry(R, B, rad_per_unit=2 * math.pi, counter_modulus=1.0)
+    odo.update(0.95, 0.95)
+    assert odo.update(0.05, 0.05)[0] == pytest.approx(R * 0.2 * math.pi, abs=1e-12)
+    assert odo.update(0.95, 0.95)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_wrapped_delta_examples() -> None:
+    assert wrapped_delta(-2 ** 31 + 5, 2 ** 31 - 10, 2 ** 32) == 15
+    assert wrapped_delta(0.01, 0.98, 1.0) == pytest.approx(0.03, abs=1e-15)
+    assert wrapped_delta(5.0, 2.0, None) == 3.0
+
+
+def test_first_update_is_the_origin_and_bad_counts_are_rejected() -> None:
+    odo = EncoderOdometry(R, B)
+    odo.reset(1.0, 2.0, 0.3)
+    assert odo.update(100.0, -50.0) == (1.0, 2.0, 0.3)       # origin only
+    assert odo.update(math.nan, -50.0) == (1.0, 2.0, 0.3)
+    assert odo.rejected == 1
+    # Next good reading carries the whole increment: +2 rad each, 0.1 m.
+    x1, x2, th = odo.update(102.0, -48.0)
+    assert (x1, x2, th) == approx_pose(1.0 + 0.1 * math.cos(0.3), 2.0 + 0.1 * math.sin(0.3), 0.3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(left=st.floats(-40.0, 40.0), right=st.floats(-40.0, 40.0), n=st.integers(2, 50),
+       th=st.floats(-4.0, 4.0))
+def test_many_small_increments_equal_one_large_one(left: float, right: float, n: int,
+                                                   th: float) -> None:
+    # Exact arcs compose: n equal increments of a constant-speed motion land
+    # where the single total increment does (Euler-style odometry would not).
+    pose = (0.0, 0.0, th)
+    for _ in range(n):
+        pose = integrate_arc(*pose, left / n, right / n, R, B)
+    whole = integrate_arc(0.0, 0.0, th, left, right, R, B)
+    for a, b in zip(pose, whole):
+        assert a == pytest.approx(b, abs=1e-11)
