@@ -395,6 +395,14 @@ class DrivePair:
             self._send(self.codec.estop(client.node_id), now_s)
             client.mark_disarmed()
 
+    def clear_errors(self, now_s: float) -> None:
+        """Clear_Errors to both drives (identify off); arming state is unchanged.
+
+        The drives stay IDLE afterwards; :meth:`arm` clears errors itself.
+        """
+        for client in self.clients:
+            self._send(self.codec.clear_errors(client.node_id), now_s)
+
     def request(self, cmd: Cmd, now_s: float) -> None:
         """RTR request of a Get_ message from both drives (the reply arrives in a later poll).
 

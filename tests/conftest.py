@@ -12,6 +12,8 @@
 What leaked is cleaned up (bus shut down, process killed and reaped) so one
 leak does not cascade into later tests. Buses and processes created by
 module- or session-scoped fixtures are outside any one test and not checked.
+A bus nobody references any more was already shut down by python-can's own
+``__del__`` (which logs a warning) and is not reported.
 Mark a test ``@pytest.mark.allow_leaks`` to opt out (say why beside it).
 
 ``free_udp_port`` gives a UDP port free on loopback, for tests that open a
@@ -34,8 +36,8 @@ from typing import Any
 import can
 import pytest
 
-_THREAD_GRACE_S = 2.0
-_PROCESS_GRACE_S = 2.0
+_THREAD_GRACE_S = 1.0
+_PROCESS_GRACE_S = 1.0
 
 _bus_seq = itertools.count()
 _buses: list[tuple[int, weakref.ref[can.BusABC]]] = []

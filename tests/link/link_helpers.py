@@ -24,6 +24,7 @@ class FakeDrive:
         self.error = {n: 0 for n in node_ids}
         self.pos_turns = {n: 0.0 for n in node_ids}
         self.vel_turns_per_s = {n: 0.0 for n in node_ids}
+        self.refuse: set[int] = set()  # nodes that ignore state requests (e.g. not calibrated)
         self.received: list[can.Message] = []
         self.setpoints: list[tuple[int, float]] = []
 
@@ -56,7 +57,7 @@ class FakeDrive:
             return False  # a drive->host frame (ours, looped back by a udp bus)
         self.received.append(msg)
         if d.cmd == Cmd.SET_AXIS_STATE:
-            if self.error[d.node_id] == 0:
+            if self.error[d.node_id] == 0 and d.node_id not in self.refuse:
                 self.state[d.node_id] = int(d.values["axis_requested_state"])
         elif d.cmd == Cmd.CLEAR_ERRORS:
             self.error[d.node_id] = 0
