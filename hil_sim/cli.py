@@ -52,6 +52,27 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plot", action="store_true", help="skip plot.png")
     _add_config_args(run)
 
+    emu = sub.add_parser("emulator", help="run the emulated drives and robot alone on a bus, in wall time")
+    emu.add_argument("--bus", default="udp", help="bus spec (default udp; see 'run --help')")
+    emu.add_argument("--duration", type=float, default=None, metavar="S",
+                     help="stop after S seconds (default: until Ctrl-C / SIGTERM)")
+    emu.add_argument("--log", type=Path, default=None, metavar="FILE", help="log every frame (candump .log)")
+    emu.add_argument("--truth", type=Path, default=None, metavar="FILE", help="write the true pose (CSV)")
+    emu.add_argument("--summary", type=Path, default=None, metavar="FILE", help="write counters (JSON)")
+    emu.add_argument("--ready", type=Path, default=None, help=argparse.SUPPRESS)
+    _add_config_args(emu)
+
+    ctl = sub.add_parser("controller", help="run the firmware loop alone on a bus, as deployed on a robot")
+    ctl.add_argument("--bus", default="udp",
+                     help="bus spec: socketcan:can0 on a robot; udp (default) against 'difftrack emulator'")
+    ctl.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="run directory (default: ./runs/<timestamp>/)")
+    ctl.add_argument("--arm-auto", action="store_true",
+                     help="arm the drives and follow the scenario at once (without it nothing arms the robot)")
+    ctl.add_argument("--no-progress", action="store_true", help="no live progress line")
+    ctl.add_argument("--no-plot", action="store_true", help="skip plot.png")
+    _add_config_args(ctl)
+
     cfg = sub.add_parser("config", help="print the effective configuration as TOML")
     _add_config_args(cfg)
     return parser
@@ -75,6 +96,29 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "config":
         sys.stdout.write(dump_toml(config))
         return 0
+    if args.command == "emulator":
+        from hil_sim.emulator_process import run_emulator
+
+        try:
+            summary = run_emulator(config, args.bus, duration_s=args.duration, log_path=args.log,
+                                   truth_path=args.truth, summary_path=args.summary, ready_path=args.ready)
+        except Exception as exc:  # noqa: BLE001 - a bus that cannot be opened, said plainly
+            print(f"difftrack emulator: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 1
+        print(f"difftrack emulator: done; frames rx {summary['frames_rx']}, tx {summary['frames_tx']}, "
+              f"watchdog trips {summary['watchdog_trips']}", file=sys.stderr)
+        return 0
+    if args.command == "controller":
+        from hil_sim.harness import RunOptions, run_and_report
+
+        if not args.arm_auto:
+            print("difftrack controller: nothing would arm the robot; give --arm-auto "
+                  "(arm at start and follow the scenario)", file=sys.stderr)
+            return 2
+        options = RunOptions(plant="robot", clock="wall", bus=args.bus,
+                             out_dir=args.out or _default_out_dir(),
+                             progress=not args.no_progress, plot=not args.no_plot)
+        return run_and_report(config, options)
     if args.command == "run":
         from hil_sim.harness import RunOptions, run_and_report
 

@@ -26,7 +26,7 @@ from firmware_model.supervisor import NO_REQUESTS, Mode, OperatorRequests, State
 from hil_sim.config import RunConfig
 from hil_sim.errors import SimError
 from hil_sim.metrics import tracking_section, wrap_angle
-from hil_sim.plants import EmulatedPlant, IdealPlant
+from hil_sim.plants import BusPlant, EmulatedPlant, IdealPlant, ProcessEmulatedPlant
 from hil_sim.scheduler import FixedRateScheduler, LockstepScheduler
 from hil_sim.timing import timing_section
 from hil_sim.trace import TraceWriter
@@ -106,8 +106,10 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     SimError
         A bad option combination.
     """
-    if options.plant not in ("ideal", "realistic"):
-        raise SimError(f"unknown plant {options.plant!r} (ideal, realistic)")
+    if options.plant not in ("ideal", "realistic", "robot"):
+        raise SimError(f"unknown plant {options.plant!r} (ideal, realistic, robot)")
+    if options.plant == "robot" and options.clock != "wall":
+        raise SimError("a robot on a bus runs in wall time only")
     if options.clock not in ("sim", "wall"):
         raise SimError(f"unknown clock {options.clock!r} (sim, wall)")
     out_dir = Path(options.out_dir)
@@ -122,12 +124,28 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         scheduler = LockstepScheduler(period)
     else:
         scheduler = FixedRateScheduler(period, config.loop)
-    plant: IdealPlant | EmulatedPlant
+    plant: IdealPlant | EmulatedPlant | BusPlant
+    in_process = options.bus == "virtual" or options.bus.startswith("virtual:")
     if options.plant == "ideal":
         plant = IdealPlant(config.robot, start)
-    else:
+    elif options.plant == "robot":
+        plant = BusPlant(config, options.bus, out_dir, clock=scheduler.now_s)
+    elif in_process:
         plant = EmulatedPlant(config, options.bus, start, out_dir, lockstep=options.clock == "sim",
                               clock=scheduler.now_s)
+    elif options.clock == "sim":
+        raise SimError(f"--clock sim needs the in-process bus (virtual); {options.bus!r} crosses "
+                       "processes, whose clocks cannot be stepped together: use --clock wall")
+    else:
+        plant = ProcessEmulatedPlant(config, options.bus, out_dir, clock=scheduler.now_s)
+    remote = isinstance(plant, ProcessEmulatedPlant)
+    truth_known = not isinstance(plant, BusPlant) or remote
+    if options.clock == "wall" and not isinstance(plant, IdealPlant):
+        plant.start(time.monotonic())
+        if not plant.wait_ready(20.0):
+            plant.close()
+            raise SimError(f"no heartbeat from both drives on {options.bus!r} within 20 s "
+                           "(is the emulator or the robot on that bus?)")
     # Cycles: the reference plus room for arming; a hard cap if AUTO never starts.
     arming_cycles = math.ceil((config.failsafe.arming_timeout_s + 0.5) / period)
     max_cycles = reference.n_steps + arming_cycles + 2
@@ -137,18 +155,17 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     pos_err: list[float] = []
     xte: list[float] = []
     head_err: list[float] = []
+    est_pos_err: list[float] = []
+    est_xte: list[float] = []
+    est_head_err: list[float] = []
     events: list[dict[str, object]] = []
     peak_cmd = [0.0]
     peak_demand = [0.0]
     t_auto: list[float] = []
     trace = TraceWriter(out_dir / "trace.csv")
-    started = [False]
+    buffered: list[list[object]] = []
 
     def cycle(now_s: float, k: int) -> bool:
-        if not started[0]:
-            started[0] = True
-            if isinstance(plant, EmulatedPlant):
-                plant.start(now_s)
         feedback = plant.sense(now_s)
         true_x1, true_x2, true_th = plant.true_pose
         actual_l, actual_r = plant.wheel_speeds_radps
@@ -163,24 +180,33 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
                 log.note_command_sent(scheduler.now_s() if options.clock == "wall" else now_s)
         for ev in out.events:
             events.append(ev.as_dict())
-        if st.ref_k >= 0:
+        if st.ref_k >= 0 and not truth_known:
+            # No truth on a real robot: the estimated errors go to the report instead.
+            est_pos_err.append(math.hypot(st.x1_est_m - st.x1d_m, st.x2_est_m - st.x2d_m))
+            est_xte.append(reference.cross_track_error(st.x1_est_m, st.x2_est_m, st.ref_k))
+            est_head_err.append(wrap_angle(st.theta_est_rad - st.thetad_rad))
+        if st.ref_k >= 0 and truth_known and not remote:
             pe = math.hypot(true_x1 - st.x1d_m, true_x2 - st.x2d_m)
             ct = reference.cross_track_error(true_x1, true_x2, st.ref_k)
             pos_err.append(pe)
             xte.append(ct)
             head_err.append(wrap_angle(true_th - st.thetad_rad))
-            if not t_auto:
-                t_auto.append(now_s)
         else:
             pe = ct = _NAN
+        if st.ref_k >= 0 and not t_auto:
+            t_auto.append(now_s)
         if out.wheel_cmd_radps is not None:
             peak_cmd[0] = max(peak_cmd[0], abs(st.wheel_left_cmd_radps), abs(st.wheel_right_cmd_radps))
         peak_demand[0] = max(peak_demand[0], st.demanded_peak_radps)
-        trace.write((st.k, now_s, st.law, true_x1, true_x2, true_th,
-                     st.x1_est_m, st.x2_est_m, st.theta_est_rad, st.x1d_m, st.x2d_m, st.thetad_rad,
-                     st.e1_full, st.e2_full, st.e1_comp, st.u1_mps, st.u2_radps,
-                     st.wheel_left_cmd_radps, st.wheel_right_cmd_radps, actual_l, actual_r,
-                     pe, ct, st.saturated, st.state.value))
+        row = (st.k, now_s, st.law, true_x1, true_x2, true_th,
+               st.x1_est_m, st.x2_est_m, st.theta_est_rad, st.x1d_m, st.x2d_m, st.thetad_rad,
+               st.e1_full, st.e2_full, st.e1_comp, st.u1_mps, st.u2_radps,
+               st.wheel_left_cmd_radps, st.wheel_right_cmd_radps, actual_l, actual_r,
+               pe, ct, st.saturated, st.state.value, st.ref_k)
+        if remote:
+            buffered.append(list(row))  # the truth is filled in after the run
+        else:
+            trace.write(row)
         progress.update(max(st.ref_k, 0), now_s, st.state.value, st.law,
                         pe if pe == pe else 0.0, ct if ct == ct else 0.0)
         if loop.reference_done:
@@ -195,9 +221,23 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         plant.act(scheduler.now_s() if options.clock == "wall" else timing_log.cycles * period,
                   _disarm_action(), None)
     finally:
-        trace.close()
         progress.done()
         plant.close()
+        if remote:
+            assert isinstance(plant, ProcessEmulatedPlant)
+            for row in buffered:
+                tx1, tx2, tth, twl, twr = plant.truth_at(float(row[1]))  # type: ignore[arg-type]
+                row[3:6] = [tx1, tx2, tth]
+                row[19:21] = [twl, twr]
+                ref_k = int(row[25])  # type: ignore[call-overload]
+                if ref_k >= 0:  # this cycle was tracked
+                    row[21] = math.hypot(tx1 - float(row[9]), tx2 - float(row[10]))  # type: ignore[arg-type]
+                    row[22] = reference.cross_track_error(tx1, tx2, ref_k)
+                    pos_err.append(row[21])  # type: ignore[arg-type]
+                    xte.append(row[22])  # type: ignore[arg-type]
+                    head_err.append(wrap_angle(tth - float(row[11])))  # type: ignore[arg-type]
+                trace.write(tuple(row))
+        trace.close()
     wall_s = time.monotonic() - wall_start
 
     counters = loop.controller.counters()
@@ -205,13 +245,15 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         "scenario": config.scenario.kind,
         "controller": config.controller.law,
         "period_s": period,
-        "steps": len(pos_err),
+        "steps": len(pos_err) if truth_known else len(est_pos_err),
         "plant": options.plant,
         "clock": options.clock,
-        "bus": options.bus if options.plant == "realistic" else None,
+        "bus": options.bus if options.plant != "ideal" else None,
         "seed": config.seed,
         "completed": loop.reference_done,
-        "tracking": tracking_section(pos_err, xte, head_err, period),
+        "tracking": tracking_section(pos_err, xte, head_err, period) if truth_known else None,
+        "estimated_tracking": (None if truth_known else
+                               tracking_section(est_pos_err, est_xte, est_head_err, period)),
         "commutation": {"switches": counters.switches, "steps_full": counters.steps_full,
                         "steps_complementary": counters.steps_complementary,
                         "fallbacks": counters.fallbacks},
@@ -222,7 +264,7 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         "events": events,
         "trace_rows": trace.rows,
     }
-    if isinstance(plant, EmulatedPlant):
+    if not isinstance(plant, IdealPlant):
         report.update(plant.report())
         report["timing"] = timing_section(timing_log, command_intervals_s=plant.command_intervals_s(),
                                           watchdog_trips=plant.watchdog_trips())
@@ -233,8 +275,10 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         report["wall_time_s"] = wall_s
     report["config"] = config.as_dict()
     outputs = ["report.json", "trace.csv"]
-    if isinstance(plant, EmulatedPlant):
+    if not isinstance(plant, IdealPlant):
         outputs.append("can.log")
+    if remote:
+        outputs += ["emulator.log", "truth.csv", "emulator.json"]
     if options.plot:
         from hil_sim.plot import plot_run
 
@@ -270,16 +314,17 @@ def write_report(report: dict[str, Any], path: Path) -> None:
 
 def summary_table(report: dict[str, Any]) -> str:
     """A short human summary of a report (printed at the end of a run)."""
-    tr = report["tracking"]
+    tr = report["tracking"] or report["estimated_tracking"]
+    est = "" if report["tracking"] else " (estimated: odometry)"
     rows = [
         ("scenario / controller", f"{report['scenario']} / {report['controller']}, T = {report['period_s']} s"),
         ("plant / clock", f"{report['plant']} / {report['clock']}" + (f" on {report['bus']}" if report.get("bus") else "")),
         ("steps tracked", f"{report['steps']}" + ("" if report["completed"] else "  (NOT completed)")),
-        ("position error rms / max / final", f"{tr['rms_position_error_m']:.4g} / {tr['max_position_error_m']:.4g} / "
+        ("position error rms / max / final" + est, f"{tr['rms_position_error_m']:.4g} / {tr['max_position_error_m']:.4g} / "
                                              f"{tr['final_position_error_m']:.4g} m"),
-        ("cross-track rms / max / final", f"{tr['rms_cross_track_error_m']:.4g} / {tr['max_cross_track_error_m']:.4g} / "
+        ("cross-track rms / max / final" + est, f"{tr['rms_cross_track_error_m']:.4g} / {tr['max_cross_track_error_m']:.4g} / "
                                           f"{tr['final_cross_track_error_m']:.4g} m"),
-        ("heading error rms", f"{tr['rms_heading_error_rad']:.4g} rad"),
+        ("heading error rms" + est, f"{tr['rms_heading_error_rad']:.4g} rad"),
         ("law switches (full / comp steps)", f"{report['commutation']['switches']} "
                                              f"({report['commutation']['steps_full']} / {report['commutation']['steps_complementary']})"),
         ("saturated steps / peak wheel", f"{report['limits']['saturated_steps']} / "

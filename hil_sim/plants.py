@@ -151,6 +151,10 @@ class EmulatedPlant:
         if self._thread is not None and not self._thread.is_alive():
             self._thread.start()
 
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Wall time: poll the bus until both drives have sent a heartbeat."""
+        return wait_for_heartbeats(self.drives, timeout_s)
+
     def _run_emulator(self) -> None:
         self.emulator.run_realtime(self._stop, clock=lambda: time.monotonic() - self._t0)
 
@@ -214,6 +218,187 @@ class EmulatedPlant:
                 bus.shutdown()
             except Exception:  # noqa: BLE001 - shutting down, nothing to do about it
                 pass
+
+
+def wait_for_heartbeats(drives: DrivePair, timeout_s: float) -> bool:
+    """Poll ``drives`` on the monotonic clock until both have a heartbeat or time runs out."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        now = time.monotonic()
+        drives.poll(now)
+        if all(fb.heartbeat_time_s is not None for fb in drives.snapshot()):
+            return True
+        if now > deadline:
+            return False
+        time.sleep(0.005)
+
+
+class BusPlant:
+    """The firmware's drive client on a bus shared with drives elsewhere: a real
+    robot (``difftrack controller --bus socketcan:can0``) or an emulator in
+    another process. The true pose is unknown here (NaN in the trace).
+    """
+
+    kind = "robot"
+    lockstep = False
+
+    def __init__(self, config: object, bus_spec: str, out_dir: Path, *,
+                 clock: Callable[[], float]) -> None:
+        from hil_sim.config import RunConfig
+
+        assert isinstance(config, RunConfig)
+        self.out_dir = out_dir
+        self._ctl_raw = open_bus(bus_spec)
+        self.faulty: FaultyBus | None = None
+        ctl_bus: can.BusABC = self._ctl_raw
+        if config.faults.bus_faults_on:
+            self.faulty = FaultyBus(self._ctl_raw, config.faults, clock, config.seed)
+            ctl_bus = self.faulty
+        self.logger = CanLogger(out_dir / "can.log")
+        self.drives = DrivePair(ctl_bus, config.drives, config.robot, logger=self.logger)
+        self.true_pose: Pose = (math.nan, math.nan, math.nan)
+        self.wheel_speeds_radps = (math.nan, math.nan)
+
+    def start(self, t0_s: float) -> None:
+        """Nothing to start: the drives are already on the bus."""
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Poll until both drives have sent a heartbeat."""
+        return wait_for_heartbeats(self.drives, timeout_s)
+
+    sense = EmulatedPlant.sense
+    act = EmulatedPlant.act
+
+    def close(self) -> None:
+        """Flush the log and release the bus."""
+        self.logger.close()
+        try:
+            (self.faulty or self._ctl_raw).shutdown()
+        except Exception:  # noqa: BLE001 - shutting down
+            pass
+
+    def report(self) -> dict[str, object]:
+        """The ``can`` counters."""
+        out: dict[str, object] = {"can": {**self.drives.counters(),
+                                          "log_records": self.logger.records_written,
+                                          "log_write_errors": self.logger.write_errors}}
+        if self.faulty is not None:
+            out["faulty_bus"] = self.faulty.counts()
+        return out
+
+    def command_intervals_s(self) -> list[float] | None:
+        """Not measured: no emulator on this side."""
+        return None
+
+    def watchdog_trips(self) -> int | None:
+        """Not measured: no emulator on this side."""
+        return None
+
+
+class ProcessEmulatedPlant(BusPlant):
+    """The drive client here, the emulator in another process (``difftrack emulator``).
+
+    For buses that cross processes (``udp``, ``socketcan:...``). The true pose
+    is not visible during the run: the emulator process records it on the
+    monotonic clock (``truth.csv``) and :meth:`truth_at` interpolates it at the
+    loop's cycle times afterwards.
+    """
+
+    kind = "realistic"
+
+    def __init__(self, config: object, bus_spec: str, out_dir: Path, *,
+                 clock: Callable[[], float]) -> None:
+        import subprocess
+        import sys
+
+        from hil_sim.config import dump_toml
+
+        cfg_path = out_dir / "run-config.toml"
+        cfg_path.write_text(dump_toml(config), encoding="utf-8")  # type: ignore[arg-type]
+        self._ready = out_dir / "emulator.ready"
+        self._ready.unlink(missing_ok=True)
+        self._summary_path = out_dir / "emulator.json"
+        self._truth_path = out_dir / "truth.csv"
+        self._stderr = open(out_dir / "emulator.stderr", "w", encoding="utf-8")  # noqa: SIM115
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "hil_sim.cli", "emulator", "--bus", bus_spec, "--config", str(cfg_path),
+             "--log", str(out_dir / "emulator.log"), "--truth", str(self._truth_path),
+             "--summary", str(self._summary_path), "--ready", str(self._ready)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._stderr)
+        try:
+            super().__init__(config, bus_spec, out_dir, clock=clock)
+        except Exception:
+            self.proc.kill()
+            self.proc.wait()
+            self._stderr.close()
+            raise
+        self.summary: dict[str, object] = {}
+        self._truth: list[list[float]] | None = None
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Wait for the process to be on the bus and both drives' heartbeats."""
+        deadline = time.monotonic() + timeout_s
+        while not self._ready.exists():
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                return False
+            time.sleep(0.01)
+        return wait_for_heartbeats(self.drives, max(0.1, deadline - time.monotonic()))
+
+    def close(self) -> None:
+        """Stop the emulator process (SIGTERM, then kill), read its summary, release the bus."""
+        import json
+        import signal
+        import subprocess
+
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5.0)
+        self._stderr.close()
+        self._ready.unlink(missing_ok=True)
+        super().close()
+        if self._summary_path.exists():
+            self.summary = json.loads(self._summary_path.read_text(encoding="utf-8"))
+
+    def truth_at(self, t_s: float) -> tuple[float, float, float, float, float]:
+        """True (x1, x2, theta, wheel_left, wheel_right) at monotonic time ``t_s``, interpolated."""
+        import bisect
+
+        if self._truth is None:
+            cols: list[list[float]] = [[] for _ in range(6)]
+            if self._truth_path.exists():
+                for line in self._truth_path.read_text(encoding="utf-8").splitlines()[1:]:
+                    for c, v in zip(cols, line.split(",")):
+                        c.append(float(v))
+            self._truth = cols
+        ts = self._truth[0]
+        if not ts:
+            return (math.nan,) * 5  # type: ignore[return-value]
+        j = min(max(bisect.bisect_right(ts, t_s), 1), len(ts) - 1)
+        if len(ts) == 1:
+            return tuple(c[0] for c in self._truth[1:])  # type: ignore[return-value]
+        f = min(max((t_s - ts[j - 1]) / (ts[j] - ts[j - 1]), 0.0), 1.0)
+        return tuple(c[j - 1] + f * (c[j] - c[j - 1]) for c in self._truth[1:])  # type: ignore[return-value]
+
+    def report(self) -> dict[str, object]:
+        """``can`` counters and the emulator process's summary."""
+        out = super().report()
+        out["emulator"] = {k: v for k, v in self.summary.items() if k != "command_intervals_s"}
+        out["emulator_exit_code"] = self.proc.returncode
+        return out
+
+    def command_intervals_s(self) -> list[float] | None:
+        """Set_Input_Vel intervals as the emulator process saw them."""
+        series = self.summary.get("command_intervals_s", [])
+        return [float(x) for s in series for x in s]  # type: ignore[union-attr]
+
+    def watchdog_trips(self) -> int | None:
+        """Watchdog expiries reported by the emulator process."""
+        trips = self.summary.get("watchdog_trips", [])
+        return int(sum(trips)) if isinstance(trips, list) else 0
 
 
 def finite_or_nan(x: float) -> float:

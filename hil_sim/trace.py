@@ -22,7 +22,7 @@ TRACE_COLUMNS: tuple[str, ...] = (
     "wheel_left_cmd_radps", "wheel_right_cmd_radps",
     "wheel_left_actual_radps", "wheel_right_actual_radps",
     "position_error_m", "cross_track_error_m",
-    "saturated", "state",
+    "saturated", "state", "ref_k",
 )
 
 

@@ -100,3 +100,28 @@ def test_realistic_can_counters_match_the_can_log(tmp_path: Path) -> None:
     # The log is in time order.
     stamps = [m.timestamp for m in records]
     assert stamps == sorted(stamps)
+
+
+def _wall_run(tmp_path: Path, name: str, bus: str, overrides: list[str]) -> dict:
+    cfg = load_config(None, overrides)
+    return run(cfg, RunOptions(plant="realistic", clock="wall", bus=bus, out_dir=tmp_path / name,
+                               progress=False, plot=False)).report
+
+
+@pytest.mark.wall
+def test_udp_two_process_run_tracks_like_the_in_process_run_and_ends_cleanly(tmp_path: Path) -> None:
+    # Port of this test's own (other tests use other ports).
+    common = ["scenario.duration_s=6.0", "scenario.initial_offset_x2_m=0.0"]
+    local = _wall_run(tmp_path, "local", "virtual", common)
+    remote = _wall_run(tmp_path, "udp", "udp:47311", common)
+    assert remote["completed"] and local["completed"]
+    assert remote["emulator_exit_code"] == 0
+    # The emulator process saw every setpoint the controller sent (loopback,
+    # no faults): its rx count equals the controller's tx count.
+    assert remote["emulator"]["frames_rx"] == remote["can"]["frames_tx"]
+    # Close tracking: both follow the same path within a few millimetres of
+    # each other (the runs differ only in scheduling jitter).
+    a = local["tracking"]["rms_cross_track_error_m"]
+    b = remote["tracking"]["rms_cross_track_error_m"]
+    assert b < 0.02 and a < 0.02
+    assert abs(a - b) < 0.01

@@ -1,0 +1,105 @@
+"""``difftrack emulator``: the emulated drives and robot alone on a bus, in wall time.
+
+For a controller in another process (``difftrack run --bus udp`` starts one
+of these), on another machine, or any third-party CANSimple host. It runs
+until SIGINT/SIGTERM or ``--duration`` and then writes, when asked:
+
+- ``--log FILE``: every frame it sent or handled (python-can writer by
+  suffix, candump ``.log`` by default), stamped on the monotonic clock;
+- ``--truth FILE``: the true pose and wheel speeds, a CSV row each time an
+  encoder frame is sent (``t_mono_s,x1_m,x2_m,theta_rad,wheel_left_radps,
+  wheel_right_radps``), stamped on the monotonic clock (system-wide, so the
+  controller's process can align its cycles to it);
+- ``--summary FILE``: a JSON of its counters, command intervals and watchdog
+  trips.
+
+``--ready FILE`` is created once the node is on the bus (a start-up
+handshake for harnesses).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from pathlib import Path
+
+import can
+
+from firmware_model.reference import initial_pose
+from hil_sim.emulator.node import EmulatorNode
+from hil_sim.faults import FaultyBus
+from link.bus import open_bus
+from link.canlog import CanLogger
+
+
+def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = None,
+                 log_path: Path | None = None, truth_path: Path | None = None,
+                 summary_path: Path | None = None, ready_path: Path | None = None,
+                 stop_event: threading.Event | None = None) -> dict[str, object]:
+    """Run the emulator on ``bus_spec`` in wall time; see the module docstring.
+
+    The robot starts at the scenario's start pose (the reference's first pose
+    plus the configured offsets), as the in-process runs do.
+    """
+    from hil_sim.config import RunConfig
+    from hil_sim.harness import load_reference
+
+    assert isinstance(config, RunConfig)
+    start = initial_pose(config.scenario, load_reference(config))
+    stop = stop_event if stop_event is not None else threading.Event()
+    previous: dict[int, object] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    bus: can.BusABC = open_bus(bus_spec)
+    node_holder: list[EmulatorNode] = []
+    faulty: FaultyBus | None = None
+    if config.faults.bus_faults_on:
+        faulty = FaultyBus(bus, config.faults, lambda: node_holder[0].time_s if node_holder else 0.0,
+                           config.seed)
+        bus = faulty
+    logger = CanLogger(log_path) if log_path is not None else None
+    truth: list[tuple[float, ...]] = []
+    t_start = [0.0]
+
+    def hook(t_s: float, msg: can.Message, sent: bool) -> None:
+        t_abs = t_start[0] + t_s
+        if logger is not None:
+            logger.write(msg, t_abs, is_rx=not sent)
+        if sent and node_holder and (msg.arbitration_id & 0x1F) == 0x09:
+            node = node_holder[0]
+            wl, wr = node.wheel_speeds_radps
+            truth.append((t_abs, *node.pose, wl, wr))
+
+    try:
+        node = EmulatorNode(bus, config.emulator, config.drives, config.robot, config.seed,
+                            fault_cfg=config.faults, initial_pose=start, frame_hook=hook)
+        node_holder.append(node)
+        if ready_path is not None:
+            Path(ready_path).write_text("ready\n", encoding="utf-8")
+        t_start[0] = time.monotonic()
+        node.run_realtime(stop, clock=time.monotonic, duration_s=duration_s)
+        summary = node.summary()
+        summary["command_intervals_s"] = [list(s) for s in node.stats.command_intervals_s]
+        summary["pose"] = list(node.pose)
+        summary["t_start_mono_s"] = t_start[0]
+        if faulty is not None:
+            summary["faulty_bus"] = faulty.counts()
+        if logger is not None:
+            summary["log_records"] = logger.records_written
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)  # type: ignore[arg-type]
+        if logger is not None:
+            logger.close()
+        bus.shutdown()
+    if truth_path is not None:
+        with open(truth_path, "w", encoding="utf-8") as fh:
+            fh.write("t_mono_s,x1_m,x2_m,theta_rad,wheel_left_radps,wheel_right_radps\n")
+            for row in truth:
+                fh.write(",".join(repr(v) for v in row) + "\n")
+    if summary_path is not None:
+        Path(summary_path).write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+    return summary
