@@ -26,6 +26,7 @@ import threading
 from types import TracebackType
 
 import can
+from can.io.generic import MessageWriter
 
 from link.errors import LinkError
 
@@ -58,7 +59,7 @@ class CanLogger:
         self.path = os.fspath(path)
         self.channel = channel
         try:
-            self._writer: can.io.MessageWriter = can.Logger(self.path)  # type: ignore[assignment]
+            self._writer: MessageWriter = can.Logger(self.path)
         except ValueError as exc:
             raise LogFormatError(f"cannot write a CAN log to {self.path!r}: {exc}") from exc
         self._lock = threading.Lock()

@@ -38,6 +38,15 @@ Typed encoders (struct-packed, checked against cantools in the tests)
     drive->host: ``heartbeat(node_id, axis_error, axis_state, *, ...)``,
     ``encoder_estimates(node_id, pos_turns, vel_turns_per_s)`` (hot path),
     ``bus_voltage_current(node_id, bus_voltage_v, bus_current_a)``.
+Introspection
+    ``Codec.profile``, ``Codec.database`` (the cantools database),
+    ``Codec.commands`` / ``Codec.host_commands`` (frozensets of :class:`Cmd`),
+    ``is_host_to_drive(cmd)``, ``frame_id(node_id, cmd)``, ``dlc(cmd)``,
+    ``fields(cmd)``; ``dbc_path(profile)`` for ``cantools decode`` & co.
+Enumerations
+    :class:`AxisState`, :class:`ControlMode`, :class:`InputMode`,
+    :class:`ProcedureResult` (IntEnum); error bits :class:`AxisError056`,
+    :class:`ODriveError06` (IntFlag).
 Field names per message (snake_case)
     Heartbeat 0.6: axis_error, axis_state, procedure_result, trajectory_done_flag;
     Heartbeat 0.5.6: axis_error, axis_state, motor_error_flag, encoder_error_flag,
@@ -70,10 +79,11 @@ from dataclasses import dataclass
 from enum import IntEnum, IntFlag, StrEnum
 from pathlib import Path
 from types import MappingProxyType
-from typing import Final
+from typing import Final, cast
 
 import can
 import cantools
+from cantools.database.can import Database as CanDatabase
 from cantools.database.can import Message as DbcMessage
 
 from link.errors import DecodeError, LinkError
@@ -324,7 +334,10 @@ class Codec:
 
     def __init__(self, profile: str = DEFAULT_PROFILE) -> None:
         self.profile: str = profile
-        self.database = cantools.database.load_file(str(dbc_path(profile)), strict=True)
+        db = cantools.database.load_file(str(dbc_path(profile)), strict=True)
+        if not isinstance(db, CanDatabase):
+            raise LinkError(f"{dbc_path(profile)} is not a CAN database")
+        self.database: CanDatabase = db
         self._by_id: dict[int, _Entry] = {}
         for msg in self.database.messages:
             entry = _build_entry(msg)
@@ -391,11 +404,13 @@ class Codec:
         if not entry.names:
             return Decoded(entry.node_id, entry.cmd, _EMPTY, False)
         raw = entry.message.decode(data, decode_choices=False, scaling=True)
-        values = {snake: raw[dbc] for dbc, snake in entry.names}
-        why = _check_values(entry, values)  # type: ignore[arg-type]
+        assert isinstance(raw, Mapping)  # not a container message (none in our DBCs)
+        numbers = cast(Mapping[str, int | float], raw)  # decode_choices=False: numbers only
+        values = {snake: numbers[dbc] for dbc, snake in entry.names}
+        why = _check_values(entry, values)
         if why is not None:
             raise DecodeError(why)
-        return Decoded(entry.node_id, entry.cmd, MappingProxyType(values), False)  # type: ignore[arg-type]
+        return Decoded(entry.node_id, entry.cmd, MappingProxyType(values), False)
 
     def is_host_to_drive(self, cmd: Cmd | str) -> bool:
         """True for commands the host sends (Set_*, Estop, Clear_Errors)."""
