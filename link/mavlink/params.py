@@ -1,0 +1,353 @@
+"""The MAVLink parameter table: the firmware's tunables under short names.
+
+The table is defined here, apart from the configuration dataclasses: each
+:class:`ParamSpec` names a configuration key (``"controller.poles_full_1[0]"``)
+and says how the value looks on the wire. :meth:`ParameterTable.from_sections`
+reads the initial values from the loop's configuration sections by key (a
+missing key is an error, so a renamed field cannot go unnoticed), and
+:class:`SectionStore` applies accepted changes back to them through the
+sections' own validation. Indices are the order of the spec list and the
+count never changes during a session (the parameter protocol requires both).
+
+On the wire every value is a float (C-cast encoding): integer, boolean and
+choice parameters are sent as MAV_PARAM_TYPE_INT32 holding the integer as a
+float; a disabled value (``None`` in the configuration) is sent as the spec's
+``none_value`` (0 for timeouts and limits, -1 where 0 is a valid setting).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import struct
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from firmware_model.config import replace_checked
+from firmware_model.errors import ParameterError
+
+MAV_PARAM_TYPE_INT32 = 6
+MAV_PARAM_TYPE_REAL32 = 9
+NAME_MAX = 16
+
+KINDS = ("float", "int", "bool", "choice")
+_KEY_RE = re.compile(r"^([a-z_][a-z0-9_]*)\.([a-z_][a-z0-9_]*)(?:\[(\d+)\])?$")
+
+#: Called with ``{config key: new value}``; returns ``None`` when the values
+#: are now in effect, or a short reason when they were refused.
+ApplyFn = Callable[[Mapping[str, Any]], "str | None"]
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSpec:
+    """One MAVLink parameter.
+
+    Attributes
+    ----------
+    name
+        MAVLink ``param_id``: upper case, at most 16 characters.
+    key
+        Configuration key: ``section.field`` or ``section.field[i]`` for one
+        element of a tuple.
+    kind
+        ``"float"``, ``"int"``, ``"bool"`` (0/1) or ``"choice"`` (index into
+        ``choices``).
+    minimum, maximum
+        Allowed wire range (inclusive) for "float" and "int".
+    none_value
+        The wire value that stands for ``None`` (disabled), or ``None`` when
+        the key cannot be disabled.
+    choices
+        The strings of a "choice" parameter, in wire order.
+    read_only
+        Listed and readable, never settable from the ground station.
+    """
+
+    name: str
+    key: str
+    kind: str = "float"
+    minimum: float = -math.inf
+    maximum: float = math.inf
+    none_value: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+    def __post_init__(self) -> None:
+        if not (0 < len(self.name) <= NAME_MAX and self.name == self.name.upper()):
+            raise ValueError(f"parameter name {self.name!r}: 1..16 upper-case characters")
+        if self.kind not in KINDS:
+            raise ValueError(f"parameter {self.name}: kind must be one of {KINDS}")
+        if not _KEY_RE.match(self.key):
+            raise ValueError(f"parameter {self.name}: bad key {self.key!r}")
+        if self.kind == "choice" and not self.choices:
+            raise ValueError(f"parameter {self.name}: a choice needs choices")
+
+    @property
+    def wire_type(self) -> int:
+        """MAV_PARAM_TYPE sent in PARAM_VALUE."""
+        return MAV_PARAM_TYPE_REAL32 if self.kind == "float" else MAV_PARAM_TYPE_INT32
+
+    def to_wire(self, value: Any) -> float:
+        """The configuration value as the float sent in PARAM_VALUE."""
+        if value is None:
+            if self.none_value is None:
+                raise ParameterError([(self.key, "is None but the parameter cannot be disabled")])
+            return float(self.none_value)
+        if self.kind == "choice":
+            if value not in self.choices:
+                raise ParameterError([(self.key, f"{value!r} is not one of {self.choices}")])
+            return float(self.choices.index(value))
+        if self.kind == "bool":
+            return 1.0 if value else 0.0
+        return float(value)
+
+    def from_wire(self, wire: float) -> tuple[Any, str | None]:
+        """Decode a PARAM_SET value: ``(config value, None)`` or ``(None, reason)``."""
+        if not math.isfinite(wire):
+            return None, "not a finite number"
+        if self.none_value is not None and wire == self.none_value:
+            return None, None
+        if self.kind == "float":
+            value = shortest_float32(wire)
+            if not self.minimum <= value <= self.maximum:
+                return None, f"out of range {self.minimum:g}..{self.maximum:g}"
+            return value, None
+        integer = round(wire)
+        if abs(wire - integer) > 1e-3:
+            return None, "must be a whole number"
+        if self.kind == "bool":
+            if integer not in (0, 1):
+                return None, "must be 0 or 1"
+            return bool(integer), None
+        if self.kind == "choice":
+            if not 0 <= integer < len(self.choices):
+                return None, f"out of range 0..{len(self.choices) - 1}"
+            return self.choices[integer], None
+        if not self.minimum <= integer <= self.maximum:
+            return None, f"out of range {self.minimum:g}..{self.maximum:g}"
+        return int(integer), None
+
+
+def shortest_float32(x: float) -> float:
+    """The shortest decimal that has the same float32 as ``x``.
+
+    PARAM_SET carries a float32: a ground station's "0.03" arrives as
+    0.029999999329447746. The configuration gets 0.03, which goes back on the
+    wire as the very same float32.
+    """
+    try:
+        target = struct.pack("<f", x)
+    except OverflowError:
+        return x
+    for digits in range(1, 10):
+        candidate = float(f"{x:.{digits}g}")
+        if struct.pack("<f", candidate) == target:
+            return candidate
+    return x
+
+
+def _split_key(key: str) -> tuple[str, str, int | None]:
+    match = _KEY_RE.match(key)
+    if match is None:
+        raise ParameterError([(key, "not a configuration key")])
+    section, name, index = match.groups()
+    return section, name, None if index is None else int(index)
+
+
+def read_key(sections: Mapping[str, Any], key: str) -> Any:
+    """Value of configuration ``key`` in ``sections`` (``{"controller": cfg, ...}``).
+
+    Raises
+    ------
+    ParameterError
+        When the section, field or tuple element does not exist.
+    """
+    section, name, index = _split_key(key)
+    if section not in sections or not hasattr(sections[section], name):
+        raise ParameterError([(key, "no such configuration key")])
+    value = getattr(sections[section], name)
+    if index is not None:
+        if not isinstance(value, tuple) or index >= len(value):
+            raise ParameterError([(key, "no such tuple element")])
+        value = value[index]
+    return value
+
+
+def updated_sections(sections: Mapping[str, Any], updates: Mapping[str, Any]) -> dict[str, Any]:
+    """Copies of ``sections`` with ``updates`` (``{key: value}``) applied and validated.
+
+    Raises
+    ------
+    ParameterError
+        From the section's own validation, naming the key.
+    """
+    changes: dict[str, dict[str, Any]] = {}
+    for key, value in updates.items():
+        section, name, index = _split_key(key)
+        read_key(sections, key)  # exists
+        per = changes.setdefault(section, {})
+        if index is None:
+            per[name] = value
+        else:
+            current = list(per.get(name, getattr(sections[section], name)))
+            current[index] = value
+            per[name] = tuple(current)
+    out = dict(sections)
+    for section, per in changes.items():
+        out[section] = replace_checked(sections[section], section, per)
+    return out
+
+
+class SectionStore:
+    """The loop's configuration sections, changed only through :meth:`apply`.
+
+    Pass :meth:`apply` to the endpoint; read :attr:`sections` at the start of
+    each cycle. Since the endpoint calls ``apply`` from ``service()``, which
+    runs between cycles, a change never lands in the middle of one.
+    """
+
+    def __init__(self, sections: Mapping[str, Any]) -> None:
+        self._sections = dict(sections)
+        self.generation = 0
+
+    @property
+    def sections(self) -> dict[str, Any]:
+        """The current sections (a copy of the mapping; the sections are frozen)."""
+        return dict(self._sections)
+
+    def apply(self, updates: Mapping[str, Any]) -> str | None:
+        """Validate and install ``updates``; the refusal reason, or ``None``."""
+        try:
+            self._sections = updated_sections(self._sections, updates)
+        except ParameterError as exc:
+            return "; ".join(msg for _, msg in exc.violations) or "invalid"
+        self.generation += 1
+        return None
+
+
+class ParameterTable:
+    """Fixed list of parameters with their stored wire values.
+
+    Parameters
+    ----------
+    specs
+        The parameters, in index order. Names must be unique.
+    values
+        Initial configuration value of each spec, by config key.
+    """
+
+    def __init__(self, specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> None:
+        self.specs: tuple[ParamSpec, ...] = tuple(specs)
+        self._index = {s.name: i for i, s in enumerate(self.specs)}
+        if len(self._index) != len(self.specs):
+            raise ValueError("parameter names must be unique")
+        violations: list[tuple[str, str]] = []
+        self._wire: list[float] = []
+        for spec in self.specs:
+            try:
+                self._wire.append(spec.to_wire(values[spec.key]))
+            except KeyError:
+                violations.append((spec.key, f"needed by parameter {spec.name} but not given"))
+            except ParameterError as exc:
+                violations.extend(exc.violations)
+        if violations:
+            raise ParameterError(violations)
+
+    @classmethod
+    def from_sections(cls, sections: Mapping[str, Any],
+                      specs: Sequence[ParamSpec] | None = None) -> ParameterTable:
+        """Table of ``specs`` (default :data:`DEFAULT_SPECS`) read from ``sections``."""
+        chosen = DEFAULT_SPECS if specs is None else tuple(specs)
+        violations: list[tuple[str, str]] = []
+        values: dict[str, Any] = {}
+        for spec in chosen:
+            try:
+                values[spec.key] = read_key(sections, spec.key)
+            except ParameterError as exc:
+                violations.extend(exc.violations)
+        if violations:
+            raise ParameterError(violations)
+        return cls(chosen, values)
+
+    def __len__(self) -> int:
+        return len(self.specs)
+
+    def index_of(self, name: str) -> int | None:
+        """Index of ``name``, ``None`` if unknown."""
+        return self._index.get(name)
+
+    def wire_value(self, index: int) -> float:
+        """Stored wire value of parameter ``index``."""
+        return self._wire[index]
+
+    def entries(self) -> Iterable[tuple[int, ParamSpec, float]]:
+        """``(index, spec, wire value)`` for every parameter."""
+        return ((i, s, self._wire[i]) for i, s in enumerate(self.specs))
+
+    def set(self, name: str, wire: float, apply: ApplyFn | None) -> tuple[int | None, str | None]:
+        """Try to store ``wire`` under ``name``.
+
+        Returns ``(index, None)`` when stored, ``(index, reason)`` when the
+        old value was kept, ``(None, reason)`` for an unknown name. ``apply``
+        (the loop's validator) is asked first; the value is stored only if it
+        accepts, so the stored value is always the one in effect.
+        """
+        index = self._index.get(name)
+        if index is None:
+            return None, "unknown parameter"
+        spec = self.specs[index]
+        if spec.read_only:
+            return index, "read-only"
+        value, reason = spec.from_wire(wire)
+        if reason is not None:
+            return index, reason
+        new_wire = spec.to_wire(value)
+        if new_wire == self._wire[index]:
+            return index, None
+        if apply is not None:
+            try:
+                refusal = apply({spec.key: value})
+            except Exception as exc:  # the loop's validator must not break the link
+                refusal = f"validator error: {exc}"
+            if refusal is not None:
+                return index, refusal
+        self._wire[index] = new_wire
+        return index, None
+
+
+def _pole(name: str, key: str) -> ParamSpec:
+    return ParamSpec(name, key, "float", 0.0, 1.0)
+
+
+#: The default table: controller poles and eps, wheel limits, failsafe
+#: triggers and action (``firmware_model.supervisor_params.FailsafeConfig``),
+#: and the geometry and period read-only. Append only: indices are stable.
+DEFAULT_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("CTL_PERIOD", "controller.period_s", read_only=True),
+    _pole("CTL_POLE_F1A", "controller.poles_full_1[0]"),
+    _pole("CTL_POLE_F1B", "controller.poles_full_1[1]"),
+    _pole("CTL_POLE_F2A", "controller.poles_full_2[0]"),
+    _pole("CTL_POLE_F2B", "controller.poles_full_2[1]"),
+    _pole("CTL_POLE_F2C", "controller.poles_full_2[2]"),
+    _pole("CTL_POLE_C1", "controller.pole_comp_1"),
+    _pole("CTL_POLE_C2A", "controller.poles_comp_2[0]"),
+    _pole("CTL_POLE_C2B", "controller.poles_comp_2[1]"),
+    _pole("CTL_POLE_C2C", "controller.poles_comp_2[2]"),
+    ParamSpec("CTL_EPS", "controller.switch_epsilon", "float", 0.0, 1.0),
+    ParamSpec("RBT_WHL_RAD", "robot.wheel_radius_m", read_only=True),
+    ParamSpec("RBT_TRACK", "robot.track_width_m", read_only=True),
+    ParamSpec("RBT_SPD_MAX", "robot.max_wheel_speed_radps", "float", 0.1, 1000.0, none_value=0.0),
+    ParamSpec("RBT_ACC_MAX", "robot.max_wheel_accel_radps2", "float", 0.1, 10000.0, none_value=0.0),
+    ParamSpec("FS_ENC_TMO", "failsafe.encoder_timeout_s", "float", 0.001, 10.0, none_value=0.0),
+    ParamSpec("FS_HB_TMO", "failsafe.heartbeat_timeout_s", "float", 0.01, 10.0, none_value=0.0),
+    ParamSpec("FS_FAULT_CHK", "failsafe.drive_fault_check", "bool"),
+    ParamSpec("FS_OVERRUNS", "failsafe.max_consecutive_overruns", "int", 0, 1000, none_value=-1.0),
+    ParamSpec("FS_BATT_LOW_V", "failsafe.battery_low_v", "float", 0.1, 100.0, none_value=0.0),
+    ParamSpec("FS_GCS_ENABLE", "failsafe.gcs_required", "bool"),
+    ParamSpec("FS_GCS_TMO", "failsafe.gcs_timeout_s", "float", 0.5, 120.0),
+    ParamSpec("FS_GUIDED_TMO", "failsafe.guided_timeout_s", "float", 0.05, 60.0, none_value=0.0),
+    ParamSpec("FS_ACTION", "failsafe.failsafe_action", "choice", choices=("hold", "disarm", "estop")),
+    ParamSpec("FS_ARM_TMO", "failsafe.arming_timeout_s", "float", 0.05, 10.0),
+    ParamSpec("FS_CMD_RETRY", "failsafe.command_retry_s", "float", 0.01, 5.0),
+)

@@ -1,0 +1,274 @@
+"""Test helpers for the MAVLink endpoint: a loopback pymavlink ground station,
+a bench that steps the endpoint in simulated time, and MAVProxy as a
+subprocess driven through its stdin and gated on its output.
+
+Every socket is on 127.0.0.1 with a port the OS picks, so tests never share
+a port; MAVProxy's children are killed by PID in ``close()``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import all as mavlink2
+
+from link.mavlink import MavlinkConfig, MavlinkEndpoint, ParameterTable, VehicleStatus
+from link.mavlink.params import ApplyFn
+
+GCS_SYSID, GCS_COMPID = 255, 190
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago (for MAVProxy's udpin)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class LoopbackGcs:
+    """A minimal ground station: a bound UDP socket plus a pymavlink parser.
+
+    The endpoint runs ``udpout`` to :attr:`port`; the GCS learns the
+    endpoint's address from the first datagram, as a real GCS does.
+    """
+
+    def __init__(self, sysid: int = GCS_SYSID, compid: int = GCS_COMPID) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.port = int(self.sock.getsockname()[1])
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        self.peer: tuple[str, int] | None = None
+        self.received: list[Any] = []
+
+    @property
+    def url(self) -> str:
+        return f"udpout:127.0.0.1:{self.port}"
+
+    def use_key(self, key: bytes, link_id: int = 0, timestamp: int | None = None) -> None:
+        """Sign outgoing packets with pymavlink's own signing (and check incoming)."""
+        sig = self.mav.signing
+        sig.secret_key, sig.sign_outgoing, sig.link_id = key, True, link_id
+        sig.timestamp = timestamp if timestamp is not None else int((time.time() - 1420070400) * 1e5)
+        sig.allow_unsigned_callback = None
+
+    def poll(self) -> list[Any]:
+        new: list[Any] = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except BlockingIOError:
+                break
+            self.peer = addr
+            msg = self.mav.parse_char(data)
+            while msg is not None:
+                if msg.get_type() != "BAD_DATA":
+                    new.append(msg)
+                msg = self.mav.parse_char(b"")
+        self.received.extend(new)
+        return new
+
+    def pack(self, msg: Any) -> bytes:
+        buf: bytes = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return buf
+
+    def send(self, msg: Any) -> bytes:
+        """Send ``msg``; returns the exact bytes (for replay tests)."""
+        buf = self.pack(msg)
+        self.send_raw(buf)
+        return buf
+
+    def send_raw(self, data: bytes) -> None:
+        assert self.peer is not None, "the endpoint has not spoken yet"
+        self.sock.sendto(data, self.peer)
+
+    def of_type(self, kind: str) -> list[Any]:
+        return [m for m in self.received if m.get_type() == kind]
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class Bench:
+    """An endpoint and a loopback GCS, stepped together in simulated time.
+
+    Requests the endpoint returns are collected in :attr:`requests`;
+    :attr:`status` is what the "loop" reports each step.
+    """
+
+    def __init__(self, table: ParameterTable, *, apply: ApplyFn | None = None,
+                 cfg_changes: dict[str, Any] | None = None, tlog_path: Path | None = None,
+                 period_s: float = 0.05) -> None:
+        self.gcs = LoopbackGcs()
+        fields = {"url": self.gcs.url}
+        fields.update(cfg_changes or {})
+        self.cfg = MavlinkConfig(**fields)
+        self.endpoint = MavlinkEndpoint(self.cfg, table, apply_params=apply, tlog_path=tlog_path,
+                                        wall_clock=lambda: 1.7e9 + self.now_s)
+        self.now_s = 0.0
+        self.period_s = period_s
+        self.status = VehicleStatus()
+        self.requests: list[Any] = []
+
+    def step(self, n: int = 1) -> list[Any]:
+        new: list[Any] = []
+        for _ in range(n):
+            new.extend(self.endpoint.service(self.now_s, self.status))
+            self.now_s += self.period_s
+            self.gcs.poll()
+        self.requests.extend(new)
+        return new
+
+    def until(self, predicate: Callable[[], bool], max_steps: int = 100) -> bool:
+        for _ in range(max_steps):
+            if predicate():
+                return True
+            self.step()
+        return predicate()
+
+    def wait_for(self, kind: str, max_steps: int = 40, where: Callable[[Any], bool] = lambda m: True) -> Any:
+        """Step until the GCS got a ``kind`` message (after now) matching ``where``."""
+        start = len(self.gcs.received)
+        for _ in range(max_steps):
+            for msg in self.gcs.received[start:]:
+                if msg.get_type() == kind and where(msg):
+                    return msg
+            self.step()
+        return None
+
+    def connect(self) -> None:
+        """Step until the GCS has heard the endpoint (and knows where to reply)."""
+        assert self.until(lambda: self.gcs.peer is not None, 10)
+
+    def close(self) -> None:
+        self.endpoint.close()
+        self.gcs.close()
+
+
+# --- MAVProxy ----------------------------------------------------------------
+
+MAVPROXY_MODULES = ("log,signing,wp,rally,fence,ftp,param,relay,tuneopt,arm,mode,calibration,rc,"
+                    "auxopt,misc,cmdlong,battery,output,layout")
+
+
+def mavproxy_script() -> str | None:
+    """Path of ``mavproxy.py`` beside this interpreter, or on PATH."""
+    local = Path(sys.executable).parent / "mavproxy.py"
+    if local.exists():
+        return str(local)
+    return shutil.which("mavproxy.py")
+
+
+class MavproxyProcess:
+    """MAVProxy as a real ground station, driven like a person would.
+
+    Started interactive with ``--no-state`` and ``HOME`` in a temporary
+    directory (hermetic). Output is collected by a reader thread;
+    :meth:`wait_for` keeps calling ``pump`` (the test's vehicle loop) while
+    it waits, so the endpoint is serviced the whole time. Remember that
+    MAVProxy's exit status is always 1.
+    """
+
+    def __init__(self, master: str, home: Path, *, cmds: Iterable[str] = (),
+                 modules: str = MAVPROXY_MODULES) -> None:
+        script = mavproxy_script()
+        if script is None:
+            raise FileNotFoundError("mavproxy.py not installed")
+        env = dict(os.environ, HOME=str(home), PYTHONUNBUFFERED="1")
+        env.pop("DISPLAY", None)
+        args = [sys.executable, script, f"--master={master}", "--no-state",
+                f"--default-modules={modules}"]
+        cmd_text = "; ".join(cmds)
+        if cmd_text:
+            args.append(f"--cmd={cmd_text}")
+        self.proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, cwd=home, env=env)
+        self._chunks: list[str] = []
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        fd = self.proc.stdout.fileno()
+        while True:
+            try:
+                data = os.read(fd, 4096)
+            except OSError:
+                return
+            if not data:
+                return
+            with self._lock:
+                self._chunks.append(data.decode("utf-8", "replace"))
+
+    @property
+    def output(self) -> str:
+        with self._lock:
+            return "".join(self._chunks)
+
+    def mark(self) -> int:
+        """Position in the output, for waiting on text that comes after it."""
+        return len(self.output)
+
+    def send(self, line: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write((line + "\n").encode())
+        self.proc.stdin.flush()
+
+    def wait_for(self, needles: Iterable[str], timeout_s: float, pump: Callable[[], None],
+                 since: int = 0) -> bool:
+        """Pump until every needle appears in the output after ``since``."""
+        wanted = list(needles)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            text = self.output[since:]
+            if all(n in text for n in wanted):
+                return True
+            if self.proc.poll() is not None:
+                return False
+            pump()
+            time.sleep(0.01)
+        text = self.output[since:]
+        return all(n in text for n in wanted)
+
+    def pump_for(self, seconds: float, pump: Callable[[], None]) -> None:
+        """Keep the vehicle loop running for ``seconds`` of wall time."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            pump()
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        """Close stdin (MAVProxy quits on EOF), then kill by PID if it lingers."""
+        try:
+            if self.proc.stdin is not None:
+                self.proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(timeout=5)
+        self._reader.join(timeout=2)
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+
+
+def default_sections() -> dict[str, Any]:
+    """The configuration sections the default parameter table reads."""
+    from firmware_model.params import ControllerConfig, RobotConfig
+    from firmware_model.supervisor_params import FailsafeConfig
+
+    return {"controller": ControllerConfig(), "robot": RobotConfig(), "failsafe": FailsafeConfig()}
