@@ -5,8 +5,6 @@ Public API
 :class:`EmulatorNode`
     The drives on the bus; ``advance(t_s)`` in lockstep, ``run_realtime``
     on a wall clock.
-:func:`run_emulator_process`
-    The emulator alone on a bus spec, in wall time (``difftrack emulator``).
 :class:`EmulatorConfig`, :class:`FaultConfig`
     The ``[emulator]`` and ``[faults]`` configuration sections.
 :class:`DriveAxis`, :class:`RobotBody`
@@ -14,9 +12,9 @@ Public API
 """
 
 from hil_sim.emulator.drive import DriveAxis
-from hil_sim.emulator.node import EmulatorNode, EmulatorStats, FrameHook, run_emulator_process
+from hil_sim.emulator.node import EmulatorNode, EmulatorStats, FrameHook
 from hil_sim.emulator.params import EmulatorConfig, FaultConfig
 from hil_sim.emulator.robot import RobotBody
 
 __all__ = ["DriveAxis", "EmulatorConfig", "EmulatorNode", "EmulatorStats", "FaultConfig", "FrameHook",
-           "RobotBody", "run_emulator_process"]
+           "RobotBody"]

@@ -241,8 +241,12 @@ class EmulatorNode:
         """
         t0 = clock() - self.time_s
         end_tick = None if duration_s is None else self._tick + self._tick_of(duration_s)
+        def now_tick() -> int:
+            t = self._tick_of(clock() - t0)
+            return t if end_tick is None else min(t, end_tick)
+
         while not stop_event.is_set():
-            self._run_to(self._tick_of(clock() - t0))
+            self._run_to(now_tick())
             if end_tick is not None and self._tick >= end_tick:
                 return
             nxt = self._next_event_tick(self._tick + 10**9)
@@ -254,7 +258,7 @@ class EmulatorNode:
                 stop_event.wait(wait)
                 continue
             if msg is not None:
-                self._run_to(self._tick_of(clock() - t0))
+                self._run_to(now_tick())
                 self._handle(msg)
                 self._drain()
 
@@ -523,53 +527,3 @@ class EmulatorNode:
         if self.frame_hook is not None:
             self.frame_hook(self.time_s, msg, False)
 
-
-def run_emulator_process(bus_spec: str, emulator_cfg: EmulatorConfig, drives_cfg: DrivesConfig,
-                         robot_cfg: RobotConfig, seed: int, *, fault_cfg: FaultConfig | None = None,
-                         duration_s: float | None = None, stop_event: threading.Event | None = None,
-                         initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                         frame_hook: FrameHook | None = None) -> dict[str, object]:
-    """Run the emulator alone on the bus ``bus_spec`` in wall time (``difftrack emulator``).
-
-    Opens the bus with :func:`link.bus.open_bus`, wraps it in a
-    :class:`~hil_sim.faults.FaultyBus` when ``fault_cfg`` has bus faults (on
-    the emulator's clock), and runs :meth:`EmulatorNode.run_realtime` until
-    ``duration_s`` passes, ``stop_event`` is set, or (when called from the
-    main thread) SIGINT/SIGTERM arrives. The bus is shut down on the way out.
-
-    Returns
-    -------
-    dict
-        :meth:`EmulatorNode.summary`, plus ``"faulty_bus"`` counters when a
-        FaultyBus was used and the final true ``"pose"``.
-    """
-    import signal
-
-    from hil_sim.faults import FaultyBus
-    from link.bus import open_bus
-
-    stop = stop_event if stop_event is not None else threading.Event()
-    bus: can.BusABC = open_bus(bus_spec)
-    holder: list[EmulatorNode] = []
-    faulty: FaultyBus | None = None
-    if fault_cfg is not None and fault_cfg.bus_faults_on:
-        faulty = FaultyBus(bus, fault_cfg, lambda: holder[0].time_s if holder else 0.0, seed)
-        bus = faulty
-    previous: dict[int, object] = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda *_: stop.set())
-    try:
-        node = EmulatorNode(bus, emulator_cfg, drives_cfg, robot_cfg, seed, fault_cfg=fault_cfg,
-                            initial_pose=initial_pose, frame_hook=frame_hook)
-        holder.append(node)
-        node.run_realtime(stop, duration_s=duration_s)
-        out = node.summary()
-        out["pose"] = list(node.pose)
-        if faulty is not None:
-            out["faulty_bus"] = faulty.counts()
-        return out
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)  # type: ignore[arg-type]
-        bus.shutdown()

@@ -14,7 +14,7 @@ import can
 import pytest
 
 from firmware_model.params import RobotConfig
-from hil_sim.emulator import EmulatorConfig, EmulatorNode, FaultConfig, run_emulator_process
+from hil_sim.emulator import EmulatorConfig, EmulatorNode, FaultConfig
 from link.cansimple import Cmd, Decoded, get_codec
 from link.params import DrivesConfig
 
@@ -105,9 +105,12 @@ def test_default_cycles_send_heartbeat_every_100ms_and_encoder_every_10ms(rig: C
     assert hb[0][1].values["axis_state"] == 1 and hb[0][1].values["axis_error"] == 0
 
 
-def test_cyclic_periods_are_configurable_and_can_be_off(rig: Callable[..., Rig]) -> None:
-    r = rig(emu=EmulatorConfig(heartbeat_period_s=0.05, encoder_period_s=None, bus_voltage_period_s=0.5))
+@pytest.mark.parametrize("profile, err_cmd", [("odrive-0.6", Cmd.GET_ERROR), ("odrive-0.5.6", Cmd.GET_MOTOR_ERROR)])
+def test_cyclic_periods_are_configurable_and_can_be_off(rig: Callable[..., Rig], profile: str, err_cmd: Cmd) -> None:
+    r = rig(profile=profile, emu=EmulatorConfig(heartbeat_period_s=0.05, encoder_period_s=None,
+                                                bus_voltage_period_s=0.5, error_period_s=0.25))
     got = r.advance(1.0)
+    assert len(r.decoded(got, err_cmd, LEFT)) == 5  # 0, 0.25, ..., 1.0
     assert len(r.decoded(got, Cmd.HEARTBEAT, LEFT)) == 21  # 0, 0.05, ..., 1.0
     assert r.decoded(got, Cmd.GET_ENCODER_ESTIMATES, LEFT) == []
     assert len(r.decoded(got, Cmd.GET_BUS_VOLTAGE_CURRENT, RIGHT)) == 3  # 0, 0.5, 1.0
@@ -438,21 +441,10 @@ def test_run_realtime_in_a_thread_sends_heartbeats_and_stops(rig: Callable[..., 
     hb = 0
     while (m := r.host.recv(timeout=0)) is not None:
         hb += m.arbitration_id == (LEFT << 5 | 0x01)
-    # Heartbeats at 0, 0.1, 0.2, 0.3 s: at least 3 even on a loaded machine, at most 5.
-    assert 3 <= hb <= 5
-
-
-@pytest.mark.wall
-def test_run_emulator_process_runs_for_its_duration_and_closes_the_bus() -> None:
-    channel = f"proc-{uuid.uuid4().hex}"
-    with can.Bus(interface="virtual", channel=channel) as host:
-        out = run_emulator_process(f"virtual:{channel}", EmulatorConfig(), DrivesConfig(), ROBOT, 3,
-                                   duration_s=0.2)
-        n = 0
-        while host.recv(timeout=0) is not None:
-            n += 1
-    # 0.2 s: heartbeats at 0, 0.1, 0.2 and encoder frames every 10 ms, for two drives.
-    assert out["frames_tx"] == n and 40 <= n <= 50
+    # The node followed the wall clock (loosely: the machine may be loaded) and sent one
+    # heartbeat per 0.1 s of its time, the first at 0.
+    assert 0.2 < r.node.time_s < 1.0
+    assert hb == math.floor(r.node.time_s / 0.1 + 1e-9) + 1
 
 
 def test_emulator_config_rejects_bad_values() -> None:
