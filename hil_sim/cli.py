@@ -75,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     cfg = sub.add_parser("config", help="print the effective configuration as TOML")
     _add_config_args(cfg)
+
+    from hil_sim.bench import register
+
+    register(sub)
     return parser
 
 
@@ -84,6 +88,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command is None:
         args = parser.parse_args(["run", *(argv or [])])
+    if args.command == "bench":
+        if getattr(args, "bench_run", None) is None:
+            parser.parse_args(["bench", "--help"])
+        return int(args.bench_run(args))
     from hil_sim.config import dump_toml, load_config
 
     try:

@@ -380,7 +380,8 @@ class ProcessEmulatedPlant(BusPlant):
         j = min(max(bisect.bisect_right(ts, t_s), 1), len(ts) - 1)
         if len(ts) == 1:
             return tuple(c[0] for c in self._truth[1:])  # type: ignore[return-value]
-        f = min(max((t_s - ts[j - 1]) / (ts[j] - ts[j - 1]), 0.0), 1.0)
+        span = ts[j] - ts[j - 1]
+        f = min(max((t_s - ts[j - 1]) / span, 0.0), 1.0) if span > 0.0 else 1.0
         return tuple(c[j - 1] + f * (c[j] - c[j - 1]) for c in self._truth[1:])  # type: ignore[return-value]
 
     def report(self) -> dict[str, object]:
