@@ -24,52 +24,38 @@ See ``docs/mavlink.md`` for the message set, frames and conventions.
 from __future__ import annotations
 
 import collections
-import dataclasses
 import itertools
-import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from pymavlink.dialects.v20 import all as mavlink2
+from pymavlink.dialects.v20 import all as mavlink2  # type: ignore[import-untyped]
 
+from link.mavlink import streams as st
 from link.mavlink import telemetry as tm
+from link.mavlink.commands import LOOP_COMMANDS, PendingCommands, as_int, loop_request, mode_request, set_current
 from link.mavlink.config import MavlinkConfig
+from link.mavlink.guided import guided_setpoint
 from link.mavlink.mission import LocalOrigin, MissionProtocol
 from link.mavlink.params import ApplyFn, ParameterTable
 from link.mavlink.records import (
-    MODE_AUTO, MODE_GUIDED, MODE_HOLD, MODE_NAMES, ArmDisarm, CommandRequest, CommandResult,
-    Estop, GcsRequest, GuidedSetpoint, MissionSetCurrent, MissionStart, MissionUploaded,
-    SetMode, Severity, VehicleStatus,
+    MODE_AUTO, MODE_GUIDED, MODE_HOLD, CommandRequest, CommandResult, GcsRequest, Severity, VehicleStatus,
 )
 from link.mavlink.signing import advance_timestamp, install_signing, load_signing_key, signing_timestamp
+from link.mavlink.statustext import StatusTexts
 from link.mavlink.tlog import TlogWriter
 from link.mavlink.transport import Transport, open_transport
 
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1: ground stations only adopt vehicles with it
-HEARTBEAT_PERIOD_S = 1.0
-HEARTBEAT_EARLY_S = 0.1
-FORCE_ARM_MAGIC = 21196
-STATUSTEXT_QUEUE = 16
-SAY_COOLDOWN_S = 5.0
+HEARTBEAT_EARLY_S = 0.1  # a mode or arming change is announced at once, at most this often
 M = mavlink2
 
-_IN_PROGRESS = M.MAV_RESULT_IN_PROGRESS
 _MISSION_KINDS = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST",
                             "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_CLEAR_ALL", "MISSION_ACK"})
-_GUIDED_FRAMES = frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED,
-                            M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED})
-_BODY_FRAMES = frozenset({M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED})
-_STANDARD_TO_CUSTOM = {M.MAV_STANDARD_MODE_POSITION_HOLD: MODE_HOLD, M.MAV_STANDARD_MODE_MISSION: MODE_AUTO}
 _FTP_NAK, _FTP_ACK, _FTP_ERR_UNKNOWN_COMMAND = 129, 128, 7
-
-
-def _int(value: float) -> int | None:
-    """``value`` as an int if it is a finite whole-ish number, else ``None``."""
-    return int(round(value)) if isinstance(value, (int, float)) and math.isfinite(value) else None
+_Reply = tuple[int, list[Any]]  # MAV_RESULT and the messages to send after the ACK
 
 
 def _version() -> tuple[int, int, int]:
@@ -79,23 +65,6 @@ def _version() -> tuple[int, int, int]:
         return (0, 0, 0)
     parts += [0] * (3 - len(parts))
     return parts[0], parts[1], parts[2]
-
-
-@dataclass(slots=True)
-class _Stream:
-    interval_s: float | None
-    default_s: float | None
-    next_s: float = 0.0
-
-
-@dataclass(slots=True)
-class _Pending:
-    request: CommandRequest
-    command: int | None  # None: from a message with no COMMAND_ACK (MISSION_SET_CURRENT)
-    requester: tuple[int, int]
-    deadline_s: float
-    created_call: int
-    in_progress: bool = False
 
 
 class MavlinkEndpoint:
@@ -109,9 +78,9 @@ class MavlinkEndpoint:
         The parameter table (indices and count fixed for the session).
     apply_params
         The loop's validator: called with ``{config key: value}`` for every
-        accepted-looking PARAM_SET; returns ``None`` once the value is in
-        effect or a short reason to refuse. ``None`` accepts anything the
-        table's ranges allow.
+        PARAM_SET that passes the table's own checks; returns ``None`` once
+        the value is in effect or a short reason to refuse. ``None`` accepts
+        anything within the table's ranges.
     modes
         ArduRover mode numbers the loop implements; others are refused.
     tlog_path
@@ -149,30 +118,27 @@ class MavlinkEndpoint:
             install_signing(self.mav, key, initial_timestamp=signing_timestamp(wall_clock()))
         self._tlog = TlogWriter(tlog_path) if tlog_path is not None else None
         self.origin = LocalOrigin(cfg.origin_lat_deg, cfg.origin_lon_deg, cfg.origin_alt_m)
+        self._texts = StatusTexts(cfg.statustext_rate_hz, cfg.statustext_burst)
         self._mission = MissionProtocol(
-            self.mav, self._send, self._say, self.origin, max_items=cfg.mission_max_items,
+            self.mav, self._send, self._texts.say, self.origin, max_items=cfg.mission_max_items,
             max_range_m=cfg.mission_max_range_m, item_timeout_s=cfg.mission_item_timeout_s,
             retries=cfg.mission_retries)
+        self._streams = st.StreamTable(cfg)
+        self._pending = PendingCommands(cfg.command_timeout_s)
         self._version = _version()
         self._tokens = itertools.count(1)
-        self._pending: dict[int, _Pending] = {}
         self._boot_s: float | None = None
         self._now_s = 0.0
+        self._last_s: float | None = None
         self._calls = 0
         self._status = VehicleStatus()
         self._param_queue: collections.deque[int] = collections.deque()
-        self._param_tokens = 0.0
-        self._text_queue: collections.deque[tuple[str, int]] = collections.deque()
-        self._text_tokens = float(cfg.statustext_burst)
-        self._text_dropped_unreported = 0
-        self._said: dict[str, float] = {}
-        self._last_budget_s: float | None = None
+        self._param_tokens = 1.0
         self._guided_echo: Any = None
         self._last_mission_seq: int | None = None
         self._last_reached = -1
         self._shown: tuple[bool, int, int] | None = None
         self.gcs_last_seen_s: float | None = None
-        self._streams = self._default_streams()
         self._counters: dict[str, int] = collections.defaultdict(int)
         self._handlers: dict[str, Callable[[Any, float, list[GcsRequest]], None]] = {
             "HEARTBEAT": self._on_heartbeat,
@@ -207,11 +173,17 @@ class MavlinkEndpoint:
         return self._transport
 
     @property
+    def pending_commands(self) -> int:
+        """Requests handed to the loop and not answered yet."""
+        return len(self._pending)
+
+    @property
     def counters(self) -> dict[str, int]:
         """Counts for the report: traffic, refusals, bad input, signing."""
         out = dict(self._counters)
         out.update(self._mission.counters)
-        out["tx_dropped"] = self._transport.dropped
+        out.update(tx_dropped=self._transport.dropped, statustext_sent=self._texts.sent,
+                   statustext_dropped=self._texts.dropped)
         sig = self.mav.signing
         out.update(signed_good=sig.goodsig_count, signed_bad=sig.badsig_count,
                    unsigned_accepted=sig.unsigned_count, signing_rejected=sig.reject_count)
@@ -232,15 +204,18 @@ class MavlinkEndpoint:
             self._boot_s = now_s
         self._now_s, self._status = now_s, status
         self._calls += 1
-        for step in (lambda: self._receive(now_s, requests), lambda: self._mission.poll(now_s),
-                     lambda: self._poll_pending(now_s), lambda: self._track_mission(status),
-                     lambda: self._take_events(status), lambda: self._send_params(now_s),
-                     lambda: self._send_telemetry(now_s, status), lambda: self._send_texts(now_s),
-                     self._flush):
+        steps: tuple[Callable[[], None], ...] = (
+            lambda: self._receive(now_s, requests), lambda: self._mission.poll(now_s),
+            lambda: self._poll_pending(now_s), lambda: self._track_mission(status),
+            lambda: self._take_events(status), lambda: self._send_params(now_s),
+            lambda: self._send_telemetry(now_s, status),
+            lambda: self._texts.drain(now_s, self._send_text), self._flush)
+        for step in steps:
             try:
                 step()
             except Exception:  # never let the link break the loop: count and carry on
                 self._counters["internal_errors"] += 1
+        self._last_s = now_s
         return requests
 
     def complete_command(self, request: CommandRequest, result: CommandResult,
@@ -251,7 +226,7 @@ class MavlinkEndpoint:
         with ``reason`` when it was not accepted). Returns ``False`` when the
         request is unknown or was already answered or timed out.
         """
-        pending = self._pending.pop(request.token, None)
+        pending = self._pending.pop(request.token)
         if pending is None:
             return False
         try:
@@ -259,7 +234,7 @@ class MavlinkEndpoint:
                 self._ack(pending.command, int(result), pending.requester)
             if result != CommandResult.ACCEPTED:
                 name = type(request).__name__
-                self._say(f"{name}: {reason or CommandResult(result).name}", Severity.WARNING)
+                self._texts.say(f"{name}: {reason or CommandResult(result).name}", Severity.WARNING)
         except Exception:
             self._counters["internal_errors"] += 1
         return True
@@ -290,46 +265,13 @@ class MavlinkEndpoint:
         if self._tlog is not None:
             self._tlog.write(self._wall(), buf)
 
+    def _send_text(self, severity: int, text: bytes) -> None:
+        self._send(self.mav.statustext_encode(severity, text))
+
     def _ack(self, command: int, result: int, dst: tuple[int, int], progress: int = 0) -> None:
         self._send(self.mav.command_ack_encode(command, result, progress, 0, dst[0], dst[1]))
 
-    def _say(self, text: str, severity: Severity = Severity.INFO) -> None:
-        """Queue a STATUSTEXT; a full queue drops the newest info-level text."""
-        if len(self._text_queue) >= STATUSTEXT_QUEUE:
-            victim = next((i for i, (_, sev) in enumerate(self._text_queue) if sev >= Severity.NOTICE), None)
-            if victim is None and severity >= Severity.NOTICE:
-                self._text_dropped_unreported += 1
-                self._counters["statustext_dropped"] += 1
-                return
-            del self._text_queue[victim if victim is not None else 0]
-            self._text_dropped_unreported += 1
-            self._counters["statustext_dropped"] += 1
-        self._text_queue.append((text, int(severity)))
-
-    def _say_once(self, key: str, text: str, severity: Severity = Severity.WARNING) -> None:
-        """:meth:`_say`, at most once per :data:`SAY_COOLDOWN_S` for ``key``."""
-        last = self._said.get(key)
-        if last is None or self._now_s - last >= SAY_COOLDOWN_S:
-            self._said[key] = self._now_s
-            self._say(text, severity)
-
-    def _send_texts(self, now_s: float) -> None:
-        rate, burst = self.cfg.statustext_rate_hz, float(self.cfg.statustext_burst)
-        if self._last_budget_s is not None:
-            self._text_tokens = min(burst, self._text_tokens + rate * max(now_s - self._last_budget_s, 0.0))
-        while self._text_tokens >= 1.0 and (self._text_queue or self._text_dropped_unreported):
-            if self._text_queue:
-                text, severity = self._text_queue.popleft()
-            else:
-                text, severity = f"{self._text_dropped_unreported} messages suppressed", int(Severity.NOTICE)
-                self._text_dropped_unreported = 0
-            data = text.encode("ascii", "replace")[:50]
-            self._send(self.mav.statustext_encode(severity, data))
-            self._counters["statustext_sent"] += 1
-            self._text_tokens -= 1.0
-
     def _flush(self) -> None:
-        self._last_budget_s = self._now_s
         self._transport.flush()
         if self._tlog is not None:
             self._tlog.maybe_flush(self._wall())
@@ -357,7 +299,7 @@ class MavlinkEndpoint:
             self._reset_parser()
         handled = 0
         while handled < self.cfg.max_rx_messages:
-            msg = self._parse(b"")
+            msg = self._parse(b"")  # complete packets left from the last call come first
             if msg is None:
                 chunks = self._transport.receive(1)
                 if not chunks:
@@ -392,17 +334,17 @@ class MavlinkEndpoint:
                 or target_comp not in (None, 0, COMPONENT_ID)):
             self._counters["rx_not_for_us"] += 1
             return
-        if kind in _MISSION_KINDS:
-            done = self._mission.handle(msg, now_s)
-            if done is not None:
-                self._last_reached = -1
-                requests.append(done)
-            return
-        handler = self._handlers.get(kind)
-        if handler is None:
-            self._counters["rx_ignored"] += 1
-            return
         try:
+            if kind in _MISSION_KINDS:
+                done = self._mission.handle(msg, now_s)
+                if done is not None:
+                    self._last_reached = -1
+                    requests.append(done)
+                return
+            handler = self._handlers.get(kind)
+            if handler is None:
+                self._counters["rx_ignored"] += 1
+                return
             handler(msg, now_s, requests)
         except Exception:
             self._counters["handler_errors"] += 1
@@ -432,7 +374,7 @@ class MavlinkEndpoint:
 
     def _on_setup_signing(self, msg: Any, now_s: float, requests: list[GcsRequest]) -> None:
         self._counters["setup_signing_ignored"] += 1
-        self._say_once("setup_signing", "SETUP_SIGNING ignored: key is set onboard")
+        self._texts.say_once("setup_signing", "SETUP_SIGNING ignored: key is set onboard", now_s)
 
     # --- parameters ---------------------------------------------------------
 
@@ -449,13 +391,15 @@ class MavlinkEndpoint:
         if index is None or index < 0:
             index = self.params.index_of(msg.param_id)
             if index is None:
-                self._say_once(f"read:{msg.param_id}", f"Unknown parameter {msg.param_id}")
+                self._texts.say_once(f"read:{msg.param_id}", f"Unknown parameter {msg.param_id}", now_s)
                 return
         if 0 <= index < len(self.params):
             self._send(self._param_value(index))
 
     def _on_param_set(self, msg: Any, now_s: float, requests: list[GcsRequest]) -> None:
         name = str(msg.param_id)
+        index: int | None
+        reason: str | None
         if not 1 <= msg.param_type <= 10:
             index, reason = self.params.index_of(name), "bad param_type"
         else:
@@ -464,18 +408,19 @@ class MavlinkEndpoint:
             self._counters["param_sets_accepted"] += 1
         else:
             self._counters["param_sets_refused"] += 1
-            self._say(f"{name}: {reason}" if index is not None else f"Unknown parameter {name}",
-                      Severity.WARNING)
+            self._texts.say(f"{name}: {reason}" if index is not None else f"Unknown parameter {name}",
+                            Severity.WARNING)
         if index is not None:
             self._send(self._param_value(index))  # always the value actually stored
 
     def _send_params(self, now_s: float) -> None:
+        """Answer PARAM_REQUEST_LIST at ``param_rate_hz`` (a burst of 0.1 s at most)."""
         if not self._param_queue:
             self._param_tokens = 1.0
             return
-        dt = max(now_s - (self._last_budget_s if self._last_budget_s is not None else now_s), 0.0)
-        self._param_tokens = min(self._param_tokens + self.cfg.param_rate_hz * dt,
-                                 max(self.cfg.param_rate_hz * 0.1, 1.0))
+        dt = max(now_s - self._last_s, 0.0) if self._last_s is not None else 0.0
+        rate = self.cfg.param_rate_hz
+        self._param_tokens = min(self._param_tokens + rate * dt, max(rate * 0.1, 1.0))
         while self._param_queue and self._param_tokens >= 1.0:
             self._send(self._param_value(self._param_queue.popleft()))
             self._param_tokens -= 1.0
@@ -492,124 +437,89 @@ class MavlinkEndpoint:
 
     def _command(self, command: int, p: tuple[float, ...], src: tuple[int, int], now_s: float,
                  requests: list[GcsRequest]) -> None:
+        """Answer at once, or hand the command to the loop (ACK when it completes)."""
         try:
-            outcome = self._decide(command, p)
+            if command in LOOP_COMMANDS:
+                outcome = loop_request(command, p, next(self._tokens), modes=self.modes,
+                                       waypoint_count=len(self.waypoints))
+                if not isinstance(outcome, tuple):
+                    self._register(outcome, command, src, now_s, requests)
+                    return
+                result, reason = outcome
+                if reason is not None:
+                    self._texts.say(reason, Severity.WARNING)
+                reply: _Reply = (result, [])
+            else:
+                reply = self._answer(command, p)
         except Exception:
             self._counters["handler_errors"] += 1
-            outcome = (M.MAV_RESULT_FAILED, [])
-        if isinstance(outcome, tuple):
-            result, followups = outcome
-            if result == M.MAV_RESULT_UNSUPPORTED:
-                self._counters["commands_unsupported"] += 1
-            self._ack(command, result, src)
-            for followup in followups:
-                self._send(followup)
-            return
-        self._register(outcome, command, src, now_s, requests)
+            reply = (M.MAV_RESULT_FAILED, [])
+        if reply[0] == M.MAV_RESULT_UNSUPPORTED:
+            self._counters["commands_unsupported"] += 1
+        self._ack(command, reply[0], src)
+        for followup in reply[1]:
+            self._send(followup)
+
+    def _answer(self, command: int, p: tuple[float, ...]) -> _Reply:
+        """Commands the endpoint answers itself."""
+        status = self._status
+        if command == M.MAV_CMD_REQUEST_MESSAGE:
+            return self._request_message(as_int(p[0]), as_int(p[1]) or 0, status)
+        if command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return M.MAV_RESULT_ACCEPTED, [self._build(st.AUTOPILOT_VERSION, status)]
+        if command == M.MAV_CMD_GET_HOME_POSITION:
+            return M.MAV_RESULT_ACCEPTED, [self._build(st.HOME_POSITION, status)]
+        if command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return self._streams.set_interval(as_int(p[0]), p[1], self._now_s), []
+        if command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msg_id = as_int(p[0])
+            interval = self._streams.interval_us(msg_id)
+            return M.MAV_RESULT_ACCEPTED, [self.mav.message_interval_encode(msg_id or 0, interval)]
+        return M.MAV_RESULT_UNSUPPORTED, []
 
     def _register(self, request: CommandRequest, command: int | None, src: tuple[int, int],
                   now_s: float, requests: list[GcsRequest]) -> None:
-        same = dataclasses.replace(request, token=0)
-        for pending in self._pending.values():
-            if (pending.command == command and pending.requester == src
-                    and dataclasses.replace(pending.request, token=0) == same):
-                self._counters["commands_duplicate"] += 1  # a ground-station retry
-                if command is not None and pending.in_progress:
-                    self._ack(command, _IN_PROGRESS, src)
-                return
-        self._pending[request.token] = _Pending(request, command, src, now_s + self.cfg.command_timeout_s,
-                                                self._calls)
+        earlier = self._pending.add(request, command, src, now_s, self._calls)
+        if earlier is not None:
+            self._counters["commands_duplicate"] += 1  # a ground-station retry
+            if command is not None and earlier.in_progress:
+                self._ack(command, M.MAV_RESULT_IN_PROGRESS, src)
+            return
         self._counters["commands_to_loop"] += 1
         requests.append(request)
 
     def _poll_pending(self, now_s: float) -> None:
-        for token, pending in list(self._pending.items()):
-            if now_s >= pending.deadline_s:
-                del self._pending[token]
-                self._counters["commands_timed_out"] += 1
-                if pending.command is not None:
-                    self._ack(pending.command, M.MAV_RESULT_FAILED, pending.requester)
-                self._say(f"{type(pending.request).__name__}: timed out", Severity.WARNING)
-            elif not pending.in_progress and pending.created_call < self._calls and pending.command is not None:
-                pending.in_progress = True
-                self._ack(pending.command, _IN_PROGRESS, pending.requester, progress=255)
-
-    def _decide(self, command: int, p: tuple[float, ...]) -> tuple[int, list[Any]] | CommandRequest:
-        """Immediate ``(MAV_RESULT, messages to send after the ACK)``, or a request for the loop."""
-        token = next(self._tokens)
-        status = self._status
-        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] not in (0.0, 1.0):
-                return M.MAV_RESULT_DENIED, []
-            return ArmDisarm(token, arm=p[0] == 1.0, force=p[1] == FORCE_ARM_MAGIC)
-        if command == M.MAV_CMD_DO_SET_MODE:
-            mode = _int(p[1])
-            if _int(p[0]) is None or not (int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) or mode is None:
-                return M.MAV_RESULT_DENIED, []
-            return self._mode_request(token, mode)
-        if command == M.MAV_CMD_DO_SET_STANDARD_MODE:
-            mode = _STANDARD_TO_CUSTOM.get(_int(p[0]) or -1)
-            return self._mode_request(token, mode) if mode is not None else (M.MAV_RESULT_DENIED, [])
-        if command == M.MAV_CMD_MISSION_START:
-            return self._mission_start(token, p)
-        if command == M.MAV_CMD_DO_SET_MISSION_CURRENT:
-            seq, count = _int(p[0]), len(self.waypoints)
-            if seq is None or count == 0 or not 0 <= seq <= count:
-                return M.MAV_RESULT_DENIED, []
-            return MissionSetCurrent(token, max(seq, 1) - 1)
-        if command == M.MAV_CMD_DO_FLIGHTTERMINATION:
-            return Estop(token) if p[0] >= 0.5 else (M.MAV_RESULT_DENIED, [])
-        if command == M.MAV_CMD_REQUEST_MESSAGE:
-            return self._request_message(_int(p[0]), _int(p[1]) or 0, status)
-        if command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            return M.MAV_RESULT_ACCEPTED, [self._one_shot(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, status)]
-        if command == M.MAV_CMD_GET_HOME_POSITION:
-            return M.MAV_RESULT_ACCEPTED, [self._one_shot(M.MAVLINK_MSG_ID_HOME_POSITION, status)]
-        if command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return self._set_interval(_int(p[0]), p[1]), []
-        if command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
-            msg_id = _int(p[0])
-            stream = self._streams.get(msg_id) if msg_id is not None else None
-            interval_us = 0 if stream is None else (-1 if stream.interval_s is None else int(stream.interval_s * 1e6))
-            return M.MAV_RESULT_ACCEPTED, [self.mav.message_interval_encode(msg_id or 0, interval_us)]
-        return M.MAV_RESULT_UNSUPPORTED, []
-
-    def _mode_request(self, token: int, mode: int) -> tuple[int, list[Any]] | CommandRequest:
-        if mode not in self.modes:
-            self._say(f"Mode {MODE_NAMES.get(mode, mode)} not available", Severity.WARNING)
-            return M.MAV_RESULT_DENIED, []
-        return SetMode(token, mode)
-
-    def _mission_start(self, token: int, p: tuple[float, ...]) -> tuple[int, list[Any]] | CommandRequest:
-        count = len(self.waypoints)
-        first, last = _int(p[0]) or 0, _int(p[1]) or 0
-        if count == 0:
-            self._say("No mission to start", Severity.WARNING)
-            return M.MAV_RESULT_DENIED, []
-        first_index = max(first, 1) - 1
-        last_index = None if last <= 0 or last >= count else last - 1
-        if first_index >= count or (last_index is not None and last_index < first_index):
-            return M.MAV_RESULT_DENIED, []
-        return MissionStart(token, first_index, last_index)
+        expired, progress = self._pending.poll(now_s, self._calls)
+        for pending in expired:
+            self._counters["commands_timed_out"] += 1
+            if pending.command is not None:
+                self._ack(pending.command, M.MAV_RESULT_FAILED, pending.requester)
+            self._texts.say(f"{type(pending.request).__name__}: timed out", Severity.WARNING)
+        for pending in progress:
+            assert pending.command is not None
+            self._ack(pending.command, M.MAV_RESULT_IN_PROGRESS, pending.requester, progress=255)
 
     def _on_set_mode(self, msg: Any, now_s: float, requests: list[GcsRequest]) -> None:
+        """SET_MODE (message 11); ArduPilot acknowledges it with COMMAND_ACK(command=11)."""
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self._ack(M.MAVLINK_MSG_ID_SET_MODE, M.MAV_RESULT_DENIED, src)
             return
-        outcome = self._mode_request(next(self._tokens), int(msg.custom_mode))
+        outcome = mode_request(next(self._tokens), int(msg.custom_mode), self.modes)
         if isinstance(outcome, tuple):
+            if outcome[1] is not None:
+                self._texts.say(outcome[1], Severity.WARNING)
             self._ack(M.MAVLINK_MSG_ID_SET_MODE, outcome[0], src)
-        else:  # ArduPilot acknowledges SET_MODE with COMMAND_ACK(command=11)
+        else:
             self._register(outcome, M.MAVLINK_MSG_ID_SET_MODE, src, now_s, requests)
 
     def _on_mission_set_current(self, msg: Any, now_s: float, requests: list[GcsRequest]) -> None:
-        count = len(self.waypoints)
-        if count == 0 or not 0 <= msg.seq <= count:
-            self._say("Mission item does not exist", Severity.WARNING)
+        outcome = set_current(next(self._tokens), msg.seq, len(self.waypoints))
+        if isinstance(outcome, tuple):
+            if outcome[1] is not None:
+                self._texts.say(outcome[1], Severity.WARNING)
             return
-        request = MissionSetCurrent(next(self._tokens), max(msg.seq, 1) - 1)
-        self._register(request, None, (msg.get_srcSystem(), msg.get_srcComponent()), now_s, requests)
+        self._register(outcome, None, (msg.get_srcSystem(), msg.get_srcComponent()), now_s, requests)
 
     # --- guided -------------------------------------------------------------
 
@@ -617,116 +527,52 @@ class MavlinkEndpoint:
         status = self._status
         if not (status.armed and status.mode == MODE_GUIDED):
             self._counters["guided_refused"] += 1
-            self._say_once("guided", "Guided setpoint ignored: not armed in GUIDED")
+            self._texts.say_once("guided", "Guided setpoint ignored: not armed in GUIDED", now_s)
             return
-        setpoint = self._guided_setpoint(msg, now_s, status)
+        setpoint = guided_setpoint(msg, now_s, status)
         if setpoint is None:
             self._counters["guided_refused"] += 1
-            self._say_once("guided_bad", "Guided setpoint refused: frame or mask")
+            self._texts.say_once("guided_bad", "Guided setpoint refused: frame or mask", now_s)
             return
         self._guided_echo = msg
         self._counters["guided_accepted"] += 1
         requests.append(setpoint)
 
-    def _guided_setpoint(self, msg: Any, now_s: float, s: VehicleStatus) -> GuidedSetpoint | None:
-        """Convert a SET_POSITION_TARGET_LOCAL_NED to the world frame (x1 north, x2 east).
-
-        Frames 1 (absolute) and 7 (offset from the robot) are NED axes; 8
-        and 9 are taken as ArduPilot Rover does: body axes (forward, right),
-        which is what MAVProxy's ``velocity``/``position`` commands send.
-        """
-        frame, mask = msg.coordinate_frame, msg.type_mask
-        if frame not in _GUIDED_FRAMES:
-            return None
-        body = frame in _BODY_FRAMES
-        cos_t, sin_t = math.cos(s.theta_rad), math.sin(s.theta_rad)
-        use_pos, use_vel = not mask & 0b11, not mask & 0b11000
-        yaw = msg.yaw if not mask & 1024 and math.isfinite(msg.yaw) else None
-        yaw_rate = msg.yaw_rate if not mask & 2048 and math.isfinite(msg.yaw_rate) else None
-        if use_pos:
-            if not (math.isfinite(msg.x) and math.isfinite(msg.y)):
-                return None
-            if frame == M.MAV_FRAME_LOCAL_NED:
-                point = (msg.x, msg.y)
-            elif body:
-                point = (s.x1_m + msg.x * cos_t - msg.y * sin_t, s.x2_m + msg.x * sin_t + msg.y * cos_t)
-            else:
-                point = (s.x1_m + msg.x, s.x2_m + msg.y)
-            return GuidedSetpoint(now_s, position_m=point)
-        if use_vel:
-            if not (math.isfinite(msg.vx) and math.isfinite(msg.vy)):
-                return None
-            if body:  # forward speed; a differential drive cannot move sideways
-                return GuidedSetpoint(now_s, speed_mps=msg.vx, yaw_rate_radps=yaw_rate, heading_rad=yaw)
-            speed = math.hypot(msg.vx, msg.vy)
-            heading = yaw if yaw is not None else (math.atan2(msg.vy, msg.vx) if speed > 1e-6 else None)
-            return GuidedSetpoint(now_s, speed_mps=speed, yaw_rate_radps=yaw_rate, heading_rad=heading)
-        if yaw is not None or yaw_rate is not None:
-            return GuidedSetpoint(now_s, speed_mps=0.0, yaw_rate_radps=yaw_rate, heading_rad=yaw)
-        return None
-
     # --- telemetry ----------------------------------------------------------
 
-    def _default_streams(self) -> dict[int, _Stream]:
-        def every(rate_hz: float | None) -> _Stream:
-            period = None if rate_hz is None else 1.0 / rate_hz
-            return _Stream(period, period)
-        c = self.cfg
-        return {
-            M.MAVLINK_MSG_ID_HEARTBEAT: every(1.0 / HEARTBEAT_PERIOD_S),
-            M.MAVLINK_MSG_ID_SYS_STATUS: every(c.status_rate_hz),
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: every(c.status_rate_hz),
-            M.MAVLINK_MSG_ID_MISSION_CURRENT: every(c.status_rate_hz),
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: every(c.position_rate_hz),
-            M.MAVLINK_MSG_ID_ATTITUDE: every(c.position_rate_hz),
-            M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: every(c.nav_rate_hz),
-            M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: every(c.nav_rate_hz),
-            M.MAVLINK_MSG_ID_WHEEL_DISTANCE: every(c.wheel_rate_hz),
-            M.MAVLINK_MSG_ID_HOME_POSITION: every(None),
-            M.MAVLINK_MSG_ID_CURRENT_MODE: every(None),
-        }
-
-    def _set_interval(self, msg_id: int | None, interval_us: float) -> int:
-        stream = self._streams.get(msg_id) if msg_id is not None else None
-        if stream is None:
-            return int(M.MAV_RESULT_UNSUPPORTED)
-        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT or not math.isfinite(interval_us) or interval_us < -1:
-            return int(M.MAV_RESULT_DENIED)  # the heartbeat stays at 1 Hz: link-loss detection needs it
-        if interval_us == -1:
-            stream.interval_s = None
-        elif interval_us == 0:
-            stream.interval_s = stream.default_s
-        else:
-            stream.interval_s = interval_us / 1e6
-            stream.next_s = self._now_s
-        return int(M.MAV_RESULT_ACCEPTED)
-
-    def _context(self, now_s: float) -> tm.Context:
-        boot = self._boot_s if self._boot_s is not None else now_s
-        return tm.Context(boot, now_s, self.origin, self.modes, self._version)
-
-    def _one_shot(self, msg_id: int, status: VehicleStatus) -> Any:
-        """Build message ``msg_id`` now (``None`` when there is nothing to send)."""
-        ctx = self._context(self._now_s)
+    def _build(self, msg_id: int, status: VehicleStatus) -> Any:
+        """Message ``msg_id`` as of now, ``None`` when there is nothing to send."""
+        boot = self._boot_s if self._boot_s is not None else self._now_s
+        ctx = tm.Context(boot, self._now_s, self.origin, self.modes, self._version)
         mav = self.mav
-        builders: dict[int, Callable[[], Any]] = {
-            M.MAVLINK_MSG_ID_HEARTBEAT: lambda: tm.heartbeat(mav, status),
-            M.MAVLINK_MSG_ID_SYS_STATUS: lambda: tm.sys_status(mav, status, self._counters["rx_bad"]),
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: lambda: tm.system_time(mav, ctx, self._wall()),
-            M.MAVLINK_MSG_ID_MISSION_CURRENT: lambda: tm.mission_current(mav, status, len(self.waypoints)),
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: lambda: tm.local_position(mav, ctx, status),
-            M.MAVLINK_MSG_ID_ATTITUDE: lambda: tm.attitude(mav, ctx, status),
-            M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: lambda: tm.nav_controller(mav, status),
-            M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: lambda: self._guided_target(ctx, status),
-            M.MAVLINK_MSG_ID_WHEEL_DISTANCE: lambda: tm.wheel_distance(mav, ctx, status),
-            M.MAVLINK_MSG_ID_HOME_POSITION: lambda: tm.home_position(mav, ctx),
-            M.MAVLINK_MSG_ID_CURRENT_MODE: lambda: tm.current_mode(mav, status),
-            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda: tm.autopilot_version(mav, ctx),
-        }
-        build = builders.get(msg_id)
-        return build() if build is not None else None
+        if msg_id == st.HEARTBEAT:
+            return tm.heartbeat(mav, status)
+        if msg_id == st.SYS_STATUS:
+            return tm.sys_status(mav, status, self._counters["rx_bad"])
+        if msg_id == st.SYSTEM_TIME:
+            return tm.system_time(mav, ctx, self._wall())
+        if msg_id == st.MISSION_CURRENT:
+            return tm.mission_current(mav, status, len(self.waypoints))
+        if msg_id == st.LOCAL_POSITION_NED:
+            return tm.local_position(mav, ctx, status)
+        if msg_id == st.ATTITUDE:
+            return tm.attitude(mav, ctx, status)
+        if msg_id == st.NAV_CONTROLLER_OUTPUT:
+            return tm.nav_controller(mav, status)
+        if msg_id == st.POSITION_TARGET_LOCAL_NED:
+            return self._guided_target(ctx, status)
+        if msg_id == st.WHEEL_DISTANCE:
+            return tm.wheel_distance(mav, ctx, status)
+        if msg_id == st.HOME_POSITION:
+            return tm.home_position(mav, ctx)
+        if msg_id == st.CURRENT_MODE:
+            return tm.current_mode(mav, status)
+        if msg_id == st.AUTOPILOT_VERSION:
+            return tm.autopilot_version(mav, ctx)
+        return None
 
     def _guided_target(self, ctx: tm.Context, status: VehicleStatus) -> Any:
+        """POSITION_TARGET_LOCAL_NED: the active guided setpoint, as received."""
         echo = self._guided_echo
         if echo is None or status.mode != MODE_GUIDED:
             self._guided_echo = None
@@ -735,42 +581,31 @@ class MavlinkEndpoint:
             tm.boot_ms(ctx), echo.coordinate_frame, echo.type_mask, echo.x, echo.y, echo.z,
             echo.vx, echo.vy, echo.vz, echo.afx, echo.afy, echo.afz, echo.yaw, echo.yaw_rate)
 
-    def _request_message(self, msg_id: int | None, index: int,
-                         status: VehicleStatus) -> tuple[int, list[Any]]:
-        if msg_id == M.MAVLINK_MSG_ID_AVAILABLE_MODES:
+    def _request_message(self, msg_id: int | None, index: int, status: VehicleStatus) -> _Reply:
+        """MAV_CMD_REQUEST_MESSAGE: one instance now, or UNSUPPORTED at once."""
+        if msg_id == st.AVAILABLE_MODES:
             if index == 0:
                 return M.MAV_RESULT_ACCEPTED, [tm.available_modes(self.mav, self.modes, i)
                                                for i in range(1, len(self.modes) + 1)]
             if 1 <= index <= len(self.modes):
                 return M.MAV_RESULT_ACCEPTED, [tm.available_modes(self.mav, self.modes, index)]
             return M.MAV_RESULT_DENIED, []
-        if msg_id == M.MAVLINK_MSG_ID_PARAM_VALUE or msg_id is None:
-            return M.MAV_RESULT_UNSUPPORTED, []
-        msg = self._one_shot(msg_id, status)
+        msg = self._build(msg_id, status) if msg_id is not None else None
         return (M.MAV_RESULT_ACCEPTED, [msg]) if msg is not None else (M.MAV_RESULT_UNSUPPORTED, [])
 
     def _send_telemetry(self, now_s: float, status: VehicleStatus) -> None:
-        # A change of armed state, mode or system state goes out at once (at
-        # most every HEARTBEAT_EARLY_S), so ground stations show it without
-        # waiting up to a second for the regular heartbeat.
         shown = (status.armed, status.mode, tm.system_state(status))
-        beat = self._streams[M.MAVLINK_MSG_ID_HEARTBEAT]
-        if (self._shown is not None and shown != self._shown
-                and now_s >= beat.next_s - HEARTBEAT_PERIOD_S + HEARTBEAT_EARLY_S):
-            beat.next_s = now_s
-        for msg_id, stream in self._streams.items():
-            if stream.interval_s is None or now_s < stream.next_s:
-                continue
-            stream.next_s += stream.interval_s
-            if stream.next_s <= now_s:  # late (a stall) or first time: no burst to catch up
-                stream.next_s = now_s + stream.interval_s
-            msg = self._one_shot(msg_id, status)
+        if self._shown is not None and shown != self._shown:
+            self._streams.send_heartbeat_now(now_s, HEARTBEAT_EARLY_S)
+        for msg_id in self._streams.due(now_s):
+            msg = self._build(msg_id, status)
             if msg is not None:
                 self._send(msg)
-                if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+                if msg_id == st.HEARTBEAT:
                     self._shown = shown
 
     def _track_mission(self, status: VehicleStatus) -> None:
+        """MISSION_CURRENT when the current item changes; MISSION_ITEM_REACHED once per item."""
         count = len(self.waypoints)
         current = tm.mission_current(self.mav, status, count)
         if current.seq != self._last_mission_seq:
@@ -778,7 +613,7 @@ class MavlinkEndpoint:
             self._send(current)
         reached = status.mission_reached_index
         if reached is None or reached < self._last_reached:
-            self._last_reached = -1
+            self._last_reached = -1  # a new run
         if reached is not None:
             for index in range(self._last_reached + 1, min(reached, count - 1) + 1):
                 self._send(self.mav.mission_item_reached_encode(index + 1))
@@ -786,4 +621,4 @@ class MavlinkEndpoint:
 
     def _take_events(self, status: VehicleStatus) -> None:
         for event in status.events:
-            self._say(event.text, event.severity)
+            self._texts.say(event.text, event.severity)

@@ -31,7 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from pymavlink.dialects.v20 import all as mavlink2
+from pymavlink.dialects.v20 import all as mavlink2  # type: ignore[import-untyped]
 
 from link.mavlink.records import MissionUploaded, Severity
 

@@ -29,7 +29,7 @@ import struct
 from pathlib import Path
 from typing import Any
 
-from pymavlink.dialects.v20 import all as mavlink2
+from pymavlink.dialects.v20 import all as mavlink2  # type: ignore[import-untyped]
 
 from link.errors import LinkError
 

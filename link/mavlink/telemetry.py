@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from pymavlink.dialects.v20 import all as mavlink2
+from pymavlink.dialects.v20 import all as mavlink2  # type: ignore[import-untyped]
 
 from link.mavlink.mission import LocalOrigin
 from link.mavlink.records import MODE_AUTO, MODE_GUIDED, MODE_HOLD, MODE_NAMES, VehicleStatus

@@ -114,9 +114,9 @@ class Bench:
         fields = {"url": self.gcs.url}
         fields.update(cfg_changes or {})
         self.cfg = MavlinkConfig(**fields)
+        self.now_s = 0.0
         self.endpoint = MavlinkEndpoint(self.cfg, table, apply_params=apply, tlog_path=tlog_path,
                                         wall_clock=lambda: 1.7e9 + self.now_s)
-        self.now_s = 0.0
         self.period_s = period_s
         self.status = VehicleStatus()
         self.requests: list[Any] = []

@@ -1,0 +1,75 @@
+"""STATUSTEXT with a budget: events must never flood the link.
+
+A token bucket (``rate_hz`` sustained, ``burst`` at once) meters what goes
+out; a bounded queue holds the rest. When the queue is full an info-level
+text is dropped first (the oldest one, or the new one if it is info-level
+itself), so warnings and failsafe reasons survive a flood of law-switch
+notices; every drop is counted and, once the queue has drained, reported in
+one "N messages suppressed" line. Texts are cut to the 50 characters one
+STATUSTEXT holds.
+"""
+
+from __future__ import annotations
+
+import collections
+from collections.abc import Callable
+
+from link.mavlink.records import Severity
+
+QUEUE_LEN = 16
+COOLDOWN_S = 5.0
+TEXT_LEN = 50
+
+
+class StatusTexts:
+    """Queue and meter STATUSTEXT messages.
+
+    Parameters
+    ----------
+    rate_hz, burst
+        Token bucket: sustained messages per second and the bucket size.
+    """
+
+    def __init__(self, rate_hz: float, burst: int) -> None:
+        self._rate_hz = rate_hz
+        self._burst = float(burst)
+        self._tokens = float(burst)
+        self._queue: collections.deque[tuple[str, int]] = collections.deque()
+        self._unreported = 0
+        self._said: dict[str, float] = {}
+        self._last_s: float | None = None
+        self.dropped = 0
+        self.sent = 0
+
+    def say(self, text: str, severity: Severity = Severity.INFO) -> None:
+        """Queue ``text``; see the module notes for what a full queue drops."""
+        if len(self._queue) >= QUEUE_LEN:
+            victim = next((i for i, (_, sev) in enumerate(self._queue) if sev >= Severity.NOTICE), None)
+            self._unreported += 1
+            self.dropped += 1
+            if victim is None and severity >= Severity.NOTICE:
+                return
+            del self._queue[victim if victim is not None else 0]
+        self._queue.append((text, int(severity)))
+
+    def say_once(self, key: str, text: str, now_s: float, severity: Severity = Severity.WARNING) -> None:
+        """:meth:`say`, at most once per :data:`COOLDOWN_S` for ``key``."""
+        last = self._said.get(key)
+        if last is None or now_s - last >= COOLDOWN_S:
+            self._said[key] = now_s
+            self.say(text, severity)
+
+    def drain(self, now_s: float, send: Callable[[int, bytes], None]) -> None:
+        """Send what the budget allows: ``send(severity, text_bytes)``."""
+        if self._last_s is not None:
+            self._tokens = min(self._burst, self._tokens + self._rate_hz * max(now_s - self._last_s, 0.0))
+        self._last_s = now_s
+        while self._tokens >= 1.0 and (self._queue or self._unreported):
+            if self._queue:
+                text, severity = self._queue.popleft()
+            else:
+                text, severity = f"{self._unreported} messages suppressed", int(Severity.NOTICE)
+                self._unreported = 0
+            send(severity, text.encode("ascii", "replace")[:TEXT_LEN])
+            self.sent += 1
+            self._tokens -= 1.0
