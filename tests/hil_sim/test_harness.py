@@ -111,10 +111,15 @@ def _wall_run(tmp_path: Path, name: str, bus: str, overrides: list[str]) -> dict
 @pytest.mark.wall
 def test_udp_two_process_run_tracks_like_the_in_process_run_and_ends_cleanly(tmp_path: Path) -> None:
     # Port of this test's own (other tests use other ports).
-    common = ["scenario.duration_s=6.0", "scenario.initial_offset_x2_m=0.0"]
+    # Staleness timeouts widened: this test is about two processes working
+    # together, not about riding out a loaded CI machine's scheduling stalls.
+    common = ["scenario.duration_s=6.0", "scenario.initial_offset_x2_m=0.0",
+              "failsafe.encoder_timeout_s=0.3", "failsafe.heartbeat_timeout_s=0.6",
+              "failsafe.max_consecutive_overruns=none"]
     local = _wall_run(tmp_path, "local", "virtual", common)
     remote = _wall_run(tmp_path, "udp", "udp:47311", common)
-    assert remote["completed"] and local["completed"]
+    assert local["completed"], local["events"]
+    assert remote["completed"], remote["events"]
     assert remote["emulator_exit_code"] == 0
     # The emulator process saw every setpoint the controller sent (loopback,
     # no faults): its rx count equals the controller's tx count.
