@@ -64,12 +64,13 @@ class Mode(enum.Enum):
 class DriveAction(enum.Enum):
     """What the loop sends to the drives this cycle.
 
-    NONE: nothing. REQUEST_ARM: once, to each drive, Clear_Errors,
-    Set_Controller_Mode(VELOCITY, PASSTHROUGH), Set_Input_Vel(0),
-    Set_Axis_State(CLOSED_LOOP_CONTROL), and stamp
-    ``DriveFeedback.arm_request_time_s`` with a time >= this cycle's
-    ``now_s``. STREAM: Set_Input_Vel to each drive (see :class:`Motion`).
-    DISARM: Set_Axis_State(IDLE) to each drive. ESTOP: Estop to each drive.
+    NONE: nothing. REQUEST_ARM: the arming sequence, once, to each drive
+    (Clear_Errors, Set_Controller_Mode(VELOCITY, ...), [Set_Limits],
+    Set_Axis_State(CLOSED_LOOP_CONTROL): ``link.drives.DrivePair.arm``),
+    stamping ``DriveFeedback.arm_request_time_s`` with a time >= this
+    cycle's ``now_s``; the cycle's :class:`Motion` is ZERO. STREAM:
+    Set_Input_Vel to each drive (see :class:`Motion`). DISARM:
+    Set_Axis_State(IDLE) to each drive. ESTOP: Estop to each drive.
     CLEAR_ERRORS: Clear_Errors to each drive.
     """
 

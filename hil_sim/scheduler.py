@@ -102,10 +102,18 @@ def _thread_count() -> int | None:
         return None
 
 
+def _setter_call(fn: Callable[[int], object], value: int) -> Callable[[], None]:
+    def call() -> None:
+        fn(value)
+    return call
+
+
 def _blas_runtime_limit() -> tuple[str, Callable[[], None] | None]:
     """Limit an already-loaded BLAS to one thread; (detail, undo)."""
     try:
-        from threadpoolctl import threadpool_limits  # optional: not a dependency
+        from threadpoolctl import (  # type: ignore[import-not-found,import-untyped,unused-ignore]
+            threadpool_limits,
+        )
     except ImportError:
         pass
     else:
@@ -113,7 +121,8 @@ def _blas_runtime_limit() -> tuple[str, Callable[[], None] | None]:
         return "threadpoolctl limited BLAS to 1 thread", limits.restore_original_limits
     try:
         with open("/proc/self/maps", encoding="utf-8") as maps:
-            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.rsplit("/", 1)[-1].lower()})
+            paths = sorted({line.split()[-1] for line in maps
+                            if "openblas" in line.rsplit("/", 1)[-1].lower()})
     except OSError:
         paths = []
     undo: list[Callable[[], None]] = []
@@ -132,7 +141,7 @@ def _blas_runtime_limit() -> tuple[str, Callable[[], None] | None]:
             fn(1)
             names.append(f"{os.path.basename(path)} ({before} -> 1)")
             if before is not None:
-                undo.append(lambda fn=fn, before=before: fn(before))
+                undo.append(_setter_call(fn, before))
             break
     if not names:
         return "numpy already imported and no BLAS thread setter found: not limited", None

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from array import array
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 from firmware_model.config import Violations, check, finite_positive, raise_if
 
@@ -146,7 +147,7 @@ class TimingLog:
 
         ``name`` is one of :data:`SERIES`; ``slot`` values are returned as floats.
         """
-        buffers = {"slot": self._slot, "wake_s": self._wake, "lateness_s": self._late,
+        buffers: dict[str, array[Any]] = {"slot": self._slot, "wake_s": self._wake, "lateness_s": self._late,
                    "compute_s": self._compute, "sensor_age_s": self._age, "command_time_s": self._cmd}
         if name not in buffers:
             raise KeyError(f"unknown series {name!r} (known: {', '.join(SERIES)})")
