@@ -45,6 +45,15 @@ class RunOptions:
     out_dir: Path = field(default_factory=lambda: Path("runs") / "latest")
     progress: bool = True
     plot: bool = True
+    #: Operator requests by time: ``(t_s, requests)``, each delivered once, at the
+    #: first cycle at or after ``t_s`` from the run's start. Default: arm, AUTO at 0.
+    operator_script: tuple[tuple[float, OperatorRequests], ...] = ((0.0, START_REQUEST),)
+    #: End the run when the supervisor is DISARMED or ESTOP after cycle 0
+    #: (arming failed, or a failsafe disarmed). Campaigns set False to watch on.
+    stop_on_disarm: bool = True
+    #: Hard cap on the run's length after its start (default: the reference
+    #: plus room for arming).
+    max_duration_s: float | None = None
 
 
 @dataclass(slots=True)
@@ -149,6 +158,11 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     # Cycles: the reference plus room for arming; a hard cap if AUTO never starts.
     arming_cycles = math.ceil((config.failsafe.arming_timeout_s + 0.5) / period)
     max_cycles = reference.n_steps + arming_cycles + 2
+    if options.max_duration_s is not None:
+        max_cycles = max(1, math.ceil(options.max_duration_s / period))
+    script = sorted(options.operator_script, key=lambda item: item[0])
+    next_request = [0]
+    t_first: list[float] = []
     progress = _Progress(options.progress, reference.n_steps,
                          f"difftrack {options.plant}/{options.clock}")
 
@@ -169,8 +183,14 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         feedback = plant.sense(now_s)
         true_x1, true_x2, true_th = plant.true_pose
         actual_l, actual_r = plant.wheel_speeds_radps
-        out = loop.step(LoopInputs(now_s, feedback, scheduler.consecutive_overruns,
-                                   requests=START_REQUEST if k == 0 else NO_REQUESTS))
+        if not t_first:
+            t_first.append(now_s)
+        requests = NO_REQUESTS
+        i = next_request[0]
+        if i < len(script) and now_s - t_first[0] >= script[i][0] - 1e-9:
+            requests = script[i][1]
+            next_request[0] = i + 1
+        out = loop.step(LoopInputs(now_s, feedback, scheduler.consecutive_overruns, requests=requests))
         plant.act(now_s, out.drive_action, out.wheel_cmd_radps)
         st = out.status
         log = scheduler.timing
@@ -212,7 +232,8 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         if loop.reference_done:
             return False
         # Stop early when arming failed, or the robot was disarmed or estopped.
-        return not (k > 0 and st.state in (State.DISARMED, State.ESTOP))
+        return not (options.stop_on_disarm and k > 0 and st.state in (State.DISARMED, State.ESTOP)
+                    and next_request[0] >= len(script))
 
     wall_start = time.monotonic()
     try:
