@@ -33,6 +33,8 @@ Degenerate cases (never NaN or infinity out)
   :data:`MAX_ABS_U1_MPS`: no law is usable; the safe command ``(0, 0)``.
 - Non-finite pose: the safe command ``(0, 0)``; the extension restarts from
   rest at the last good heading.
+- Wheel saturation breaks the exact linearisation while it lasts; the
+  extension state stays consistent (see :meth:`PaperController.applied`).
 Every safe command is counted in ``fallbacks``.
 """
 
@@ -68,6 +70,9 @@ class PaperController:
     cfg
         Period, poles and eps. Gains follow from the poles
         (:func:`firmware_model.gains.paper_gains`).
+    replan_on_applied
+        Re-plan ``w2`` for the angular speed the loop reports as applied
+        (see :meth:`applied`); off by default.
 
     Raises
     ------
@@ -77,8 +82,9 @@ class PaperController:
 
     name = "paper"
 
-    def __init__(self, cfg: ControllerConfig) -> None:
+    def __init__(self, cfg: ControllerConfig, *, replan_on_applied: bool = False) -> None:
         self.gains: PaperGains = paper_gains(cfg)
+        self._replan = replan_on_applied
         self.period_s = cfg.period_s
         self.eps = cfg.switch_epsilon
         self.reset(0.0, 0.0, 0.0)
@@ -88,9 +94,9 @@ class PaperController:
         self._fresh = True
         self._reset_theta = theta_rad if _isfinite(theta_rad) else 0.0
         self._th_prev = self._reset_theta   # xi1 for the next step
-        self._xi2 = 0.0                      # u2 applied over the coming period
+        self._xi2 = 0.0                      # u2 to apply over the coming period
         self._v2 = math.nan                  # heading target th[k+2] of the last step
-        self._th_last = 0.0                  # th at the last step
+        self._u2_out = 0.0                   # u2 over the period since the last step
         self._last_law = ""
         self._switches = 0
         self._steps_full = 0
@@ -104,10 +110,13 @@ class PaperController:
                                   self._fallbacks, self._clamps)
 
     def _heading(self, theta: float, thd_k: float) -> float:
-        """Continuous heading: the branch of ``theta`` nearest the previous one.
+        """Continuous heading: the branch of ``theta`` nearest the expected one.
 
-        On the first step after reset, the branch nearest the reference
-        heading, and the reset heading (``xi1``) is moved to the same branch.
+        Expected: ``th(k-1) + T u2`` with ``u2`` the angular speed applied
+        over the last period (as reported by :meth:`applied`), so even a turn
+        of more than pi per period is unwrapped right. On the first step after
+        reset, the branch nearest the reference heading, and the reset heading
+        (``xi1``) is moved to the same branch.
         """
         if self._fresh:
             self._fresh = False
@@ -116,7 +125,10 @@ class PaperController:
             m = round((self._th_prev - th) / _TWO_PI)
             self._th_prev = self._th_prev - m * _TWO_PI if m else self._th_prev
             return th
-        n = round((theta - self._th_prev) / _TWO_PI)
+        turns = (theta - self._th_prev - self.period_s * self._u2_out) / _TWO_PI
+        if not _isfinite(turns):  # absurd inputs (~1e308): take theta as it is
+            return theta
+        n = round(turns)
         return theta - n * _TWO_PI if n else theta
 
     def step(self, k: int, x1_m: float, x2_m: float, theta_rad: float,
@@ -194,8 +206,8 @@ class PaperController:
             self._switches += 1
         self._last_law = law
         self._th_prev = th
-        self._th_last = th
         self._v2 = v2
+        self._u2_out = xi2
         self._xi2 = w2
         if not _isfinite(e1 + e2 + et1):  # only with absurd poses (~1e308 m)
             e1, e2, et1 = (e if _isfinite(e) else 0.0 for e in (e1, e2, et1))
@@ -205,23 +217,41 @@ class PaperController:
         """Safe command ``(0, 0)``; the extension continues from rest."""
         self._fallbacks += 1
         self._xi2 = 0.0
+        self._u2_out = 0.0
         self._v2 = math.nan
         fin = _isfinite
         return ControlOutput(0.0, 0.0, law, e1 if fin(e1) else 0.0, e2 if fin(e2) else 0.0,
                              et1 if fin(et1) else 0.0, True)
 
     def applied(self, u1_mps: float, u2_radps: float) -> None:
-        """Re-plan ``w2`` for the angular speed actually applied this period.
+        """Take note of the command actually applied over this period.
 
-        ``xi2`` *is* the applied angular speed, so after a wheel limit changed
-        it, ``th[k+1] = th + T u2_applied`` and the second row of (11)/(15)
-        becomes ``w2 = (v2 - th - T u2_applied) / T``, which keeps the heading
-        target ``th[k+2] = v2``. Without limits ``u2_applied = xi2`` and
-        nothing changes. Non-finite values are ignored.
+        ``xi2(k)`` is the applied angular speed: the heading expected at the
+        next step is ``th + T u2_applied``, which picks the 2 pi branch of the
+        next measured heading. The rest of the state carried to step k+1 is
+        consistent with (8) whatever was applied: ``xi1 = th(k)`` is the
+        *measured* heading and ``xi2(k+1) = w2(k)`` is by definition the plan
+        for the next period. Only ``w2`` itself was computed for the
+        commanded ``xi2(k)``; with ``replan_on_applied`` it is re-planned for
+        the applied ``u2``, ``w2 = (v2 - th - T u2_applied) / T``, which still
+        meets the heading target ``th[k+2] = v2``.
+
+        Notes
+        -----
+        Re-planning is off by default: under sustained wheel saturation it
+        winds the heading channel up (each shortfall is added to the next
+        command, ``|T xi2|`` can reach the singular set (14) of ``2 pi`` and
+        the controller falls back), whereas planning on the commanded ``xi2``
+        lets the measured heading carry the shortfall into (12)'s error
+        dynamics, which recover once the wheels are back within limits.
+        Without limits both are identical. Non-finite values are ignored.
         """
-        if not (_isfinite(u2_radps) and _isfinite(self._v2)):
+        if not _isfinite(u2_radps):
+            return
+        self._u2_out = u2_radps
+        if not (self._replan and _isfinite(self._v2)):
             return
         T = self.period_s
-        w2 = (self._v2 - self._th_last - T * u2_radps) / T
+        w2 = (self._v2 - self._th_prev - T * u2_radps) / T
         if _isfinite(w2):
             self._xi2 = w2

@@ -46,10 +46,13 @@ class ControllerConfig:
 
     period_s: float = 0.05
     law: str = "paper"
-    poles_full_1: tuple[float, float] = (0.6, 0.7)
-    poles_full_2: tuple[float, float, float] = (0.6, 0.65, 0.7)
+    # Heading poles a little faster than (0.6, 0.65, 0.7): with the default
+    # wheel limits the loop then recovers from the saturation a start offset
+    # causes (see tests/firmware_model/test_paper_controller.py).
+    poles_full_1: tuple[float, float] = (0.5, 0.6)
+    poles_full_2: tuple[float, float, float] = (0.5, 0.55, 0.6)
     pole_comp_1: float = 0.7
-    poles_comp_2: tuple[float, float, float] = (0.6, 0.65, 0.7)
+    poles_comp_2: tuple[float, float, float] = (0.5, 0.55, 0.6)
     switch_epsilon: float = 0.005  # against T*w: see firmware_model.paper_controller
 
     def __post_init__(self) -> None:

@@ -34,15 +34,17 @@ class Run:
 def run_closed_loop(scenario: ScenarioConfig, cfg: ControllerConfig, *,
                     steps: int | None = None,
                     alter: Callable[[int, float, float], tuple[float, float]] | None = None,
-                    measure: Callable[[Pose], Pose] | None = None) -> Run:
+                    measure: Callable[[Pose], Pose] | None = None,
+                    controller: PaperController | None = None) -> Run:
     """Run the paper's controller against exact_step.
 
     ``alter(k, u1, u2)`` may change the command before it is applied (a
     stand-in for wheel limits); the controller is told via ``applied``.
     ``measure(pose)`` may change what the controller sees (e.g. wrap theta).
+    ``controller`` replaces the one ``make_controller(cfg)`` would give.
     """
     ref = build_reference(scenario, cfg.period_s)
-    ctrl = make_controller(cfg)
+    ctrl = make_controller(cfg) if controller is None else controller
     assert isinstance(ctrl, PaperController)
     pose = initial_pose(scenario, ref)
     ctrl.reset(*pose)

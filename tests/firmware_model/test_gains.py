@@ -40,13 +40,15 @@ def test_gains_from_triple_pole_one_half() -> None:
 def test_gains_make_each_pole_a_root_of_the_error_polynomials(l1: float, l2: float,
                                                               l3: float) -> None:
     # Each pole must be a root of e1[2] - k1 e1[1] + k0 e1 = 0 and of
-    # e2[3] + m2 e2[2] - m1 e2[1] + m0 e2 = 0 (Eq. (12)) read as polynomials.
+    # e2[3] + m2 e2[2] - m1 e2[1] + m0 e2 = 0 (Eq. (12)) read as polynomials,
+    # to rounding: terms are at most 3 in size, four roundings of 1.1e-16
+    # each at most 3.3e-16, so below 1e-14 with room.
     k1, k0 = gains_from_poles_2((l1, l2))
     m2, m1, m0 = gains_from_poles_3((l1, l2, l3))
     for z in (l1, l2):
-        assert abs(z * z - k1 * z + k0) < 1e-15
+        assert abs(z * z - k1 * z + k0) < 1e-14
     for z in (l1, l2, l3):
-        assert abs(z ** 3 + m2 * z * z - m1 * z + m0) < 1e-15
+        assert abs(z ** 3 + m2 * z * z - m1 * z + m0) < 1e-14
 
 
 @settings(max_examples=300, deadline=None)

@@ -24,7 +24,7 @@ import statistics
 import time
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from firmware_model.controller_api import (
@@ -34,7 +34,9 @@ from firmware_model.controller_api import (
     paper_output_errors,
 )
 from firmware_model.gains import paper_gains
-from firmware_model.params import ControllerConfig, ScenarioConfig
+from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
+from firmware_model.paper_controller import PaperController
+from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
 from firmware_model.plant import exact_step
 from firmware_model.reference import Reference, build_reference
 
@@ -64,7 +66,9 @@ def recurrence_residuals(run: Run, cfg: ControllerConfig) -> tuple[list[float], 
     et1 = [o.e1_comp for o in out]
     full, comp = [], []
     for k in range(len(out) - 3):
-        if out[k].fallback:
+        # Step k's recurrences also need u2 over period k+1 to be w2(k): not
+        # so when step k+1 fell back to (0, 0).
+        if out[k].fallback or out[k + 1].fallback:
             continue
         if out[k].law == "full":
             full.append(e1[k + 2] - g.k1 * e1[k + 1] + g.k0 * e1[k])
@@ -96,7 +100,11 @@ def test_error_recurrences_12_and_16_hold_against_exact_plant(
         assert len(comp) >= 6                  # and w_tilde too, near the crossing
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=100, deadline=None)
+# Found by hypothesis: a transient that turns more than pi in one period, so
+# the measured heading must be unwrapped around th + T u2, not around th.
+@example(p=[0.5, 0.5, 0.5, 0.875, 0.859375, 0.5, 0.25, 0.25, 0.0625], period_s=0.125,
+         off=(0.0, 0.0, 0.5), kind="circle")
 @given(p=st.lists(st.floats(0.05, 0.95), min_size=9, max_size=9),
        period_s=st.floats(0.01, 0.2),
        off=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-0.5, 0.5)),
@@ -175,12 +183,13 @@ def test_commutation_on_circle_compares_sin_t_w_with_eps(scale: float, expect: s
     assert {o.law for o in run.outputs[-100:]} == {expect}
 
 
-def test_applied_replans_w2_so_the_heading_target_is_kept() -> None:
+@pytest.mark.parametrize("replan", [True, False])
+def test_applied_u2_is_replanned_only_when_asked(replan: bool) -> None:
     # At k0 the loop halves the applied u2 (as a wheel limit might). th(k0+2)
-    # is the heading target vbar2 set at k0; with applied() the controller
-    # re-plans w2 = (vbar2 - th - T u2_applied)/T and still meets it, so
-    # th(k0+2) matches the unperturbed run; without the call it misses by
-    # T (u2 - u2_applied).
+    # is the heading target vbar2 set at k0. Re-planning w2 = (vbar2 - th -
+    # T u2_applied)/T still meets it, so th(k0+2) matches the unperturbed
+    # run; planning on the commanded xi2 (the default) misses it by exactly
+    # T (u2 - u2_applied) = T u2 / 2.
     cfg = ControllerConfig()
     sc = ScenarioConfig(kind="circle", duration_s=5.0)
     k0 = 60
@@ -189,22 +198,42 @@ def test_applied_replans_w2_so_the_heading_target_is_kept() -> None:
         return (u1, 0.5 * u2) if k == k0 else (u1, u2)
 
     base = run_closed_loop(sc, cfg)
-    told = run_closed_loop(sc, cfg, alter=halve)
+    told = run_closed_loop(sc, cfg, alter=halve,
+                           controller=PaperController(cfg, replan_on_applied=replan))
     assert base.outputs[k0].law == "full"
-    assert told.poses[k0 + 2][2] == pytest.approx(base.poses[k0 + 2][2], abs=1e-12)
+    miss = abs(told.poses[k0 + 2][2] - base.poses[k0 + 2][2])
+    if replan:
+        assert miss < 1e-12
+    else:
+        assert miss == pytest.approx(cfg.period_s * 0.5 * base.outputs[k0].u2_radps, rel=1e-6)
+        assert miss > 1e-4
 
-    # The same perturbation with the controller kept in the dark.
-    ref = base.reference
-    ctrl = make_controller(cfg)
-    pose = base.poses[0]
-    ctrl.reset(*pose)
-    for k in range(k0 + 2):
-        out = ctrl.step(k, *pose, ref)
-        u2 = 0.5 * out.u2_radps if k == k0 else out.u2_radps
-        pose = exact_step(*pose, out.u1_mps, u2, cfg.period_s)
-    miss = abs(pose[2] - base.poses[k0 + 2][2])
-    assert miss == pytest.approx(cfg.period_s * 0.5 * base.outputs[k0].u2_radps, rel=1e-6)
-    assert miss > 1e-4
+
+@pytest.mark.parametrize("kind", ["circle", "figure8"])
+@pytest.mark.parametrize("offset", [(0.0, 0.1, 0.0), (0.15, -0.1, 0.3)])
+def test_default_controller_recovers_from_wheel_saturation(kind: str, offset: tuple) -> None:
+    # Default robot limits (12 rad/s, 60 rad/s^2 at the wheel: 0.6 m/s) and a
+    # start offset: w_bar asks for several m/s near its singular set, so the
+    # wheels saturate for a while; afterwards the error dynamics (12) take
+    # over again and the position error still falls below 1e-9 m. (A
+    # regression pin for the default poles: with the heading poles at
+    # (0.6, 0.65, 0.7) these runs do not recover.)
+    cfg, robot = ControllerConfig(), RobotConfig()
+    sc = ScenarioConfig(kind=kind, duration_s=40.0, initial_offset_x1_m=offset[0],
+                        initial_offset_x2_m=offset[1], initial_offset_theta_rad=offset[2])
+    limiter = WheelLimiter.from_robot(robot)
+    saturated = []
+
+    def limit(k: int, u1: float, u2: float) -> tuple[float, float]:
+        out = limiter.limit(*body_to_wheels(u1, u2, robot), cfg.period_s)
+        saturated.append(out.saturated)
+        return wheels_to_body(out.left_radps, out.right_radps, robot)
+
+    run = run_closed_loop(sc, cfg, alter=limit)
+    assert sum(saturated) > 20
+    k_settle = settled_from(run.position_errors(), 1e-9)
+    assert k_settle is not None and k_settle < len(saturated) * 3 // 4
+    assert not any(saturated[k_settle:])
 
 
 def test_wrapped_measured_heading_tracks_like_continuous() -> None:
