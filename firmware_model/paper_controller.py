@@ -1,10 +1,11 @@
 """The paper's discrete-time path-tracking controller: w_bar, w_tilde, (17).
 
-Implements the commutation of two exact linearising feedbacks for the exact
-discrete model (6) of a differential-drive robot, from: *"Discrete-time
-path-tracking control of a two-wheel differentially driven mobile robot via
-commutation of linearizing feedbacks"* (the project's seed paper; see
-``shared/paper/equations.md``). Equation numbers below are the paper's.
+Implements the project's seed paper (a discrete-time path-tracking scheme
+for a two-wheel differentially driven mobile robot, commuting between two
+discrete-time linearising feedbacks; transcribed in
+``shared/paper/equations.md``): the exact discrete model (6), the laws
+w_bar (11) and w_tilde (15) and the commutation (17). Equation numbers below
+are the paper's.
 
 State kept between steps is the dynamic extension (8): ``xi1``, the heading
 at the previous step, and ``xi2``, the angular speed applied over the current
@@ -15,8 +16,8 @@ Choosing eps (``switch_epsilon``) against ``T w``
 On a path of constant turn rate ``w`` tracked exactly, ``th - vbar2``
 settles to ``-2 T w``, so (17) keeps w_bar on iff ``|sin(T w)| >= eps``.
 Under w_tilde the first output of w_bar (the lateral error) is internal
-dynamics: it is not driven to zero, it only rotates away at ``cos(T w)`` per
-step (on a line not at all, Theorem 4.7 case 1). So curves are tracked
+dynamics: it is not driven to zero, it only shrinks by a factor ``cos(T w)``
+per step (on a line not at all, Theorem 4.7 case 1). So curves are tracked
 exactly only where ``T |w| > eps`` (about). Near the switching surface w_bar's
 gain ``1 / (2 psi sin((th - vbar2)/2)) ~ 1 / (T eps)`` is large, so a smaller
 eps means larger command peaks from an offset. The default eps = 0.005 at
@@ -28,9 +29,11 @@ where its curvature passes through zero) and bounds that gain by
 Degenerate cases (never NaN or infinity out)
 --------------------------------------------
 - ``sin((th - vbar2)/2)`` small: (17) picks w_tilde (counted in
-  ``steps_complementary``, a change of law in ``switches``).
-- ``psi = 0`` (``|T xi2| = 2 m pi``, Eq. (14)) or any quotient above
-  :data:`MAX_ABS_U1_MPS`: no law is usable; the safe command ``(0, 0)``.
+  ``steps_complementary``, a change of law in ``switches``). So does a
+  w_bar quotient above :data:`MAX_ABS_U1_MPS` (``eps = 0`` allows that).
+- ``psi = 0`` (``|T xi2| = 2 m pi``, Eq. (14)), i.e. a w_tilde quotient
+  above :data:`MAX_ABS_U1_MPS` as well: no law is usable; the safe command
+  ``(0, 0)``.
 - Non-finite pose: the safe command ``(0, 0)``; the extension restarts from
   rest at the last good heading.
 - Wheel saturation breaks the exact linearisation while it lasts; the

@@ -70,7 +70,11 @@ class ControllerConfig:
 
 @dataclass(frozen=True, slots=True)
 class ScenarioConfig:
-    """The reference trajectory and the robot's start offset from it."""
+    """The reference trajectory and the robot's start offset from it.
+
+    The shapes of ``kind`` and the sizes each uses are described in
+    :mod:`firmware_model.reference` (``scurve`` uses ``radius_m``).
+    """
 
     kind: str = "figure8"
     duration_s: float = 20.0

@@ -163,9 +163,11 @@ class Reference:
                           window: int = XTE_WINDOW) -> float:
         """Distance (m) from ``(x1, x2)`` to the reference path near ``k_hint``.
 
-        The path is the polyline through the samples; segments within
-        ``window`` samples of ``k_hint`` are searched, so a self-crossing
-        path (figure-eight) is not confused with its other branch.
+        The path is the polyline through the samples ``k_min .. k_max``
+        (it does not extend before the first or past the last sample);
+        segments within ``window`` samples of ``k_hint`` are searched, so a
+        self-crossing path (figure-eight) is not confused with its other
+        branch.
 
         Notes
         -----

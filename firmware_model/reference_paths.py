@@ -152,7 +152,7 @@ def waypoint_path(waypoints: Sequence[Sequence[float]], corner_radius_m: float,
     for i in range(1, len(heads)):
         a = math.remainder(heads[i] - heads[i - 1], 2.0 * math.pi)
         if abs(a) > math.pi - 1e-6:
-            raise ParameterError([(f"{key}.waypoints[{i + 1}]", "reverses the path (180 degree corner)")])
+            raise ParameterError([(f"{key}.waypoints[{i}]", "reverses the path (180 degree corner)")])
         alphas.append(a)
     alphas.append(0.0)
     tangents = [0.0 if abs(a) < 1e-12 else _blend_tangent_length(a, corner_radius_m) for a in alphas]

@@ -15,6 +15,7 @@ from firmware_model.reference import (
     initial_pose,
     parse_pose_csv,
 )
+from firmware_model.reference_paths import Gerono
 
 T = 0.05
 CSV_TEXT = "# a hand-made csv\nt,x,y,theta\n0,0,0,0\n1,1,0,0\n2,1,1,1.5707963267948966\n"
@@ -119,7 +120,7 @@ def test_scurve_turns_left_then_right_and_ends_parallel() -> None:
 @pytest.mark.parametrize("waypoints, radius, key", [
     (((0.0, 0.0), (0.5, 0.0), (0.5, 0.5)), 1.0, "scenario.corner_radius_m"),
     (((0.0, 0.0), (1.0, 0.0), (1.0, 0.0), (1.0, 1.0)), 0.1, "scenario.waypoints[2]"),
-    (((0.0, 0.0), (1.0, 0.0), (0.0, 0.0)), 0.1, "scenario.waypoints[2]"),
+    (((0.0, 0.0), (1.0, 0.0), (0.0, 0.0)), 0.1, "scenario.waypoints[1]"),   # U-turn at [1]
 ])
 def test_bad_waypoints_name_the_key(waypoints: tuple, radius: float, key: str) -> None:
     with pytest.raises(ParameterError) as info:
@@ -233,3 +234,26 @@ def test_from_samples_rejects_short_or_bad_samples() -> None:
         Reference.from_samples("x", T, 2, -2, [0.0] * 8, [math.nan] * 8, [0.0] * 8)
     with pytest.raises(ParameterError):
         Reference.from_samples("x", T, 2, -2, [0.0] * 8, [0.0] * 7, [0.0] * 8)
+
+
+def test_gerono_by_arclength_hits_tip_at_quarter_lap_and_closes() -> None:
+    # (a sin p, a sin p cos p) is symmetric in each quadrant, so a quarter of
+    # the lap's length reaches p = pi/2: the tip (a, 0), where the tangent
+    # (a cos p, a cos 2p) = (0, -a) points along -pi/2. A full lap returns to
+    # the origin crossing heading pi/4.
+    curve = Gerono(1.5)
+    x, y, th = curve.at_arclength(0.25 * curve.lap_length_m)
+    assert (x, y, th) == (pytest.approx(1.5, abs=1e-12), pytest.approx(0.0, abs=1e-12),
+                          pytest.approx(-math.pi / 2, abs=1e-9))
+    x, y, th = curve.at_arclength(curve.lap_length_m)
+    assert (x, y, th) == (pytest.approx(0.0, abs=1e-12), pytest.approx(0.0, abs=1e-12),
+                          pytest.approx(math.pi / 4, abs=1e-12))
+
+
+@pytest.mark.parametrize("kind", ALL_KINDS)
+def test_every_kind_builds_with_continuous_heading(kind: str) -> None:
+    # Unwrapped: no sample-to-sample heading step anywhere near 2 pi (the
+    # csv's sharpest step is (pi/2) per second * 0.05 s = 0.079 rad).
+    ref = build(kind, duration_s=30.0)
+    assert max(abs(b - a) for a, b in zip(ref.thd, ref.thd[1:])) < 0.1
+    assert ref.kind == kind and ref.n_steps == 600
