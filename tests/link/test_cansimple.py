@@ -25,7 +25,8 @@ from link.errors import DecodeError, LinkError
 
 from link_helpers import frame
 
-VENDOR_DBC = Path("/work/shared/external/odrive-cansimple-0.5.6.dbc")
+# shared/ lies beside the checkout (a developer's tree and CI's clone alike).
+VENDOR_DBC = Path(__file__).resolve().parents[3] / "shared" / "external" / "odrive-cansimple-0.5.6.dbc"
 
 
 # Golden vectors: (profile or None for both, node, cmd, values, id, data hex).
