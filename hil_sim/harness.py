@@ -199,7 +199,9 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
             if out.wheel_cmd_radps is not None:
                 log.note_command_sent(scheduler.now_s() if options.clock == "wall" else now_s)
         for ev in out.events:
-            events.append(ev.as_dict())
+            record = ev.as_dict()
+            record["time_s"] = float(record["time_s"]) - t_first[0]  # type: ignore[arg-type]
+            events.append(record)
         if st.ref_k >= 0 and not truth_known:
             # No truth on a real robot: the estimated errors go to the report instead.
             est_pos_err.append(math.hypot(st.x1_est_m - st.x1d_m, st.x2_est_m - st.x2d_m))
@@ -218,7 +220,7 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         if out.wheel_cmd_radps is not None:
             peak_cmd[0] = max(peak_cmd[0], abs(st.wheel_left_cmd_radps), abs(st.wheel_right_cmd_radps))
         peak_demand[0] = max(peak_demand[0], st.demanded_peak_radps)
-        row = (st.k, now_s, st.law, true_x1, true_x2, true_th,
+        row = (st.k, now_s - t_first[0], st.law, true_x1, true_x2, true_th,
                st.x1_est_m, st.x2_est_m, st.theta_est_rad, st.x1d_m, st.x2d_m, st.thetad_rad,
                st.e1_full, st.e2_full, st.e1_comp, st.u1_mps, st.u2_radps,
                st.wheel_left_cmd_radps, st.wheel_right_cmd_radps, actual_l, actual_r,
@@ -227,7 +229,7 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
             buffered.append(list(row))  # the truth is filled in after the run
         else:
             trace.write(row)
-        progress.update(max(st.ref_k, 0), now_s, st.state.value, st.law,
+        progress.update(max(st.ref_k, 0), now_s - t_first[0], st.state.value, st.law,
                         pe if pe == pe else 0.0, ct if ct == ct else 0.0)
         if loop.reference_done:
             return False
@@ -247,7 +249,7 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         if remote:
             assert isinstance(plant, ProcessEmulatedPlant)
             for row in buffered:
-                tx1, tx2, tth, twl, twr = plant.truth_at(float(row[1]))  # type: ignore[arg-type]
+                tx1, tx2, tth, twl, twr = plant.truth_at(float(row[1]) + t_first[0])  # type: ignore[arg-type]
                 row[3:6] = [tx1, tx2, tth]
                 row[19:21] = [twl, twr]
                 ref_k = int(row[25])  # type: ignore[call-overload]
@@ -281,7 +283,7 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         "limits": {"saturated_steps": loop.saturated_steps, "peak_wheel_speed_radps": peak_cmd[0],
                    "peak_demanded_wheel_speed_radps": peak_demand[0],
                    "max_wheel_speed_radps": config.robot.max_wheel_speed_radps},
-        "auto_start_s": t_auto[0] if t_auto else None,
+        "auto_start_s": t_auto[0] - t_first[0] if t_auto and t_first else None,
         "events": events,
         "trace_rows": trace.rows,
     }

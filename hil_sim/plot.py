@@ -37,10 +37,10 @@ def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: Tim
     t = _col(rows, "t_s")
     fig, axes = plt.subplots(2, 2, figsize=(13, 9))
     ax = axes[0][0]
-    ax.plot(reference.x1d, reference.x2d, color="0.6", lw=2.5, label="reference path")
-    ax.plot(_col(rows, "x1_m"), _col(rows, "x2_m"), color="C0", lw=1.2, label="robot (true)")
-    ax.plot(_col(rows, "x1_est_m"), _col(rows, "x2_est_m"), color="C1", lw=0.8, ls="--",
-            label="robot (odometry)")
+    ax.plot(reference.x1d, reference.x2d, color="0.75", lw=4.0, label="reference path", zorder=1)
+    ax.plot(_col(rows, "x1_m"), _col(rows, "x2_m"), color="C0", lw=1.3, label="robot (true)", zorder=3)
+    ax.plot(_col(rows, "x1_est_m"), _col(rows, "x2_est_m"), color="C1", lw=0.9, ls="--",
+            label="robot (odometry)", zorder=4)
     if rows:
         ax.plot([float(rows[0]["x1_m"])], [float(rows[0]["x2_m"])], "o", color="C0", label="start")
     ax.set_aspect("equal", adjustable="datalim")
