@@ -12,14 +12,14 @@ from link.mavlink.mission import LocalOrigin
 from link.mavlink.params import DEFAULT_SPECS, ParameterTable, ParamSpec, SectionStore, updated_sections
 from link.mavlink.records import (
     MODE_AUTO, MODE_GUIDED, MODE_HOLD, MODE_MANUAL, ArmDisarm, CommandRequest, CommandResult, Estop,
-    GcsRequest, GuidedSetpoint, MissionSetCurrent, MissionStart, MissionUploaded, SetMode, Severity,
-    StatusEvent, VehicleStatus,
+    EstopReset, GcsRequest, GuidedSetpoint, MissionSetCurrent, MissionStart, MissionUploaded, SetMode,
+    Severity, StatusEvent, VehicleStatus,
 )
 from link.mavlink.signing import SigningKeyError, key_from_passphrase, load_signing_key
 
 __all__ = [
     "COMPONENT_ID", "DEFAULT_SPECS", "MODE_AUTO", "MODE_GUIDED", "MODE_HOLD", "MODE_MANUAL",
-    "ArmDisarm", "CommandRequest", "CommandResult", "Estop", "GcsRequest", "GuidedSetpoint",
+    "ArmDisarm", "CommandRequest", "CommandResult", "Estop", "EstopReset", "GcsRequest", "GuidedSetpoint",
     "LocalOrigin", "MavlinkConfig", "MavlinkEndpoint", "MissionSetCurrent", "MissionStart",
     "MissionUploaded", "ParamSpec", "ParameterTable", "SectionStore", "SetMode", "Severity",
     "SigningKeyError", "StatusEvent", "VehicleStatus", "key_from_passphrase", "load_signing_key",

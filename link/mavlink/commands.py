@@ -10,7 +10,8 @@ Conventions: ARM_DISARM param1 must be exactly 0 or 1, and force is only the
 spec's 21196 (ArduPilot's 2989 is not). Mission sequence numbers count home
 as item 0, request indices count waypoints from 0, so seq = index + 1.
 MISSION_START with no mission is DENIED (what MAVProxy expects);
-DO_FLIGHTTERMINATION with param1 >= 0.5 is an e-stop.
+DO_FLIGHTTERMINATION with param1 >= 0.5 is an e-stop, with param1 < 0.5 an
+e-stop reset.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from link.mavlink.records import (
-    MODE_AUTO, MODE_HOLD, MODE_NAMES, ArmDisarm, CommandRequest, Estop, MissionSetCurrent,
+    MODE_AUTO, MODE_HOLD, MODE_NAMES, ArmDisarm, CommandRequest, Estop, EstopReset, MissionSetCurrent,
     MissionStart, SetMode,
 )
 
@@ -72,7 +73,9 @@ def loop_request(command: int, p: Sequence[float], token: int, *, modes: Sequenc
     if command == CMD_DO_SET_MISSION_CURRENT:
         return set_current(token, as_int(p[0]), waypoint_count)
     if command == CMD_DO_FLIGHTTERMINATION:
-        return Estop(token) if p[0] >= 0.5 else (RESULT_DENIED, None)
+        if not math.isfinite(p[0]):
+            return RESULT_DENIED, None
+        return Estop(token) if p[0] >= 0.5 else EstopReset(token)
     raise ValueError(f"command {command} is not a loop command")
 
 

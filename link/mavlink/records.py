@@ -178,6 +178,13 @@ class Estop:
     token: int
 
 
+@dataclass(frozen=True, slots=True)
+class EstopReset:
+    """Release a latched e-stop (MAV_CMD_DO_FLIGHTTERMINATION, param1 < 0.5)."""
+
+    token: int
+
+
 # --- notifications (no answer expected) -------------------------------------
 
 
@@ -211,5 +218,5 @@ class MissionUploaded:
     waypoints: tuple[tuple[float, float], ...]
 
 
-CommandRequest = ArmDisarm | SetMode | MissionStart | MissionSetCurrent | Estop
+CommandRequest = ArmDisarm | SetMode | MissionStart | MissionSetCurrent | Estop | EstopReset
 GcsRequest = CommandRequest | GuidedSetpoint | MissionUploaded

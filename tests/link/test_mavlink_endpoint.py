@@ -21,7 +21,7 @@ from mavproxy_util import Bench, default_sections
 from pymavlink.dialects.v20 import all as M
 
 from link.mavlink import (
-    MODE_AUTO, MODE_GUIDED, MODE_HOLD, ArmDisarm, CommandResult, Estop, GuidedSetpoint,
+    MODE_AUTO, MODE_GUIDED, MODE_HOLD, ArmDisarm, CommandResult, Estop, EstopReset, GuidedSetpoint,
     MavlinkConfig, MavlinkEndpoint, ParameterTable, SectionStore, SetMode, Severity, StatusEvent,
     VehicleStatus,
 )
@@ -431,9 +431,10 @@ def test_mission_start_without_mission_denied(bench: Bench) -> None:
     assert acks(bench, M.MAV_CMD_MISSION_START) == [M.MAV_RESULT_DENIED]
 
 
-def test_flight_termination_is_estop_request(bench: Bench) -> None:
+def test_flight_termination_is_estop_and_off_is_reset(bench: Bench) -> None:
     command(bench, M.MAV_CMD_DO_FLIGHTTERMINATION, 1)
-    assert isinstance(bench.step(1)[0], Estop)
+    command(bench, M.MAV_CMD_DO_FLIGHTTERMINATION, 0)
+    assert [type(r) for r in bench.step(1)] == [Estop, EstopReset]
 
 
 # --- guided ----------------------------------------------------------------
@@ -625,3 +626,67 @@ def test_tcpin_serves_a_client_and_a_reconnecting_one(store: SectionStore) -> No
     finally:
         ep.close()
     assert ep.counters.get("internal_errors", 0) == 0
+
+
+# --- hostile but well-formed messages ----------------------------------------
+
+_INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535), "int16_t": (-32768, 32767),
+               "uint32_t": (0, 2**32 - 1), "int32_t": (-(2**31), 2**31 - 1), "uint64_t": (0, 2**64 - 1),
+               "int64_t": (-(2**63), 2**63 - 1)}
+_NASTY_FLOATS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 1.0, -1.0, 0.5, 21196.0, 1e38, -1e38, 3e-39)
+HANDLED = ("HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET", "COMMAND_LONG", "COMMAND_INT",
+           "SET_MODE", "MISSION_SET_CURRENT", "SET_POSITION_TARGET_LOCAL_NED", "FILE_TRANSFER_PROTOCOL",
+           "TIMESYNC", "SETUP_SIGNING", "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT",
+           "MISSION_REQUEST_LIST", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_CLEAR_ALL", "MISSION_ACK")
+
+
+KNOWN_COMMANDS = (400, 176, 262, 300, 224, 185, 512, 520, 410, 511, 510)
+PARAM_NAMES = [spec.name for spec in ParameterTable.from_sections(default_sections()).specs]
+
+
+def _random_message(cls: type, rng: random.Random) -> object:
+    values: list[object] = []
+    for name, ftype, length in zip(cls.fieldnames, cls.fieldtypes,
+                                   [cls.array_lengths[cls.ordered_fieldnames.index(n)] for n in cls.fieldnames]):
+        if name == "target_system":
+            values.append(rng.choice((0, 1)))
+        elif name == "target_component":
+            values.append(rng.choice((0, 1)))
+        elif name == "command" and rng.random() < 0.9:
+            values.append(rng.choice(KNOWN_COMMANDS))
+        elif name == "param_id" and rng.random() < 0.7:
+            values.append(rng.choice(PARAM_NAMES).encode())
+        elif name in ("seq", "count") and rng.random() < 0.8:
+            values.append(rng.randrange(0, 6))
+        elif ftype == "char":
+            values.append(bytes(rng.randrange(32, 127) for _ in range(rng.randrange(0, length + 1))))
+        elif ftype in ("float", "double"):
+            one = lambda: rng.choice(_NASTY_FLOATS) if rng.random() < 0.6 else rng.uniform(-1e4, 1e4)  # noqa: E731
+            values.append([one() for _ in range(length)] if length else one())
+        else:
+            lo, hi = _INT_RANGES[ftype]
+            one = lambda: rng.choice((lo, hi, 0, 1)) if rng.random() < 0.5 else rng.randint(lo, hi)  # noqa: E731
+            values.append([one() for _ in range(length)] if length else one())
+    return cls(*values)
+
+
+def test_hostile_field_values_never_break_a_handler(store: SectionStore) -> None:
+    rng = random.Random(2024)
+    classes = {cls.msgname: cls for cls in M.mavlink_map.values()}
+    b = _bench(store)
+    try:
+        for armed, mode in ((False, MODE_HOLD), (True, MODE_GUIDED), (True, MODE_AUTO)):
+            b.status = VehicleStatus(armed=armed, mode=mode)
+            for _ in range(40):
+                for kind in HANDLED:
+                    b.gcs.send(_random_message(classes[kind], rng))
+                b.step(1)
+                for request in b.requests:
+                    if hasattr(request, "token"):
+                        b.endpoint.complete_command(request, CommandResult.ACCEPTED)
+                b.requests.clear()
+        counters = b.endpoint.counters
+        assert counters["rx_packets"] > 40 * len(HANDLED)  # they did reach the endpoint
+        assert counters["commands_to_loop"] > 0 and counters["param_sets_refused"] > 0
+    finally:
+        _finish(b)  # fails on any handler or internal error
