@@ -110,8 +110,16 @@ class Pending:
     in_progress: bool = False
 
 
+MAX_PENDING = 16
+
+
 class PendingCommands:
-    """Requests handed to the loop and not answered yet, by token."""
+    """Requests handed to the loop and not answered yet, by token.
+
+    At most :data:`MAX_PENDING` are held (a flood of commands must not grow
+    the work per cycle); :attr:`full` tells the endpoint to refuse more with
+    TEMPORARILY_REJECTED.
+    """
 
     def __init__(self, timeout_s: float) -> None:
         self._timeout_s = timeout_s
@@ -119,6 +127,11 @@ class PendingCommands:
 
     def __len__(self) -> int:
         return len(self._items)
+
+    @property
+    def full(self) -> bool:
+        """No room for another request."""
+        return len(self._items) >= MAX_PENDING
 
     def add(self, request: CommandRequest, command: int | None, requester: tuple[int, int],
             now_s: float, call: int) -> Pending | None:

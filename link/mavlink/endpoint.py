@@ -479,6 +479,11 @@ class MavlinkEndpoint:
 
     def _register(self, request: CommandRequest, command: int | None, src: tuple[int, int],
                   now_s: float, requests: list[GcsRequest]) -> None:
+        if self._pending.full:
+            self._counters["commands_rejected_busy"] += 1
+            if command is not None:
+                self._ack(command, M.MAV_RESULT_TEMPORARILY_REJECTED, src)
+            return
         earlier = self._pending.add(request, command, src, now_s, self._calls)
         if earlier is not None:
             self._counters["commands_duplicate"] += 1  # a ground-station retry

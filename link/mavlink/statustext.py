@@ -56,6 +56,8 @@ class StatusTexts:
         """:meth:`say`, at most once per :data:`COOLDOWN_S` for ``key``."""
         last = self._said.get(key)
         if last is None or now_s - last >= COOLDOWN_S:
+            if len(self._said) >= 256:  # keys may come from the wire: stay bounded
+                self._said.clear()
             self._said[key] = now_s
             self.say(text, severity)
 

@@ -381,6 +381,17 @@ def test_disarm_while_arming_is_its_own_request(bench: Bench) -> None:
     assert [r.arm for r in bench.requests] == [True, False]
 
 
+def test_command_flood_holds_at_most_16_and_rejects_the_rest(bench: Bench) -> None:
+    for sysid in range(100, 140):  # 40 senders, so none is a retry of another
+        sender = M.MAVLink(None, sysid, 190)
+        bench.gcs.send_raw(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_FLIGHTTERMINATION, 0,
+                                                          1, 0, 0, 0, 0, 0, 0).pack(sender))
+    bench.step(1)
+    assert bench.endpoint.pending_commands == 16 and len(bench.requests) == 16
+    rejected = [a for a in bench.gcs.of_type("COMMAND_ACK") if a.result == M.MAV_RESULT_TEMPORARILY_REJECTED]
+    assert len(rejected) == 40 - 16 and {a.target_system for a in rejected} == set(range(116, 140))
+
+
 @pytest.mark.parametrize(("p2", "force"), [(21196.0, True), (2989.0, False)])
 def test_arm_force_only_with_spec_magic(bench: Bench, p2: float, force: bool) -> None:
     command(bench, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, p2)
