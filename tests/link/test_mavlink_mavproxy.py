@@ -5,7 +5,8 @@ through its stdin and gated on its output (reference B2, option 1); a small
 stand-in for the firmware loop services the endpoint meanwhile and confirms
 arming only after simulated drives do. Every wait has a deadline and returns
 as soon as the text appears. MAVProxy's exit status is always 1: not
-asserted.
+asserted. MAVProxy announces a mode change at most every 2 s, which is
+most of this file's run time.
 """
 
 from __future__ import annotations
@@ -189,3 +190,18 @@ def test_mavproxy_right_signing_key_gets_params_and_arms(
     finally:
         mp.close()
     assert loop.endpoint.counters["signed_good"] > 0
+
+
+def test_mavproxy_over_tcp_sees_vehicle_and_parameters(home: Path) -> None:
+    store = SectionStore(default_sections())
+    endpoint = MavlinkEndpoint(MavlinkConfig(url="tcpin:127.0.0.1:0"),
+                               ParameterTable.from_sections(store.sections), apply_params=store.apply)
+    loop = StandInLoop(endpoint)
+    port = endpoint.transport.port  # type: ignore[attr-defined]
+    mp = MavproxyProcess(f"tcp:127.0.0.1:{port}", home, cmds=["set param_ftp false"])
+    try:
+        assert mp.wait_for(["online system 1", "Mode HOLD", f"Received {len(endpoint.params)} parameters"],
+                           20, loop.pump), mp.output
+    finally:
+        mp.close()
+        endpoint.close()
