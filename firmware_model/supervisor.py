@@ -304,6 +304,10 @@ class Supervisor:
         """The failsafe configuration in use."""
         return self._cfg
 
+    def reconfigure(self, config: FailsafeConfig) -> None:
+        """Use ``config`` from the next :meth:`step` on (a parameter change between cycles)."""
+        self._cfg = config
+
     @property
     def selected_mode(self) -> Mode:
         """The mode entered when the current or next arming succeeds."""
