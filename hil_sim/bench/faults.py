@@ -1,0 +1,246 @@
+"""``difftrack bench faults``: a seeded fault campaign against a fault-free baseline, and fuzzing.
+
+Every case of :mod:`hil_sim.campaign.cases` runs once through the real
+harness: the simulated-time cases in lockstep (bit-for-bit repeatable, in
+``--jobs`` worker processes), the two process cases in wall time over the
+``udp`` bus (one port each), each compared with the baseline of the same
+scenario. Then the long fuzz runs of :mod:`hil_sim.bench.fuzz`. Results:
+``faults.json`` and ``faults.md`` in ``--out`` (``bench/`` by default); the
+runs themselves (report, trace, logs of every case) under ``--runs``.
+
+The exit status is 0 when every row passed its expectation and every fuzz
+run saw no escaped exception, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import datetime as _dt
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from hil_sim.campaign.analysis import analyse, read_truth
+from hil_sim.campaign.cases import Case, process_cases, sim_cases
+from hil_sim.campaign.logcheck import read_trace
+from hil_sim.config import load_config
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The campaign's own options (``--out``, ``--quick``, ``--no-progress`` are common to benches)."""
+    parser.add_argument("--jobs", type=int, default=2, metavar="N",
+                        help="worker processes for the simulated-time cases and the fuzz runs (default 2)")
+    parser.add_argument("--runs", type=Path, default=Path("runs") / "bench-faults", metavar="DIR",
+                        help="where each case's run directory goes (default ./runs/bench-faults)")
+    parser.add_argument("--only", action="append", default=[], metavar="CASE",
+                        help="run only this case (repeatable; baselines are always run)")
+    parser.add_argument("--no-process", action="store_true", help="skip the wall-time process cases")
+    parser.add_argument("--no-fuzz", action="store_true", help="skip the fuzz runs")
+    parser.add_argument("--fuzz-inputs", type=int, default=None, metavar="N",
+                        help="inputs per fuzz run (default 100000; 2000 with --quick)")
+
+
+def _sim_task(name: str, case: Case | None, setup: tuple[str, ...], out_dir: str, quick: bool) -> dict[str, Any]:
+    from hil_sim.campaign.simrun import run_sim
+
+    return run_sim(name, case, setup, Path(out_dir), quick=quick)
+
+
+def _fuzz_task(target: str, n: int, seed: int) -> dict[str, Any]:
+    from hil_sim.bench.fuzz import run_target
+
+    return run_target(target, n, seed)
+
+
+def _load(path: Path) -> dict[str, Any] | None:
+    try:
+        data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data
+
+
+def _say(enabled: bool, text: str) -> None:
+    if enabled:
+        print(text, file=sys.stderr, flush=True)
+
+
+def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[str], process: bool,
+                 fuzz_inputs: int | None, progress: bool) -> dict[str, Any]:
+    """Run the campaign and write ``faults.json`` / ``faults.md`` into ``out``; return the results."""
+    from hil_sim.bench.fuzz import TARGETS
+    from hil_sim.campaign.process_cases import run_process_case
+
+    t_start = time.monotonic()
+    cases = [c for c in sim_cases(quick=quick) if not only or c.name in only]
+    proc_cases = [c for c in process_cases(quick=quick) if process and (not only or c.name in only)]
+    setups = sorted({(), *(c.setup for c in cases)})
+    baseline_name = {s: "baseline" if not s else "baseline_" + "_".join(k.split("=")[0].split(".")[1] for k in s)
+                     for s in setups}
+    runs.mkdir(parents=True, exist_ok=True)
+    n_fuzz = fuzz_inputs if fuzz_inputs is not None else (2_000 if quick else 100_000)
+    results: dict[str, dict[str, Any]] = {}
+    fuzz: list[dict[str, Any]] = []
+    with concurrent.futures.ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futures: dict[concurrent.futures.Future[dict[str, Any]], str] = {}
+        for s in setups:
+            name = baseline_name[s]
+            futures[pool.submit(_sim_task, name, None, s, str(runs / name), quick)] = name
+        for c in cases:
+            futures[pool.submit(_sim_task, c.name, c, c.setup, str(runs / c.name), quick)] = c.name
+        fuzz_futures = [pool.submit(_fuzz_task, t, n_fuzz, 1) for t in TARGETS] if fuzz_inputs != 0 else []
+        for fut in concurrent.futures.as_completed(futures):
+            res = fut.result()
+            results[futures[fut]] = res
+            _say(progress, f"  {futures[fut]:<22} {'CRASH' if res['crashed'] else 'ran'}")
+        for fut in fuzz_futures:
+            fuzz.append(fut.result())
+            _say(progress, f"  fuzz {fuzz[-1]['target']:<17} {fuzz[-1]['inputs']} inputs")
+    t_sim = time.monotonic()
+    proc_rows: list[dict[str, Any]] = []
+    if proc_cases:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=2) as threads:
+            pfuts = [threads.submit(run_process_case, c, runs / c.name, quick=quick) for c in proc_cases]
+            for fut in pfuts:
+                proc_rows.append(fut.result())
+                _say(progress, f"  {proc_rows[-1]['name']:<22} {'pass' if proc_rows[-1]['pass'] else 'FAIL'}")
+    t_proc = time.monotonic()
+
+    rows: list[dict[str, Any]] = []
+    base_data: dict[tuple[str, ...], dict[str, Any]] = {}
+    for s in setups:
+        name = baseline_name[s]
+        res = results[name]
+        d = Path(res["out_dir"])
+        report = _load(d / "report.json")
+        trace = read_trace(d / "trace.csv") if (d / "trace.csv").exists() else []
+        base_data[s] = {"report": report, "trace": trace}
+        rows.append(analyse(None, load_config(None, res["overrides"]), res, report, trace,
+                            read_truth(str(d / "truth.csv")), None))
+    for c in cases:
+        res = results[c.name]
+        d = Path(res["out_dir"])
+        report = _load(d / "report.json")
+        trace = read_trace(d / "trace.csv") if (d / "trace.csv").exists() else []
+        rows.append(analyse(c, load_config(None, res["overrides"]), res, report, trace,
+                            read_truth(str(d / "truth.csv")), base_data[c.setup]))
+    rows.extend(proc_rows)
+    summary = {
+        "command": "difftrack bench faults" + (" --quick" if quick else ""),
+        "date": _dt.datetime.now().isoformat(timespec="seconds"),
+        "python": platform.python_version(), "machine": platform.machine(),
+        "wall_time_s": {"sim_and_fuzz": t_sim - t_start, "process": t_proc - t_sim,
+                        "total": time.monotonic() - t_start},
+        "rows": len(rows), "passed": sum(1 for r in rows if r["pass"]),
+        "crashes": sum(1 for r in rows if r["crashed"]),
+        "escaped_exceptions": sum(1 for r in rows if r["crashed"]) + sum(f["escaped"] for f in fuzz),
+        "log_records_lost_or_duplicated": sum(_log_faults(r) for r in rows),
+        "issue_bound_met": [r["name"] for r in rows if r.get("stop") and r["stop"]["within_issue_bound"]],
+        "issue_bound_missed": [r["name"] for r in rows if r.get("stop") and not r["stop"]["within_issue_bound"]],
+        "fuzz_inputs": sum(f["inputs"] for f in fuzz),
+    }
+    data = {"summary": summary, "cases": rows, "fuzz": fuzz}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "faults.json").write_text(json.dumps(data, indent=1, default=str) + "\n", encoding="utf-8")
+    (out / "faults.md").write_text(markdown(data), encoding="utf-8")
+    return data
+
+
+def _log_faults(row: dict[str, Any]) -> int:
+    n = 0
+    for check in (row.get("log_check") or {}).values():
+        if isinstance(check, dict):
+            n += int(check.get("missing") or 0) + int(check.get("extra") or 0) + int(check.get("lost_tail") or 0)
+    return n
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the campaign from the command line; 0 when everything passed."""
+    data = run_campaign(args.out, args.runs, quick=args.quick, jobs=args.jobs, only=args.only,
+                        process=not args.no_process, fuzz_inputs=0 if args.no_fuzz else args.fuzz_inputs,
+                        progress=not args.no_progress)
+    s = data["summary"]
+    print(f"difftrack bench faults: {s['passed']}/{s['rows']} rows passed, {s['crashes']} crashes, "
+          f"{s['escaped_exceptions']} escaped exceptions, {s['log_records_lost_or_duplicated']} log records "
+          f"lost or duplicated, {s['fuzz_inputs']} fuzz inputs; {s['wall_time_s']['total']:.0f} s")
+    print(f"  results: {args.out / 'faults.json'}, {args.out / 'faults.md'}")
+    fuzz_ok = all(f["escaped"] == 0 and f["ok"] for f in data["fuzz"])
+    return 0 if s["passed"] == s["rows"] and fuzz_ok else 1
+
+
+def _fmt(x: float | None, unit: str = "s") -> str:
+    return "-" if x is None else f"{x:.3f} {unit}".strip()
+
+
+def _row_md(r: dict[str, Any]) -> str:
+    fs = r.get("failsafe")
+    if fs:
+        det = "" if fs.get("detection_s") is None else f" +{fs['detection_s']:.3f} s"
+        fired = ", ".join(f"`{t}`" for t in fs["triggers"]) + det
+    else:
+        fired = "none"
+    if r.get("watchdog_trips"):
+        fired += f"; drive watchdog x{r['watchdog_trips']}"
+    stop = r.get("stop")
+    if stop and stop.get("latency_s") is not None:
+        zero = (f"{stop['latency_s']:.3f} s (issue {stop['bound_issue_s']:.3f}"
+                f"{' ok' if stop['within_issue_bound'] else ' MISSED'}, physical {stop['bound_physical_s']:.3f})")
+    elif stop:
+        zero = "never (within the window)"
+    else:
+        zero = "-"
+    res = r.get("resume")
+    resumed = "-" if not res else ("no" if res.get("auto_s") is None else f"AUTO at {res['auto_s']:.2f} s")
+    tr, bt = r.get("tracking") or {}, r.get("baseline_tracking") or {}
+    def m(d: dict[str, Any], k: str) -> str:
+        v = d.get(k)
+        return "-" if v is None else f"{v:.3f}"
+    track = f"{m(tr, 'rms_position_error_m')} / {m(bt, 'rms_position_error_m')}"
+    if r.get("identical"):
+        track += " (identical)"
+    logs = "ok" if r["checks"].get("logs intact") else "FAIL"
+    crash = "yes" if r["crashed"] else "no"
+    verdict = "pass" if r["pass"] else "FAIL: " + "; ".join(k for k, v in r["checks"].items() if not v)
+    return (f"| {r['title']} | {r['expectation']} | {crash} | {fired} | {zero} | {resumed} | {track} | "
+            f"{logs} | {verdict} |")
+
+
+def markdown(data: dict[str, Any]) -> str:
+    """The Markdown results table (``faults.md``)."""
+    s = data["summary"]
+    lines = [
+        "# Fault campaign",
+        "",
+        f"`{s['command']}` on {s['date']} (Python {s['python']}, {s['machine']}): "
+        f"**{s['passed']}/{s['rows']} rows passed**, {s['crashes']} crashes, {s['escaped_exceptions']} escaped "
+        f"exceptions, {s['log_records_lost_or_duplicated']} log records lost or duplicated, "
+        f"{s['fuzz_inputs']} fuzz inputs. Wall time {s['wall_time_s']['total']:.0f} s "
+        f"(simulated-time cases and fuzzing {s['wall_time_s']['sim_and_fuzz']:.0f} s, "
+        f"process cases {s['wall_time_s']['process']:.0f} s).",
+        "",
+        "Scenario: the shipped defaults (figure-eight, 20 s, T = 0.05 s, realistic plant), seed 1; the "
+        "operator arms at 0.5 s and resumes (mode AUTO, or disarm / clear errors / arm) once every trigger "
+        "has been clear for 0.5 s. Zero wheel speed: both emulated wheels below 0.05 rad/s, sampled every "
+        "10 ms at the emulator, and staying there until the operator next asks for motion. Bounds: "
+        "*issue* = timeout of the stopping mechanism + 2T (issue 8); *physical* = the same + w_max / a "
+        "(a = the slower of the stop ramp and the drive's coast-down). Tracking: rms position error, "
+        "case / baseline, in m (a resumed case replays the path from its start).",
+        "",
+        "| case | expectation | crash | failsafe fired (after the fault) | zero wheel speed after the fault "
+        "| resumed | tracking rms (m) | logs | verdict |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [_row_md(r) for r in data["cases"]]
+    if data.get("fuzz"):
+        lines += ["", "## Fuzzing", "", "| target | inputs | rejected (counted) | accepted | escaped exceptions "
+                  "| checks | wall s |", "|---|---|---|---|---|---|---|"]
+        for f in data["fuzz"]:
+            lines.append(f"| {f['target']} | {f['inputs']} | {f['rejected']} | {f['accepted']} | {f['escaped']} "
+                         f"| {'ok' if f['ok'] else 'FAIL: ' + '; '.join(f.get('failures', []))} "
+                         f"| {f['wall_s']:.1f} |")
+    lines += ["", "See `bench/faults.json` for every figure (counts, log checks, bounds, operator actions).", ""]
+    return "\n".join(lines)

@@ -1,0 +1,19 @@
+"""The fault campaign's machinery (``difftrack bench faults``).
+
+- :mod:`hil_sim.campaign.witness`: a python-can bus wrapper that records
+  every frame its owner actually sent or received, an independent witness
+  for the log check;
+- :mod:`hil_sim.campaign.logcheck`: ``can.log`` / ``emulator.log`` against
+  the witness (every frame, in order, none twice) and ``trace.csv`` (one row
+  per cycle, no gap);
+- :mod:`hil_sim.campaign.operator`: a scripted, reactive operator (arm,
+  resume after a failsafe has cleared, clear latched drive errors);
+- :mod:`hil_sim.campaign.hooks`: what the harness is run with during a
+  campaign (witnessed plants, the operator, an injected-overrun scheduler, a
+  simulated ground station through the real MAVLink endpoint);
+- :mod:`hil_sim.campaign.analysis`: the figures of one case from its outputs;
+- :mod:`hil_sim.campaign.cases`: the table of cases and their expectations;
+- :mod:`hil_sim.campaign.simrun`: one simulated-time case and its baseline;
+- :mod:`hil_sim.campaign.procs` and :mod:`hil_sim.campaign.process_cases`:
+  processes killed and restarted, in wall time over the ``udp`` bus.
+"""

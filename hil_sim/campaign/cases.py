@@ -1,0 +1,230 @@
+"""The campaign's cases: one fault each, what must happen, and the timeout that bounds it.
+
+Every case is a configuration (``--set``-style overrides) on top of the
+shipped defaults: the figure-eight at T = 0.05 s on the realistic plant. A
+case's *setup* (keys it needs that are not the fault, e.g. a battery
+threshold) also goes into its baseline, so a case is always compared with
+the same scenario without the fault. Fault instants are off the 0.1 s
+heartbeat grid (``t_f = 8.02 s``) so that detection is not flattered by a
+frame that happens to arrive at the fault.
+
+Responses
+---------
+``tolerate``
+    No failsafe may fire; the run completes in a lane of half-width
+    :data:`LANE_HALF_WIDTH_M` (cross-track), or identical to the baseline
+    where that follows from the fault (frames that change nothing).
+``stop``
+    The named trigger fires within ``detect`` + 2T of the fault; the
+    emulated wheels reach zero; the robot holds until the operator acts,
+    then tracking resumes.
+``may_stop``
+    A fault at a rate: a failsafe is allowed only for a named trigger (the
+    data really was stale or wrong). If one fires, ``stop`` applies from
+    the failsafe event.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hil_sim.config import RunConfig
+
+#: |w| below this at both emulated wheels is "zero wheel speed" (2.5 mm/s at the 0.05 m rim).
+ZERO_RADPS = 0.05
+#: Tolerated faults must keep the robot within this cross-track error (a 1 m lane), chosen, not fitted.
+LANE_HALF_WIDTH_M = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class Case:
+    """One row of the campaign.
+
+    Attributes
+    ----------
+    name, title
+        Slug (run directory) and table label.
+    fault
+        Overrides that inject the fault.
+    setup
+        Overrides the case needs besides the fault (also in its baseline).
+    start_s, duration_s
+        Fault window in run time (``None`` start: at a rate, from the start).
+    response
+        ``tolerate``, ``stop`` or ``may_stop`` (see the module docstring).
+    triggers
+        Trigger name prefixes expected (``stop``) or allowed (``may_stop``).
+    detect
+        How the detecting timeout is found (a ``section.key`` of the config,
+        or ``overruns``); ``None`` for no detection expected.
+    stop_by
+        The timeout of the mechanism that actually stops the wheels, when
+        not the supervisor's (the drives' watchdog when the controller's
+        frames cannot get through).
+    identical
+        The fault provably changes nothing the controller or the drives act
+        on: the trace must equal the baseline's.
+    gcs_lost, overruns
+        Window of a lost ground-station link / of injected overruns (these
+        are not ``[faults]`` keys: see :mod:`hil_sim.campaign.hooks`).
+    process
+        Runs in wall time with processes (see :mod:`hil_sim.campaign.process_cases`).
+    counted
+        The report must count the injected fault: ``(counter, minimum)``,
+        a ``[faults]`` bus counter summed over both directions (``dropped``,
+        ``garbage``...), an emulator ``faults_injected`` counter, or
+        ``gcs_suppressed`` / ``injected_overruns``.
+    note
+        What the row shows, in a sentence (for the Markdown table).
+    """
+
+    name: str
+    title: str
+    fault: tuple[str, ...] = ()
+    setup: tuple[str, ...] = ()
+    start_s: float | None = None
+    duration_s: float | None = None
+    response: str = "tolerate"
+    triggers: tuple[str, ...] = ()
+    detect: str | None = None
+    stop_by: str | None = None
+    identical: bool = False
+    gcs_lost: tuple[float, float] | None = None
+    overruns: tuple[float, float, int] | None = None
+    process: bool = False
+    counted: tuple[str, int] | None = None
+    note: str = ""
+
+    @property
+    def gcs(self) -> bool:
+        """The case runs with a (simulated) ground station."""
+        return self.gcs_lost is not None or "failsafe.gcs_required=true" in self.setup
+
+    @property
+    def fault_end_s(self) -> float | None:
+        """End of the fault window (``None``: at a rate, or until the end)."""
+        if self.start_s is None or self.duration_s is None:
+            return None
+        return self.start_s + self.duration_s
+
+    def expectation(self) -> str:
+        """The row's expectation in words."""
+        trig = " or ".join(f"`{t}*`" for t in self.triggers)
+        if self.response == "tolerate":
+            if self.identical:
+                return "no failsafe; trace identical to the baseline"
+            return f"no failsafe; completes within the {LANE_HALF_WIDTH_M:g} m lane"
+        if self.response == "may_stop":
+            return (f"no failsafe, or only {trig} (data really stale/wrong), then a stop within bound "
+                    "and resume on command")
+        by = f", wheels stopped by `{self.stop_by}`" if self.stop_by else ""
+        return (f"{trig} within `{self.detect}` + 2T{by}; zero wheel speed within bound; holds until "
+                "commanded; resumes")
+
+
+def resolve_timeout(spec: str | None, config: RunConfig, case: Case) -> float | None:
+    """The timeout named by ``spec`` in ``config``, in seconds.
+
+    ``overruns``: the supervisor trips after ``max_consecutive_overruns + 1``
+    overrun cycles in a row, each lasting ``1 + skip`` periods.
+    """
+    if spec is None:
+        return None
+    if spec == "overruns":
+        assert case.overruns is not None
+        limit = config.failsafe.max_consecutive_overruns
+        assert limit is not None
+        return (limit + 1) * (1 + case.overruns[2]) * config.controller.period_s
+    section, key = spec.split(".", 1)
+    value = getattr(getattr(config, section), key)
+    return None if value is None else float(value)
+
+
+def sim_cases(*, quick: bool = False) -> list[Case]:
+    """The simulated-time cases (``quick``: a few of them on a shorter path, for the test suite)."""
+    tf = 3.02 if quick else 8.02
+    period = 0.05
+    garbage_rate = 10_000 / (2 * 21.0)  # both directions, ~21 s of run: >= 1e4 frames in all
+    cases = [
+        Case("loss_1pct", "frame loss 1 %", ("faults.drop_rate=0.01",), counted=("dropped", 1),
+             note="every frame, both directions, lost with p = 0.01"),
+        Case("loss_5pct", "frame loss 5 %", ("faults.drop_rate=0.05",), counted=("dropped", 1)),
+        Case("loss_20pct", "frame loss 20 %", ("faults.drop_rate=0.2",), response="may_stop", counted=("dropped", 1),
+             triggers=("heartbeat_lost_", "encoder_stale_", "drive_error_", "drive_not_closed_loop_"),
+             note="4 heartbeats in a row lost (p = 0.2^4 per heartbeat) is a real heartbeat loss"),
+        Case("burst_0.5s", "burst loss 0.5 s",
+             ("faults.drop_window_start_s=%g" % tf, "faults.drop_window_duration_s=0.5"),
+             start_s=tf, duration_s=0.5, response="stop", triggers=("encoder_stale_",),
+             detect="failsafe.encoder_timeout_s", stop_by="drives.watchdog_timeout_s",
+             counted=("dropped_window", 1), note="the stop ramp cannot reach the drives: their watchdog stops the wheels"),
+        Case("delay_2T", "delays up to 2T", ("faults.delay_rate=1.0", f"faults.delay_max_s={2 * period}"),
+             response="may_stop", triggers=("encoder_stale_",), counted=("delayed", 1),
+             note="every frame held back U(0, 2T]: an encoder gap of a whole period can occur"),
+        Case("duplicate_10pct", "duplicated frames 10 %", ("faults.duplicate_rate=0.1",), identical=True, counted=("duplicated", 1),
+             note="a duplicate carries the same value at the same instant"),
+        Case("reorder_10pct", "reordered frames 10 %", ("faults.reorder_rate=0.1",), counted=("reordered", 1)),
+        Case("corrupt_1pct", "corrupted payloads 1 %", ("faults.corrupt_rate=0.01",), response="may_stop", counted=("corrupted", 1),
+             triggers=("drive_not_closed_loop_", "drive_error_", "encoder_", "heartbeat_lost_"),
+             note="one flipped bit; a heartbeat whose state byte still decodes trips the drive checks"),
+        Case("garbage_1e4", "10^4 random garbage frames",
+             (f"faults.garbage_frames_per_s={garbage_rate:.1f}", "faults.garbage_exclude_nodes=[0, 1]"),
+             identical=True, counted=("garbage", 10_000), note="random ids, lengths, payloads; not on the drives' node ids"),
+        Case("bus_off_1s", "bus-off 1 s", ("faults.bus_off_start_s=%g" % tf, "faults.bus_off_duration_s=1.0"),
+             start_s=tf, duration_s=1.0, response="stop", triggers=("encoder_stale_",),
+             detect="failsafe.encoder_timeout_s", stop_by="drives.watchdog_timeout_s",
+             counted=("bus_off_refused", 1), note="sends refused, nothing received; the drives' watchdog stops the wheels"),
+        Case("frozen_encoder_1s", "frozen encoder estimates 1 s (left)",
+             ("faults.frozen_encoder_start_s=%g" % tf, "faults.frozen_encoder_duration_s=1.0"),
+             start_s=tf, duration_s=1.0, counted=("frozen_encoder_frames", 1),
+             note="fresh frames with a stale value: no trigger exists for it (see faults.md)"),
+        Case("heartbeat_stop_1s", "left heartbeat stops 1 s",
+             ("faults.heartbeat_stop_start_s=%g" % tf, "faults.heartbeat_stop_duration_s=1.0"),
+             start_s=tf, duration_s=1.0, response="stop", triggers=("heartbeat_lost_left",),
+             detect="failsafe.heartbeat_timeout_s", counted=("heartbeats_suppressed", 1)),
+        Case("error_raise", "drive error raised (left)",
+             ("faults.error_raise_start_s=%g" % tf, "faults.error_raise_duration_s=0.5"),
+             start_s=tf, duration_s=0.5, response="stop", triggers=("drive_error_left",),
+             detect="emulator.heartbeat_period_s", counted=("errors_raised", 1),
+             note="the drive disarms itself; the error shows in its next heartbeat"),
+        Case("silent_idle", "drive silently IDLE, error 0 (left)", ("faults.silent_idle_at_s=%g" % tf,),
+             start_s=tf, response="stop", triggers=("drive_not_closed_loop_left",),
+             detect="emulator.heartbeat_period_s", counted=("silent_idles", 1), note="ODrive #700"),
+        Case("voltage_sag", "bus voltage sag below battery_low_v",
+             ("faults.voltage_sag_start_s=%g" % tf, "faults.voltage_sag_duration_s=1.0", "faults.voltage_sag_v=6.0"),
+             setup=("failsafe.battery_low_v=20.0", "emulator.bus_voltage_period_s=0.1"),
+             start_s=tf, duration_s=1.0, response="stop", triggers=("battery_low",),
+             detect="emulator.bus_voltage_period_s", counted=("voltage_sag_frames", 1), note="24 V - 6 V = 18 V < 20 V"),
+        Case("gcs_lost", "ground-station heartbeat lost (required)", setup=("failsafe.gcs_required=true",),
+             start_s=tf, duration_s=4.0, response="stop", triggers=("gcs_lost",), detect="failsafe.gcs_timeout_s",
+             gcs_lost=(tf, 4.0), counted=("gcs_suppressed", 1),
+             note="real MAVLink endpoint, simulated GCS over an in-memory transport"),
+        Case("overruns", "stream of loop overruns (injected)", start_s=tf, duration_s=0.5, response="stop",
+             triggers=("overruns",), detect="overruns", overruns=(tf, 0.5, 1), counted=("injected_overruns", 4),
+             note="injected: one slot skipped after every cycle for 0.5 s (see hooks.OverrunScheduler)"),
+    ]
+    if quick:
+        keep = {"loss_5pct", "burst_0.5s", "duplicate_10pct", "heartbeat_stop_1s", "silent_idle", "gcs_lost",
+                "overruns"}
+        cases = [c for c in cases if c.name in keep]
+    return cases
+
+
+def process_cases(*, quick: bool = False) -> list[Case]:
+    """The two wall-time cases with processes killed and restarted."""
+    return [
+        Case("emulator_restart", "emulator process killed and restarted", response="stop",
+             triggers=("encoder_stale_", "heartbeat_lost_"), detect="failsafe.encoder_timeout_s", process=True,
+             note="SIGKILL mid-path, a new emulator 1 s later on the same bus"),
+        Case("controller_restart", "controller process killed and restarted mid-path", response="stop",
+             triggers=(), detect=None, stop_by="drives.watchdog_timeout_s", process=True,
+             note="SIGKILL mid-path; the drives' watchdog stops the wheels; a new controller 1.5 s later"),
+    ]
+
+
+#: Keys every run of the campaign shares (the defaults otherwise).
+BASE_SETUP: tuple[str, ...] = ()
+
+
+def quick_setup(quick: bool) -> tuple[str, ...]:
+    """A shorter path for the quick campaign (8 s instead of 20 s)."""
+    return ("scenario.duration_s=8.0",) if quick else ()

@@ -1,0 +1,104 @@
+"""One simulated-time run of the campaign: a case or a baseline, through the real harness.
+
+:func:`run_sim` builds the configuration (shipped defaults + the quick
+path when asked + the case's setup + its fault), runs
+:func:`hil_sim.harness.run` in lockstep simulated time under
+:func:`~hil_sim.campaign.hooks.campaign_harness`, catches anything that
+escapes it (a crash, which the campaign must never see), runs the log
+check against the witnesses, and writes ``campaign.json`` beside the run's
+own outputs. It returns plain data, so it can run in a worker process.
+"""
+
+from __future__ import annotations
+
+import json
+import traceback
+from pathlib import Path
+from typing import Any
+
+from hil_sim.campaign.cases import Case, quick_setup
+from hil_sim.campaign.hooks import CampaignLoop, OverrunScheduler, SimulatedGcs, campaign_harness
+from hil_sim.campaign.logcheck import check_log, check_trace
+from hil_sim.campaign.operator import Operator, OperatorPolicy
+from hil_sim.config import RunConfig, load_config
+
+
+def case_overrides(case: Case | None, setup: tuple[str, ...], *, quick: bool) -> list[str]:
+    """The ``--set`` overrides of a run: quick path, setup, then the fault."""
+    return [*quick_setup(quick), *setup, *(case.fault if case is not None else ())]
+
+
+def run_sim(name: str, case: Case | None, setup: tuple[str, ...], out_dir: Path, *,
+            quick: bool = False) -> dict[str, Any]:
+    """Run one case (or, with ``case=None``, the baseline of ``setup``) in simulated time.
+
+    Returns
+    -------
+    dict
+        ``name``, ``out_dir``, ``overrides``, ``crashed``, ``error``
+        (traceback text), ``log_checks`` (``can.log``, ``emulator.log``,
+        ``trace.csv``), ``operator`` (requests made), ``gcs`` and
+        ``injected_overruns`` when used.
+    """
+    from hil_sim.harness import RunOptions, run
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    overrides = case_overrides(case, setup, quick=quick)
+    result: dict[str, Any] = {"name": name, "out_dir": str(out_dir), "overrides": overrides,
+                              "crashed": False, "error": None}
+    config: RunConfig = load_config(None, overrides)
+    operator = Operator(OperatorPolicy())
+    gcs_needed = "failsafe.gcs_required=true" in setup or (case is not None and case.gcs)
+    gcs = None
+    if gcs_needed:
+        lost = case.gcs_lost if case is not None else None
+        gcs = SimulatedGcs(lost_start_s=lost[0] if lost else None, lost_duration_s=lost[1] if lost else None)
+
+    def make_loop(args: tuple[Any, ...], options: dict[str, Any]) -> CampaignLoop:
+        return CampaignLoop(*args, operator=operator, gcs=gcs, loop_options=options)
+
+    scheduler_factory = None
+    if case is not None and case.overruns is not None:
+        start, duration, skip = case.overruns
+
+        def scheduler_factory(period_s: float) -> OverrunScheduler:
+            return OverrunScheduler(period_s, window_start_s=start, window_duration_s=duration, skip=skip)
+
+    path_s = config.scenario.duration_s
+    # Room for a stop, a resume (the reference restarts at step 0) and at most two replays.
+    max_duration_s = 3.0 * path_s + 12.0
+    with campaign_harness(emulated_plant=True, loop_factory=make_loop,
+                          scheduler_factory=scheduler_factory) as cap:
+        try:
+            run(config, RunOptions(plant="realistic", clock="sim", bus=f"virtual:campaign-{name}",
+                                   out_dir=out_dir, progress=False, plot=False, operator_script=(),
+                                   stop_on_disarm=False, max_duration_s=max_duration_s))
+        except Exception:  # noqa: BLE001 - an escaped exception is what the campaign looks for
+            result["crashed"] = True
+            result["error"] = traceback.format_exc()
+    plant = cap.plant
+    checks: dict[str, Any] = {}
+    if plant is not None:
+        checks["can_log"] = check_log(out_dir / "can.log", plant.ctl_witness.frames).as_dict()
+        checks["emulator_log"] = check_log(out_dir / "emulator.log", plant.emu_witness.frames,
+                                           keep=plant.emulator_logs).as_dict()
+    report_path = out_dir / "report.json"
+    cycles = None
+    if report_path.exists():
+        cycles = json.loads(report_path.read_text(encoding="utf-8"))["timing"]["cycles"]
+    checks["trace"] = check_trace(out_dir / "trace.csv", cycles=cycles,
+                                  period_s=config.controller.period_s, sim=True).as_dict()
+    result["log_checks"] = checks
+    result["operator"] = operator.actions
+    result["t0_s"] = operator.t0_s
+    if gcs is not None and cap.loop is not None and cap.loop.endpoint is not None:
+        counters = cap.loop.endpoint.counters
+        result["gcs"] = {"heartbeats_sent": gcs.sent, "heartbeats_suppressed": gcs.suppressed,
+                         "endpoint_rx_packets": counters.get("rx_packets", 0),
+                         "endpoint_internal_errors": counters.get("internal_errors", 0)
+                         + counters.get("handler_errors", 0)}
+    if isinstance(cap.scheduler, OverrunScheduler):
+        result["injected_overruns"] = cap.scheduler.injected_overruns
+    (out_dir / "campaign.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    return result
