@@ -39,7 +39,9 @@ class TraceWriter:
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
-        self._file: TextIO = open(self.path, "w", encoding="utf-8", newline="")  # noqa: SIM115
+        # Line-buffered: each row reaches the OS as it is written, so a process that is
+        # killed mid-run keeps every cycle it stepped.
+        self._file: TextIO = open(self.path, "w", encoding="utf-8", newline="", buffering=1)  # noqa: SIM115
         self._file.write(",".join(TRACE_COLUMNS) + "\n")
         self.rows = 0
 

@@ -51,6 +51,8 @@ class CanLogger:
     records_written
         Frames handed to the writer without error; each :meth:`write` call
         adds at most one, so the count is exact (no duplicate, no drop).
+        Each record is pushed to the operating system as it is written, so a
+        process that is killed loses none of the records counted here.
     write_errors
         :meth:`write` calls whose writer raised (the frame is not in the file).
     """
@@ -92,19 +94,25 @@ class CanLogger:
                 raise LinkError(f"CAN log {self.path!r} is closed")
             try:
                 self._writer.on_message_received(record)
+                # Write through to the OS at once: a process killed at any moment (SIGKILL,
+                # a crash, power cut aside) keeps every record written before it died.
+                self._flush_file()
             except (OSError, ValueError, TypeError):
                 self.write_errors += 1
                 return False
             self.records_written += 1
             return True
 
+    def _flush_file(self) -> None:
+        file = getattr(self._writer, "file", None)
+        if file is not None and hasattr(file, "flush"):
+            file.flush()
+
     def flush(self) -> None:
         """Push buffered records to the file (where the writer supports it)."""
         with self._lock:
             if not self._closed:
-                file = getattr(self._writer, "file", None)
-                if file is not None and hasattr(file, "flush"):
-                    file.flush()
+                self._flush_file()
 
     def close(self) -> None:
         """Finish the file (writes trailers, e.g. BLF). Idempotent."""

@@ -1,0 +1,47 @@
+"""A process killed mid-run keeps every CAN log record and trace row it had written.
+
+Regression test for what the fault campaign's process cases found: a
+controller killed with SIGKILL lost the last ~30 records of its ``can.log``
+and the emulator the last ~12 of its log (still in the writers' user-space
+buffers). ``CanLogger`` now writes each record through to the OS and
+``TraceWriter`` is line-buffered.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from hil_sim.campaign.logcheck import read_log, read_trace
+
+WRITER = """
+import os, signal, sys
+from pathlib import Path
+import can
+from link.canlog import CanLogger
+from hil_sim.trace import TRACE_COLUMNS, TraceWriter
+out, n = Path(sys.argv[1]), int(sys.argv[2])
+log = CanLogger(out / "can.log")
+trace = TraceWriter(out / "trace.csv")
+for i in range(n):
+    log.write(can.Message(arbitration_id=i % 0x800, data=bytes([i % 256]), is_extended_id=False),
+              i * 0.01, is_rx=bool(i % 2))
+    trace.write(tuple(i if c == "k" else 0.0 for c in TRACE_COLUMNS))
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+def test_sigkilled_writer_keeps_every_can_log_record_and_trace_row(tmp_path: Path) -> None:
+    # 300 candump lines (~31 bytes each, ~9 kB) and 300 trace rows (~30 kB) are more than one
+    # 8 kB buffer each, and neither is a multiple of it: a buffered writer loses a tail here.
+    n = 300
+    proc = subprocess.run([sys.executable, "-c", WRITER, str(tmp_path), str(n)], timeout=60,
+                          stdin=subprocess.DEVNULL)
+    assert proc.returncode == -signal.SIGKILL
+    keys, stamps = read_log(tmp_path / "can.log")
+    assert [k[1] for k in keys] == [i % 0x800 for i in range(n)]
+    assert [k[0] for k in keys] == [bool(i % 2) for i in range(n)]
+    rows = read_trace(tmp_path / "trace.csv")
+    assert [int(r["k"]) for r in rows] == list(range(n))
