@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from firmware_model.controller_api import TrackingController, make_controller
 from firmware_model.feedback import DriveFeedback
 from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
+from firmware_model.latency import EstimatorConfig, LatencyCompensator
 from firmware_model.odometry import EncoderOdometry
 from firmware_model.params import ControllerConfig, RobotConfig
 from firmware_model.reference import Reference
@@ -114,6 +115,10 @@ class FirmwareLoop:
         The reference followed in AUTO (step 0 = the cycle AUTO is entered).
     start_pose
         The pose odometry starts from ``(x1_m, x2_m, theta_rad)``.
+    estimator_cfg
+        Sample-to-actuation delay compensation (``[estimator]``,
+        :mod:`firmware_model.latency`); ``None`` or disabled: the controller
+        gets the odometry pose at the sample.
 
     Notes
     -----
@@ -125,7 +130,8 @@ class FirmwareLoop:
 
     def __init__(self, robot: RobotConfig, controller_cfg: ControllerConfig,
                  failsafe_cfg: FailsafeConfig, reference: Reference,
-                 start_pose: tuple[float, float, float]) -> None:
+                 start_pose: tuple[float, float, float], *,
+                 estimator_cfg: EstimatorConfig | None = None) -> None:
         self.robot = robot
         self.period_s = controller_cfg.period_s
         self.reference = reference
@@ -134,6 +140,8 @@ class FirmwareLoop:
         self.limiter = WheelLimiter.from_robot(robot)
         self.odometry = EncoderOdometry(robot.wheel_radius_m, robot.track_width_m)
         self.odometry.reset(*start_pose)
+        self.latency = (LatencyCompensator(estimator_cfg, self.period_s)
+                        if estimator_cfg is not None and estimator_cfg.enabled else None)
         self._last_encoder_time: float | None = None
         self._k = 0
         self._ref_k = -1
@@ -159,6 +167,13 @@ class FirmwareLoop:
             self.odometry.update(left.wheel_angle_rad, right.wheel_angle_rad)
         x1, x2, th = self.odometry.pose
         sensor_age = _NAN if enc_t is None else now - enc_t
+        if self.latency is not None:
+            # Latency compensation: the pose when this cycle's command will act,
+            # the commands in flight integrated with (6) from the sample.
+            if self._k > 0:
+                self.latency.note_command(now - dt, *wheels_to_body(*self._prev_cmd, self.robot))
+            if enc_t is not None:
+                x1, x2, th = self.latency.predict((x1, x2, th), enc_t, now)
 
         # 3. supervisor: staleness, drive state, failsafes, operator requests.
         sup = self.supervisor.step(SupervisorInput(

@@ -20,6 +20,7 @@ from typing import Any
 
 from firmware_model.config import section_from_mapping
 from firmware_model.errors import ParameterError
+from firmware_model.latency import EstimatorConfig
 from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
 from firmware_model.supervisor_params import FailsafeConfig
 from hil_sim.emulator.params import EmulatorConfig, FaultConfig
@@ -30,6 +31,7 @@ from link.params import DrivesConfig
 SECTIONS: dict[str, type] = {
     "robot": RobotConfig,
     "controller": ControllerConfig,
+    "estimator": EstimatorConfig,
     "scenario": ScenarioConfig,
     "failsafe": FailsafeConfig,
     "loop": LoopTimingConfig,
@@ -45,6 +47,7 @@ class RunConfig:
 
     robot: RobotConfig = field(default_factory=RobotConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     loop: LoopTimingConfig = field(default_factory=LoopTimingConfig)

@@ -126,7 +126,8 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     period = config.controller.period_s
     reference = load_reference(config)
     start = initial_pose(config.scenario, reference)
-    loop = FirmwareLoop(config.robot, config.controller, config.failsafe, reference, start)
+    loop = FirmwareLoop(config.robot, config.controller, config.failsafe, reference, start,
+                        estimator_cfg=config.estimator)
 
     scheduler: LockstepScheduler | FixedRateScheduler
     if options.clock == "sim":

@@ -31,7 +31,7 @@ from firmware_model.plant import exact_step
 from firmware_model.supervisor import DriveAction
 from hil_sim.emulator.node import EmulatorNode
 from hil_sim.faults import FaultyBus
-from link.bus import open_bus
+from link.bus import open_bus, parse_spec
 from link.canlog import CanLogger
 from link.drives import DrivePair
 
@@ -136,7 +136,10 @@ class EmulatedPlant:
             self.faulty = FaultyBus(self._ctl_raw, config.faults, clock, config.seed)
             ctl_bus = self.faulty
         self.logger = CanLogger(out_dir / "can.log")
-        self.drives = DrivePair(ctl_bus, config.drives, config.robot, logger=self.logger)
+        # Wall time: frames stamped with their honest receive time (python-can's
+        # time.time() stamps); lockstep keeps the poll's time (deterministic).
+        self.drives = DrivePair(ctl_bus, config.drives, config.robot, logger=self.logger,
+                                rx_clock=None if lockstep else rx_clock_for(bus_spec))
         self.emulator = EmulatorNode(self._emu_bus, config.emulator, config.drives, config.robot,
                                      config.seed, fault_cfg=config.faults, initial_pose=start_pose)
         self._stop = threading.Event()
@@ -220,6 +223,16 @@ class EmulatedPlant:
                 pass
 
 
+def rx_clock_for(bus_spec: str) -> Callable[[], float] | None:
+    """The clock a bus stamps received frames on, for honest receive times in wall time.
+
+    ``time.time`` for python-can's virtual, udp_multicast and socketcan
+    buses; ``None`` (frames stamped with the poll's time) for other
+    interfaces, whose stamps may be on another time base.
+    """
+    return time.time if parse_spec(bus_spec)[0] in ("virtual", "udp_multicast", "socketcan") else None
+
+
 def wait_for_heartbeats(drives: DrivePair, timeout_s: float) -> bool:
     """Poll ``drives`` on the monotonic clock until both have a heartbeat or time runs out."""
     deadline = time.monotonic() + timeout_s
@@ -255,7 +268,8 @@ class BusPlant:
             self.faulty = FaultyBus(self._ctl_raw, config.faults, clock, config.seed)
             ctl_bus = self.faulty
         self.logger = CanLogger(out_dir / "can.log")
-        self.drives = DrivePair(ctl_bus, config.drives, config.robot, logger=self.logger)
+        self.drives = DrivePair(ctl_bus, config.drives, config.robot, logger=self.logger,
+                                rx_clock=rx_clock_for(bus_spec))
         self.true_pose: Pose = (math.nan, math.nan, math.nan)
         self.wheel_speeds_radps = (math.nan, math.nan)
 

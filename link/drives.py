@@ -5,8 +5,13 @@
 blocking, dispatches them by node id, sends the arming sequence, one
 Set_Input_Vel per wheel per cycle while armed, Estop and disarm, and keeps a
 :class:`firmware_model.feedback.DriveFeedback` per wheel. It never reads a
-clock: every call takes ``now_s`` from the caller (simulated or monotonic
-time), which stamps received feedback and log records.
+clock of its own: every call takes ``now_s`` from the caller (simulated or
+monotonic time), which stamps log records and, by default, received
+feedback. In wall time the caller may also pass the clock python-can stamps
+received frames with (``rx_clock=time.time``): each frame's feedback is then
+stamped with its honest receive time on the loop's time base (see
+:meth:`DrivePair.poll`), so the age of the encoder sample the loop uses is
+measured, not assumed zero.
 
 Typical cycle (PX4 order: inputs first, outputs last)::
 
@@ -43,6 +48,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from enum import IntFlag
 
 import can
@@ -240,12 +246,30 @@ class DrivePair:
         is written with the caller's ``now_s``.
     max_frames_per_poll
         Bound on frames drained by one :meth:`poll`; the rest wait for the next.
+    rx_clock
+        The clock ``msg.timestamp`` of received frames is on, read once per
+        :meth:`poll`: ``time.time`` for python-can's virtual (stamped at
+        send), udp_multicast (kernel receive time) and socketcan (kernel
+        receive time) buses. ``None`` (lockstep simulated time, or an
+        interface whose timestamps are on another base): every frame is
+        stamped with the poll's ``now_s``, as if it had just arrived.
+    max_rx_age_s
+        Largest age a frame's timestamp may imply (with ``rx_clock``). A
+        larger one, a timestamp more than a millisecond in the future, or one
+        not finite is taken for a clock step or a foreign time base, not a
+        frame that old: the frame is stamped ``now_s`` (as without
+        ``rx_clock``) and counted in ``rx_time_suspect``.
     """
 
     def __init__(self, bus: can.BusABC, drives: DrivesConfig, robot: RobotConfig, *,
-                 logger: CanLogger | None = None, max_frames_per_poll: int = 256) -> None:
+                 logger: CanLogger | None = None, max_frames_per_poll: int = 256,
+                 rx_clock: Callable[[], float] | None = None, max_rx_age_s: float = 1.0) -> None:
         if max_frames_per_poll < 1:
             raise ValueError("max_frames_per_poll must be >= 1")
+        if not (math.isfinite(max_rx_age_s) and max_rx_age_s > 0.0):
+            raise ValueError(f"max_rx_age_s must be > 0, got {max_rx_age_s!r}")
+        self.rx_clock = rx_clock
+        self.max_rx_age_s = float(max_rx_age_s)
         self.bus = bus
         self.config = drives
         self.codec = get_codec(drives.profile)
@@ -272,6 +296,8 @@ class DrivePair:
         self.frames_echo = 0
         self.send_errors = 0
         self.setpoints_invalid = 0
+        #: Frames stamped ``now_s`` because their timestamp was implausible (see ``max_rx_age_s``).
+        self.rx_time_suspect = 0
 
     @property
     def clients(self) -> tuple[DriveClient, DriveClient]:
@@ -284,8 +310,16 @@ class DrivePair:
 
         Returns the number of frames taken from the bus. Never raises for bad
         frames or receive errors (they are counted).
+
+        Each frame's feedback is stamped with its receive time on the loop's
+        time base: ``now_s`` without ``rx_clock``; with it,
+        ``now_s - (rx_clock() - msg.timestamp)``, never later than ``now_s``
+        (an age a little below zero, a frame that arrived after the clock was
+        read, counts as 0; see ``max_rx_age_s`` for implausible stamps). Log
+        records keep ``now_s`` (the cycle that took the frame).
         """
         taken = 0
+        wall = self.rx_clock() if self.rx_clock is not None else None
         while taken < self.max_frames_per_poll:
             try:
                 msg = self.bus.recv(timeout=0.0)
@@ -295,15 +329,27 @@ class DrivePair:
             if msg is None:
                 break
             taken += 1
-            self._receive(msg, now_s)
+            self._receive(msg, now_s, wall)
         return taken
+
+    def _rx_time(self, msg: can.Message, now_s: float, wall_s: float | None) -> float:
+        """``msg``'s receive time on the loop's time base (see :meth:`poll`)."""
+        if wall_s is None:
+            return now_s
+        ts = msg.timestamp
+        age = wall_s - ts if isinstance(ts, (int, float)) else math.nan
+        if 0.0 <= age <= self.max_rx_age_s:
+            return now_s - age
+        if not -1e-3 <= age < 0.0:  # (else: it arrived after the clock was read for this poll)
+            self.rx_time_suspect += 1
+        return now_s
 
     @staticmethod
     def _key(msg: can.Message) -> tuple[int, bool, int, bytes]:
         return (msg.arbitration_id, msg.is_remote_frame, msg.dlc,
                 b"" if msg.is_remote_frame else bytes(msg.data))
 
-    def _receive(self, msg: can.Message, now_s: float) -> None:
+    def _receive(self, msg: can.Message, now_s: float, wall_s: float | None) -> None:
         try:
             decoded = self.codec.decode(msg)
         except DecodeError:
@@ -335,7 +381,7 @@ class DrivePair:
             return  # another host's command or request: not feedback
         client = self._by_node.get(decoded.node_id)
         if client is not None:
-            client.handle(decoded, now_s)
+            client.handle(decoded, self._rx_time(msg, now_s, wall_s))
 
     # ------------------------------------------------------------------- tx
     def _send(self, msg: can.Message, now_s: float) -> bool:

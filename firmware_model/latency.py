@@ -1,0 +1,207 @@
+"""Sample-to-actuation delay compensation: the pose predicted over the delay with the model (6).
+
+The exact discretisation (6) behind the controller assumes that the command
+computed from the pose sampled at ``t_k`` acts from ``t_k`` on. On a bus it
+does not. The encoder sample the loop uses is already ``a_k`` old when the
+cycle starts (the *sensor leg*: the drive's encoder period, the bus), and
+the command reaches the drive ``o`` after the cycle started (the *actuation
+leg*: compute, bus, the drive taking it). Over ``tau = a_k + o`` the robot
+keeps moving with the commands already sent, the commands *in flight*.
+
+:class:`LatencyCompensator` keeps the commands the loop sent (their times
+and body speeds) and integrates them exactly with (6), from the sampled pose
+over the delay, so the controller is handed the pose at the instant its
+command will act. Time arrives as arguments; nothing here reads a clock.
+
+Configuration (TOML ``[estimator]``): ``latency_compensation_s`` is
+``"none"`` (off, the default), a number (the whole delay ``tau``, as
+``difftrack bench timing`` measures it on the emulator), or ``"measured"``:
+``tau`` per cycle is the sample's age at this cycle (from honest receive
+times, ``link.drives.DrivePair(rx_clock=...)``) plus ``actuation_delay_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from firmware_model.config import Violations, check, raise_if
+from firmware_model.plant import exact_step
+
+Pose = tuple[float, float, float]
+Command = tuple[float, float, float]
+"""``(sent_time_s, u1_mps, u2_radps)``: a body-speed command and when the loop sent it."""
+
+MEASURED = "measured"
+_isfinite = math.isfinite
+
+
+def _non_negative(x: object) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorConfig:
+    """How the estimate phase compensates the sample-to-actuation delay.
+
+    Attributes
+    ----------
+    latency_compensation_s
+        ``None`` (TOML ``"none"``): no prediction, the controller gets the
+        odometry pose at the sample (the default). A number >= 0: the whole
+        sample-to-actuation delay ``tau`` in s; the pose is predicted from
+        the sample to ``sample time + tau``. ``"measured"``: ``tau`` per
+        cycle = the sample's age at this cycle + ``actuation_delay_s``
+        (needs honest receive times, i.e. wall time; in lockstep the age is
+        0 by construction).
+    actuation_delay_s
+        The actuation leg ``o`` (cycle start -> the drive applies the
+        command) used by ``"measured"``; ``difftrack bench timing`` measures
+        it. Ignored otherwise.
+    max_prediction_s
+        Cap on the prediction horizon: a sample older than this (stale, the
+        supervisor's business) is predicted over this much only.
+    """
+
+    latency_compensation_s: float | str | None = None
+    actuation_delay_s: float = 0.0
+    max_prediction_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        v: Violations = []
+        lc = self.latency_compensation_s
+        check(v, "latency_compensation_s", lc is None or lc == MEASURED
+              or (not isinstance(lc, str) and _non_negative(lc)),
+              f"must be \"none\", a delay in s >= 0 or \"measured\", got {lc!r}")
+        check(v, "actuation_delay_s", _non_negative(self.actuation_delay_s),
+              f"must be >= 0 s, got {self.actuation_delay_s!r}")
+        mp = self.max_prediction_s
+        check(v, "max_prediction_s", _non_negative(mp) and mp > 0.0, f"must be > 0 s, got {mp!r}")
+        if _non_negative(lc) and not isinstance(lc, str) and _non_negative(mp):
+            check(v, "latency_compensation_s", lc <= mp,  # type: ignore[operator]
+                  f"must not exceed max_prediction_s = {mp}, got {lc!r}")
+        raise_if(v)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the estimate phase predicts at all."""
+        return self.latency_compensation_s is not None
+
+
+def predict_pose(pose: Pose, start_s: float, end_s: float, commands: Sequence[Command],
+                 actuation_delay_s: float) -> Pose:
+    """The pose at ``end_s`` from the pose at ``start_s`` under the commands in flight.
+
+    Model (6) held piecewise: command ``j`` (sent at ``t_j``) acts on
+    ``[t_j + o, t_{j+1} + o)`` with ``o = actuation_delay_s``, the newest
+    one until ``end_s``; before the oldest command acts the robot is taken
+    at rest (nothing was sent). Each piece is one :func:`exact_step` over
+    its length, so the result is exact for wheels that follow their
+    commands at once.
+
+    Parameters
+    ----------
+    pose
+        ``(x1_m, x2_m, theta_rad)`` at ``start_s`` (the sample).
+    start_s, end_s
+        The sample time and the instant predicted to; ``end_s <= start_s``
+        returns ``pose`` unchanged.
+    commands
+        ``(sent_time_s, u1_mps, u2_radps)``, oldest first, non-decreasing times.
+    actuation_delay_s
+        ``o`` above (>= 0).
+
+    Notes
+    -----
+    A command with a non-finite speed is taken as zero (the drives get zero
+    for it, :mod:`link.drives`), so the prediction stays finite.
+    """
+    x1, x2, th = pose
+    n = len(commands)
+    for j in range(n):
+        t_j, u1, u2 = commands[j]
+        a = max(start_s, t_j + actuation_delay_s)
+        b = end_s if j == n - 1 else min(end_s, commands[j + 1][0] + actuation_delay_s)
+        if b <= a:
+            continue
+        if not (_isfinite(u1) and _isfinite(u2)):
+            continue  # sent as zero: the robot stands still over this piece
+        x1, x2, th = exact_step(x1, x2, th, u1, u2, b - a)  # Eq. (6), held over b - a
+    return (x1, x2, th)
+
+
+class LatencyCompensator:
+    """Commands in flight and the predicted pose (see the module docstring).
+
+    Parameters
+    ----------
+    cfg
+        The ``[estimator]`` section; must be enabled.
+    period_s
+        The loop period T: sizes the command history so it covers
+        ``max_prediction_s`` plus two periods.
+
+    Notes
+    -----
+    The history is a ring of preallocated slots; one :meth:`note_command`
+    and one :meth:`predict` per cycle cost a few exact steps (about
+    ``tau / T + 1``) and no allocation beyond the floats themselves.
+    """
+
+    def __init__(self, cfg: EstimatorConfig, period_s: float) -> None:
+        if not cfg.enabled:
+            raise ValueError("LatencyCompensator needs latency_compensation_s set")
+        self.cfg = cfg
+        self.period_s = period_s
+        self.capacity = math.ceil(cfg.max_prediction_s / period_s) + 3
+        self._ring: list[Command] = [(0.0, 0.0, 0.0)] * self.capacity
+        self._count = 0
+        self._view: list[Command] = []
+        #: The horizon of the newest prediction (s); NaN before the first.
+        self.last_horizon_s = math.nan
+
+    def reset(self) -> None:
+        """Forget every command (the robot is at rest)."""
+        self._count = 0
+
+    def note_command(self, sent_time_s: float, u1_mps: float, u2_radps: float) -> None:
+        """The loop sent ``(u1, u2)`` (the body speeds of its wheel command) at ``sent_time_s``."""
+        self._ring[self._count % self.capacity] = (sent_time_s, u1_mps, u2_radps)
+        self._count += 1
+
+    def commands(self) -> list[Command]:
+        """The commands held, oldest first."""
+        n = min(self._count, self.capacity)
+        start = self._count - n
+        view = self._view
+        view.clear()
+        for i in range(start, self._count):
+            view.append(self._ring[i % self.capacity])
+        return view
+
+    def horizon(self, sample_time_s: float, now_s: float) -> tuple[float, float]:
+        """``(end_s, actuation_delay_s)`` of this cycle's prediction from a sample at ``sample_time_s``."""
+        cfg = self.cfg
+        lc = cfg.latency_compensation_s
+        if lc == MEASURED:
+            o = cfg.actuation_delay_s
+            end = now_s + o
+        else:
+            end = sample_time_s + float(lc)  # type: ignore[arg-type]
+            o = max(0.0, end - now_s)
+        return min(end, sample_time_s + cfg.max_prediction_s), o
+
+    def predict(self, pose: Pose, sample_time_s: float, now_s: float) -> Pose:
+        """The pose at the instant this cycle's command will act.
+
+        ``pose`` is the odometry pose at ``sample_time_s`` (the encoder
+        sample's receive time); ``now_s`` is the cycle's time. Bad times
+        (non-finite) return ``pose`` unchanged.
+        """
+        if not (_isfinite(sample_time_s) and _isfinite(now_s)):
+            self.last_horizon_s = math.nan
+            return pose
+        end, o = self.horizon(sample_time_s, now_s)
+        self.last_horizon_s = max(0.0, end - sample_time_s)
+        return predict_pose(pose, sample_time_s, end, self.commands(), o)
