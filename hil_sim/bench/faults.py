@@ -139,6 +139,7 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
         "crashes": sum(1 for r in rows if r["crashed"]),
         "escaped_exceptions": sum(1 for r in rows if r["crashed"]) + sum(f["escaped"] for f in fuzz),
         "log_records_lost_or_duplicated": sum(_log_faults(r) for r in rows),
+        "fuzz_frames_not_logged": sum(int(f.get("counters", {}).get("frames_echo", 0)) for f in fuzz),
         "issue_bound_met": [r["name"] for r in rows if r.get("stop") and r["stop"]["within_issue_bound"]],
         "issue_bound_missed": [r["name"] for r in rows if r.get("stop") and not r["stop"]["within_issue_bound"]],
         "fuzz_inputs": sum(f["inputs"] for f in fuzz),
@@ -166,14 +167,39 @@ def run(args: argparse.Namespace) -> int:
     s = data["summary"]
     print(f"difftrack bench faults: {s['passed']}/{s['rows']} rows passed, {s['crashes']} crashes, "
           f"{s['escaped_exceptions']} escaped exceptions, {s['log_records_lost_or_duplicated']} log records "
-          f"lost or duplicated, {s['fuzz_inputs']} fuzz inputs; {s['wall_time_s']['total']:.0f} s")
+          f"lost or duplicated (+{s['fuzz_frames_not_logged']} fuzz frames not logged), {s['fuzz_inputs']} fuzz "
+          f"inputs; {s['wall_time_s']['total']:.0f} s")
     print(f"  results: {args.out / 'faults.json'}, {args.out / 'faults.md'}")
     fuzz_ok = all(f["escaped"] == 0 and f["ok"] for f in data["fuzz"])
     return 0 if s["passed"] == s["rows"] and fuzz_ok else 1
 
 
-def _fmt(x: float | None, unit: str = "s") -> str:
-    return "-" if x is None else f"{x:.3f} {unit}".strip()
+NOTES = (
+    "- *Stopping takes time.* Issue 8 asks for zero wheel speed within the timeout + 2T. A wheel at w rad/s "
+    "cannot stop in less than w / a (a = 60 rad/s^2, the stop ramp; the drives' coast-down is 62.8 rad/s^2), "
+    "which at the figure-eight's 6-12 rad/s is 0.1-0.2 s, 2-4 periods, on top of detection (up to the timeout "
+    "+ T, the staleness being seen at the next cycle). Rows that stop from speed therefore miss the issue's "
+    "bound and are judged on the physical one; both figures are in the table. A separate, higher failsafe "
+    "deceleration (e.g. `failsafe.stop_decel_radps2`) would bring them closer.",
+    "- *Frozen encoder estimates* are not detected: the frames keep coming, only their value is stale, and no "
+    "trigger compares the commanded with the measured wheel speed (docs/supervisor.md, \"not covered yet\"). "
+    "A 1 s freeze stays in the lane; a longer one would not be caught.",
+    "- *Corrupted payloads* are harsher than a real bus, whose CRC catches them: a heartbeat whose state byte "
+    "still decodes (8 -> 10) trips `drive_not_closed_loop_*`, which stops the robot (the safe direction).",
+    "- *Delays up to 2T*: the drive client stamps feedback when it is taken from the bus, so a delayed encoder "
+    "frame looks fresh; a failsafe fires only when a whole period passes without one (`encoder_timeout_s` "
+    "= 0.05 s = T by default, so an age of exactly one period trips or not by floating-point rounding).",
+    "- *Resuming* after a mid-path stop restarts the reference at its step 0 (the loop's rule for entering "
+    "AUTO), so the resumed robot first drives back to the start; tracking figures after a resume include that.",
+    "- *Process cases* widen the staleness limits (encoder 0.2 s, heartbeat 0.5 s) because the machine is "
+    "shared; the case of the killed emulator stops the controller's command (the emulated wheels die with "
+    "the process). Their times are seconds after the kill.",
+    "- *Overruns* are injected (one slot skipped after every cycle for 0.5 s in the lockstep scheduler): "
+    "simulated time cannot overrun by itself.",
+    "- *Ground station*: the real MAVLink endpoint, fed HEARTBEATs of a simulated GCS over an in-memory "
+    "transport by the campaign's loop wrapper (the harness's `--mavlink` wiring was not in place when this "
+    "campaign was written).",
+)
 
 
 def _row_md(r: dict[str, Any]) -> str:
@@ -217,8 +243,8 @@ def markdown(data: dict[str, Any]) -> str:
         "",
         f"`{s['command']}` on {s['date']} (Python {s['python']}, {s['machine']}): "
         f"**{s['passed']}/{s['rows']} rows passed**, {s['crashes']} crashes, {s['escaped_exceptions']} escaped "
-        f"exceptions, {s['log_records_lost_or_duplicated']} log records lost or duplicated, "
-        f"{s['fuzz_inputs']} fuzz inputs. Wall time {s['wall_time_s']['total']:.0f} s "
+        f"exceptions, {s['log_records_lost_or_duplicated']} log records lost or duplicated in the campaign "
+        f"and {s['fuzz_frames_not_logged']} in the fuzz runs, {s['fuzz_inputs']} fuzz inputs. Wall time {s['wall_time_s']['total']:.0f} s "
         f"(simulated-time cases and fuzzing {s['wall_time_s']['sim_and_fuzz']:.0f} s, "
         f"process cases {s['wall_time_s']['process']:.0f} s).",
         "",
@@ -242,5 +268,6 @@ def markdown(data: dict[str, Any]) -> str:
             lines.append(f"| {f['target']} | {f['inputs']} | {f['rejected']} | {f['accepted']} | {f['escaped']} "
                          f"| {'ok' if f['ok'] else 'FAIL: ' + '; '.join(f.get('failures', []))} "
                          f"| {f['wall_s']:.1f} |")
-    lines += ["", "See `bench/faults.json` for every figure (counts, log checks, bounds, operator actions).", ""]
+    lines += ["", "## Notes", "", *NOTES, "",
+              "See `bench/faults.json` for every figure (counts, log checks, bounds, operator actions).", ""]
     return "\n".join(lines)

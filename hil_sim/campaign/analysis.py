@@ -20,7 +20,8 @@ bounds
     is the fastest wheel speed between ``t_f`` and the stop and ``a`` the
     slower of the controller's stop ramp (``robot.max_wheel_accel_radps2``)
     and the drive's coast-down (``emulator.idle_decel_turns_per_s2``): no
-    stop, however early, takes less than ``w_max / a``.
+    stop, however early, takes less than ``w_max / a``; plus, where the
+    fault delays frames, the longest delay of the frames carrying the stop.
 resumed
     The first entry into AUTO after the stop, and whether tracking then
     ran for at least 1 s.
@@ -196,6 +197,7 @@ def analyse(case: Case | None, config: RunConfig, result: dict[str, Any], report
         latency = None if t_zero is None else t_zero - t_ref
         issue_bound = base_timeout + 2 * period
         physical = issue_bound + (w_max / decel if math.isfinite(w_max) else 0.0)
+        physical += case.transport_delay_s if case is not None else 0.0
         row["stop"] = {"t_ref_s": t_ref, "t_zero_s": t_zero, "latency_s": latency, "w_max_radps": w_max,
                        "timeout_s": base_timeout, "decel_radps2": decel,
                        "bound_issue_s": issue_bound, "bound_physical_s": physical,

@@ -69,6 +69,9 @@ class Case:
         are not ``[faults]`` keys: see :mod:`hil_sim.campaign.hooks`).
     process
         Runs in wall time with processes (see :mod:`hil_sim.campaign.process_cases`).
+    transport_delay_s
+        The frames that carry the stop may themselves be held back this long
+        (the delay case): added to the physical stop bound.
     counted
         The report must count the injected fault: ``(counter, minimum)``,
         a ``[faults]`` bus counter summed over both directions (``dropped``,
@@ -92,6 +95,7 @@ class Case:
     gcs_lost: tuple[float, float] | None = None
     overruns: tuple[float, float, int] | None = None
     process: bool = False
+    transport_delay_s: float = 0.0
     counted: tuple[str, int] | None = None
     note: str = ""
 
@@ -158,7 +162,7 @@ def sim_cases(*, quick: bool = False) -> list[Case]:
              detect="failsafe.encoder_timeout_s", stop_by="drives.watchdog_timeout_s",
              counted=("dropped_window", 1), note="the stop ramp cannot reach the drives: their watchdog stops the wheels"),
         Case("delay_2T", "delays up to 2T", ("faults.delay_rate=1.0", f"faults.delay_max_s={2 * period}"),
-             response="may_stop", triggers=("encoder_stale_",), counted=("delayed", 1),
+             response="may_stop", triggers=("encoder_stale_",), counted=("delayed", 1), transport_delay_s=2 * period,
              note="every frame held back U(0, 2T]: an encoder gap of a whole period can occur"),
         Case("duplicate_10pct", "duplicated frames 10 %", ("faults.duplicate_rate=0.1",), identical=True, counted=("duplicated", 1),
              note="a duplicate carries the same value at the same instant"),
