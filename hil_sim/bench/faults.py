@@ -74,6 +74,7 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
     """Run the campaign and write ``faults.json`` / ``faults.md`` into ``out``; return the results."""
     from hil_sim.bench.fuzz import TARGETS
     from hil_sim.campaign.process_cases import run_process_case
+    from hil_sim.campaign.procs import free_udp_ports
 
     t_start = time.monotonic()
     cases = [c for c in sim_cases(quick=quick) if not only or c.name in only]
@@ -104,7 +105,9 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
     proc_rows: list[dict[str, Any]] = []
     if proc_cases:
         with concurrent.futures.ThreadPoolExecutor(max_workers=2) as threads:
-            pfuts = [threads.submit(run_process_case, c, runs / c.name, quick=quick) for c in proc_cases]
+            ports = free_udp_ports(len(proc_cases))
+            pfuts = [threads.submit(run_process_case, c, runs / c.name, quick=quick, port=p)
+                     for c, p in zip(proc_cases, ports)]
             for fut in pfuts:
                 proc_rows.append(fut.result())
                 _say(progress, f"  {proc_rows[-1]['name']:<22} {'pass' if proc_rows[-1]['pass'] else 'FAIL'}")

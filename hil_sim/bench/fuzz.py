@@ -25,6 +25,12 @@ Three targets, each fed ``n`` seeded inputs (:func:`run_target`):
     finite, out of range or of the wrong kind is refused with the old value
     kept (judged here from the parameter's declared range, not by the code
     under test).
+``mavlink_signing``
+    The endpoint with signing on, fed arming, disarming, mode, mission start,
+    parameter and mission messages that are unsigned, signed with another
+    key, or replayed (signed with the right key, sent a second time). None
+    may produce a request for the loop, change a parameter or the mission,
+    or be answered; each must be counted as a signing refusal.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ from typing import Any
 
 import can
 
-TARGETS = ("cansimple_decoder", "drive_client", "mavlink_endpoint")
+TARGETS = ("cansimple_decoder", "drive_client", "mavlink_endpoint", "mavlink_signing")
 _CMD_IDS = (0x00, 0x01, 0x02, 0x03, 0x07, 0x09, 0x0B, 0x0D, 0x0F, 0x17, 0x18)
 _SPECIAL_FLOATS = (math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 1e-45, 0.0, -0.0)
 
@@ -88,8 +94,8 @@ def random_frame(rng: random.Random, templates: list[can.Message]) -> can.Messag
         return can.Message(arbitration_id=base.arbitration_id, is_extended_id=False, data=data)
     if kind < 0.9:  # non-finite or extreme floats in a float frame
         arb = (rng.randrange(2) << 5) | rng.choice((0x09, 0x0D, 0x0F, 0x17))
-        data = struct.pack("<ff", rng.choice(_SPECIAL_FLOATS), rng.choice(_SPECIAL_FLOATS))
-        return can.Message(arbitration_id=arb, is_extended_id=False, data=data)
+        floats = struct.pack("<ff", rng.choice(_SPECIAL_FLOATS), rng.choice(_SPECIAL_FLOATS))
+        return can.Message(arbitration_id=arb, is_extended_id=False, data=floats)
     if kind < 0.97:  # oversized: a CAN FD frame on a drive's id
         arb = (rng.randrange(2) << 5) | rng.choice(_CMD_IDS)
         n = rng.choice((12, 16, 20, 24, 32, 48, 64))
@@ -246,7 +252,7 @@ def _random_value(rng: random.Random, ftype: str) -> Any:
 def random_mavlink_message(rng: random.Random, msg_cls: Any, *, target: int) -> Any:
     """A message of ``msg_cls`` with random field values; ``target_system`` = ``target`` when it has one."""
     lengths = dict(zip(msg_cls.ordered_fieldnames, msg_cls.array_lengths))
-    args = []
+    args: list[Any] = []
     for name, ftype in zip(msg_cls.fieldnames, msg_cls.fieldtypes):
         n = lengths.get(name, 0)
         if name == "target_system":
@@ -381,8 +387,109 @@ def fuzz_mavlink(n: int, seed: int) -> dict[str, Any]:
     return _finish(res)
 
 
+def fuzz_signing(n: int, seed: int) -> dict[str, Any]:
+    """``n`` refused packets (unsigned / wrong key / replayed) to an endpoint with signing on."""
+    from pymavlink.dialects.v20 import all as mavlink2
+
+    from firmware_model.params import ControllerConfig, RobotConfig
+    from firmware_model.supervisor_params import FailsafeConfig
+    from hil_sim.campaign.hooks import MemoryTransport
+    from link.mavlink import MavlinkConfig, MavlinkEndpoint, ParameterTable, SectionStore, VehicleStatus
+    from link.mavlink.signing import signing_timestamp
+
+    res = _result("mavlink_signing", n, time.perf_counter())
+    rng = random.Random(f"{seed}:signing")
+    key, other = bytes(range(1, 33)), bytes(range(101, 133))
+    sections = {"controller": ControllerConfig(), "robot": RobotConfig(), "failsafe": FailsafeConfig()}
+    store = SectionStore(sections)
+    transport = MemoryTransport()
+    now = [0.0]
+    with tempfile.TemporaryDirectory() as tmp:
+        key_path = Path(tmp) / "key.hex"
+        key_path.write_text(key.hex())
+        endpoint = MavlinkEndpoint(MavlinkConfig(signing_key_path=str(key_path)),
+                                   ParameterTable.from_sections(sections), apply_params=store.apply,
+                                   transport=transport, wall_clock=lambda: 1.7e9 + now[0])
+    M = mavlink2
+    messages = [
+        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0),
+        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0),
+        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 10, 0, 0, 0, 0, 0),
+        M.MAVLink_set_mode_message(1, 1, 10),
+        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0),
+        M.MAVLink_param_set_message(1, 1, b"CTL_EPS", 0.02, M.MAV_PARAM_TYPE_REAL32),
+        M.MAVLink_param_set_message(1, 1, b"FS_ACTION", 2.0, M.MAV_PARAM_TYPE_INT32),
+        M.MAVLink_mission_count_message(1, 1, 3, 0),
+        M.MAVLink_mission_clear_all_message(1, 1, 0),
+    ]
+
+    def sender(k: bytes | None, link: int) -> Any:
+        mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+        if k is not None:
+            mav.signing.secret_key, mav.signing.sign_outgoing, mav.signing.link_id = k, True, link
+            mav.signing.timestamp = signing_timestamp(1.7e9)
+        return mav
+
+    good, unsigned, forger = sender(key, 0), sender(None, 0), sender(other, 1)
+    requests: list[Any] = []
+    status = VehicleStatus()
+    # The replayed packets: sent once with the right key (accepted, by design) before the count starts.
+    originals = []
+    for msg in messages:
+        originals.append(msg.pack(good))
+        good.seq = (good.seq + 1) % 256
+    transport.inbox.extend(originals)
+    first = endpoint.service(now[0], status)
+    now[0] += 0.05
+    if endpoint.mav.signing.goodsig_count != len(messages) or not first:
+        res["failures"].append("the packets to be replayed were not accepted the first time")
+    wire_before = [endpoint.params.wire_value(i) for i in range(len(endpoint.params))]
+    sections_before = store.sections
+    waypoints_before = endpoint.waypoints
+    refused_before = endpoint.mav.signing.reject_count
+    sent_before = transport.sent_packets
+    kinds = {"unsigned": 0, "wrong key": 0, "replayed": 0}
+    try:
+        for i in range(n):
+            how = rng.choice(tuple(kinds))
+            kinds[how] += 1
+            j = rng.randrange(len(messages))
+            if how == "replayed":
+                data = originals[j]
+            else:
+                mav = unsigned if how == "unsigned" else forger
+                data = messages[j].pack(mav)
+                mav.seq = (mav.seq + 1) % 256
+            transport.push(data)
+            if i % 16 == 15 or i == n - 1:
+                try:
+                    requests.extend(endpoint.service(now[0], status))
+                except Exception:  # noqa: BLE001 - counted: what the fuzz run looks for
+                    _escaped(res, "MavlinkEndpoint.service")
+                now[0] += 0.05
+    finally:
+        endpoint.close()
+    refused = endpoint.mav.signing.reject_count - refused_before
+    res["rejected"] = refused
+    res["accepted"] = len(requests)
+    res["counters"] = {"signing_rejected": refused, **kinds, "requests": len(requests),
+                       "accepted_before_replay": len(first),
+                       "telemetry_packets_sent": transport.sent_packets - sent_before}
+    if requests:
+        res["failures"].append(f"{len(requests)} requests reached the loop")
+    if [endpoint.params.wire_value(i) for i in range(len(endpoint.params))] != wire_before or \
+            store.sections != sections_before:
+        res["failures"].append("a parameter changed")
+    if endpoint.waypoints != waypoints_before:
+        res["failures"].append("the mission changed")
+    if refused != n:
+        res["failures"].append(f"{refused} signing refusals counted for {n} packets")
+    return _finish(res)
+
+
 _RUNNERS: dict[str, Callable[[int, int], dict[str, Any]]] = {
     "cansimple_decoder": fuzz_decoder, "drive_client": fuzz_drive_client, "mavlink_endpoint": fuzz_mavlink,
+    "mavlink_signing": fuzz_signing,
 }
 
 

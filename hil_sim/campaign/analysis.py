@@ -92,6 +92,11 @@ def stop_decel_radps2(config: RunConfig) -> float:
     return min(rates) if rates else math.inf
 
 
+def _baseline_title(overrides: Sequence[str]) -> str:
+    setup = [o for o in overrides if not o.startswith("scenario.")]
+    return "baseline (no fault)" + (f", with {', '.join(f'`{o}`' for o in setup)}" if setup else "")
+
+
 def fault_count(name: str, counts: dict[str, Any]) -> int:
     """How many times the report counted the injected fault ``name`` (see ``Case.counted``)."""
     if name == "gcs_suppressed":
@@ -124,7 +129,7 @@ def analyse(case: Case | None, config: RunConfig, result: dict[str, Any], report
     events = (report or {}).get("events", [])
     actions = result.get("operator", [])
     row: dict[str, Any] = {
-        "name": result["name"], "title": case.title if case else "baseline (no fault)",
+        "name": result["name"], "title": case.title if case else _baseline_title(result.get("overrides", [])),
         "kind": "process" if case is not None and case.process else "sim",
         "response": case.response if case else "tolerate",
         "expectation": case.expectation() if case else "no failsafe; completes; logs intact",

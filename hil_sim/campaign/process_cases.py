@@ -28,8 +28,10 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import struct
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +45,7 @@ from hil_sim.campaign.analysis import (
 )
 from hil_sim.campaign.cases import ZERO_RADPS, Case, quick_setup, resolve_timeout
 from hil_sim.campaign.logcheck import LogCheck, check_trace, compare, read_log, read_trace
-from hil_sim.campaign.procs import Children, controller_argv, emulator_argv, free_udp_port, max_ref_k, wait_until
+from hil_sim.campaign.procs import Children, controller_argv, emulator_argv, free_udp_ports, max_ref_k, wait_until
 from hil_sim.campaign.witness import FrameKey
 from hil_sim.config import RunConfig, dump_toml, load_config
 
@@ -120,16 +122,16 @@ def _expectation(case: Case) -> str:
             "detected (heartbeat gap, IDLE); holds; re-arms only on command; resumes")
 
 
-def _stop_row(truth: list[tuple[float, ...]], t_ref: float, t_until: float, timeout_s: float,
-              config: RunConfig) -> dict[str, Any]:
+def _stop_row(truth: Sequence[tuple[float, ...]], t_ref: float, t_until: float, timeout_s: float,
+              config: RunConfig, *, allowance_s: float = 0.0) -> dict[str, Any]:
     period = config.controller.period_s
     t_zero, w_max = stop_time(truth, t_ref, t_until)
     latency = None if t_zero is None else t_zero - t_ref
     issue = timeout_s + 2 * period
-    physical = issue + (w_max / stop_decel_radps2(config) if math.isfinite(w_max) else 0.0)
+    physical = issue + (w_max / stop_decel_radps2(config) if math.isfinite(w_max) else 0.0) + allowance_s
     return {"t_ref_s": t_ref, "t_zero_s": t_zero, "latency_s": latency, "w_max_radps": w_max,
             "timeout_s": timeout_s, "decel_radps2": stop_decel_radps2(config), "bound_issue_s": issue,
-            "bound_physical_s": physical,
+            "bound_physical_s": physical, "lateness_allowance_s": allowance_s,
             "within_issue_bound": latency is not None and latency <= issue + 1e-9,
             "within_physical_bound": latency is not None and latency <= physical + 1e-9,
             "held_until_s": None if not math.isfinite(t_until) else t_until}
@@ -176,12 +178,12 @@ def _tracked_after(trace: list[dict[str, str]], t_s: float | None, period: float
     return period * sum(1 for r in trace if float(r["t_s"]) >= t_s and int(r["ref_k"]) >= 0)
 
 
-def run_controller_restart(case: Case, out_dir: Path, *, quick: bool) -> dict[str, Any]:
+def run_controller_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:
     """Controller killed mid-path and restarted (see the module docstring)."""
     cfg_path, config, overrides = _config(out_dir, quick)
     row = _base_row(case, overrides)
     period = config.controller.period_s
-    bus = f"udp:{free_udp_port()}"
+    bus = f"udp:{port}"
     kill_k = 30 if quick else 100
     c1_dir, c2_dir = out_dir / "controller-1", out_dir / "controller-2"
     checks: dict[str, bool] = {}
@@ -262,10 +264,10 @@ def run_controller_restart(case: Case, out_dir: Path, *, quick: bool) -> dict[st
     c2_tx = [_as_rx(k) for k, _ in _tx(c2_frames)]
     head_ok = e_rx[:len(c1_tx)] == c1_tx
     tail_ok = len(c2_tx) == 0 or e_rx[-len(c2_tx):] == c2_tx
-    lost = len(e_rx) - len(c1_tx) - len(c2_tx)
+    lost = len(e_rx) - len(c1_tx) - len(c2_tx)  # negative: the emulator has fewer frames than were logged
     logs["controller_1_can_log (killed)"] = {
         "path": str(c1_dir / "can.log"), "logged_tx": len(c1_tx), "matches_emulator_rx_in_order": head_ok,
-        "lost_tail": lost, "ok": head_ok and lost == 0}
+        "lost_tail": lost, "ok": head_ok and tail_ok and lost == 0}
     logs["emulator_log vs both controllers"] = {"path": str(out_dir / "emulator.log"), "rx_records": len(e_rx),
                                                 "controller_2_tx_all_received_in_order": tail_ok, "ok": tail_ok}
     c1_trace = check_trace(c1_dir / "trace.csv", cycles=None, period_s=period, sim=False).as_dict()
@@ -277,12 +279,12 @@ def run_controller_restart(case: Case, out_dir: Path, *, quick: bool) -> dict[st
     return _finish(row, checks)
 
 
-def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool) -> dict[str, Any]:
+def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:
     """Emulator killed mid-path and restarted (see the module docstring)."""
     cfg_path, config, overrides = _config(out_dir, quick)
     row = _base_row(case, overrides)
     period = config.controller.period_s
-    bus = f"udp:{free_udp_port()}"
+    bus = f"udp:{port}"
     kill_k = 30 if quick else 100
     c_dir = out_dir / "controller"
     checks: dict[str, bool] = {}
@@ -317,11 +319,16 @@ def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool) -> dict[str,
     detect = resolve_timeout(case.detect, config, case) or 0.0
     fs = failsafe_events(events, t_kill)
     first = fs[0] if fs else None
+    # Wall time on a shared machine: the controller's worst wake-up lateness in this run (measured by its
+    # scheduler) is allowed on top, since a cycle that wakes late sees the staleness late.
+    late = float(((rep or {}).get("timing") or {}).get("lateness_max_s") or 0.0)
+    bound = detect + 2 * period + late
     row["failsafe"] = None if first is None else {
         "time_s": first["time_s"] - t_kill, "triggers": first["triggers"], "reason": first["reason"],
-        "detection_s": first["time_s"] - t_kill, "detect_timeout_s": detect, "detect_bound_s": detect + 2 * period}
+        "detection_s": first["time_s"] - t_kill, "detect_timeout_s": detect, "detect_bound_s": bound,
+        "lateness_allowance_s": late}
     checks["expected trigger"] = first is not None and any(t.startswith(case.triggers) for t in first["triggers"])
-    checks["detected within timeout + 2T"] = first is not None and first["time_s"] - t_kill <= detect + 2 * period
+    checks["detected within timeout + 2T"] = first is not None and first["time_s"] - t_kill <= bound
     actions = camp.get("operator", [])
     arm_after = [a for a in actions if a["time_s"] > t_kill and str(a["request"]).startswith("arm")]
     t_arm_req = arm_after[0]["time_s"] if arm_after else math.inf
@@ -330,7 +337,7 @@ def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool) -> dict[str,
                   0.0 if r["wheel_left_cmd_radps"] in ("nan", "") else float(r["wheel_left_cmd_radps"]),
                   0.0 if r["wheel_right_cmd_radps"] in ("nan", "") else float(r["wheel_right_cmd_radps"]))
                  for r in trace]
-    row["stop"] = _stop_row(cmd_truth, t_kill, t_arm_req, detect, config)
+    row["stop"] = _stop_row(cmd_truth, t_kill, t_arm_req, detect, config, allowance_s=late)
     row["stop"]["what"] = "the controller's wheel command (the emulated wheels died with the process)"
     checks["command at zero within bound"] = row["stop"]["within_physical_bound"]
     hb = heartbeats(c_frames, sent=False)
@@ -385,13 +392,19 @@ def _finish(row: dict[str, Any], checks: dict[str, bool]) -> dict[str, Any]:
     return row
 
 
-def run_process_case(case: Case, out_dir: Path, *, quick: bool) -> dict[str, Any]:
-    """Run one process case into ``out_dir``; its table row."""
+def run_process_case(case: Case, out_dir: Path, *, quick: bool, port: int | None = None) -> dict[str, Any]:
+    """Run one process case into ``out_dir`` on ``udp:port``; its table row.
+
+    Cases run side by side must be given distinct ports
+    (:func:`~hil_sim.campaign.procs.free_udp_ports`); ``None`` picks one.
+    """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists():
+        shutil.rmtree(out_dir)  # a trace left by an earlier run would be read as this run's progress
+    out_dir.mkdir(parents=True)
     runner = run_controller_restart if case.name == "controller_restart" else run_emulator_restart
     try:
-        row = runner(case, out_dir, quick=quick)
+        row = runner(case, out_dir, quick=quick, port=port if port is not None else free_udp_ports(1)[0])
     except Exception as exc:  # noqa: BLE001 - the orchestration itself failed: a failed row, not a crash of the bench
         import traceback
 

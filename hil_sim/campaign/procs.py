@@ -25,11 +25,21 @@ from typing import Any
 from hil_sim.campaign.logcheck import read_trace
 
 
-def free_udp_port() -> int:
-    """A UDP port free on IPv6 loopback a moment ago (each case its own)."""
-    with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as sock:
-        sock.bind(("::1", 0))
-        return int(sock.getsockname()[1])
+def free_udp_ports(n: int) -> list[int]:
+    """``n`` distinct UDP ports free on IPv6 loopback a moment ago (each case its own).
+
+    The sockets are held open together while the ports are chosen: ports
+    picked one after the other may come back equal once the first is closed,
+    and two cases on one port would talk to each other's processes.
+    """
+    socks = [socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for sock in socks:
+            sock.bind(("::1", 0))
+        return [int(sock.getsockname()[1]) for sock in socks]
+    finally:
+        for sock in socks:
+            sock.close()
 
 
 @dataclass(slots=True)

@@ -12,6 +12,7 @@ own outputs. It returns plain data, so it can run in a worker process.
 from __future__ import annotations
 
 import json
+import shutil
 import traceback
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,9 @@ def run_sim(name: str, case: Case | None, setup: tuple[str, ...], out_dir: Path,
     from hil_sim.harness import RunOptions, run
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists():
+        shutil.rmtree(out_dir)  # nothing of an earlier run may be read as this one's
+    out_dir.mkdir(parents=True)
     overrides = case_overrides(case, setup, quick=quick)
     result: dict[str, Any] = {"name": name, "out_dir": str(out_dir), "overrides": overrides,
                               "crashed": False, "error": None}

@@ -43,7 +43,7 @@ class BusWitness(can.BusABC):
         self.frames: list[FrameKey] = []
         self.send_errors = 0
         self.channel_info = f"BusWitness({bus.channel_info})"
-        super().__init__(channel=None)
+        super().__init__(channel="witness")
 
     @property
     def inner(self) -> can.BusABC:

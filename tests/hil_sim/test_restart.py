@@ -16,6 +16,7 @@ import pytest
 
 from hil_sim.campaign.cases import process_cases
 from hil_sim.campaign.process_cases import run_process_case
+from hil_sim.campaign.procs import free_udp_ports
 
 ODOMETRY_BUG = ("a restarted drive's encoder counts restart from zero and the loop's odometry integrates the "
                 "jump as motion (firmware_model/loop.py): the estimate moves ~0.4 m while the robot stands "
@@ -27,8 +28,10 @@ ODOMETRY_BUG = ("a restarted drive's encoder counts restart from zero and the lo
 def rows(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
     out = tmp_path_factory.mktemp("restart")
     cases = process_cases(quick=True)
+    ports = free_udp_ports(len(cases))  # distinct: the two cases run side by side
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {c.name: pool.submit(run_process_case, c, out / c.name, quick=True) for c in cases}
+        futures = {c.name: pool.submit(run_process_case, c, out / c.name, quick=True, port=p)
+                   for c, p in zip(cases, ports)}
         return {name: fut.result() for name, fut in futures.items()}
 
 
