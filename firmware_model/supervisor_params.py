@@ -29,7 +29,9 @@ class FailsafeConfig:
     ----------
     encoder_timeout_s
         An armed drive whose newest Get_Encoder_Estimates is older than this
-        triggers the failsafe. Default 0.05 s = 5 x the 10 ms encoder period.
+        triggers the failsafe. Default 0.1 s = 10 x the 10 ms encoder period
+        (and not equal to the default period T = 0.05 s, which would put the
+        trip on a rounding boundary: a sample exactly one period old).
     heartbeat_timeout_s
         A drive whose newest Heartbeat is older than this is lost (failsafe
         while armed; arming refused). Default 0.35 s = 3.5 x the 100 ms
@@ -64,13 +66,20 @@ class FailsafeConfig:
         Longest time ARMING waits for a heartbeat, received after the arming
         request, that shows CLOSED_LOOP_CONTROL on both drives. Default 1.0 s
         (ros_odrive's node waits 1 s for a fresh heartbeat).
+    stop_decel_radps2
+        Wheel deceleration of the failsafe stop ramp (HOLD action, and the
+        hold at a path's end). Default 150 rad/s^2: harder than the tracking
+        limit ``robot.max_wheel_accel_radps2`` (a drive brakes harder than we
+        let the controller accelerate), so that the robot is stopped within
+        the trigger's timeout plus two periods from 12 rad/s at T = 0.05 s;
+        ``None``: use ``robot.max_wheel_accel_radps2``.
     command_retry_s
         While DISARMED or in ESTOP, a drive whose heartbeat still shows
         CLOSED_LOOP_CONTROL gets the IDLE (or Estop) request again, at most
         this often. Default 0.2 s = 2 heartbeat periods.
     """
 
-    encoder_timeout_s: float | None = 0.05
+    encoder_timeout_s: float | None = 0.1
     heartbeat_timeout_s: float | None = 0.35
     drive_fault_check: bool = True
     max_consecutive_overruns: int | None = 3
@@ -81,10 +90,12 @@ class FailsafeConfig:
     failsafe_action: str = "hold"
     arming_timeout_s: float = 1.0
     command_retry_s: float = 0.2
+    stop_decel_radps2: float | None = 150.0
 
     def __post_init__(self) -> None:
         v: Violations = []
-        for name in ("encoder_timeout_s", "heartbeat_timeout_s", "battery_low_v", "guided_timeout_s"):
+        for name in ("encoder_timeout_s", "heartbeat_timeout_s", "battery_low_v", "guided_timeout_s",
+                     "stop_decel_radps2"):
             check(v, name, _optional_positive(getattr(self, name)),
                   f"must be > 0 or absent (disabled), got {getattr(self, name)!r}")
         for name in ("gcs_timeout_s", "arming_timeout_s", "command_retry_s"):

@@ -14,13 +14,16 @@ from firmware_model.supervisor_params import FailsafeConfig
 
 def test_failsafe_defaults_match_the_documented_values():
     c = FailsafeConfig()
-    # 5 x 10 ms encoder period, 3.5 x 100 ms heartbeat period, diff_drive_controller's 0.5 s cmd_timeout
-    assert c.encoder_timeout_s == pytest.approx(5 * 0.010)
+    # 10 x 10 ms encoder period (not T = 0.05 s itself: a rounding boundary),
+    # 3.5 x 100 ms heartbeat period, diff_drive_controller's 0.5 s cmd_timeout
+    assert c.encoder_timeout_s == pytest.approx(10 * 0.010)
     assert c.heartbeat_timeout_s == pytest.approx(3.5 * 0.100)
     assert c.guided_timeout_s == 0.5
     assert (c.drive_fault_check, c.max_consecutive_overruns, c.battery_low_v) == (True, 3, None)
     assert (c.gcs_required, c.gcs_timeout_s, c.failsafe_action) == (False, 3.0, "hold")
     assert (c.arming_timeout_s, c.command_retry_s) == (1.0, 0.2)
+    # stops 12 rad/s within 2 periods of 0.05 s: 12 / 0.1 = 120 <= 150 rad/s^2
+    assert c.stop_decel_radps2 == 150.0
 
 
 @pytest.mark.parametrize(("key", "value"), [
