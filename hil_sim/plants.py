@@ -269,7 +269,8 @@ class BusPlant:
             ctl_bus = self.faulty
         self.logger = CanLogger(out_dir / "can.log")
         self.drives = DrivePair(ctl_bus, config.drives, config.robot, logger=self.logger,
-                                rx_clock=rx_clock_for(bus_spec))
+                                rx_clock=rx_clock_for(bus_spec),
+                                bus_echoes=parse_spec(bus_spec)[0] == "udp_multicast")
         self.true_pose: Pose = (math.nan, math.nan, math.nan)
         self.wheel_speeds_radps = (math.nan, math.nan)
 

@@ -259,16 +259,24 @@ class DrivePair:
         not finite is taken for a clock step or a foreign time base, not a
         frame that old: the frame is stamped ``now_s`` (as without
         ``rx_clock``) and counted in ``rx_time_suspect``.
+    bus_echoes
+        The bus loops our own frames back to us (python-can's udp_multicast
+        does): such a frame, identical to one just sent, is counted in
+        ``frames_echo`` and dropped. Off for buses that do not echo (virtual,
+        socketcan without receive_own_messages), where an identical frame is
+        another node's and is received like any other.
     """
 
     def __init__(self, bus: can.BusABC, drives: DrivesConfig, robot: RobotConfig, *,
                  logger: CanLogger | None = None, max_frames_per_poll: int = 256,
-                 rx_clock: Callable[[], float] | None = None, max_rx_age_s: float = 1.0) -> None:
+                 rx_clock: Callable[[], float] | None = None, max_rx_age_s: float = 1.0,
+                 bus_echoes: bool = False) -> None:
         if max_frames_per_poll < 1:
             raise ValueError("max_frames_per_poll must be >= 1")
         if not (math.isfinite(max_rx_age_s) and max_rx_age_s > 0.0):
             raise ValueError(f"max_rx_age_s must be > 0, got {max_rx_age_s!r}")
         self.rx_clock = rx_clock
+        self.bus_echoes = bus_echoes
         self.max_rx_age_s = float(max_rx_age_s)
         self.bus = bus
         self.config = drives
@@ -362,7 +370,7 @@ class DrivePair:
             rejected = False
         from_host = decoded is not None and (decoded.is_request
                                              or decoded.cmd in self.codec.host_commands)
-        if from_host:
+        if from_host and self.bus_echoes:
             key = self._key(msg)
             if key in self._sent:  # our own frame, looped back by the bus
                 self._sent.remove(key)
@@ -391,7 +399,8 @@ class DrivePair:
             self.send_errors += 1
             return False
         self.frames_tx += 1
-        self._sent.append(self._key(msg))
+        if self.bus_echoes:
+            self._sent.append(self._key(msg))
         if self.logger is not None:
             self.logger.write(msg, now_s, is_rx=False)
         return True

@@ -337,7 +337,7 @@ def test_own_frames_looped_back_are_recognised_not_rejected_or_dispatched():
     with open_bus(spec) as inner, open_bus(spec) as drive_bus:
         bus = _EchoBus(inner)
         try:
-            pair = DrivePair(bus, DrivesConfig(), RobotConfig())
+            pair = DrivePair(bus, DrivesConfig(), RobotConfig(), bus_echoes=True)
             drive = FakeDrive(drive_bus, get_codec("odrive-0.6"), (0, 1))
             pair.arm(0.0)
             drive.serve()

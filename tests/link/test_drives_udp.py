@@ -49,7 +49,7 @@ def test_drive_pair_over_udp_with_drive_in_other_process(profile, free_udp_port)
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-            pair = DrivePair(bus, cfg, RobotConfig())
+            pair = DrivePair(bus, cfg, RobotConfig(), bus_echoes=True)
             t = [0.0]
             pair.arm(t[0])
             assert _poll_until(pair, lambda: pair.closed_loop_confirmed, t)

@@ -148,11 +148,6 @@ def test_non_finite_or_overflowing_setpoints_go_out_as_zero_and_are_counted(
             assert dec.values["input_vel"] == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "link.drives.DrivePair takes a received frame identical to one it sent for the bus's loop-back "
-    "echo (counted in frames_echo) even on a bus that loops nothing back; the frame is then missing "
-    "from can.log. Found by `difftrack bench faults` (drive_client fuzz: 142 of 100000 frames). "
-    "Echo recognition should be on only for buses that loop frames back (udp)."))
 def test_foreign_frame_identical_to_a_sent_one_is_logged_on_a_bus_without_loopback(tmp_path: Path) -> None:
     rig = Rig(tmp_path)
     try:
