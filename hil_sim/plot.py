@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 from firmware_model.reference import Reference
 from hil_sim.timing import TimingLog
@@ -23,6 +24,44 @@ def _col(rows: list[dict[str, str]], name: str) -> list[float]:
         except ValueError:
             out.append(math.nan)
     return out
+
+
+def _timing_panel(ax: Any, timing: TimingLog, period_s: float) -> None:
+    """Lateness (and compute time) histograms on log-spaced bins against the period T.
+
+    Log bins from 1 us to past T, so the bulk (microseconds) and the tail
+    (milliseconds) both show and T is on the same axis; values at or below
+    1 us land in the first bin. p50 / p99 of the lateness are marked.
+    """
+    from hil_sim.timing import percentile
+
+    late_us = [1e6 * x for x in timing.series("lateness_s") if math.isfinite(x)]
+    comp_us = [1e6 * x for x in timing.series("compute_s") if math.isfinite(x)]
+    t_us = 1e6 * period_s
+    lo = 1.0
+    hi = max([2.0 * t_us, *late_us, *comp_us])
+    n_bins = 60
+    edges = [lo * (hi / lo) ** (i / n_bins) for i in range(n_bins + 1)]
+    ax.hist([min(max(v, lo), hi) for v in late_us], bins=edges, color="C2", alpha=0.85,
+            label="wake-up lateness")
+    if comp_us:
+        ax.hist([min(max(v, lo), hi) for v in comp_us], bins=edges, histtype="step", color="C4",
+                lw=1.2, label="compute time")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.axvline(t_us, color="k", ls="--", label=f"T = {t_us / 1e3:g} ms")
+    p50, p99 = percentile(late_us, 50.0), percentile(late_us, 99.0)
+    for value, style, name in ((p50, ":", "p50"), (p99, "-.", "p99")):
+        if value is not None:
+            ax.axvline(max(value, lo), color="C3", ls=style, lw=1.0,
+                       label=f"lateness {name} = {value:.0f} us")
+    ax.set_xlabel("time per cycle [us] (log)")
+    ax.set_ylabel("cycles")
+    pct = 100.0 * timing.overruns / timing.cycles if timing.cycles else 0.0
+    ax.set_title(f"timing: {timing.cycles} cycles, {timing.overruns} overruns ({pct:.2g} %), "
+                 f"{timing.skipped_slots} slots skipped")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3, which="major")
 
 
 def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: TimingLog | None,
@@ -78,13 +117,7 @@ def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: Tim
     ax = axes[1][1]
     period = reference.period_s
     if timing is not None and timing.clock == "wall" and timing.recorded:
-        late_ms = [1e3 * x for x in timing.series("lateness_s")]
-        ax.hist(late_ms, bins=60, color="C2", log=True)
-        ax.axvline(1e3 * period, color="k", ls="--", label=f"T = {1e3 * period:g} ms")
-        ax.set_xlabel("wake-up lateness [ms]")
-        ax.set_ylabel("cycles")
-        ax.set_title(f"timing: {timing.cycles} cycles, {timing.overruns} overruns")
-        ax.legend(loc="best", fontsize=8)
+        _timing_panel(ax, timing, period)
     else:
         ax.text(0.5, 0.5, "simulated time (lockstep):\nno wall-clock lateness to show",
                 ha="center", va="center", transform=ax.transAxes)

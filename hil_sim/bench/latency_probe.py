@@ -1,0 +1,193 @@
+"""The real sample-to-actuation delay of a wall-clock run, measured on the emulator.
+
+The exact discretisation (6) assumes a command acts at the instant the pose
+it was computed from was sampled. This module measures how late it really
+acts, end to end, by correlating the two CAN logs of a run whose emulator
+is in another process (``difftrack run --bus udp``): both are stamped on
+CLOCK_MONOTONIC, which is system-wide.
+
+- ``emulator.log`` (the emulator's side): when each Get_Encoder_Estimates
+  frame was *sent* (the sample instant: the emulated encoder is read at that
+  sub-step) and when each Set_Input_Vel was *handled* (the instant the
+  emulated drive applies it, to the emulator's sub-step: it takes effect
+  from that sub-step on).
+- ``can.log`` (the firmware's side, records stamped with the cycle's time):
+  which encoder frames each cycle had received, and the setpoints it sent.
+
+For each cycle that sent setpoints, the sample it used is the newest encoder
+frame of each wheel received by then (the older of the two, as the loop's
+``sensor_age``); the frames are matched across the logs by wheel, payload
+and order (two pointers, so a frame lost on the way is skipped, never
+matched out of order). Frames whose payload repeats the previous one of the
+same wheel (a robot at rest) cannot be told apart and are left out, so the
+figures describe the robot while it moves.
+
+Per cycle: ``sensor_leg = cycle start - sample``, ``actuation_leg = applied -
+cycle start`` (compute, the bus, the emulator waking up; minus up to one
+emulator sub-step, the resolution), ``total = applied - sample``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from hil_sim.timing import percentile
+from link.cansimple import CMD_IDS, Cmd
+
+ENCODER_ID = CMD_IDS[Cmd.GET_ENCODER_ESTIMATES]
+SETPOINT_ID = CMD_IDS[Cmd.SET_INPUT_VEL]
+
+_LINE = re.compile(r"^\((?P<t>[0-9.]+)\)\s+\S+\s+(?P<id>[0-9A-Fa-f]+)#(?P<data>[0-9A-Fa-fR]*)\s*(?P<dir>[RT])?\s*$")
+
+
+@dataclass(frozen=True, slots=True)
+class Record:
+    """One candump record: time, node id, command id, payload, received (R) or sent (T)."""
+
+    t_s: float
+    node: int
+    cmd: int
+    data: str
+    rx: bool
+
+
+def read_candump(path: Path) -> list[Record]:
+    """Standard-id records of a candump ``-L`` log written by :class:`link.canlog.CanLogger`.
+
+    Lines that do not parse (extended ids, error frames, comments) are skipped.
+    """
+    out: list[Record] = []
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        m = _LINE.match(line)
+        if m is None or len(m["id"]) > 3:
+            continue
+        arb = int(m["id"], 16)
+        out.append(Record(float(m["t"]), arb >> 5, arb & 0x1F, m["data"].upper(), m["dir"] == "R"))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class DelaySample:
+    """One cycle's sample-to-actuation delay (times on CLOCK_MONOTONIC, s)."""
+
+    cycle_s: float
+    sample_s: float
+    applied_s: float
+
+    @property
+    def sensor_leg_s(self) -> float:
+        """Sample -> the cycle that used it started."""
+        return self.cycle_s - self.sample_s
+
+    @property
+    def actuation_leg_s(self) -> float:
+        """Cycle start -> the emulated drive applied the setpoint (the later wheel)."""
+        return self.applied_s - self.cycle_s
+
+    @property
+    def total_s(self) -> float:
+        """Sample -> actuation."""
+        return self.applied_s - self.sample_s
+
+
+class _Matcher:
+    """Two-pointer matching of one wheel's frames across the logs, by payload and order."""
+
+    def __init__(self, frames: list[Record]) -> None:
+        self.frames = frames
+        self.i = 0
+
+    def match(self, data: str, *, not_after_s: float | None = None,
+              not_before_s: float | None = None) -> Record | None:
+        frames = self.frames
+        j = self.i
+        while j < len(frames):
+            f = frames[j]
+            if not_after_s is not None and f.t_s > not_after_s:
+                return None  # nothing sent by then carries this payload: leave the pointer
+            if f.data == data and (not_before_s is None or f.t_s >= not_before_s):
+                self.i = j + 1
+                return f
+            j += 1
+        return None
+
+
+def correlate(firmware: list[Record], emulator: list[Record], node_ids: tuple[int, int], *,
+              substep_s: float, rx_slack_s: float = 0.005,
+              max_actuation_s: float = 0.5) -> list[DelaySample]:
+    """Per-cycle delays of a run from its two logs (see the module docstring).
+
+    Parameters
+    ----------
+    firmware, emulator
+        The records of ``can.log`` and ``emulator.log``.
+    node_ids
+        (left, right) drive node ids.
+    substep_s
+        The emulator's sub-step: its handling times are floored to it, so a
+        setpoint may be logged up to this much before the cycle that sent it.
+    rx_slack_s
+        How much later than the cycle's time a frame it took may have been
+        sent (a firmware rx record carries the cycle's time, the frame may
+        have arrived between the wake-up and the poll).
+    max_actuation_s
+        A setpoint not applied within this long after its cycle counts as
+        lost (bounds the search).
+    """
+    enc = {n: _Matcher([r for r in emulator if r.node == n and r.cmd == ENCODER_ID and not r.rx])
+           for n in node_ids}
+    sp = {n: _Matcher([r for r in emulator if r.node == n and r.cmd == SETPOINT_ID and r.rx])
+          for n in node_ids}
+    sample: dict[int, float | None] = dict.fromkeys(node_ids)
+    last_data: dict[int, str | None] = dict.fromkeys(node_ids)
+    pending: dict[int, float] = {}
+    pending_cycle: float | None = None
+    pending_sample: float | None = None
+    out: list[DelaySample] = []
+
+    def flush() -> None:
+        if pending_cycle is not None and pending_sample is not None and len(pending) == 2:
+            out.append(DelaySample(pending_cycle, pending_sample, max(pending.values())))
+
+    for r in firmware:
+        if r.node not in sample:
+            continue
+        if r.rx and r.cmd == ENCODER_ID:
+            moving = r.data != last_data[r.node]
+            last_data[r.node] = r.data
+            f = enc[r.node].match(r.data, not_after_s=r.t_s + rx_slack_s)
+            sample[r.node] = f.t_s if (f is not None and moving) else None
+        elif not r.rx and r.cmd == SETPOINT_ID:
+            if r.t_s != pending_cycle:
+                flush()
+                pending.clear()
+                pending_cycle = r.t_s
+                s = [sample[n] for n in node_ids]
+                pending_sample = None if None in s else min(s)  # type: ignore[type-var]
+            h = sp[r.node].match(r.data, not_before_s=r.t_s - substep_s - 1e-6,
+                                 not_after_s=r.t_s + max_actuation_s)
+            if h is not None:
+                pending[r.node] = h.t_s
+    flush()
+    return out
+
+
+def delay_stats(samples: list[DelaySample]) -> dict[str, float | int | None]:
+    """p50 / p99 / max of each leg and the total, in s, and the number of cycles."""
+    out: dict[str, float | int | None] = {"cycles_measured": len(samples)}
+    for name in ("sensor_leg_s", "actuation_leg_s", "total_s"):
+        values = [getattr(s, name) for s in samples]
+        stem = name[:-2]
+        out[f"{stem}_p50_s"] = percentile(values, 50.0)
+        out[f"{stem}_p99_s"] = percentile(values, 99.0)
+        out[f"{stem}_max_s"] = percentile(values, 100.0)
+    return out
+
+
+def measure_run(run_dir: Path, node_ids: tuple[int, int], substep_s: float) -> dict[str, float | int | None]:
+    """:func:`delay_stats` of a run directory holding ``can.log`` and ``emulator.log``."""
+    fw = read_candump(Path(run_dir) / "can.log")
+    emu = read_candump(Path(run_dir) / "emulator.log")
+    return delay_stats(correlate(fw, emu, node_ids, substep_s=substep_s))

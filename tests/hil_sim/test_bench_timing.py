@@ -1,0 +1,183 @@
+"""``difftrack bench timing``: what it measures and how it reports it (never the timings).
+
+Unit parts: the cyclictest histogram parser and command, and the log
+correlation behind the sample-to-actuation delay, on hand-made inputs. One
+end-to-end ``--quick`` run (a few hundred cycles per period, the emulator in
+its own process on a udp port of the test's own) checks the report's
+structure and that its figures are consistent with each other.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from hil_sim.bench.latency_probe import Record, correlate, delay_stats
+from hil_sim.bench.timing import cyclictest_command, parse_cyclictest
+from hil_sim.cli import build_parser
+from hil_sim.timing_params import LoopTimingConfig
+
+# ------------------------------------------------------------------ cyclictest
+
+
+def _ct_output(buckets: dict[int, int], total: int, overflows: int, max_us: int) -> str:
+    lines = ["# /dev/cpu_dma_latency set to 0us", "# Histogram"]
+    lines += [f"{us:06d} {n:06d}" for us, n in sorted(buckets.items())]
+    lines += [f"# Total: {total:09d}", "# Min Latencies: 00012", "# Avg Latencies: 00025",
+              f"# Max Latencies: {max_us:05d}", f"# Histogram Overflows: {overflows:05d}",
+              "# Histogram Overflow at cycle number:", "# Thread 0:"]
+    return "\n".join(lines) + "\n"
+
+
+def test_parse_cyclictest_nearest_rank_percentiles_from_the_histogram():
+    # 10 samples: five at 20 us, four at 25 us, one at 80 us.
+    # p50: rank ceil(0.5 * 10) = 5 -> 20 us; p99: rank ceil(9.9) = 10 -> 80 us; p99.9 -> 80 us.
+    out = parse_cyclictest(_ct_output({0: 0, 20: 5, 25: 4, 80: 1}, 10, 0, 80))
+    assert out["cycles"] == 10
+    assert out["p50_s"] == pytest.approx(20e-6)
+    assert out["p99_s"] == pytest.approx(80e-6)
+    assert out["p999_s"] == pytest.approx(80e-6)
+    assert out["min_s"] == pytest.approx(12e-6) and out["max_s"] == pytest.approx(80e-6)
+    assert out["p99_beyond_histogram"] is False
+
+
+def test_parse_cyclictest_p999_exactly_on_a_rank_is_not_rounded_up():
+    # 1000 samples, 999 at 30 us and one at 31 us: p99.9 is rank 99.9 * 1000 / 100 = 999 -> 30 us
+    # (in floats 99.9 / 100 * 1000 = 999.0000000000001, whose ceiling 1000 would give 31 us)
+    out = parse_cyclictest(_ct_output({30: 999, 31: 1}, 1000, 0, 31))
+    assert out["p999_s"] == pytest.approx(30e-6)
+
+
+def test_parse_cyclictest_percentile_beyond_the_histogram_is_the_max_flagged():
+    # 100 samples, 98 in the histogram, 2 overflowed: p99 (rank 99) is past the last bucket
+    out = parse_cyclictest(_ct_output({40: 98}, 100, 2, 25000))
+    assert out["p99_s"] == pytest.approx(25000e-6)
+    assert out["p99_beyond_histogram"] is True and out["overflows"] == 2
+
+
+def test_parse_cyclictest_without_a_total_is_an_error():
+    with pytest.raises(ValueError):
+        parse_cyclictest("cyclictest: something went wrong\n")
+
+
+def test_cyclictest_command_matches_the_loop_policy():
+    fifo = LoopTimingConfig(sched_fifo_priority=80, cpu_dma_latency_us=0, cpu_affinity=(1,), mlockall=True)
+    cmd, words = cyclictest_command("/usr/bin/cyclictest", fifo, 0.01, 500)
+    assert cmd[cmd.index("-p") + 1] == "80" and cmd[cmd.index("-i") + 1] == "10000"
+    assert cmd[cmd.index("-l") + 1] == "500" and cmd[cmd.index("-a") + 1] == "1"
+    assert "-m" in cmd and "--laptop" not in cmd  # cyclictest holds PM QoS 0 itself, as the loop does
+    assert "SCHED_FIFO 80" in words
+    other = LoopTimingConfig()  # SCHED_OTHER, no PM QoS, no mlockall, not pinned
+    cmd, words = cyclictest_command("cyclictest", other, 0.001, 300)
+    assert "-p" not in cmd and "--laptop" in cmd and "-m" not in cmd and "-a" not in cmd
+    assert cmd[cmd.index("-i") + 1] == "1000" and "SCHED_OTHER" in words
+
+
+# ------------------------------------------------------------------ delay correlation
+
+ENC, SP = 0x09, 0x0D
+
+
+def _emu_sent(t: float, node: int, data: str) -> Record:
+    return Record(t, node, ENC, data, False)
+
+
+def _fw_rx(t: float, node: int, data: str) -> Record:
+    return Record(t, node, ENC, data, True)
+
+
+def _fw_sp(t: float, node: int, data: str) -> Record:
+    return Record(t, node, SP, data, False)
+
+
+def _emu_sp(t: float, node: int, data: str) -> Record:
+    return Record(t, node, SP, data, True)
+
+
+def test_correlate_measures_sample_to_actuation_per_cycle():
+    # Encoder frames A (t 1.000) and B (t 1.010) for nodes 0 and 1. Cycle 1.004 took A and sent
+    # S, applied at 1.005 on both wheels: sensor 4 ms, actuation 1 ms, total 5 ms. Cycle 1.014
+    # took B and sent U, applied at 1.016 (node 0) and 1.015 (node 1): the later wheel counts,
+    # so sensor 4 ms, actuation 2 ms, total 6 ms.
+    emu = [_emu_sent(1.000, 0, "A0"), _emu_sent(1.000, 1, "A1"), _emu_sp(1.005, 0, "S0"), _emu_sp(1.005, 1, "S1"),
+           _emu_sent(1.010, 0, "B0"), _emu_sent(1.010, 1, "B1"), _emu_sp(1.015, 1, "U1"), _emu_sp(1.016, 0, "U0")]
+    fw = [_fw_rx(1.004, 0, "A0"), _fw_rx(1.004, 1, "A1"), _fw_sp(1.004, 0, "S0"), _fw_sp(1.004, 1, "S1"),
+          _fw_rx(1.014, 0, "B0"), _fw_rx(1.014, 1, "B1"), _fw_sp(1.014, 0, "U0"), _fw_sp(1.014, 1, "U1")]
+    got = correlate(fw, emu, (0, 1), substep_s=0.001)
+    assert [(s.sensor_leg_s, s.actuation_leg_s, s.total_s) for s in got] == [
+        pytest.approx((0.004, 0.001, 0.005)), pytest.approx((0.004, 0.002, 0.006))]
+    stats = delay_stats(got)
+    assert stats["cycles_measured"] == 2
+    assert stats["total_max_s"] == pytest.approx(0.006)
+
+
+def test_correlate_uses_the_older_wheel_sample_and_skips_a_robot_at_rest():
+    # Node 1's newest sample is older (1.000) than node 0's (1.010): the cycle's sample is 1.000.
+    # Then a cycle whose frames repeat the previous payloads (at rest) cannot be matched
+    # unambiguously and is left out.
+    emu = [_emu_sent(1.000, 0, "A0"), _emu_sent(1.000, 1, "A1"), _emu_sent(1.010, 0, "B0"),
+           _emu_sp(1.013, 0, "S0"), _emu_sp(1.013, 1, "S1"),
+           _emu_sent(1.020, 0, "B0"), _emu_sent(1.020, 1, "A1"), _emu_sp(1.023, 0, "S0"), _emu_sp(1.023, 1, "S1")]
+    fw = [_fw_rx(1.004, 0, "A0"), _fw_rx(1.004, 1, "A1"), _fw_rx(1.012, 0, "B0"),
+          _fw_sp(1.012, 0, "S0"), _fw_sp(1.012, 1, "S1"),
+          _fw_rx(1.022, 0, "B0"), _fw_rx(1.022, 1, "A1"), _fw_sp(1.022, 0, "S0"), _fw_sp(1.022, 1, "S1")]
+    got = correlate(fw, emu, (0, 1), substep_s=0.001)
+    assert len(got) == 1
+    assert got[0].sample_s == 1.000 and got[0].total_s == pytest.approx(0.013)
+
+
+def test_correlate_skips_a_cycle_whose_setpoint_never_arrived():
+    emu = [_emu_sent(1.000, 0, "A0"), _emu_sent(1.000, 1, "A1"), _emu_sp(1.005, 0, "S0")]  # S1 lost
+    fw = [_fw_rx(1.004, 0, "A0"), _fw_rx(1.004, 1, "A1"), _fw_sp(1.004, 0, "S0"), _fw_sp(1.004, 1, "S1")]
+    assert correlate(fw, emu, (0, 1), substep_s=0.001) == []
+
+
+# ------------------------------------------------------------------ the quick bench, end to end
+
+
+def test_quick_bench_reports_consistent_figures_for_both_periods(tmp_path: Path, free_udp_port: int):
+    args = build_parser().parse_args(["bench", "timing", "--quick", "--no-install", "--out", str(tmp_path),
+                                      "--port", str(free_udp_port)])
+    assert args.bench_run(args) == 0
+    result = json.loads((tmp_path / "timing.json").read_text(encoding="utf-8"))
+    md = (tmp_path / "timing.md").read_text(encoding="utf-8")
+    assert result["cycles"] == 300 and result["runs"] == 1
+    assert [p["period_s"] for p in result["periods"]] == [0.01, 0.001]
+    have_ct = shutil.which("cyclictest") is not None
+    assert result["cyclictest"]["available"] == have_ct
+    for per in result["periods"]:
+        assert f"## T = {1e3 * per['period_s']:g} ms" in md
+        (r,) = per["runs"]
+        lp = r["loop"]
+        assert "error" not in lp
+        assert lp["cycles"] == 300, lp["events"]  # the run is capped at exactly the cycles asked for
+        assert lp["overrun_pct"] == pytest.approx(100.0 * lp["overruns"] / lp["cycles"])
+        assert lp["lateness_p50_s"] <= lp["lateness_p99_s"] <= lp["lateness_p999_s"] <= lp["lateness_max_s"]
+        assert lp["compute_p50_s"] <= lp["compute_p99_s"]
+        assert lp["options"]["gc_freeze"]["applied"] is True  # the run's own options report is kept
+        d = lp["delay"]
+        if per["period_s"] == 0.01:
+            # 3 s: the robot moved, and its cycles were matched across the two logs (at 1 ms the
+            # 0.3 s run may end before a loaded machine has even confirmed the arming)
+            assert d["cycles_measured"] > 0
+        if d["cycles_measured"]:
+            assert d["sensor_leg_p50_s"] >= 0.0 and d["total_p50_s"] <= d["total_p99_s"] <= d["total_max_s"]
+            # the sample is at most one encoder period (10 ms) plus the bus old at the median
+            assert d["sensor_leg_p50_s"] < 0.1
+        m = per["median"]
+        assert m["lateness_p99_s"] == lp["lateness_p99_s"]  # the median of one run is that run
+        if have_ct and "error" not in r["cyclictest"]:
+            ct = r["cyclictest"]
+            assert "-l 300" in ct["command"] and "--laptop" in ct["command"] and "SCHED_OTHER" in ct["policy"]
+            assert 0 < ct["cycles"] <= 300 and ct["p50_s"] <= ct["p99_s"] <= ct["max_s"]
+            assert r["ratio_p99"] == pytest.approx(lp["lateness_p99_s"] / ct["p99_s"])
+            assert m["ratio_p99"] == pytest.approx(lp["lateness_p99_s"] / ct["p99_s"])
+        else:
+            assert r["ratio_p99"] is None and m["ratio_p99"] is None
+        names = [t["figure"] for t in per["targets"]]
+        assert names == (["ratio_p99", "overrun_pct"] if per["period_s"] == 0.01 else ["overrun_pct"])
+        for t in per["targets"]:
+            assert t["met"] is (None if t["value"] is None else t["value"] <= t["limit"])
