@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
-    from firmware_model.params import ControllerConfig
+    from firmware_model.params import ControllerConfig, RobotConfig
     from firmware_model.reference import Reference
 
 LAW_FULL = "full"
@@ -49,6 +49,13 @@ class ControlOutput:
     fallback
         True when the law's command was replaced by the safe command
         ``(0, 0)`` (non-finite input, or a singular denominator in both laws).
+    reference_pose
+        The reference pose ``(x1d, x2d, thd)`` this step stands for, when it
+        is not the sample at step k: with time scaling
+        (:mod:`firmware_model.improvements`) the path's pose at the re-timed
+        clock. ``None``: the sample at step k.
+    reference_step
+        The (fractional) reference step of ``reference_pose``; ``None``: k.
     """
 
     u1_mps: float
@@ -58,6 +65,8 @@ class ControlOutput:
     e2_full: float
     e1_comp: float
     fallback: bool
+    reference_pose: tuple[float, float, float] | None = None
+    reference_step: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,8 +146,14 @@ def paper_output_errors(k: int, x1_m: float, x2_m: float, theta_rad: float,
             x1_m * c + x2_m * s - reference.y1d_tilde[i])
 
 
-def make_controller(cfg: ControllerConfig) -> TrackingController:
+def make_controller(cfg: ControllerConfig, robot: RobotConfig | None = None) -> TrackingController:
     """The controller named by ``cfg.law``.
+
+    ``"paper"`` is the paper's controller, wrapped by
+    :class:`~firmware_model.improvements.ImprovedPaperController` when any of
+    ``local_origin``, ``rejoin``, ``time_scaling`` is on (time scaling needs
+    ``robot`` for the wheel limits); ``"kanayama"``, ``"pure_pursuit"`` and
+    ``"dfl"`` are the peers of :mod:`firmware_model.peers`.
 
     Raises
     ------
@@ -148,7 +163,23 @@ def make_controller(cfg: ControllerConfig) -> TrackingController:
     from firmware_model.errors import ParameterError
 
     if cfg.law == "paper":
+        if cfg.local_origin or cfg.rejoin or cfg.time_scaling:
+            from firmware_model.improvements import ImprovedPaperController
+
+            return ImprovedPaperController(cfg, robot)
         from firmware_model.paper_controller import PaperController
 
         return PaperController(cfg)
+    if cfg.law == "kanayama":
+        from firmware_model.peers.kanayama import KanayamaController
+
+        return KanayamaController(cfg)
+    if cfg.law == "pure_pursuit":
+        from firmware_model.peers.pure_pursuit import PurePursuitController
+
+        return PurePursuitController(cfg)
+    if cfg.law == "dfl":
+        from firmware_model.peers.dfl import DflController
+
+        return DflController(cfg)
     raise ParameterError([("controller.law", f"no controller named {cfg.law!r}")])

@@ -135,7 +135,7 @@ class FirmwareLoop:
         self.robot = robot
         self.period_s = controller_cfg.period_s
         self.reference = reference
-        self.controller: TrackingController = make_controller(controller_cfg)
+        self.controller: TrackingController = make_controller(controller_cfg, robot)
         self.supervisor = Supervisor(failsafe_cfg)
         self.limiter = WheelLimiter.from_robot(robot)
         self.odometry = EncoderOdometry(robot.wheel_radius_m, robot.track_width_m)
@@ -189,6 +189,7 @@ class FirmwareLoop:
         saturated = fallback = False
         ref_pose = (_NAN, _NAN, _NAN)
         controller_cmd = (0.0, 0.0)
+        tracked_k = self._ref_k
         if state is State.AUTO and not self.reference_done:
             if self._prev_state is not State.AUTO:
                 self._ref_k = 0
@@ -196,6 +197,7 @@ class FirmwareLoop:
                 self.limiter.reset(*self._prev_cmd)
             else:
                 self._ref_k += max(1, round(dt / period))
+            tracked_k = self._ref_k
             ref = self.reference
             if self._ref_k >= ref.n_steps:
                 self.reference_done = True
@@ -210,7 +212,11 @@ class FirmwareLoop:
                 controller_cmd = (lim.left_radps, lim.right_radps)
                 u1, u2 = wheels_to_body(lim.left_radps, lim.right_radps, self.robot)
                 self.controller.applied(u1, u2)
-                ref_pose = ref.pose(self._ref_k)
+                # The reference this step stood for: with time scaling the
+                # path's pose at the controller's (slower) clock, not step k's.
+                ref_pose = ref.pose(self._ref_k) if out.reference_pose is None else out.reference_pose
+                if out.reference_step is not None:
+                    tracked_k = int(out.reference_step)
                 self.auto_steps += 1
                 self.saturated_steps += saturated
         if self.reference_done and state is State.AUTO:
@@ -231,7 +237,7 @@ class FirmwareLoop:
 
         # 8. the frozen status record.
         status = StatusRecord(
-            self._k, now, state, law, self._ref_k if law != "none" else -1,
+            self._k, now, state, law, tracked_k if law != "none" else -1,
             x1, x2, th, ref_pose[0], ref_pose[1], ref_pose[2], e1f, e2f, e1c, u1, u2,
             cmd_l, cmd_r, demanded, saturated, fallback, sensor_age)
         self._k += 1

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from firmware_model.config import Violations, check, finite_positive, raise_if
 from firmware_model.gains import pole_violations
 
-LAWS = ("paper",)
+LAWS = ("paper", "kanayama", "pure_pursuit", "dfl")
 SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv", "scurve")
 
 
@@ -54,6 +54,24 @@ class ControllerConfig:
     pole_comp_1: float = 0.7
     poles_comp_2: tuple[float, float, float] = (0.5, 0.55, 0.6)
     switch_epsilon: float = 0.005  # against T*w: see firmware_model.paper_controller
+    # Beyond the paper (law = "paper"), each off here so that ControllerConfig()
+    # is the paper's controller as published: firmware_model.improvements,
+    # docs/controllers.md (values chosen by hil_sim.bench.tuning).
+    local_origin: bool = False
+    rejoin: bool = False
+    rejoin_threshold_m: float = 0.0005
+    rejoin_lateral_accel_mps2: float = 0.8
+    rejoin_min_time_s: float = 0.5
+    time_scaling: bool = False
+    time_scaling_margin: float = 1.0
+    # Peers (firmware_model.peers; gains chosen by hil_sim.bench.tuning).
+    kanayama_gains: tuple[float, float, float] = (4.0, 100.0, 14.0)
+    pure_pursuit_lookahead_m: float = 0.05
+    pure_pursuit_lookahead_time_s: float = 0.25
+    pure_pursuit_speed_gain: float = 2.0
+    dfl_bandwidth_radps: float = 1.5
+    dfl_damping: float = 0.7
+    dfl_min_speed_mps: float = 0.05
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -65,6 +83,19 @@ class ControllerConfig:
         v += [("pole_comp_1", m) for _, m in pole_violations("pole_comp_1", (self.pole_comp_1,), 1)]
         check(v, "switch_epsilon", isinstance(self.switch_epsilon, float)
               and 0.0 <= self.switch_epsilon < 1.0, f"must be in [0, 1), got {self.switch_epsilon!r}")
+        for name in ("local_origin", "rejoin", "time_scaling"):
+            check(v, name, isinstance(getattr(self, name), bool), "must be true or false")
+        for name in ("rejoin_threshold_m", "rejoin_lateral_accel_mps2", "rejoin_min_time_s",
+                     "pure_pursuit_lookahead_m", "pure_pursuit_speed_gain", "dfl_bandwidth_radps",
+                     "dfl_damping", "dfl_min_speed_mps"):
+            check(v, name, finite_positive(getattr(self, name)), f"must be > 0, got {getattr(self, name)!r}")
+        check(v, "pure_pursuit_lookahead_time_s", isinstance(self.pure_pursuit_lookahead_time_s, float)
+              and 0.0 <= self.pure_pursuit_lookahead_time_s < 100.0, "must be in [0, 100) s")
+        check(v, "time_scaling_margin", finite_positive(self.time_scaling_margin)
+              and self.time_scaling_margin <= 1.0, f"must be in (0, 1], got {self.time_scaling_margin!r}")
+        gains = self.kanayama_gains
+        check(v, "kanayama_gains", isinstance(gains, tuple) and len(gains) == 3
+              and all(finite_positive(g) for g in gains), "must be three gains (kx, ky, ktheta), each > 0")
         raise_if(v)
 
 

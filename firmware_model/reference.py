@@ -180,13 +180,27 @@ class Reference:
         i0 = min(max(i_hint - window, 0), last)
         i1 = min(max(i_hint + window, 0), last)
         xs, ys = self.x1d, self.x2d
+        # The segment at the hint first (the robot is usually near it), so that
+        # far segments are skipped cheaply: if |PA|^2 > 2 (best + |AB|^2) then
+        # |PA| > sqrt(best) + |AB| (as (a + b)^2 <= 2 a^2 + 2 b^2) and every
+        # point of AB is farther than the best so far. The minimum, and so the
+        # result, is exactly that of the plain scan over the window.
         best = math.inf
-        for i in range(i0, i1 + 1):
-            ax, ay = xs[i], ys[i]
-            dx, dy = xs[i + 1] - ax, ys[i + 1] - ay
+        for j in (min(max(i_hint, i0), i1), *range(i0, i1 + 1)):
+            ax, ay = xs[j], ys[j]
+            dx, dy = xs[j + 1] - ax, ys[j + 1] - ay
             px, py = x1 - ax, x2 - ay
             den = dx * dx + dy * dy
-            t = 0.0 if den == 0.0 else min(max((px * dx + py * dy) / den, 0.0), 1.0)
+            if px * px + py * py > 2.000001 * (best + den):
+                continue
+            if den == 0.0:
+                t = 0.0
+            else:
+                t = (px * dx + py * dy) / den
+                if t < 0.0:
+                    t = 0.0
+                elif t > 1.0:
+                    t = 1.0
             ex, ey = px - t * dx, py - t * dy
             d2 = ex * ex + ey * ey
             if d2 < best:

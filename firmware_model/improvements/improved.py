@@ -1,0 +1,390 @@
+"""The paper's controller with what it lacks on a real robot, each part switchable.
+
+:class:`ImprovedPaperController` wraps :class:`~firmware_model.paper_controller.PaperController`
+(the law itself is not touched) and changes only *what reference it is
+given*, so whatever reference that is, the laws' error dynamics (12) and (16)
+hold with respect to it:
+
+``local_origin``
+    The paper's first outputs ``ybar1 = x1 sin(gamma-) - x2 cos(gamma-)``
+    (7) and ``ytilde1`` (13) are measured from the world origin, so a heading
+    error ``dth`` moves them by about ``|x| dth / 2``: far from the origin
+    encoder quantisation in the heading becomes lateral-error noise that
+    w_bar amplifies by ``1 / (2 psi sin(...))``. Both laws are exact in any
+    translated frame, so each step the pose and the four reference samples
+    the laws read are translated to the reference point being tracked. The
+    steps' frames differ by a translation: at zero heading error that
+    changes no output error, and otherwise it perturbs ``e1`` by the
+    translation times the heading error, which the exact heading channel
+    removes.
+``rejoin``
+    When the robot is more than ``rejoin_threshold_m`` off the path
+    (laterally) where the path is straight for (17) (w_tilde would be active
+    on it), or more than :data:`LARGE_OFFSET_M` anywhere, the laws are given
+    a re-join trajectory instead of the path
+    (:mod:`firmware_model.improvements.rejoin`): it starts at the robot's
+    pose, heading and committed turn rate and merges into the path over a
+    planned time, so the offset is removed on straight segments (where
+    w_tilde alone never would) and on curves without the per-step jump
+    w_bar would otherwise demand. A new plan is made when the robot leaves
+    the current one by more than :data:`REPLAN_DEVIATION_M` (a disturbance)
+    or the plan has ended and the offset is still above the threshold.
+``time_scaling``
+    The reference is read on a clock ``s[k]`` that advances by a rate in
+    [0, 1] per period (:mod:`firmware_model.improvements.clock`): from rest
+    the rate starts at 0, rises by at most what the acceleration limit
+    allows, and stays under a cap computed from the feed-forward of the path
+    (with a backward pass, so the clock slows down *before* a sharp corner)
+    and of the re-join plan while one runs. A clock value, once read by a
+    step, never changes, so the re-timed reference is one sequence and (12)
+    holds with respect to it. What the feedback adds on top is checked each
+    step (:mod:`firmware_model.improvements.governor`): a w_bar command over
+    ``time_scaling_margin`` of the limits is replaced by w_tilde's when that
+    fits better (near its singular set w_bar's gain ``1 / (2 psi
+    sin(...))`` turns small errors into large commands; w_tilde is as exact
+    in its own outputs); what still does not fit is clipped by the loop's
+    limiter (counted there as saturated).
+
+The position error stays honest: :attr:`ControlOutput.reference_pose` is the
+*path's* pose at the clock (not the re-join plan's), and the clock is
+reported in ``reference_step``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+from firmware_model.controller_api import LAW_COMPLEMENTARY, ControllerCounters, ControlOutput
+from firmware_model.improvements.clock import (
+    advance,
+    feedforward_rate_caps,
+    next_rate,
+    pose_at,
+    wheel_rate_caps,
+)
+from firmware_model.improvements.governor import budget_excess
+from firmware_model.improvements.rejoin import RejoinPlan, plan_rejoin
+from firmware_model.paper_controller import PaperController
+from firmware_model.params import ControllerConfig, RobotConfig
+from firmware_model.reference import Reference
+
+Pose = tuple[float, float, float]
+Clocks = tuple[float, float, float, float]
+
+#: On a curve w_bar removes a lateral offset by itself (exactly, (12)); a plan
+#: is made there only when the offset is this large (m).
+LARGE_OFFSET_M = 0.02
+#: A new plan when the robot is this far (m) from the current one: a disturbance.
+REPLAN_DEVIATION_M = 0.02
+#: Largest change of rate (from 1) used to land the clock back on the samples.
+SNAP_RATE_STEP = 0.02
+_FORCE_TILDE_EPS = 2.0  # |sin| <= 1 < 2: (17) then always picks w_tilde
+_ZERO4 = (0.0, 0.0, 0.0, 0.0)
+_sin = math.sin
+_cos = math.cos
+_isfinite = math.isfinite
+
+
+class ImprovedPaperController:
+    """The paper's controller with a local origin, re-join and time scaling.
+
+    Parameters
+    ----------
+    cfg
+        Period, poles, eps and the switches ``local_origin``, ``rejoin``,
+        ``time_scaling`` with their parameters.
+    robot
+        Geometry and wheel limits (time scaling needs them; without a robot
+        time scaling is off).
+
+    Raises
+    ------
+    ParameterError
+        On poles outside Assumption 4.1, naming the key.
+
+    Notes
+    -----
+    The wrapped law's state (``inner.__dict__``) is saved and restored
+    around the w_tilde trial; its extension state ``xi2`` (the turn rate
+    planned for the next period, Eq. (8)) is read from it by the budget and
+    the re-join.
+    """
+
+    name = "paper"
+
+    def __init__(self, cfg: ControllerConfig, robot: RobotConfig | None = None) -> None:
+        self.inner = PaperController(cfg)
+        self.period_s = cfg.period_s
+        self.local_origin = cfg.local_origin
+        self.rejoin = cfg.rejoin
+        self.rejoin_threshold_m = cfg.rejoin_threshold_m
+        self.rejoin_lateral_accel_mps2 = cfg.rejoin_lateral_accel_mps2
+        self.rejoin_min_time_s = cfg.rejoin_min_time_s
+        self.robot = robot
+        self.time_scaling = cfg.time_scaling and robot is not None and (
+            robot.max_wheel_speed_radps is not None or robot.max_wheel_accel_radps2 is not None)
+        self.margin = cfg.time_scaling_margin
+        self._eps = cfg.switch_epsilon
+        self._ref: Reference | None = None
+        self._caps: list[float] = [1.0]
+        self._dr = 1.0
+        self.reset(0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------ interface
+    def reset(self, x1_m: float, x2_m: float, theta_rad: float) -> None:
+        """Robot at rest at this pose; the clock restarts at the next step."""
+        self.inner.reset(x1_m, x2_m, theta_rad)
+        self._S: list[float] = []           # clocks of steps base-1, base, ... (time scaling)
+        self._S_base = 0                    # step of self._S[1]
+        self._rate = 0.0                    # the clock's last rate (from rest)
+        self._s = 0.0                       # the clock at the last step
+        self._plan: RejoinPlan | None = None
+        self._plan_caps: list[float] = []
+        self._prev_pose: Pose | None = None
+        self._wheels = (0.0, 0.0)           # applied wheel speeds of the last period
+        self._cache: dict[float, Pose] = {}
+        self.rejoins = 0
+        self.tilde_steps = 0
+        self.unfit_steps = 0
+
+    def counters(self) -> ControllerCounters:
+        """The wrapped law's counters."""
+        return self.inner.counters()
+
+    def applied(self, u1_mps: float, u2_radps: float) -> None:
+        """Note the applied command (for the acceleration budget) and pass it on."""
+        self.inner.applied(u1_mps, u2_radps)
+        if self.robot is not None and _isfinite(u1_mps) and _isfinite(u2_radps):
+            self._wheels = self._to_wheels(u1_mps, u2_radps)
+
+    @property
+    def clock(self) -> float:
+        """The reference clock (fractional step) at the last step."""
+        return self._s
+
+    def step(self, k: int, x1_m: float, x2_m: float, theta_rad: float,
+             reference: Reference) -> ControlOutput:
+        """Command for period k; see the module docstring."""
+        if reference is not self._ref:
+            self._prepare(reference)
+        self._cache.clear()
+        finite = _isfinite(x1_m) and _isfinite(x2_m) and _isfinite(theta_rad)
+        if finite and self.rejoin:
+            # The plan may change the clock's cap from step k+2 on: extend to
+            # k+1 (already read by step k-1) first, then plan, then to k+2.
+            if self.time_scaling:
+                self._extend(k, k + 1, reference)
+            self._update_plan(k, reference, self._clock_at(k), x1_m, x2_m, theta_rad)
+        if self.time_scaling:
+            self._extend(k, k + 2, reference)
+        C = self._clocks(k)
+        self._s = C[1]
+        if not finite:
+            return self._tag(self.inner.step(k, x1_m, x2_m, theta_rad, reference), reference, C[1])
+        self._prev_pose = (x1_m, x2_m, theta_rad)
+        if self.time_scaling:
+            out = self._checked_step(k, (x1_m, x2_m, theta_rad), reference, C)
+        else:
+            out = self._trial(k, x1_m, x2_m, theta_rad, reference, C)
+        return self._tag(out, reference, C[1])
+
+    # ------------------------------------------------------------ clock
+    def _clock_at(self, k: int) -> float:
+        """The clock at step k: ``k`` itself, or the re-timed clock (see :meth:`_extend`)."""
+        if not self.time_scaling:
+            return float(k)
+        S = self._S
+        i = k - self._S_base + 1
+        return S[min(max(i, 0), len(S) - 1)]
+
+    def _clocks(self, k: int) -> Clocks:
+        """The clocks of the four samples the laws read at step k (k-1 .. k+2)."""
+        at = self._clock_at
+        return at(k - 1), at(k), at(k + 1), at(k + 2)
+
+    def _extend(self, k: int, upto: int, reference: Reference) -> None:
+        """Extend the re-timed clock to step ``upto``; keep only what step k-1 on needs.
+
+        From rest the clock starts stopped at step k (``s = k``) and its rate
+        rises by at most ``dr`` per period up to the cap
+        (:func:`~firmware_model.improvements.clock.next_rate`) of the path and
+        of the re-join plan, if any. Values already read by a step are never
+        changed; after a loop overrun (k jumped) the clock is extended over
+        the skipped steps.
+        """
+        S = self._S
+        if not S:
+            self._S = S = [float(k), float(k)]
+            self._S_base = k
+            self._rate = 0.0
+        while self._S_base + len(S) - 2 < upto:
+            s = S[-1]
+            r = next_rate(s, self._rate, self._cap(s, reference), self._dr, snap_step=SNAP_RATE_STEP)
+            self._rate = r
+            S.append(advance(s, r))
+        drop = k - self._S_base
+        if drop > 0:
+            del S[:drop]
+            self._S_base += drop
+
+    def _cap(self, s: float, reference: Reference) -> float:
+        """Rate cap at clock ``s``: the path's feed-forward, and the plan's while it runs."""
+        caps = self._caps
+        cap = caps[min(max(int(s - reference.k_min), 0), len(caps) - 1)]
+        plan = self._plan
+        if plan is not None and self._plan_caps and plan.sd[0] <= s < plan.end:
+            i = bisect.bisect_right(plan.sd, s) - 1
+            cap = min(cap, self._plan_caps[min(i, len(self._plan_caps) - 1)])
+        return cap
+
+    def _prepare(self, reference: Reference) -> None:
+        self._ref = reference
+        robot = self.robot
+        if self.time_scaling and robot is not None:
+            self._caps, self._dr = feedforward_rate_caps(
+                reference, robot.wheel_radius_m, robot.track_width_m, robot.max_wheel_speed_radps,
+                robot.max_wheel_accel_radps2, self.margin)
+
+    def _tag(self, out: ControlOutput, reference: Reference, s: float) -> ControlOutput:
+        """The law's output with the *path's* pose at the clock (not the plan's)."""
+        return ControlOutput(out.u1_mps, out.u2_radps, out.law, out.e1_full, out.e2_full,
+                             out.e1_comp, out.fallback, self._path_pose(reference, s), s)
+
+    def _path_pose(self, reference: Reference, s: float) -> Pose:
+        """The path's pose at clock ``s`` (from the step's cache when no plan runs)."""
+        if self._plan is None:
+            return self._target(reference, s)
+        return pose_at(reference, s)
+
+    def _to_wheels(self, u1: float, u2: float) -> tuple[float, float]:
+        robot = self.robot
+        assert robot is not None
+        r, hb = robot.wheel_radius_m, 0.5 * robot.track_width_m
+        return (u1 - u2 * hb) / r, (u1 + u2 * hb) / r
+
+    # ------------------------------------------------------------ re-join
+    def _straight(self, reference: Reference, s: float) -> bool:
+        """True where (17) would run w_tilde on the path itself: ``|sin((thd[k+2] -
+        thd[k]) / 2)| < eps`` (on a path tracked exactly ``th - vbar2 = thd[k] -
+        thd[k+2]``), so the lateral offset would never be removed there."""
+        thd = reference.thd
+        i = min(max(int(s - reference.k_min), 0), len(thd) - 3)
+        return abs(_sin(0.5 * (thd[i + 2] - thd[i]))) < self._eps
+
+    def _update_plan(self, k: int, reference: Reference, s: float, x1: float, x2: float,
+                     th: float) -> None:
+        plan = self._plan
+        if plan is not None:
+            if plan.ended(s):
+                self._plan = None
+            else:
+                qx, qy, _ = plan.pose(reference, s)
+                if math.hypot(x1 - qx, x2 - qy) <= REPLAN_DEVIATION_M:
+                    return
+        thr = self.rejoin_threshold_m
+        self._plan = None
+        px, py, pth = self._target(reference, s)   # the path's pose (no plan now)
+        lateral = abs(-(x1 - px) * _sin(pth) + (x2 - py) * _cos(pth))
+        if lateral <= thr or (lateral <= LARGE_OFFSET_M and not self._straight(reference, s)):
+            return
+        # The turn rate for this period was fixed one step ago (Eq. (8)).
+        xi2 = self.inner._xi2  # noqa: SLF001 - the wrapped law's extension state
+        prev = self._prev_pose if self._prev_pose is not None else (x1, x2, th)
+        self._plan = new = plan_rejoin(
+            reference, s, x1, x2, th, prev_pose=prev, next_theta_rad=th + self.period_s * xi2,
+            s_prev=self._clock_at(k - 1), s_next=self._clock_at(k + 1),
+            lateral_accel_mps2=self.rejoin_lateral_accel_mps2, min_time_s=self.rejoin_min_time_s)
+        self._cache.clear()  # it holds the path's pose at s, no longer the target
+        self.rejoins += new is not None
+        self._plan_caps = self._caps_of(new) if (new is not None and self.time_scaling) else []
+
+    def _caps_of(self, plan: RejoinPlan) -> list[float]:
+        """Rate caps along the plan's sample intervals from its own feed-forward.
+
+        Over an interval of ``ds`` clock steps at rate 1: ``u2 = dth / (ds T)``
+        and ``u1`` the chord over ``ds T``; then
+        :func:`~firmware_model.improvements.clock.wheel_rate_caps`, as for the path.
+        """
+        robot = self.robot
+        assert robot is not None
+        T = self.period_s
+        left: list[float] = []
+        right: list[float] = []
+        sd, xs, ys, ts = plan.sd, plan.x1d, plan.x2d, plan.thd
+        for i in range(len(sd) - 1):
+            ds = sd[i + 1] - sd[i]
+            if ds <= 0.0:
+                left.append(0.0)
+                right.append(0.0)
+                continue
+            u2 = (ts[i + 1] - ts[i]) / (ds * T)
+            u1 = math.hypot(xs[i + 1] - xs[i], ys[i + 1] - ys[i]) / (ds * T)
+            wl, wr = self._to_wheels(u1, u2)
+            left.append(wl)
+            right.append(wr)
+        caps, _ = wheel_rate_caps(left, right, T, robot.max_wheel_speed_radps,
+                                  robot.max_wheel_accel_radps2, self.margin)
+        return caps
+
+    def _target(self, reference: Reference, s: float) -> Pose:
+        """The pose the laws are asked to track at clock ``s`` (plan or path), cached per step."""
+        p = self._cache.get(s)
+        if p is None:
+            plan = self._plan
+            p = plan.pose(reference, s) if plan is not None else pose_at(reference, s)
+            self._cache[s] = p
+        return p
+
+    # ------------------------------------------------------------ the law
+    def _window(self, k: int, reference: Reference, C: Clocks) -> tuple[Reference, float, float]:
+        """The four samples the laws read (k-1 .. k+2) at clocks ``C``, in the local frame."""
+        target = self._target
+        p_m, p0 = target(reference, C[0]), target(reference, C[1])
+        p1, p2 = target(reference, C[2]), target(reference, C[3])
+        ox, oy = (p0[0], p0[1]) if self.local_origin else (0.0, 0.0)
+        xs = (p_m[0] - ox, p0[0] - ox, p1[0] - ox, p2[0] - ox)
+        ys = (p_m[1] - oy, p0[1] - oy, p1[1] - oy, p2[1] - oy)
+        ts = (p_m[2], p0[2], p1[2], p2[2])
+        y1 = [0.0, 0.0, 0.0, 0.0]
+        y1t = [0.0, 0.0, 0.0, 0.0]
+        for j in (1, 2, 3):               # Eqs. (7), (13): gd-[k] = (thd[k] + thd[k-1]) / 2
+            gm = 0.5 * (ts[j] + ts[j - 1])
+            sg, cg = _sin(gm), _cos(gm)
+            y1[j] = xs[j] * sg - ys[j] * cg
+            y1t[j] = xs[j] * cg + ys[j] * sg
+        window = Reference(reference.kind, reference.period_s, 1, k - 1, xs, ys, ts,
+                           tuple(y1), tuple(y1t), _ZERO4, _ZERO4)
+        return window, ox, oy
+
+    def _trial(self, k: int, x1: float, x2: float, th: float, reference: Reference,
+               C: Clocks) -> ControlOutput:
+        window, ox, oy = self._window(k, reference, C)
+        return self.inner.step(k, x1 - ox, x2 - oy, th, window)
+
+    def _checked_step(self, k: int, pose: Pose, reference: Reference, C: Clocks) -> ControlOutput:
+        """Step k on the re-timed window; w_tilde instead when w_bar's command does not fit."""
+        inner = self.inner
+        robot = self.robot
+        assert robot is not None
+        before = dict(inner.__dict__)
+        out = self._trial(k, pose[0], pose[1], pose[2], reference, C)
+        ex = budget_excess(out, inner._xi2, self._wheels, robot, self.margin,  # noqa: SLF001
+                           self.period_s)
+        if ex <= 0.0:
+            return out
+        if out.law != LAW_COMPLEMENTARY:
+            after = dict(inner.__dict__)
+            inner.__dict__.update(before)
+            inner.eps = _FORCE_TILDE_EPS
+            alt = self._trial(k, pose[0], pose[1], pose[2], reference, C)
+            inner.eps = self._eps
+            ex_alt = budget_excess(alt, inner._xi2, self._wheels, robot,  # noqa: SLF001
+                                   self.margin, self.period_s)
+            if alt.law == LAW_COMPLEMENTARY and ex_alt < ex:
+                self.tilde_steps += 1
+                out, ex = alt, ex_alt
+            else:
+                inner.__dict__.update(after)
+        self.unfit_steps += ex > 0.0
+        return out
