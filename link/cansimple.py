@@ -286,6 +286,7 @@ class _Entry:
     floats: frozenset[str]  # snake names of float32 signals
     choices: Mapping[str, frozenset[int]]  # enumerations: legal set
     ranges: Mapping[str, tuple[float, float]]  # enforced [min, max]
+    fast: struct.Struct | None = None  # whole-payload layout when every signal is byte-aligned
 
 
 def _build_entry(msg: DbcMessage) -> _Entry:
@@ -307,7 +308,46 @@ def _build_entry(msg: DbcMessage) -> _Entry:
             ranges[s.name.lower()] = (float(s.minimum), float(s.maximum))
     return _Entry(node_id, cmd, msg.length, host_to_drive,
                   not host_to_drive and cmd not in _NOT_REQUESTABLE, msg, names, floats,
-                  MappingProxyType(choices), MappingProxyType(ranges))
+                  MappingProxyType(choices), MappingProxyType(ranges), _fast_layout(msg))
+
+
+_INT_CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
+              (32, False): "I", (32, True): "i", (64, False): "Q", (64, True): "q"}
+_FLOAT_CODES = {32: "f", 64: "d"}
+
+
+def _fast_layout(msg: DbcMessage) -> struct.Struct | None:
+    """A ``struct`` layout decoding the whole payload to the signals in DBC order.
+
+    Only when every signal is little-endian, byte-aligned, 8/16/32/64 bits,
+    unscaled (scale 1, offset 0) and the signals do not overlap; then
+    ``unpack`` gives exactly what cantools' ``decode(scaling=True,
+    decode_choices=False)`` gives (the same integers, the same IEEE floats),
+    compiled once instead of per frame. Otherwise (bit fields such as the
+    heartbeat's flag) ``None``: cantools decodes.
+    """
+    sigs = list(msg.signals)
+    if not sigs:
+        return None
+    order = sorted(range(len(sigs)), key=lambda i: sigs[i].start)
+    if order != list(range(len(sigs))):
+        return None  # values must come out in DBC order
+    fmt, pos = "<", 0
+    for sig in sigs:
+        if (sig.byte_order != "little_endian" or sig.start % 8 or sig.start < pos
+                or sig.scale != 1 or sig.offset != 0 or sig.is_multiplexer or sig.multiplexer_ids):
+            return None
+        code = (_FLOAT_CODES.get(sig.length) if sig.is_float
+                else _INT_CODES.get((sig.length, bool(sig.is_signed))))
+        if code is None:
+            return None
+        fmt += "x" * ((sig.start - pos) // 8) + code
+        pos = sig.start + sig.length
+    if pos > 8 * msg.length:
+        return None
+    fmt += "x" * ((8 * msg.length - pos) // 8)
+    layout = struct.Struct(fmt)
+    return layout if layout.size == msg.length else None
 
 
 def _check_values(entry: _Entry, values: Mapping[str, int | float]) -> str | None:
@@ -403,10 +443,14 @@ class Codec:
                               f"expected {entry.dlc}")
         if not entry.names:
             return Decoded(entry.node_id, entry.cmd, _EMPTY, False)
-        raw = entry.message.decode(data, decode_choices=False, scaling=True)
-        assert isinstance(raw, Mapping)  # not a container message (none in our DBCs)
-        numbers = cast(Mapping[str, int | float], raw)  # decode_choices=False: numbers only
-        values = {snake: numbers[dbc] for dbc, snake in entry.names}
+        fast = entry.fast
+        if fast is not None:
+            values = {snake: v for (_, snake), v in zip(entry.names, fast.unpack(data))}
+        else:
+            raw = entry.message.decode(data, decode_choices=False, scaling=True)
+            assert isinstance(raw, Mapping)  # not a container message (none in our DBCs)
+            numbers = cast(Mapping[str, int | float], raw)  # decode_choices=False: numbers only
+            values = {snake: numbers[dbc] for dbc, snake in entry.names}
         why = _check_values(entry, values)
         if why is not None:
             raise DecodeError(why)

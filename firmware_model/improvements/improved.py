@@ -170,13 +170,16 @@ class ImprovedPaperController:
             self._prepare(reference)
         self._cache.clear()
         finite = _isfinite(x1_m) and _isfinite(x2_m) and _isfinite(theta_rad)
-        if finite and self.rejoin:
-            # The plan may change the clock's cap from step k+2 on: extend to
-            # k+1 (already read by step k-1) first, then plan, then to k+2.
-            if self.time_scaling:
-                self._extend(k, k + 1, reference)
-            self._update_plan(k, reference, self._clock_at(k), x1_m, x2_m, theta_rad)
         if self.time_scaling:
+            self._extend(k, k + 2, reference)
+        if finite and self.rejoin and self._update_plan(k, reference, self._clock_at(k),
+                                                        x1_m, x2_m, theta_rad) and self.time_scaling:
+            # A new plan caps the clock from step k+2 on (k+1 was read by step
+            # k-1 already): take s[k+2] back and extend again under its cap.
+            S = self._S
+            if len(S) >= 4:
+                del S[-1]
+                self._rate = S[-1] - S[-2]
             self._extend(k, k + 2, reference)
         C = self._clocks(k)
         self._s = C[1]
@@ -200,8 +203,11 @@ class ImprovedPaperController:
 
     def _clocks(self, k: int) -> Clocks:
         """The clocks of the four samples the laws read at step k (k-1 .. k+2)."""
-        at = self._clock_at
-        return at(k - 1), at(k), at(k + 1), at(k + 2)
+        if not self.time_scaling:
+            c = float(k)
+            return c - 1.0, c, c + 1.0, c + 2.0
+        S = self._S        # trimmed by _extend to start at step k-1
+        return S[0], S[1], S[2], S[3]
 
     def _extend(self, k: int, upto: int, reference: Reference) -> None:
         """Extend the re-timed clock to step ``upto``; keep only what step k-1 on needs.
@@ -273,7 +279,8 @@ class ImprovedPaperController:
         return abs(_sin(0.5 * (thd[i + 2] - thd[i]))) < self._eps
 
     def _update_plan(self, k: int, reference: Reference, s: float, x1: float, x2: float,
-                     th: float) -> None:
+                     th: float) -> bool:
+        """Keep, end or (re)make the re-join plan; True when a new plan was made."""
         plan = self._plan
         if plan is not None:
             if plan.ended(s):
@@ -281,13 +288,13 @@ class ImprovedPaperController:
             else:
                 qx, qy, _ = plan.pose(reference, s)
                 if math.hypot(x1 - qx, x2 - qy) <= REPLAN_DEVIATION_M:
-                    return
+                    return False
         thr = self.rejoin_threshold_m
         self._plan = None
         px, py, pth = self._target(reference, s)   # the path's pose (no plan now)
         lateral = abs(-(x1 - px) * _sin(pth) + (x2 - py) * _cos(pth))
         if lateral <= thr or (lateral <= LARGE_OFFSET_M and not self._straight(reference, s)):
-            return
+            return False
         # The turn rate for this period was fixed one step ago (Eq. (8)).
         xi2 = self.inner._xi2  # noqa: SLF001 - the wrapped law's extension state
         prev = self._prev_pose if self._prev_pose is not None else (x1, x2, th)
@@ -298,6 +305,7 @@ class ImprovedPaperController:
         self._cache.clear()  # it holds the path's pose at s, no longer the target
         self.rejoins += new is not None
         self._plan_caps = self._caps_of(new) if (new is not None and self.time_scaling) else []
+        return new is not None
 
     def _caps_of(self, plan: RejoinPlan) -> list[float]:
         """Rate caps along the plan's sample intervals from its own feed-forward.

@@ -1,0 +1,306 @@
+"""``difftrack bench tracking``: every controller on every scenario, period and plant.
+
+Each *cell* is one run of the harness (:func:`hil_sim.harness.run`, simulated
+clock) with the scenario's default start offset (0.1 m sideways; 0.3 m on
+the line), for 20 s of reference:
+
+- controllers (:data:`CONTROLLERS`): the paper's as published, with each
+  improvement alone and all of them (``paper+improved``), and the peers;
+- scenarios (:data:`SCENARIOS`): circle, figure-eight, line, a square of
+  waypoints with sharp (5 cm radius) corners, an S-curve;
+- periods :data:`PERIODS`;
+- plants: ``ideal`` (the exact model (6), perfect encoders) and
+  ``realistic`` (emulated ODrives on the virtual CAN bus: velocity lag,
+  acceleration limit, 8192-count encoders with noise, seeded). Both have
+  the robot's wheel limits in the firmware (12 rad/s, 60 rad/s^2).
+
+Per cell: RMS and max position error (against the reference the controller
+was given: with time scaling the re-timed one, its lag reported as
+``clock_lag_s``), RMS / max / final cross-track error (against the path),
+final position error, settling time (cross-track below 1 cm for good), RMS
+cross-track error after the first 5 s (the "steady state", free of the start
+transient),
+peak commanded / demanded / actual wheel speed, saturated steps (wheel
+speed or acceleration limit active). Results: ``bench/tracking.json``,
+``bench/tracking.md`` and plots (:mod:`hil_sim.bench.tracking_report`).
+Cells run in worker processes (``--workers``, default 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import multiprocessing
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hil_sim.config import load_config
+from firmware_model.reference import Reference
+from hil_sim.harness import RunOptions, load_reference
+from hil_sim.harness import run as harness_run
+
+_OFF = ("controller.local_origin=false", "controller.rejoin=false", "controller.time_scaling=false")
+
+#: Row name -> the overrides that make it (every switch set explicitly, so
+#: the table does not depend on the shipped defaults).
+CONTROLLERS: dict[str, tuple[str, ...]] = {
+    "paper": ("controller.law=paper", *_OFF),
+    "paper+local_origin": ("controller.law=paper", *_OFF, "controller.local_origin=true"),
+    "paper+rejoin": ("controller.law=paper", *_OFF, "controller.rejoin=true"),
+    "paper+time_scaling": ("controller.law=paper", *_OFF, "controller.time_scaling=true"),
+    "paper+improved": ("controller.law=paper", "controller.local_origin=true",
+                       "controller.rejoin=true", "controller.time_scaling=true"),
+    "kanayama": ("controller.law=kanayama",),
+    "pure_pursuit": ("controller.law=pure_pursuit",),
+    "dfl": ("controller.law=dfl",),
+}
+
+#: Scenario name -> overrides. Start offsets are the scenario defaults
+#: (0.1 m along +X2) except on the line (0.3 m, the issue's case).
+SCENARIOS: dict[str, tuple[str, ...]] = {
+    "circle": ("scenario.kind=circle",),
+    "figure8": ("scenario.kind=figure8",),
+    "line": ("scenario.kind=line", "scenario.initial_offset_x2_m=0.3"),
+    "square": ("scenario.kind=waypoints", "scenario.corner_radius_m=0.05",
+               "scenario.waypoints=[[0.0, 0.0], [1.5, 0.0], [1.5, 1.5], [0.0, 1.5], [0.0, 0.0]]"),
+    "scurve": ("scenario.kind=scurve",),
+}
+CURVED = ("circle", "figure8", "square", "scurve")
+PERIODS = (0.01, 0.05, 0.1, 0.2)
+PLANTS = ("ideal", "realistic")
+DURATION_S = 20.0
+#: Realistic plant: encoder noise on (seeded by ``seed``).
+NOISE = ("emulator.encoder_pos_noise_counts=1.0", "emulator.encoder_vel_noise_turns_per_s=0.005")
+SEED = 1
+#: The "steady state" RMS cross-track error is taken from this time on (or
+#: from half the run, if shorter: the quick version).
+STEADY_AFTER_S = 5.0
+
+QUICK_CONTROLLERS = tuple(CONTROLLERS)
+QUICK_SCENARIOS = ("circle", "line")
+QUICK_PERIODS = (0.1,)
+QUICK_DURATION_S = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class Cell:
+    """One run of the sweep."""
+
+    controller: str
+    scenario: str
+    period_s: float
+    plant: str
+    duration_s: float = DURATION_S
+
+    def overrides(self) -> list[str]:
+        """The configuration overrides of this cell."""
+        out = [*CONTROLLERS[self.controller], *SCENARIOS[self.scenario],
+               f"controller.period_s={self.period_s}", f"scenario.duration_s={self.duration_s}",
+               f"seed={SEED}"]
+        if self.plant == "realistic":
+            out += NOISE
+        return out
+
+
+def run_cell(cell: Cell, keep_trace: Path | None = None) -> dict[str, Any]:
+    """Run one cell in simulated time; its figures (and the trace, if asked).
+
+    Parameters
+    ----------
+    cell
+        What to run.
+    keep_trace
+        Copy the run's ``trace.csv`` to this path (for the plots).
+    """
+    cfg = load_config(None, cell.overrides())
+    tmp = Path(tempfile.mkdtemp(prefix="difftrack-bench-"))
+    try:
+        t0 = time.perf_counter()
+        report = harness_run(cfg, RunOptions(plant=cell.plant, clock="sim", out_dir=tmp,
+                                     progress=False, plot=False)).report
+        wall = time.perf_counter() - t0
+        extra = _trace_figures(tmp / "trace.csv", cell.period_s, report.get("auto_start_s"),
+                               min(STEADY_AFTER_S, 0.5 * cell.duration_s), load_reference(cfg))
+        if keep_trace is not None:
+            keep_trace.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(tmp / "trace.csv", keep_trace)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    tr = report["tracking"]
+    lim = report["limits"]
+    com = report["commutation"]
+    return {
+        "controller": cell.controller, "scenario": cell.scenario, "period_s": cell.period_s,
+        "plant": cell.plant, "steps": report["steps"], "completed": report["completed"],
+        "rms_position_error_m": tr["rms_position_error_m"],
+        "max_position_error_m": tr["max_position_error_m"],
+        "final_position_error_m": tr["final_position_error_m"],
+        "rms_cross_track_error_m": tr["rms_cross_track_error_m"],
+        "max_cross_track_error_m": tr["max_cross_track_error_m"],
+        "final_cross_track_error_m": tr["final_cross_track_error_m"],
+        "settling_time_s": tr["settling_time_s"],
+        "peak_wheel_speed_radps": lim["peak_wheel_speed_radps"],
+        "peak_demanded_wheel_speed_radps": lim["peak_demanded_wheel_speed_radps"],
+        "peak_actual_wheel_speed_radps": extra["peak_actual_wheel_speed_radps"],
+        "max_wheel_speed_radps": lim["max_wheel_speed_radps"],
+        "saturated_steps": lim["saturated_steps"],
+        "clock_lag_s": extra["clock_lag_s"],
+        "rms_cross_track_after_5s_m": extra["rms_cross_track_after_5s_m"],
+        "final_estimated_cross_track_error_m": extra["final_estimated_cross_track_error_m"],
+        "steps_full": com["steps_full"], "steps_complementary": com["steps_complementary"],
+        "fallbacks": com["fallbacks"],
+        "wall_s": wall,
+    }
+
+
+def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
+                   steady_after_s: float, reference: Reference) -> dict[str, float | None]:
+    """From the trace: peak actual wheel speed, how far the reference clock lags
+    time at the end, the RMS cross-track error after ``steady_after_s``, and the
+    final cross-track error of the *estimated* pose (what the firmware sees:
+    the true error also holds the odometry's drift)."""
+    peak = 0.0
+    last: dict[str, str] | None = None
+    late: list[float] = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            for key in ("wheel_left_actual_radps", "wheel_right_actual_radps"):
+                v = float(row[key])
+                if math.isfinite(v):
+                    peak = max(peak, abs(v))
+            if int(row["ref_k"]) >= 0:
+                last = row
+                xte = float(row["cross_track_error_m"])
+                if auto_start_s is not None and float(row["t_s"]) - auto_start_s >= steady_after_s \
+                        and math.isfinite(xte):
+                    late.append(xte)
+    lag = 0.0
+    if last is not None and auto_start_s is not None:
+        lag = max(0.0, float(last["t_s"]) - auto_start_s - int(last["ref_k"]) * period_s)
+    steady = math.sqrt(math.fsum(x * x for x in late) / len(late)) if late else None
+    est = None
+    if last is not None:
+        est = reference.cross_track_error(float(last["x1_est_m"]), float(last["x2_est_m"]),
+                                          int(last["ref_k"]))
+    return {"peak_actual_wheel_speed_radps": peak, "clock_lag_s": lag,
+            "rms_cross_track_after_5s_m": steady, "final_estimated_cross_track_error_m": est}
+
+
+def _run_cell_safe(cell: Cell) -> dict[str, Any]:
+    """A cell's figures, or its error (one bad cell does not stop the sweep)."""
+    try:
+        return run_cell(cell)
+    except Exception as exc:  # noqa: BLE001 - reported in the table, not hidden
+        return {"controller": cell.controller, "scenario": cell.scenario,
+                "period_s": cell.period_s, "plant": cell.plant,
+                "error": f"{type(exc).__name__}: {exc}"}
+
+
+def cells_for(*, quick: bool, controllers: tuple[str, ...] | None = None) -> list[Cell]:
+    """The sweep: every controller x scenario x period x plant (a small one when quick)."""
+    ctl = controllers or (QUICK_CONTROLLERS if quick else tuple(CONTROLLERS))
+    scn = QUICK_SCENARIOS if quick else tuple(SCENARIOS)
+    per = QUICK_PERIODS if quick else PERIODS
+    dur = QUICK_DURATION_S if quick else DURATION_S
+    return [Cell(c, s, T, p, dur) for p in PLANTS for s in scn for T in per for c in ctl]
+
+
+def run_sweep(cells: list[Cell], *, workers: int, progress: bool) -> list[dict[str, Any]]:
+    """Run the cells, ``workers`` at a time (1: in this process), in the given order."""
+    results: list[dict[str, Any] | None] = [None] * len(cells)
+    t0 = time.monotonic()
+
+    shown = [0.0]
+
+    def show(done: int) -> None:
+        if not progress:
+            return
+        now = time.monotonic()
+        if done < len(cells) and now < shown[0]:
+            return
+        shown[0] = now + 0.25
+        el = now - t0
+        eta = el / done * (len(cells) - done) if done else 0.0
+        width = 30
+        bar = "#" * round(width * done / len(cells))
+        sys.stderr.write(f"\rbench tracking [{bar:<{width}}] {done}/{len(cells)} "
+                         f"{el:6.1f} s elapsed, ~{eta:5.0f} s left ")
+        sys.stderr.flush()
+
+    show(0)
+    if workers <= 1:
+        for i, cell in enumerate(cells):
+            results[i] = _run_cell_safe(cell)
+            show(i + 1)
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers) as pool:
+            for n, (i, res) in enumerate(pool.imap_unordered(_indexed, list(enumerate(cells)))):
+                results[i] = res
+                show(n + 1)
+            pool.close()
+            pool.join()
+    if progress:
+        sys.stderr.write("\n")
+    return [r for r in results if r is not None]
+
+
+def _indexed(item: tuple[int, Cell]) -> tuple[int, dict[str, Any]]:
+    return item[0], _run_cell_safe(item[1])
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already)."""
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1 = in-process)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
+def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
+              plots: bool) -> dict[str, Any]:
+    """Run the sweep and write ``tracking.json``, ``tracking.md`` (and plots) to ``out_dir``."""
+    from hil_sim.bench.tracking_report import make_plots, markdown
+
+    cells = cells_for(quick=quick)
+    t0 = time.monotonic()
+    results = run_sweep(cells, workers=workers, progress=progress)
+    wall = time.monotonic() - t0
+    meta = {
+        "command": "difftrack bench tracking" + (" --quick" if quick else ""),
+        "quick": quick, "workers": workers, "wall_time_s": wall, "cells": len(cells),
+        "duration_s": QUICK_DURATION_S if quick else DURATION_S,
+        "controllers": {k: list(v) for k, v in CONTROLLERS.items()},
+        "scenarios": {k: list(v) for k, v in SCENARIOS.items()},
+        "periods_s": list(QUICK_PERIODS if quick else PERIODS), "plants": list(PLANTS),
+        "realistic_noise": list(NOISE), "seed": SEED,
+        "python": sys.version.split()[0],
+    }
+    doc = {"meta": meta, "cells": results}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    from hil_sim.harness import write_report
+
+    write_report(doc, out_dir / "tracking.json")
+    plot_names: list[str] = []
+    if plots:
+        plot_names = make_plots(out_dir, quick=quick)
+    (out_dir / "tracking.md").write_text(markdown(doc, plot_names), encoding="utf-8")
+    return doc
+
+
+def run(args: argparse.Namespace) -> int:
+    """``difftrack bench tracking``: exit 0 when every cell ran."""
+    doc = run_bench(Path(args.out), quick=args.quick, workers=args.workers,
+                    progress=not args.no_progress, plots=not args.no_plots)
+    errors = [c for c in doc["cells"] if "error" in c]
+    print(f"bench tracking: {len(doc['cells'])} cells in {doc['meta']['wall_time_s']:.1f} s "
+          f"({doc['meta']['workers']} workers); results in {args.out}/tracking.md, tracking.json")
+    for c in errors:
+        print(f"  error in {c['controller']} / {c['scenario']} / T={c['period_s']} / {c['plant']}: "
+              f"{c['error']}", file=sys.stderr)
+    return 1 if errors else 0

@@ -1,0 +1,248 @@
+"""Tables and plots of ``difftrack bench tracking`` (see :mod:`hil_sim.bench.tracking`).
+
+:func:`markdown` renders ``bench/tracking.md`` from the results: the targets
+of issue 7 checked against the numbers, a head-to-head table per plant
+(RMS cross-track error of every controller per scenario and period, the
+winner and the improved paper controller's ratio to the best peer), what
+each improvement changes, and every cell in full. :func:`make_plots` re-runs
+a few telling cells to plot their cross-track error over time.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+PEERS = ("kanayama", "pure_pursuit", "dfl")
+IMPROVED = "paper+improved"
+PAPER_ROWS = ("paper", "paper+local_origin", "paper+rejoin", "paper+time_scaling", IMPROVED)
+#: (scenario, plant, period) of the plotted cells, and what each shows.
+PLOT_CELLS = (
+    ("line", "realistic", 0.05, "the line: w_tilde alone never removes the 0.3 m offset; the re-join does"),
+    ("figure8", "realistic", 0.2, "figure-eight at T = 0.2 s: sampled continuous designs against the discrete one"),
+    ("square", "realistic", 0.05, "square with 5 cm corners: saturation without and with time scaling"),
+)
+
+
+def _mm(x: float | None) -> str:
+    if x is None or not isinstance(x, (int, float)) or not math.isfinite(x):
+        return "-"
+    v = 1e3 * x
+    return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+
+
+def _s(x: float | None) -> str:
+    return "never" if x is None else f"{x:.2f}"
+
+
+def _index(cells: Iterable[dict[str, Any]]) -> dict[tuple[str, str, float, str], dict[str, Any]]:
+    return {(c["controller"], c["scenario"], c["period_s"], c["plant"]): c for c in cells if "error" not in c}
+
+
+def targets(doc: dict[str, Any]) -> list[str]:
+    """The issue's targets, each checked against the results (Markdown lines)."""
+    cells = [c for c in doc["cells"] if "error" not in c]
+    idx = _index(cells)
+    meta = doc["meta"]
+    periods, plants = meta["periods_s"], meta["plants"]
+    out: list[str] = []
+    line = [c for c in cells if c["controller"] == IMPROVED and c["scenario"] == "line"]
+    if line:
+        worst = max(line, key=lambda c: c["final_cross_track_error_m"])
+        ok = worst["final_cross_track_error_m"] < 1e-3
+        west = max(line, key=lambda c: c.get("final_estimated_cross_track_error_m") or 0.0)
+        out.append(f"- **Line, lateral offset < 1 mm with both improvements**: {'met' if ok else 'MISSED'}; "
+                   f"largest final (true) cross-track error {_mm(worst['final_cross_track_error_m'])} mm "
+                   f"(T = {worst['period_s']} s, {worst['plant']}); largest final cross-track error of the "
+                   f"firmware's own (odometry) estimate {_mm(west.get('final_estimated_cross_track_error_m'))} mm "
+                   f"(T = {west['period_s']} s, {west['plant']}). The difference is odometry drift under "
+                   "encoder noise, the same for every controller (see the line rows below).")
+    imp = [c for c in cells if c["controller"] == IMPROVED]
+    if imp:
+        limit = imp[0]["max_wheel_speed_radps"]
+        dem = max(imp, key=lambda c: c["peak_demanded_wheel_speed_radps"])
+        act = max(imp, key=lambda c: c["peak_actual_wheel_speed_radps"])
+        sat = sum(c["saturated_steps"] for c in imp)
+        sat_cells = sum(1 for c in imp if c["saturated_steps"])
+        ok = dem["peak_demanded_wheel_speed_radps"] <= limit
+        out.append(f"- **Wheels within their limit ({limit} rad/s) in every cell, both improvements on**: "
+                   f"{'met' if ok else 'MISSED'}; peak demanded {dem['peak_demanded_wheel_speed_radps']:.2f} rad/s "
+                   f"({dem['scenario']}, T = {dem['period_s']} s, {dem['plant']}), peak actual "
+                   f"{act['peak_actual_wheel_speed_radps']:.2f} rad/s. The firmware's limiter changed the "
+                   f"command (speed *or acceleration* limit) on {sat} steps in {sat_cells} of {len(imp)} cells.")
+    wins, losses = [], []
+    for sc in ("circle", "figure8", "square", "scurve"):
+        for T in periods:
+            if T < 0.05 or "realistic" not in plants:
+                continue
+            row = {ctl: idx.get((ctl, sc, T, "realistic")) for ctl in (IMPROVED, "paper", *PEERS)}
+            if any(v is None for v in row.values()):
+                continue
+            best = min(row, key=lambda k: row[k]["rms_cross_track_error_m"])  # type: ignore[index]
+            mine = row[IMPROVED]["rms_cross_track_error_m"]  # type: ignore[index]
+            if best == IMPROVED:
+                second = min((k for k in row if k != IMPROVED), key=lambda k: row[k]["rms_cross_track_error_m"])  # type: ignore[index]
+                wins.append(f"{sc} T={T}: {_mm(mine)} mm vs {second} {_mm(row[second]['rms_cross_track_error_m'])} mm")  # type: ignore[index]
+            else:
+                b = row[best]["rms_cross_track_error_m"]  # type: ignore[index]
+                losses.append(f"{sc} T={T}: {best} {_mm(b)} mm vs {_mm(mine)} mm "
+                              f"({100.0 * (mine / b - 1.0):+.0f} %)")
+    if wins or losses:
+        n = len(wins) + len(losses)
+        out.append(f"- **Improved paper controller lowest RMS cross-track on curved scenarios, T >= 0.05 s, "
+                   f"realistic plant**: {'met' if not losses else 'MISSED'} in {len(wins)} of {n} cells.")
+        if losses:
+            out.append("  Lost: " + "; ".join(losses) + ".")
+        if wins:
+            out.append("  Won: " + "; ".join(wins) + ".")
+    return out
+
+
+def head_to_head(doc: dict[str, Any], plant: str, key: str = "rms_cross_track_error_m") -> list[str]:
+    """RMS cross-track error (mm) of the main rows per scenario and period, winner, ratio."""
+    idx = _index(doc["cells"])
+    rows = ("paper", IMPROVED, *PEERS)
+    lines = [f"| scenario | T (s) | {' | '.join(rows)} | best | improved / best peer |",
+             "|" + "---|" * (len(rows) + 4)]
+    for sc in doc["meta"]["scenarios"]:
+        for T in doc["meta"]["periods_s"]:
+            vals = {r: idx.get((r, sc, T, plant)) for r in rows}
+            if all(v is None for v in vals.values()):
+                continue
+            rms = {r: (v[key] if v and v.get(key) is not None else math.inf) for r, v in vals.items()}
+            best = min(rms, key=lambda r: rms[r])
+            peer = min(PEERS, key=lambda r: rms[r])
+            ratio = rms[IMPROVED] / rms[peer] if rms[peer] > 0 and math.isfinite(rms[peer]) else math.nan
+            cells = " | ".join((f"**{_mm(rms[r])}**" if r == best else _mm(rms[r])) for r in rows)
+            lines.append(f"| {sc} | {T} | {cells} | {best} | {ratio:.2f} ({peer}) |")
+    return lines
+
+
+def improvements_table(doc: dict[str, Any], plant: str) -> list[str]:
+    """Each improvement alone and together: RMS cross-track (mm) / saturated steps."""
+    idx = _index(doc["cells"])
+    lines = [f"| scenario | T (s) | {' | '.join(PAPER_ROWS)} |", "|" + "---|" * (len(PAPER_ROWS) + 2)]
+    for sc in doc["meta"]["scenarios"]:
+        for T in doc["meta"]["periods_s"]:
+            vals = [idx.get((r, sc, T, plant)) for r in PAPER_ROWS]
+            if all(v is None for v in vals):
+                continue
+            txt = " | ".join("-" if v is None else
+                             f"{_mm(v['rms_cross_track_error_m'])} / {v['saturated_steps']}" for v in vals)
+            lines.append(f"| {sc} | {T} | {txt} |")
+    return lines
+
+
+def full_table(doc: dict[str, Any]) -> list[str]:
+    """Every cell, every figure."""
+    head = ("plant", "scenario", "T (s)", "controller", "pos rms", "pos max", "pos final", "xte rms",
+            "xte max", "xte final (true / estimated)", "xte rms after 5 s", "settle (s)",
+            "peak cmd / demand / actual (rad/s)", "sat", "clock lag (s)")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for c in doc["cells"]:
+        if "error" in c:
+            lines.append(f"| {c['plant']} | {c['scenario']} | {c['period_s']} | {c['controller']} | "
+                         f"error: {c['error']} |" + " |" * (len(head) - 5))
+            continue
+        lines.append(
+            f"| {c['plant']} | {c['scenario']} | {c['period_s']} | {c['controller']} | "
+            f"{_mm(c['rms_position_error_m'])} | {_mm(c['max_position_error_m'])} | "
+            f"{_mm(c['final_position_error_m'])} | {_mm(c['rms_cross_track_error_m'])} | "
+            f"{_mm(c['max_cross_track_error_m'])} | {_mm(c['final_cross_track_error_m'])} / "
+            f"{_mm(c.get('final_estimated_cross_track_error_m'))} | "
+            f"{_mm(c.get('rms_cross_track_after_5s_m'))} | "
+            f"{_s(c['settling_time_s'])} | {c['peak_wheel_speed_radps']:.1f} / "
+            f"{c['peak_demanded_wheel_speed_radps']:.3g} / {c['peak_actual_wheel_speed_radps']:.1f} | "
+            f"{c['saturated_steps']} | {c['clock_lag_s']:.2f} |")
+    return lines
+
+
+def markdown(doc: dict[str, Any], plots: list[str]) -> str:
+    """The whole ``tracking.md``."""
+    m = doc["meta"]
+    out = [
+        "# Tracking benchmark",
+        "",
+        f"`{m['command']}`: {m['cells']} cells (controllers x scenarios x periods x plants), "
+        f"{m['duration_s']:g} s of reference each, simulated time; {m['wall_time_s']:.0f} s wall time "
+        f"with {m['workers']} worker processes (Python {m['python']}).",
+        "",
+        "Errors in mm. Position error is against the reference the controller was given "
+        "(with time scaling the re-timed reference; `clock lag` says how far it fell behind), "
+        "cross-track error (xte) against the path. Start offset 0.1 m sideways (0.3 m on the line). "
+        "`ideal`: the exact model (6) with perfect encoders; `realistic`: emulated ODrives on the "
+        "virtual CAN bus (10 ms velocity lag, 8192-count encoders with noise, seed "
+        f"{m['seed']}). Both plants have the firmware's wheel limits (12 rad/s, 60 rad/s^2). "
+        "`sat`: steps on which the limiter changed the command (speed or acceleration).",
+        "",
+        "## Targets (issue 7)",
+        "",
+        *targets(doc),
+        "",
+    ]
+    for plant in m["plants"]:
+        out += [f"## Head to head, {plant} plant: RMS cross-track error (mm)", "",
+                *head_to_head(doc, plant), ""]
+    for plant in m["plants"]:
+        out += [f"## Head to head after the start transient, {plant} plant: RMS cross-track "
+                f"error from t = 5 s on (mm)", "",
+                *head_to_head(doc, plant, "rms_cross_track_after_5s_m"), ""]
+    for plant in m["plants"]:
+        out += [f"## What each improvement changes, {plant} plant: RMS xte (mm) / saturated steps", "",
+                *improvements_table(doc, plant), ""]
+    if plots:
+        out += ["## Plots", ""]
+        for name in plots:
+            out += [f"![{name}]({name})", ""]
+    out += ["## Every cell", "", "<details><summary>all figures</summary>", "", *full_table(doc), "",
+            "</details>", ""]
+    return "\n".join(out)
+
+
+def make_plots(out_dir: Path, *, quick: bool) -> list[str]:
+    """Re-run the :data:`PLOT_CELLS` (every controller) and plot |xte| over time.
+
+    Returns the PNG file names written in ``out_dir``. In quick mode one
+    small plot (the line at T = 0.1 s, 5 s), to exercise the code.
+    """
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hil_sim.bench.tracking import CONTROLLERS, QUICK_DURATION_S, Cell, run_cell
+
+    chosen = [("line", "realistic", 0.1, "the line (quick)")] if quick else list(PLOT_CELLS)
+    names: list[str] = []
+    for scenario, plant, T, title in chosen:
+        fig, ax = plt.subplots(figsize=(7.0, 3.4), dpi=80)
+        with tempfile.TemporaryDirectory() as tmp:
+            for ctl in CONTROLLERS:
+                path = Path(tmp) / f"{ctl}.csv"
+                cell = Cell(ctl, scenario, T, plant, QUICK_DURATION_S) if quick else Cell(ctl, scenario, T, plant)
+                run_cell(cell, keep_trace=path)
+                ts, xs = [], []
+                with open(path, newline="", encoding="utf-8") as fh:
+                    for row in csv.DictReader(fh):
+                        v = float(row["cross_track_error_m"])
+                        if math.isfinite(v):
+                            ts.append(float(row["t_s"]))
+                            xs.append(max(abs(v), 1e-9))
+                style = "-" if ctl.startswith("paper") else "--"
+                ax.semilogy(ts, xs, style, lw=1.2, label=ctl)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("|cross-track error| (m)")
+        ax.set_title(f"{title}", fontsize=9)
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize=6, ncol=2, loc="best")
+        fig.tight_layout()
+        name = f"tracking_{scenario}_{plant}_T{T}.png"
+        fig.savefig(out_dir / name)
+        plt.close(fig)
+        names.append(name)
+    return names

@@ -1,0 +1,68 @@
+"""``difftrack bench speed --quick``: what the benchmark measures (never its timings)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from hil_sim.bench.speed import CONTROLLERS, FULL_STACK_PERIODS
+from hil_sim.cli import main
+
+
+def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
+    assert main(["bench", "speed", "--quick", "--out", str(tmp_path), "--no-progress"]) == 0
+    doc = json.loads((tmp_path / "speed.json").read_text())
+    assert doc["meta"]["quick"] is True
+    rows = {c["controller"]: c for c in doc["controller_compute"]}
+    assert set(rows) == set(CONTROLLERS)
+    for c in rows.values():
+        assert c["steps"] > 0
+        assert 0.0 < c["compute_median_us"] <= c["compute_p99_us"] <= c["compute_max_us"]
+        assert c["lockstep_exact_plant_cycles_per_s"] > 0.0
+    assert [s["period_s"] for s in doc["full_stack"]] == list(FULL_STACK_PERIODS)
+    for s in doc["full_stack"]:
+        # 1 s of reference at T plus arming: at least the reference's steps ran.
+        assert s["cycles"] >= round(1.0 / s["period_s"])
+        assert s["cycles_per_s"] > 0.0 and s["harness_cycles_per_s"] > 0.0
+        assert s["emulator_substeps_per_cycle"] == round(s["period_s"] / 0.001)
+    mem = doc["memory"]
+    assert 0 < mem["tracemalloc_peak_bytes"] and mem["tracemalloc_end_bytes"] <= mem["tracemalloc_peak_bytes"]
+    assert mem["max_rss_bytes"] > mem["tracemalloc_peak_bytes"]
+    prof = doc["profile_full_stack_T0.01"]
+    assert prof and all(0.0 <= r["own_share"] <= 1.0 for r in prof)
+    assert [r["own_s"] for r in prof] == sorted((r["own_s"] for r in prof), reverse=True)
+    md = (tmp_path / "speed.md").read_text()
+    assert "Target: median below 50 us" in md and "Target: at least 5000 cycles/s" in md
+
+
+def test_codec_fast_layout_decodes_exactly_as_cantools() -> None:
+    # The hot-path optimisation of link.cansimple: a struct layout compiled once
+    # per byte-aligned message must give cantools' values (and types, and
+    # errors) for any payload.
+    import random
+
+    import can
+
+    from link.cansimple import PROFILES, Codec
+    from link.errors import DecodeError
+
+    rng = random.Random(7)
+
+    def decode(codec: Codec, msg: can.Message) -> tuple:
+        try:
+            d = codec.decode(msg)
+        except DecodeError as exc:
+            return ("error", str(exc))
+        assert d is not None
+        return ("ok", d.node_id, d.cmd, tuple((k, type(v), v if v == v else "nan") for k, v in d.values.items()))
+
+    for profile in PROFILES:
+        fast, slow = Codec(profile), Codec(profile)
+        for entry in slow._by_id.values():  # noqa: SLF001 - the reference decoder: cantools only
+            object.__setattr__(entry, "fast", None)
+        assert any(e.fast is not None for e in fast._by_id.values())  # noqa: SLF001
+        for frame_id, entry in fast._by_id.items():  # noqa: SLF001
+            for _ in range(20):
+                data = bytes(rng.randrange(256) for _ in range(entry.dlc))
+                msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+                assert decode(fast, msg) == decode(slow, msg)

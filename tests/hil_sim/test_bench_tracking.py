@@ -1,0 +1,86 @@
+"""``difftrack bench tracking --quick``: what the benchmark measures (not how fast)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hil_sim.bench.tracking import CONTROLLERS, PLANTS, QUICK_PERIODS, QUICK_SCENARIOS, run_bench
+from hil_sim.cli import main
+
+KEYS = ("rms_position_error_m", "max_position_error_m", "final_position_error_m",
+        "rms_cross_track_error_m", "max_cross_track_error_m", "final_cross_track_error_m",
+        "settling_time_s", "peak_wheel_speed_radps", "peak_demanded_wheel_speed_radps",
+        "peak_actual_wheel_speed_radps", "saturated_steps", "clock_lag_s",
+        "rms_cross_track_after_5s_m", "final_estimated_cross_track_error_m")
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    out = tmp_path_factory.mktemp("bench")
+    doc = run_bench(out, quick=True, workers=1, progress=False, plots=False)
+    return doc, out
+
+
+def cell(doc: dict, controller: str, scenario: str, plant: str) -> dict:
+    (c,) = [c for c in doc["cells"] if (c["controller"], c["scenario"], c["plant"]) == (controller, scenario, plant)]
+    return c
+
+
+def test_quick_bench_has_every_cell_with_every_figure(quick: tuple[dict, Path]) -> None:
+    doc, out = quick
+    # controllers x scenarios x periods x plants, each once.
+    n = len(CONTROLLERS) * len(QUICK_SCENARIOS) * len(QUICK_PERIODS) * len(PLANTS)
+    assert len(doc["cells"]) == n == doc["meta"]["cells"]
+    assert len({(c["controller"], c["scenario"], c["period_s"], c["plant"]) for c in doc["cells"]}) == n
+    for c in doc["cells"]:
+        assert "error" not in c, c
+        for k in KEYS:
+            assert k in c
+        assert c["completed"] and c["steps"] == round(5.0 / c["period_s"])
+        # The firmware's limiter bounds what is commanded, whatever was demanded.
+        assert c["peak_wheel_speed_radps"] <= c["max_wheel_speed_radps"] + 1e-9
+        assert c["peak_demanded_wheel_speed_radps"] >= c["peak_wheel_speed_radps"] - 1e-9
+        assert 0 <= c["saturated_steps"] <= c["steps"]
+        assert c["rms_cross_track_error_m"] <= c["max_cross_track_error_m"] + 1e-12
+    on_disk = json.loads((out / "tracking.json").read_text())
+    assert on_disk["meta"]["quick"] is True and len(on_disk["cells"]) == n
+
+
+def test_quick_bench_shows_the_line_offset_kept_by_the_paper_and_removed_by_the_rejoin(
+        quick: tuple[dict, Path]) -> None:
+    doc, _ = quick
+    # Theorem 4.7 case 1: w_tilde on a line leaves the 0.3 m sideways offset as
+    # it is (ideal plant: to rounding); the re-join plan removes it.
+    paper = cell(doc, "paper", "line", "ideal")
+    assert paper["final_cross_track_error_m"] == pytest.approx(0.3, abs=1e-6)
+    assert paper["settling_time_s"] is None
+    improved = cell(doc, "paper+improved", "line", "ideal")
+    assert improved["final_cross_track_error_m"] < 1e-3
+    assert improved["settling_time_s"] is not None
+    # The position error is against the reference the controller was given:
+    # without time scaling its clock is time itself.
+    assert paper["clock_lag_s"] == 0.0
+
+
+def test_quick_bench_markdown_has_targets_tables_and_every_cell(quick: tuple[dict, Path]) -> None:
+    _, out = quick
+    md = (out / "tracking.md").read_text()
+    assert "## Targets (issue 7)" in md
+    for plant in PLANTS:
+        assert f"## Head to head, {plant} plant" in md
+        assert f"## What each improvement changes, {plant} plant" in md
+    rows = [line for line in md.splitlines() if line.startswith("| ideal |") or line.startswith("| realistic |")]
+    assert len(rows) == len(CONTROLLERS) * len(QUICK_SCENARIOS) * len(QUICK_PERIODS) * len(PLANTS)
+
+
+def test_bench_tracking_cli_with_workers_writes_results_and_a_plot(tmp_path: Path) -> None:
+    rc = main(["bench", "tracking", "--quick", "--out", str(tmp_path), "--no-progress", "--workers", "2"])
+    assert rc == 0
+    doc = json.loads((tmp_path / "tracking.json").read_text())
+    assert doc["meta"]["workers"] == 2
+    pngs = list(tmp_path.glob("*.png"))
+    assert len(pngs) == 1 and 0 < pngs[0].stat().st_size < 200_000
+    assert f"]({pngs[0].name})" in (tmp_path / "tracking.md").read_text()
