@@ -23,12 +23,15 @@ simulated time and on the monotonic clock. Nothing here does I/O.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from firmware_model.controller_api import TrackingController, make_controller
 from firmware_model.feedback import DriveFeedback
+from firmware_model.errors import FirmwareModelError
 from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
 from firmware_model.latency import EstimatorConfig, LatencyCompensator
+from firmware_model.missions import Mission, mission_reference
 from firmware_model.odometry import EncoderOdometry
 from firmware_model.params import ControllerConfig, RobotConfig
 from firmware_model.reference import Reference
@@ -59,6 +62,21 @@ class LoopInputs:
     gcs_heartbeat_time_s: float | None = None
     guided_setpoint_time_s: float | None = None
     requests: OperatorRequests = NO_REQUESTS
+    guided: GuidedCommand | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class GuidedCommand:
+    """The newest GUIDED setpoint (world frame): a position, or a velocity.
+
+    A position target is reached along a smooth path from where the robot is
+    (a one-waypoint mission tracked by the controller); a velocity setpoint
+    is forward speed and turn rate, through the wheel limits.
+    """
+
+    position_m: tuple[float, float] | None = None
+    speed_mps: float | None = None
+    yaw_rate_radps: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,7 +149,8 @@ class FirmwareLoop:
     def __init__(self, robot: RobotConfig, controller_cfg: ControllerConfig,
                  failsafe_cfg: FailsafeConfig, reference: Reference,
                  start_pose: tuple[float, float, float], *,
-                 estimator_cfg: EstimatorConfig | None = None) -> None:
+                 estimator_cfg: EstimatorConfig | None = None,
+                 cruise_speed_mps: float = 0.3, corner_radius_m: float = 0.3) -> None:
         self.robot = robot
         self.period_s = controller_cfg.period_s
         self.reference = reference
@@ -151,6 +170,19 @@ class FirmwareLoop:
         self.reference_done = False
         self.saturated_steps = 0
         self.auto_steps = 0
+        self.odometry_reorigins = 0
+        self._reorigin_pending = False
+        self._hb_gap_s = failsafe_cfg.heartbeat_timeout_s or 0.35
+        self._last_angles: tuple[float, float] | None = None
+        self._stop_decel = (failsafe_cfg.stop_decel_radps2 if failsafe_cfg.stop_decel_radps2 is not None
+                            else robot.max_wheel_accel_radps2)
+        self.cruise_speed_mps = cruise_speed_mps
+        self.corner_radius_m = corner_radius_m
+        self.mission: Mission | None = None
+        self._guided_target: tuple[float, float] | None = None
+        self._guided_mission: Mission | None = None
+        self._guided_k = -1
+        self._guided_pose = (_NAN, _NAN, _NAN)
 
     def step(self, inp: LoopInputs) -> LoopOutputs:
         """Run one cycle at time ``inp.now_s``; never raises on bad data."""
@@ -162,9 +194,23 @@ class FirmwareLoop:
 
         # 2. estimate: odometry from the newest encoder sample (both wheels).
         enc_t = _newest_encoder_time(left, right)
+        if any(fb.heartbeat_time_s is None or not now - fb.heartbeat_time_s <= self._hb_gap_s
+               for fb in (left, right)):
+            self._reorigin_pending = True  # a drive went silent: it may come back rebooted
         if enc_t is not None and enc_t != self._last_encoder_time:
+            angles = (left.wheel_angle_rad, right.wheel_angle_rad)
+            if self._reorigin_pending or not self._plausible_increment(angles, enc_t):
+                # A drive came back after a silence (a reboot restarts its
+                # count at 0), or a wheel "moved" faster than it can (a finite
+                # but corrupt sample): keep the pose, take this sample as the
+                # new origin; counted. (Motion during a silence is lost.)
+                if self._last_angles is not None:
+                    self.odometry.reset(*self.odometry.pose)
+                    self.odometry_reorigins += 1
+                self._reorigin_pending = False
             self._last_encoder_time = enc_t
-            self.odometry.update(left.wheel_angle_rad, right.wheel_angle_rad)
+            self._last_angles = angles
+            self.odometry.update(*angles)
         x1, x2, th = self.odometry.pose
         sensor_age = _NAN if enc_t is None else now - enc_t
         if self.latency is not None:
@@ -223,8 +269,17 @@ class FirmwareLoop:
             # The path is done: hold in place (ramp to zero) without leaving AUTO.
             sup = SupervisorOutput(state, sup.drive_action, Motion.DECELERATE, sup.triggers, sup.events)
 
+        if state is State.GUIDED and inp.guided is not None:
+            law, controller_cmd, demanded, saturated = self._guided_step(inp.guided, x1, x2, th, dt)
+            u1, u2 = wheels_to_body(*controller_cmd, self.robot)
+            tracked_k = -1  # not the AUTO reference: no AUTO tracking figures
+            if law != "guided":
+                ref_pose = self._guided_pose
+        elif self._guided_target is not None:
+            self._guided_target = None
+
         # 7. wheel commands.
-        cmd = wheel_command(sup, controller_cmd, self._prev_cmd, dt, self.robot.max_wheel_accel_radps2)
+        cmd = wheel_command(sup, controller_cmd, self._prev_cmd, dt, self._stop_decel)
         if cmd is None:
             self._prev_cmd = (0.0, 0.0)
             cmd_l = cmd_r = _NAN
@@ -242,6 +297,140 @@ class FirmwareLoop:
             cmd_l, cmd_r, demanded, saturated, fallback, sensor_age)
         self._k += 1
         return LoopOutputs(sup.drive_action, cmd, status, sup.events)
+
+
+    def _plausible_increment(self, angles: tuple[float, float], enc_t: float) -> bool:
+        """Whether the wheel angles moved no faster than the wheels can turn.
+
+        Allowed: twice the wheel speed limit over the time since the previous
+        sample (at least 10 ms), plus 0.05 rad for quantisation and noise.
+        Without a wheel speed limit every increment is plausible.
+        """
+        last, t_last = self._last_angles, self._last_encoder_time
+        vmax = self.robot.max_wheel_speed_radps
+        if last is None or t_last is None or vmax is None:
+            return True
+        allowed = 2.0 * vmax * max(enc_t - t_last, 0.01) + 0.05
+        d_l, d_r = angles[0] - last[0], angles[1] - last[1]
+        return abs(d_l) <= allowed and abs(d_r) <= allowed  # False for NaN too
+
+    # -- GUIDED ----------------------------------------------------------------
+
+    def _guided_step(self, cmd: GuidedCommand, x1: float, x2: float, th: float,
+                     dt: float) -> tuple[str, tuple[float, float], float, bool]:
+        """One GUIDED cycle: (law, limited wheel command, demanded peak, saturated)."""
+        if cmd.position_m is not None:
+            if cmd.position_m != self._guided_target:
+                # A new target: a smooth path from here, tracked from its step 0.
+                self._guided_target = cmd.position_m
+                self._guided_mission = mission_reference(
+                    (x1, x2), [cmd.position_m], speed_mps=self.cruise_speed_mps,
+                    corner_radius_m=self.corner_radius_m, period_s=self.period_s)
+                self._guided_k = -1
+                self.controller.reset(x1, x2, th)
+                self.limiter.reset(*self._prev_cmd)
+            ref = self._guided_mission.reference  # type: ignore[union-attr]
+            self._guided_k = min(self._guided_k + max(1, round(dt / self.period_s)), ref.n_steps)
+            self._guided_pose = ref.pose(self._guided_k)
+            if self._guided_k >= ref.n_steps:
+                return "guided", (0.0, 0.0), 0.0, False  # there: stand still
+            out = self.controller.step(self._guided_k, x1, x2, th, ref)
+            wl, wr = body_to_wheels(out.u1_mps, out.u2_radps, self.robot)
+            lim = self.limiter.limit(wl, wr, dt)
+            self.controller.applied(*wheels_to_body(lim.left_radps, lim.right_radps, self.robot))
+            return out.law, (lim.left_radps, lim.right_radps), max(abs(wl), abs(wr)), lim.saturated
+        self._guided_target = None
+        speed = cmd.speed_mps if cmd.speed_mps is not None and math.isfinite(cmd.speed_mps) else 0.0
+        rate = cmd.yaw_rate_radps if cmd.yaw_rate_radps is not None and math.isfinite(cmd.yaw_rate_radps) else 0.0
+        wl, wr = body_to_wheels(speed, rate, self.robot)
+        lim = self.limiter.limit(wl, wr, dt)
+        return "guided", (lim.left_radps, lim.right_radps), max(abs(wl), abs(wr)), lim.saturated
+
+    # -- missions and parameters, applied between two cycles ----------------------
+
+    @property
+    def cycles(self) -> int:
+        """Cycles run so far."""
+        return self._k
+
+    @property
+    def has_mission(self) -> bool:
+        """A mission was uploaded (and not cleared)."""
+        return self.mission is not None
+
+    def set_mission(self, waypoints: tuple[tuple[float, float], ...]) -> str | None:
+        """Follow ``waypoints`` in AUTO from the robot's position; ``()`` clears.
+
+        Returns the reason when the mission cannot be built (the previous
+        reference is kept), else ``None``. In AUTO the new path starts at once.
+        """
+        if not waypoints:
+            self.mission = None
+            return None
+        x1, x2, _ = self.odometry.pose
+        try:
+            mission = mission_reference((x1, x2), waypoints, speed_mps=self.cruise_speed_mps,
+                                        corner_radius_m=self.corner_radius_m, period_s=self.period_s)
+        except FirmwareModelError as exc:
+            return str(exc)
+        self.mission = mission
+        self.reference = mission.reference
+        self.reference_done = False
+        self._prev_state = State.DISARMED  # the next AUTO cycle starts the path at step 0
+        return None
+
+    def restart_mission(self) -> str | None:
+        """Start the uploaded mission again from where the robot is."""
+        if self.mission is None:
+            return "no mission"
+        return self.set_mission(self.mission.waypoints)
+
+    @property
+    def mission_index(self) -> int | None:
+        """Waypoint being approached in a running mission (None otherwise)."""
+        if self.mission is None or self._ref_k < 0 or self.reference is not self.mission.reference:
+            return None
+        return self.mission.current_index(self._ref_k)
+
+    @property
+    def mission_reached_index(self) -> int | None:
+        """Highest waypoint reached in the running mission (None otherwise)."""
+        if self.mission is None or self._ref_k < 0 or self.reference is not self.mission.reference:
+            return None
+        return self.mission.reached_index(self._ref_k)
+
+    @property
+    def cross_track_estimate(self) -> float | None:
+        """Cross-track error of the estimated pose (near the current step; None when idle)."""
+        if self._ref_k < 0:
+            return None
+        x1, x2, _ = self.odometry.pose
+        return self.reference.cross_track_error(x1, x2, self._ref_k, window=10)
+
+    def reconfigure(self, sections: Mapping[str, object]) -> None:
+        """Install new ``robot`` / ``controller`` / ``failsafe`` sections between cycles.
+
+        Notes
+        -----
+        New gains take effect by a fresh controller reset at the current
+        pose (the dynamic extension restarts from rest); the wheel limiter
+        keeps its last output; the period cannot change at run time.
+        """
+        robot = sections.get("robot", self.robot)
+        ctl = sections.get("controller")
+        fs = sections.get("failsafe")
+        if isinstance(robot, RobotConfig):
+            self.robot = robot
+            prev = self.limiter.previous
+            self.limiter = WheelLimiter.from_robot(robot)
+            self.limiter.reset(*prev)
+        if isinstance(ctl, ControllerConfig) and ctl.period_s == self.period_s:
+            self.controller = make_controller(ctl, self.robot)
+            self.controller.reset(*self.odometry.pose)
+        if isinstance(fs, FailsafeConfig):
+            self.supervisor.reconfigure(fs)
+            self._stop_decel = (fs.stop_decel_radps2 if fs.stop_decel_radps2 is not None
+                                else self.robot.max_wheel_accel_radps2)
 
 
 def _newest_encoder_time(left: DriveFeedback, right: DriveFeedback) -> float | None:

@@ -18,11 +18,6 @@ from hil_sim.campaign.cases import process_cases
 from hil_sim.campaign.process_cases import run_process_case
 from hil_sim.campaign.procs import free_udp_ports
 
-ODOMETRY_BUG = ("a restarted drive's encoder counts restart from zero and the loop's odometry integrates the "
-                "jump as motion (firmware_model/loop.py): the estimate moves ~0.4 m while the robot stands "
-                "still. The odometry should take the first sample after a drive's heartbeat returns as a new "
-                "origin.")
-
 
 @pytest.fixture(scope="module")
 def rows(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
@@ -63,7 +58,6 @@ def test_emulator_killed_and_restarted(rows: dict[str, dict[str, Any]], check: s
     assert row["checks"].get(check), (check, row.get("error"), row.get("restart"), row.get("failsafe"))
 
 
-@pytest.mark.xfail(strict=True, reason=ODOMETRY_BUG)
 def test_odometry_does_not_move_while_a_restarted_drive_is_at_rest(rows: dict[str, dict[str, Any]]) -> None:
     assert rows["emulator_restart"]["checks"]["odometry unchanged while at rest (< 0.01 m)"]
 
