@@ -23,6 +23,28 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
                         "--set 'controller.poles_full_1=[0.3,0.7]'")
 
 
+def _add_gcs_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--mavlink", default=None, metavar="URL", nargs="?", const="udpout:127.0.0.1:14550",
+                   help="serve a MAVLink ground station: udpout:127.0.0.1:PORT (default port 14550) or "
+                        "tcpin:127.0.0.1:PORT. The ground station then arms and picks modes; the run "
+                        "goes on until Ctrl-C or --duration")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="end the run after S seconds (default: at the reference's end, or with "
+                        "--mavlink at Ctrl-C)")
+
+
+def _run_options(args: argparse.Namespace, *, plant: str, clock: str, auto: bool) -> object:
+    from hil_sim.harness import START_REQUEST, RunOptions
+
+    return RunOptions(plant=plant, clock=clock, bus=args.bus, out_dir=args.out or _default_out_dir(),
+                      progress=not args.no_progress, plot=not args.no_plot,
+                      operator_script=((0.0, START_REQUEST),) if auto else (),
+                      max_duration_s=args.duration,
+                      end_at_reference_end=args.mavlink is None and args.duration is None,
+                      stop_on_disarm=args.mavlink is None,
+                      mavlink=args.mavlink)
+
+
 def _default_out_dir() -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     base = Path("runs") / stamp
@@ -50,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run directory (default: ./runs/<timestamp>/)")
     run.add_argument("--no-progress", action="store_true", help="no live progress line")
     run.add_argument("--no-plot", action="store_true", help="skip plot.png")
+    _add_gcs_args(run)
     _add_config_args(run)
 
     emu = sub.add_parser("emulator", help="run the emulated drives and robot alone on a bus, in wall time")
@@ -68,9 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.add_argument("--out", type=Path, default=None, metavar="DIR",
                      help="run directory (default: ./runs/<timestamp>/)")
     ctl.add_argument("--arm-auto", action="store_true",
-                     help="arm the drives and follow the scenario at once (without it nothing arms the robot)")
+                     help="arm the drives and follow the scenario at once (else the ground station arms)")
     ctl.add_argument("--no-progress", action="store_true", help="no live progress line")
     ctl.add_argument("--no-plot", action="store_true", help="skip plot.png")
+    _add_gcs_args(ctl)
     _add_config_args(ctl)
 
     cfg = sub.add_parser("config", help="print the effective configuration as TOML")
@@ -117,23 +141,23 @@ def main(argv: list[str] | None = None) -> int:
               f"watchdog trips {summary['watchdog_trips']}", file=sys.stderr)
         return 0
     if args.command == "controller":
-        from hil_sim.harness import RunOptions, run_and_report
+        from hil_sim.harness import run_and_report
 
-        if not args.arm_auto:
-            print("difftrack controller: nothing would arm the robot; give --arm-auto "
-                  "(arm at start and follow the scenario)", file=sys.stderr)
+        if not args.arm_auto and args.mavlink is None:
+            print("difftrack controller: nothing would arm the robot; give --mavlink (a ground "
+                  "station arms it) or --arm-auto (arm at start and follow the scenario)", file=sys.stderr)
             return 2
-        options = RunOptions(plant="robot", clock="wall", bus=args.bus,
-                             out_dir=args.out or _default_out_dir(),
-                             progress=not args.no_progress, plot=not args.no_plot)
-        return run_and_report(config, options)
+        return run_and_report(config, _run_options(args, plant="robot", clock="wall",  # type: ignore[arg-type]
+                                                   auto=args.arm_auto))
     if args.command == "run":
-        from hil_sim.harness import RunOptions, run_and_report
+        from hil_sim.harness import run_and_report
 
-        options = RunOptions(plant=args.plant, clock=args.clock, bus=args.bus,
-                             out_dir=args.out or _default_out_dir(),
-                             progress=not args.no_progress, plot=not args.no_plot)
-        return run_and_report(config, options)
+        if args.mavlink is not None and args.clock == "sim":
+            print("difftrack run: --mavlink needs --clock wall (a ground station lives in real time)",
+                  file=sys.stderr)
+            return 2
+        return run_and_report(config, _run_options(args, plant=args.plant, clock=args.clock,  # type: ignore[arg-type]
+                                                   auto=args.mavlink is None))
     parser.print_help()
     return 2
 

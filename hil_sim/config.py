@@ -25,6 +25,7 @@ from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
 from firmware_model.supervisor_params import FailsafeConfig
 from hil_sim.emulator.params import EmulatorConfig, FaultConfig
 from hil_sim.timing_params import LoopTimingConfig
+from link.mavlink.config import MavlinkConfig
 from link.params import DrivesConfig
 
 #: Section name -> dataclass. Order is the order of the dumped file.
@@ -38,6 +39,7 @@ SECTIONS: dict[str, type] = {
     "drives": DrivesConfig,
     "emulator": EmulatorConfig,
     "faults": FaultConfig,
+    "mavlink": MavlinkConfig,
 }
 
 
@@ -54,6 +56,7 @@ class RunConfig:
     drives: DrivesConfig = field(default_factory=DrivesConfig)
     emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
+    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
     seed: int = 1
 
     def as_dict(self) -> dict[str, Any]:

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
+import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +56,12 @@ class RunOptions:
     #: Hard cap on the run's length after its start (default: the reference
     #: plus room for arming).
     max_duration_s: float | None = None
+    #: End the run one cycle after the reference's last step (False: hold and
+    #: go on until ``max_duration_s`` or Ctrl-C, as a deployed controller does).
+    end_at_reference_end: bool = True
+    #: MAVLink endpoint url (``udpout:127.0.0.1:14550``, ``tcpin:127.0.0.1:5760``),
+    #: or None for no ground station.
+    mavlink: str | None = None
 
 
 @dataclass(slots=True)
@@ -127,7 +135,8 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     reference = load_reference(config)
     start = initial_pose(config.scenario, reference)
     loop = FirmwareLoop(config.robot, config.controller, config.failsafe, reference, start,
-                        estimator_cfg=config.estimator)
+                        estimator_cfg=config.estimator, cruise_speed_mps=config.scenario.speed_mps,
+                        corner_radius_m=config.scenario.corner_radius_m)
 
     scheduler: LockstepScheduler | FixedRateScheduler
     if options.clock == "sim":
@@ -161,6 +170,9 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     max_cycles = reference.n_steps + arming_cycles + 2
     if options.max_duration_s is not None:
         max_cycles = max(1, math.ceil(options.max_duration_s / period))
+    bridge, endpoint = _open_gcs(config, options, loop, out_dir)
+    stop = threading.Event()
+    restore_signals = _stop_on_signals(stop)
     script = sorted(options.operator_script, key=lambda item: item[0])
     next_request = [0]
     t_first: list[float] = []
@@ -191,7 +203,14 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         if i < len(script) and now_s - t_first[0] >= script[i][0] - 1e-9:
             requests = script[i][1]
             next_request[0] = i + 1
-        out = loop.step(LoopInputs(now_s, feedback, scheduler.consecutive_overruns, requests=requests))
+        if bridge is None:
+            out = loop.step(LoopInputs(now_s, feedback, scheduler.consecutive_overruns, requests=requests))
+        else:
+            requests = _merge_requests(requests, bridge.before_step(now_s))
+            out = loop.step(LoopInputs(now_s, feedback, scheduler.consecutive_overruns,
+                                       bridge.gcs_heartbeat_time_s, bridge.guided_time_s, requests,
+                                       bridge.guided))
+            bridge.after_step(out, feedback)
         plant.act(now_s, out.drive_action, out.wheel_cmd_radps)
         st = out.status
         log = scheduler.timing
@@ -206,11 +225,11 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
         if st.ref_k >= 0 and not truth_known:
             # No truth on a real robot: the estimated errors go to the report instead.
             est_pos_err.append(math.hypot(st.x1_est_m - st.x1d_m, st.x2_est_m - st.x2d_m))
-            est_xte.append(reference.cross_track_error(st.x1_est_m, st.x2_est_m, st.ref_k))
+            est_xte.append(loop.reference.cross_track_error(st.x1_est_m, st.x2_est_m, st.ref_k))
             est_head_err.append(wrap_angle(st.theta_est_rad - st.thetad_rad))
         if st.ref_k >= 0 and truth_known and not remote:
             pe = math.hypot(true_x1 - st.x1d_m, true_x2 - st.x2d_m)
-            ct = reference.cross_track_error(true_x1, true_x2, st.ref_k)
+            ct = loop.reference.cross_track_error(true_x1, true_x2, st.ref_k)
             pos_err.append(pe)
             xte.append(ct)
             head_err.append(wrap_angle(true_th - st.thetad_rad))
@@ -232,7 +251,7 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
             trace.write(row)
         progress.update(max(st.ref_k, 0), now_s - t_first[0], st.state.value, st.law,
                         pe if pe == pe else 0.0, ct if ct == ct else 0.0)
-        if loop.reference_done:
+        if stop.is_set() or (loop.reference_done and options.end_at_reference_end):
             return False
         # Stop early when arming failed, or the robot was disarmed or estopped.
         return not (options.stop_on_disarm and k > 0 and st.state in (State.DISARMED, State.ESTOP)
@@ -242,11 +261,13 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     try:
         timing_log = scheduler.run(cycle, max_cycles)
         # Leave the drives idle at the end (a real robot is not left armed).
-        plant.act(scheduler.now_s() if options.clock == "wall" else timing_log.cycles * period,
-                  _disarm_action(), None)
+        plant.act(scheduler.now_s(), _disarm_action(), None)
     finally:
+        restore_signals()
         progress.done()
         plant.close()
+        if endpoint is not None:
+            endpoint.close()
         if remote:
             assert isinstance(plant, ProcessEmulatedPlant)
             for row in buffered:
@@ -256,7 +277,7 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
                 ref_k = int(row[25])  # type: ignore[call-overload]
                 if ref_k >= 0:  # this cycle was tracked
                     row[21] = math.hypot(tx1 - float(row[9]), tx2 - float(row[10]))  # type: ignore[arg-type]
-                    row[22] = reference.cross_track_error(tx1, tx2, ref_k)
+                    row[22] = loop.reference.cross_track_error(tx1, tx2, ref_k)
                     pos_err.append(row[21])  # type: ignore[arg-type]
                     xte.append(row[22])  # type: ignore[arg-type]
                     head_err.append(wrap_angle(tth - float(row[11])))  # type: ignore[arg-type]
@@ -297,21 +318,65 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     report["timing"]["options"] = scheduler.options_report
     if options.clock == "wall":
         report["wall_time_s"] = wall_s
+    if endpoint is not None and bridge is not None:
+        report["mavlink"] = {"url": endpoint.cfg.url, "signing": endpoint.signing_enabled,
+                             **endpoint.counters, "requests": bridge.requests_seen,
+                             "param_changes": bridge.param_changes}
     report["config"] = config.as_dict()
     outputs = ["report.json", "trace.csv"]
     if not isinstance(plant, IdealPlant):
         outputs.append("can.log")
     if remote:
         outputs += ["emulator.log", "truth.csv", "emulator.json"]
+    if endpoint is not None:
+        outputs.append("telemetry.tlog")
     if options.plot:
         from hil_sim.plot import plot_run
 
-        plot_run(out_dir / "trace.csv", out_dir / "plot.png", reference, timing_log,
+        plot_run(out_dir / "trace.csv", out_dir / "plot.png", loop.reference, timing_log,
                  title=f"{config.scenario.kind}, T = {period} s, {options.plant} plant, {options.clock} clock")
         outputs.append("plot.png")
     report["outputs"] = outputs
     write_report(report, out_dir / "report.json")
     return RunResult(report, out_dir)
+
+
+def _open_gcs(config: RunConfig, options: RunOptions, loop: FirmwareLoop,
+              out_dir: Path) -> tuple[Any, Any]:
+    """The MAVLink endpoint and its bridge to the loop, or (None, None) without ``--mavlink``."""
+    if options.mavlink is None:
+        return None, None
+    from hil_sim.gcs import GcsBridge
+    from link.mavlink import MavlinkEndpoint, ParameterTable, SectionStore
+
+    cfg = replace(config.mavlink, url=options.mavlink)
+    store = SectionStore({"controller": config.controller, "robot": config.robot,
+                          "failsafe": config.failsafe})
+    endpoint = MavlinkEndpoint(cfg, ParameterTable.from_sections(store.sections), apply_params=store.apply,
+                               tlog_path=out_dir / "telemetry.tlog")
+    return GcsBridge(endpoint, store, loop), endpoint
+
+
+def _merge_requests(a: OperatorRequests, b: OperatorRequests) -> OperatorRequests:
+    """One cycle's requests from the script and the ground station together."""
+    if a is NO_REQUESTS:
+        return b
+    return OperatorRequests(arm=a.arm or b.arm, disarm=a.disarm or b.disarm,
+                            mode=b.mode if b.mode is not None else a.mode,
+                            estop=a.estop or b.estop, estop_reset=a.estop_reset or b.estop_reset)
+
+
+def _stop_on_signals(stop: threading.Event) -> Any:
+    """SIGINT/SIGTERM end the run at the next cycle (outputs still written); returns the undo."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def undo() -> None:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    return undo
 
 
 def _disarm_action() -> Any:

@@ -25,11 +25,6 @@ from hil_sim.campaign.simrun import run_sim
 from hil_sim.cli import main
 
 QUICK = [c.name for c in sim_cases(quick=True)]
-HARNESS_STAMP_BUG = ("hil_sim/harness.py stamps the final DISARM with cycles x T in simulated time, which is "
-                     "earlier than the last cycle once slots were skipped (only injected overruns skip them in "
-                     "sim): can.log goes back in time at its last records. Stamping with scheduler.now_s() "
-                     "fixes it.")
-
 
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, dict[str, Any], Path]:
@@ -56,9 +51,7 @@ def test_quick_campaign_writes_json_and_a_table_row_per_case(campaign: tuple[int
                   and all(f["ok"] for f in data["fuzz"]) else 1)
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=HARNESS_STAMP_BUG)) if n == "overruns" else n
-    for n in ["baseline", "baseline_gcs_required", *QUICK]])
+@pytest.mark.parametrize("name", ["baseline", "baseline_gcs_required", *QUICK])
 def test_case_passes_its_expectation(campaign: tuple[int, dict[str, Any], Path], name: str) -> None:
     row = _row(campaign[1], name)
     assert row["pass"], {k: v for k, v in row["checks"].items() if not v}

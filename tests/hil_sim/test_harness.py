@@ -19,6 +19,9 @@ CONTRACT_COLUMNS = ("k", "t_s", "law", "x1_m", "x2_m", "theta_rad", "x1_est_m", 
                     "u1_mps", "u2_radps", "wheel_left_cmd_radps", "wheel_right_cmd_radps")
 
 NO_LIMITS = ["robot.max_wheel_speed_radps=none", "robot.max_wheel_accel_radps2=none"]
+#: The paper's controller as published: none of the improvements of issue 7.
+PAPER_AS_PUBLISHED = ["controller.local_origin=false", "controller.rejoin=false",
+                      "controller.time_scaling=false"]
 
 
 def _run(tmp_path: Path, name: str, overrides: list[str], *, plant: str = "ideal") -> dict:
@@ -56,7 +59,7 @@ def test_run_cli_ideal_sim_writes_report_and_trace_with_contract_names(tmp_path:
 @pytest.mark.parametrize("kind", ["circle", "figure8"])
 def test_ideal_plant_without_limits_tracks_to_rounding_from_an_offset(tmp_path: Path, kind: str) -> None:
     report = _run(tmp_path, kind, [f"scenario.kind={kind}", "scenario.initial_offset_x2_m=0.1",
-                                   *NO_LIMITS])
+                                   *NO_LIMITS, *PAPER_AS_PUBLISHED])
     assert report["completed"]
     assert report["tracking"]["final_position_error_m"] < 1e-9
     assert report["commutation"]["switches"] < 50
@@ -65,7 +68,8 @@ def test_ideal_plant_without_limits_tracks_to_rounding_from_an_offset(tmp_path: 
 def test_ideal_plant_on_a_line_keeps_the_lateral_offset(tmp_path: Path) -> None:
     # Theorem 4.7 case 1: w_tilde is active on a straight line and the
     # cross-track offset is never corrected (equations.md).
-    report = _run(tmp_path, "line", ["scenario.kind=line", "scenario.initial_offset_x2_m=0.1", *NO_LIMITS])
+    report = _run(tmp_path, "line", ["scenario.kind=line", "scenario.initial_offset_x2_m=0.1", *NO_LIMITS,
+                                     *PAPER_AS_PUBLISHED])
     assert report["tracking"]["final_cross_track_error_m"] == pytest.approx(0.1, abs=1e-9)
 
 
