@@ -63,7 +63,10 @@ class ControllerConfig:
     rejoin_lateral_accel_mps2: float = 0.8
     rejoin_min_time_s: float = 0.5
     time_scaling: bool = False
-    time_scaling_margin: float = 1.0
+    # 10 % of each limit held back for what the model (6) does not predict
+    # (the drives' lag, noise); the grid search preferred 1.0 by 3 % RMS at
+    # the price of twice the clipped steps (docs/controllers.md).
+    time_scaling_margin: float = 0.9
     # Peers (firmware_model.peers; gains chosen by hil_sim.bench.tuning).
     kanayama_gains: tuple[float, float, float] = (4.0, 100.0, 14.0)
     pure_pursuit_lookahead_m: float = 0.05

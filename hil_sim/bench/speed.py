@@ -13,7 +13,7 @@ Measured, on one core (one process, no workers), on the default scenario
   python-can's virtual bus (:class:`hil_sim.plants.EmulatedPlant`, lockstep,
   its ``can.log`` written), at T = 0.01 and 0.05 s; and the same through the
   whole harness (:func:`hil_sim.harness.run`: plus the trace, the truth and
-  the metrics per cycle);
+  the metrics per cycle); best of 3 runs;
 - **peak memory**: ``tracemalloc`` peak of a full-stack run, and the
   process's peak RSS (``resource.getrusage``);
 - **profile**: ``cProfile`` of the full stack at T = 0.01 s, the functions
@@ -129,6 +129,7 @@ def full_stack_loop(cfg: RunConfig, out_dir: Path) -> tuple[int, float]:
     start = initial_pose(cfg.scenario, reference)
     loop = FirmwareLoop(cfg.robot, cfg.controller, cfg.failsafe, reference, start)
     now = [0.0]
+    out_dir.mkdir(parents=True, exist_ok=True)
     plant = EmulatedPlant(cfg, "virtual", start, out_dir, lockstep=True, clock=lambda: now[0])
     max_cycles = reference.n_steps + int(2.0 / T)
     cycles = 0
@@ -150,20 +151,28 @@ def full_stack_loop(cfg: RunConfig, out_dir: Path) -> tuple[int, float]:
     return cycles, wall
 
 
-def full_stack(period_s: float, duration_s: float) -> dict[str, Any]:
-    """Throughput of the lean full stack and of the whole harness at one period."""
+def full_stack(period_s: float, duration_s: float, repeats: int) -> dict[str, Any]:
+    """Throughput of the lean full stack and of the whole harness at one period.
+
+    Each is the best of ``repeats`` runs (the least disturbed by whatever else
+    the machine is doing).
+    """
     cfg = _full_stack_config(period_s, duration_s)
     tmp = Path(tempfile.mkdtemp(prefix="difftrack-speed-"))
+    wall = h_wall = float("inf")
     try:
-        cycles, wall = full_stack_loop(cfg, tmp)
-        t0 = time.perf_counter()
-        rep = harness_run(cfg, RunOptions(plant="realistic", clock="sim", out_dir=tmp / "harness",
-                                          progress=False, plot=False)).report
-        h_wall = time.perf_counter() - t0
+        for i in range(repeats):
+            cycles, w = full_stack_loop(cfg, tmp / f"loop{i}")
+            wall = min(wall, w)
+            t0 = time.perf_counter()
+            rep = harness_run(cfg, RunOptions(plant="realistic", clock="sim", out_dir=tmp / f"harness{i}",
+                                              progress=False, plot=False)).report
+            h_wall = min(h_wall, time.perf_counter() - t0)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     h_cycles = rep["timing"]["cycles"]
-    return {"period_s": period_s, "cycles": cycles, "wall_s": wall, "cycles_per_s": cycles / wall,
+    return {"period_s": period_s, "repeats": repeats, "cycles": cycles, "wall_s": wall,
+            "cycles_per_s": cycles / wall,
             "emulator_substeps_per_cycle": round(period_s / cfg.emulator.substep_s),
             "harness_cycles": h_cycles, "harness_wall_s": h_wall,
             "harness_cycles_per_s": h_cycles / h_wall}
@@ -235,7 +244,7 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
     stack = []
     for T in FULL_STACK_PERIODS:
         say(f"full stack, T = {T} s")
-        stack.append(full_stack(T, duration))
+        stack.append(full_stack(T, duration, repeats=1 if quick else 3))
     say("peak memory")
     memory = peak_memory(duration)
     say("profile")
@@ -278,7 +287,8 @@ def markdown(doc: dict[str, Any]) -> str:
     out += ["", f"Target: median below {tgt['controller_compute_median_us']:.0f} us for every controller: "
             f"{'met' if worst['compute_median_us'] < tgt['controller_compute_median_us'] else 'MISSED'} "
             f"(slowest median: {worst['controller']}, {worst['compute_median_us']:.1f} us).", "",
-            "## Full stack, lockstep (paper+improved, emulated ODrives on the virtual CAN bus)", "",
+            "## Full stack, lockstep (paper+improved, emulated ODrives on the virtual CAN bus; "
+            "best of 3 runs)", "",
             "| T (s) | emulator sub-steps / cycle | loop + plant (cycles/s) | whole harness, with trace "
             "and metrics (cycles/s) |", "|---|---|---|---|"]
     for s in doc["full_stack"]:

@@ -93,7 +93,7 @@ def targets(doc: dict[str, Any]) -> list[str]:
     if wins or losses:
         n = len(wins) + len(losses)
         out.append(f"- **Improved paper controller lowest RMS cross-track on curved scenarios, T >= 0.05 s, "
-                   f"realistic plant**: {'met' if not losses else 'MISSED'} in {len(wins)} of {n} cells.")
+                   f"realistic plant**: {'met' if not losses else 'MISSED'}: lowest in {len(wins)} of {n} cells.")
         if losses:
             out.append("  Lost: " + "; ".join(losses) + ".")
         if wins:
