@@ -48,7 +48,13 @@ class RunConfig:
     """The whole configuration of a run, one validated section per component."""
 
     robot: RobotConfig = field(default_factory=RobotConfig)
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    #: The paper's controller with the improvements of docs/controllers.md on
+    #: (local origin, re-join, time scaling): what a robot should run. The
+    #: paper as published is ``--set controller.local_origin=false
+    #: --set controller.rejoin=false --set controller.time_scaling=false``
+    #: (and ``ControllerConfig()`` in code).
+    controller: ControllerConfig = field(default_factory=lambda: ControllerConfig(
+        local_origin=True, rejoin=True, time_scaling=True))
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)

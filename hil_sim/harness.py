@@ -289,6 +289,9 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     report: dict[str, Any] = {
         "scenario": config.scenario.kind,
         "controller": config.controller.law,
+        "controller_improvements": [name for name in ("local_origin", "rejoin", "time_scaling")
+                                    if config.controller.law == "paper"
+                                    and getattr(config.controller, name)],
         "period_s": period,
         "steps": len(pos_err) if truth_known else len(est_pos_err),
         "plant": options.plant,
@@ -406,7 +409,10 @@ def summary_table(report: dict[str, Any]) -> str:
     tr = report["tracking"] or report["estimated_tracking"]
     est = "" if report["tracking"] else " (estimated: odometry)"
     rows = [
-        ("scenario / controller", f"{report['scenario']} / {report['controller']}, T = {report['period_s']} s"),
+        ("scenario / controller", f"{report['scenario']} / {report['controller']}"
+                                  + (f" + {', '.join(report['controller_improvements'])}"
+                                     if report.get("controller_improvements") else "")
+                                  + f", T = {report['period_s']} s"),
         ("plant / clock", f"{report['plant']} / {report['clock']}" + (f" on {report['bus']}" if report.get("bus") else "")),
         ("steps tracked", f"{report['steps']}" + ("" if report["completed"] else "  (NOT completed)")),
         ("position error rms / max / final" + est, f"{tr['rms_position_error_m']:.4g} / {tr['max_position_error_m']:.4g} / "
