@@ -171,6 +171,7 @@ class FirmwareLoop:
         self.saturated_steps = 0
         self.auto_steps = 0
         self.odometry_reorigins = 0
+        self._tracked_prev = 0.0
         self._reorigin_pending = False
         self._hb_gap_s = failsafe_cfg.heartbeat_timeout_s or 0.35
         self._last_angles: tuple[float, float] | None = None
@@ -239,13 +240,18 @@ class FirmwareLoop:
         if state is State.AUTO and not self.reference_done:
             if self._prev_state is not State.AUTO:
                 self._ref_k = 0
+                self._tracked_prev = 0.0
                 self.controller.reset(x1, x2, th)
                 self.limiter.reset(*self._prev_cmd)
             else:
                 self._ref_k += max(1, round(dt / period))
             tracked_k = self._ref_k
             ref = self.reference
-            if self._ref_k >= ref.n_steps:
+            # A mission ends when the path's own (possibly re-timed) clock has
+            # reached its end, so a slowed reference is still driven to the
+            # last waypoint (at most 3x its nominal time); a scenario ends on time.
+            end_k = self._tracked_prev if self.mission is not None else self._ref_k
+            if end_k >= ref.n_steps or self._ref_k >= 3 * ref.n_steps:
                 self.reference_done = True
             else:
                 out = self.controller.step(self._ref_k, x1, x2, th, ref)
@@ -263,6 +269,8 @@ class FirmwareLoop:
                 ref_pose = ref.pose(self._ref_k) if out.reference_pose is None else out.reference_pose
                 if out.reference_step is not None:
                     tracked_k = int(out.reference_step)
+                self._tracked_prev = (out.reference_step if out.reference_step is not None
+                                      else self._ref_k)
                 self.auto_steps += 1
                 self.saturated_steps += saturated
         if self.reference_done and state is State.AUTO:

@@ -72,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run directory (default: ./runs/<timestamp>/)")
     run.add_argument("--no-progress", action="store_true", help="no live progress line")
     run.add_argument("--no-plot", action="store_true", help="skip plot.png")
+    run.add_argument("--arm-auto", action="store_true",
+                     help="with --mavlink: still arm and follow the scenario at once (as without it)")
     _add_gcs_args(run)
     _add_config_args(run)
 
@@ -157,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 2
         return run_and_report(config, _run_options(args, plant=args.plant, clock=args.clock,  # type: ignore[arg-type]
-                                                   auto=args.mavlink is None))
+                                                   auto=args.mavlink is None or args.arm_auto))
     parser.print_help()
     return 2
 

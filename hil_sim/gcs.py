@@ -39,6 +39,9 @@ from link.mavlink import (
     VehicleStatus,
 )
 
+#: Shortest time between two cross-track estimates for telemetry (s).
+XTE_REFRESH_S = 0.05
+
 _MODE_OF_STATE = {State.AUTO: MODE_AUTO, State.GUIDED: MODE_GUIDED, State.HOLD: MODE_HOLD,
                   State.FAILSAFE: MODE_HOLD, State.ESTOP: MODE_HOLD}
 _MODE_NUMBERS = {Mode.HOLD: MODE_HOLD, Mode.AUTO: MODE_AUTO, Mode.GUIDED: MODE_GUIDED}
@@ -78,6 +81,8 @@ class GcsBridge:
         self._guided_time: float | None = None
         self._last_law = "none"
         self._done_said = False
+        self._xte: float | None = None
+        self._xte_time_s = 0.0
         self._angle0: tuple[float, float] | None = None
         self.requests_seen = 0
         self.param_changes = 0
@@ -189,12 +194,18 @@ class GcsBridge:
         a0 = self._angle0 or (left.wheel_angle_rad, right.wheel_angle_rad)
         mode = _MODE_OF_STATE.get(state, _MODE_NUMBERS[self.loop.supervisor.selected_mode])
         tracking = st.ref_k >= 0
+        if not tracking:
+            self._xte = None
+        elif self._xte is None or st.t_s - self._xte_time_s >= XTE_REFRESH_S:
+            # The path search costs more than the rest of the status: at most 20 Hz
+            # (the NAV_CONTROLLER_OUTPUT stream is 5 Hz by default).
+            self._xte, self._xte_time_s = self.loop.cross_track_estimate, st.t_s
         self._status = VehicleStatus(
             armed=state in ARMED_STATES, mode=mode, booting=False,
             failsafe=state is State.FAILSAFE, estop=state is State.ESTOP,
             x1_m=_finite(st.x1_est_m), x2_m=_finite(st.x2_est_m), theta_rad=_finite(st.theta_est_rad),
             speed_mps=_finite(st.u1_mps), yaw_rate_radps=_finite(st.u2_radps),
-            cross_track_error_m=self.loop.cross_track_estimate if tracking else None,
+            cross_track_error_m=self._xte,
             law_error=(st.e1_comp if st.law == "complementary" else st.e1_full) if tracking else None,
             reference_heading_rad=st.thetad_rad if tracking else None,
             target_x1_m=None, target_x2_m=None,
