@@ -225,7 +225,7 @@ class FirmwareLoop:
         # 3. supervisor: staleness, drive state, failsafes, operator requests.
         sup = self.supervisor.step(SupervisorInput(
             now, inp.drives, inp.consecutive_overruns, inp.gcs_heartbeat_time_s,
-            inp.guided_setpoint_time_s, inp.requests))
+            inp.guided_setpoint_time_s, inp.requests, self._prev_cmd))
         state = sup.state
 
         # 4.-6. reference, control law and limits, only while following.

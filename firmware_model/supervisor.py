@@ -2,7 +2,8 @@
 
 A pure state machine (no clock, no bus): each cycle the loop hands it one
 frozen :class:`SupervisorInput` (the time, both drives' feedback, the overrun
-count, the ground-station and guided-setpoint times, the operator's requests)
+count, the ground-station and guided-setpoint times, the operator's requests,
+the wheel command streamed since the previous cycle)
 and gets one frozen :class:`SupervisorOutput`: the state, what the drives must
 be told this cycle (:class:`DriveAction`), where the wheel command comes from
 (:class:`Motion`), the active failsafe triggers and the transitions
@@ -28,7 +29,7 @@ import math
 from dataclasses import dataclass
 
 from firmware_model.feedback import AXIS_STATE_CLOSED_LOOP_CONTROL, DriveFeedback
-from firmware_model.supervisor_params import FailsafeConfig
+from firmware_model.supervisor_params import ENCODER_FROZEN_EPSILON_RAD, FailsafeConfig
 
 SIDES = ("left", "right")
 
@@ -128,6 +129,11 @@ class SupervisorInput:
         Receive time of the newest guided setpoint, ``None`` if none.
     requests
         Operator requests that arrived this cycle.
+    commanded_radps
+        The (left, right) wheel speed streamed to the drives since the
+        previous cycle (the loop's previous command; (0, 0) after a cycle
+        with none). ``None``: not known, and ``encoder_frozen_<side>``
+        cannot fire.
     """
 
     now_s: float
@@ -136,6 +142,7 @@ class SupervisorInput:
     gcs_heartbeat_time_s: float | None = None
     guided_setpoint_time_s: float | None = None
     requests: OperatorRequests = NO_REQUESTS
+    commanded_radps: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -188,8 +195,68 @@ def _age(now_s: float, time_s: float | None) -> str:
     return "never received" if time_s is None else f"{now_s - time_s:.3f} s old"
 
 
+class FrozenEncoderWatch:
+    """How long each wheel angle has stood still while the wheel was commanded to turn.
+
+    The history behind ``encoder_frozen_<side>``: per drive, the cycle time
+    at which the wheel angle last changed (by at least
+    :data:`~firmware_model.supervisor_params.ENCODER_FROZEN_EPSILON_RAD`
+    from the angle at the previous change, so a slow creep still adds up),
+    and the time since which the streamed command has stayed above the
+    threshold in magnitude. A command first seen above it in a cycle counts
+    from the previous cycle, when it was sent. Pure: time is an argument.
+    """
+
+    def __init__(self) -> None:
+        self._angle_rad = [math.nan, math.nan]
+        self._changed_s: list[float | None] = [None, None]
+        self._cmd_since_s: list[float | None] = [None, None]
+        self._prev_now_s: float | None = None
+        self._frozen_s = (0.0, 0.0)
+
+    @property
+    def frozen_s(self) -> tuple[float, float]:
+        """(left, right) durations as of the last :meth:`update` (0 when not frozen)."""
+        return self._frozen_s
+
+    def update(self, now_s: float, drives: tuple[DriveFeedback, DriveFeedback],
+               commanded_radps: tuple[float, float] | None, min_cmd_radps: float) -> tuple[float, float]:
+        """Take one cycle's angles and command; return the (left, right) frozen durations.
+
+        A duration is the time over which the angle has not changed although
+        every command streamed meanwhile exceeded ``min_cmd_radps`` in
+        magnitude; 0 when the command is below the threshold, unknown or not
+        finite. A non-finite angle counts as a change (no evidence of a
+        freeze; ``encoder_invalid_<side>`` covers it); a non-finite time
+        gives zeros and leaves the history as it was.
+        """
+        if not math.isfinite(now_s):
+            self._frozen_s = (0.0, 0.0)
+            return self._frozen_s
+        out = [0.0, 0.0]
+        for i, fb in enumerate(drives):
+            angle = fb.wheel_angle_rad
+            changed_s = self._changed_s[i]
+            if changed_s is None or not abs(angle - self._angle_rad[i]) < ENCODER_FROZEN_EPSILON_RAD:
+                self._angle_rad[i] = angle
+                self._changed_s[i] = changed_s = now_s
+            cmd = math.nan if commanded_radps is None else commanded_radps[i]
+            if abs(cmd) > min_cmd_radps:  # False for NaN
+                if self._cmd_since_s[i] is None:
+                    self._cmd_since_s[i] = now_s if self._prev_now_s is None else self._prev_now_s
+                since = self._cmd_since_s[i]
+                assert since is not None
+                out[i] = max(0.0, now_s - max(changed_s, since))
+            else:
+                self._cmd_since_s[i] = None
+        self._prev_now_s = now_s
+        self._frozen_s = (out[0], out[1])
+        return self._frozen_s
+
+
 def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
-                      require_closed_loop: bool) -> list[Trigger]:
+                      require_closed_loop: bool,
+                      encoder_frozen_s: tuple[float, float] = (0.0, 0.0)) -> list[Trigger]:
     """Evaluate every failsafe trigger against one cycle's input.
 
     Parameters
@@ -201,6 +268,11 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
     require_closed_loop
         Also flag drives not in CLOSED_LOOP_CONTROL (true while armed, false
         while arming).
+    encoder_frozen_s
+        How long each (left, right) wheel angle has stood still under a
+        command above ``encoder_frozen_min_cmd_radps``
+        (:attr:`FrozenEncoderWatch.frozen_s`); zeros (the default) never
+        trigger ``encoder_frozen_<side>``.
 
     Returns
     -------
@@ -212,6 +284,8 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
     -----
     Non-finite wheel estimates (``encoder_invalid_<side>``) always trigger:
     that check has no parameter because no setting makes NaN usable.
+    ``encoder_frozen_<side>`` is not reported while ``encoder_stale_<side>``
+    is: estimates that stopped coming are stale, not frozen.
     """
     now = inp.now_s
     out: list[Trigger] = []
@@ -221,9 +295,16 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
             out.append((f"heartbeat_lost_{side}",
                         f"{side} drive heartbeat {_age(now, fb.heartbeat_time_s)} (limit {hb} s)"))
         enc = config.encoder_timeout_s
-        if enc is not None and _stale(now, fb.encoder_time_s, enc):
+        stale = enc is not None and _stale(now, fb.encoder_time_s, enc)
+        if stale:
             out.append((f"encoder_stale_{side}",
                         f"{side} encoder estimates {_age(now, fb.encoder_time_s)} (limit {enc} s)"))
+        frozen_limit, frozen = config.encoder_frozen_timeout_s, encoder_frozen_s[SIDES.index(side)]
+        # 1e-9 s: a duration of whole periods equal to the limit trips whatever the rounding.
+        if frozen_limit is not None and not stale and frozen >= frozen_limit - 1e-9:
+            out.append((f"encoder_frozen_{side}",
+                        f"{side} wheel angle unchanged for {frozen:.3f} s while commanded above "
+                        f"{config.encoder_frozen_min_cmd_radps} rad/s (limit {frozen_limit} s)"))
         if not (math.isfinite(fb.wheel_angle_rad) and math.isfinite(fb.wheel_speed_radps)):
             out.append((f"encoder_invalid_{side}", f"{side} encoder estimates are not finite"))
         if config.drive_fault_check:
@@ -293,6 +374,7 @@ class Supervisor:
         self._failsafe_names: tuple[str, ...] = ()
         self._events: list[Event] = []
         self._now_s = 0.0
+        self._frozen_watch = FrozenEncoderWatch()
 
     @property
     def state(self) -> State:
@@ -307,6 +389,11 @@ class Supervisor:
     def reconfigure(self, config: FailsafeConfig) -> None:
         """Use ``config`` from the next :meth:`step` on (a parameter change between cycles)."""
         self._cfg = config
+
+    @property
+    def encoder_frozen_s(self) -> tuple[float, float]:
+        """(left, right) time each wheel angle has stood still under a command, as of the last step."""
+        return self._frozen_watch.frozen_s
 
     @property
     def selected_mode(self) -> Mode:
@@ -334,6 +421,8 @@ class Supervisor:
         """Advance one cycle; never raises on bad feedback values."""
         self._events = []
         self._now_s = inp.now_s
+        self._frozen_watch.update(inp.now_s, inp.drives, inp.commanded_radps,
+                                  self._cfg.encoder_frozen_min_cmd_radps)
         req = inp.requests
         triggers: tuple[str, ...] = ()
         if req.estop:
@@ -456,7 +545,8 @@ class Supervisor:
 
     def _step_armed(self, inp: SupervisorInput) -> tuple[DriveAction, Motion, tuple[str, ...]]:
         req = inp.requests
-        found = failsafe_triggers(self._cfg, inp, require_closed_loop=True)
+        found = failsafe_triggers(self._cfg, inp, require_closed_loop=True,
+                                  encoder_frozen_s=self._frozen_watch.frozen_s)
         names = tuple(n for n, _ in found)
         if self._state is State.FAILSAFE:
             if names != self._failsafe_names:

@@ -16,6 +16,11 @@ from firmware_model.config import Violations, check, finite_positive, raise_if
 
 FAILSAFE_ACTIONS = ("hold", "disarm", "estop")
 
+#: A wheel angle that changed by less than this (rad) counts as unchanged for
+#: ``encoder_frozen_<side>``: far below one count (2 pi / 8192 = 7.7e-4 rad at
+#: the motor), far above float rounding of a continuous angle of ~1e4 rad.
+ENCODER_FROZEN_EPSILON_RAD = 1e-9
+
 
 def _optional_positive(value: object) -> bool:
     return value is None or finite_positive(value)
@@ -73,6 +78,20 @@ class FailsafeConfig:
         let the controller accelerate), so that the robot is stopped within
         the trigger's timeout plus two periods from 12 rad/s at T = 0.05 s;
         ``None``: use ``robot.max_wheel_accel_radps2``.
+    encoder_frozen_timeout_s
+        While armed, a drive whose wheel angle has not changed at all (by
+        more than :data:`ENCODER_FROZEN_EPSILON_RAD`) for this long, although
+        the wheel speed streamed to it exceeded ``encoder_frozen_min_cmd_radps``
+        in magnitude over that whole time, triggers ``encoder_frozen_<side>``:
+        frames that keep coming with a frozen value (a stuck encoder task, a
+        stalled or blocked wheel). Default 0.2 s = 4 periods at T = 0.05 s;
+        ``None`` disables it.
+    encoder_frozen_min_cmd_radps
+        The command magnitude above which a wheel must be seen to move.
+        Default 1.0 rad/s: at 8192 counts per turn that is ~1300 counts/s,
+        ~260 counts over the default timeout, so an unchanged angle is no
+        quantisation effect (and a wheel the drive is still accelerating
+        from rest moves well before that).
     command_retry_s
         While DISARMED or in ESTOP, a drive whose heartbeat still shows
         CLOSED_LOOP_CONTROL gets the IDLE (or Estop) request again, at most
@@ -91,14 +110,16 @@ class FailsafeConfig:
     arming_timeout_s: float = 1.0
     command_retry_s: float = 0.2
     stop_decel_radps2: float | None = 150.0
+    encoder_frozen_timeout_s: float | None = 0.2
+    encoder_frozen_min_cmd_radps: float = 1.0
 
     def __post_init__(self) -> None:
         v: Violations = []
         for name in ("encoder_timeout_s", "heartbeat_timeout_s", "battery_low_v", "guided_timeout_s",
-                     "stop_decel_radps2"):
+                     "stop_decel_radps2", "encoder_frozen_timeout_s"):
             check(v, name, _optional_positive(getattr(self, name)),
                   f"must be > 0 or absent (disabled), got {getattr(self, name)!r}")
-        for name in ("gcs_timeout_s", "arming_timeout_s", "command_retry_s"):
+        for name in ("gcs_timeout_s", "arming_timeout_s", "command_retry_s", "encoder_frozen_min_cmd_radps"):
             check(v, name, finite_positive(getattr(self, name)), f"must be > 0, got {getattr(self, name)!r}")
         m = self.max_consecutive_overruns
         check(v, "max_consecutive_overruns",

@@ -311,8 +311,10 @@ class CampaignLoop(FirmwareLoop):
             gcs_t = self.endpoint.gcs_last_seen_s
         probe = SupervisorInput(now, inp.drives, inp.consecutive_overruns, gcs_t,
                                 inp.guided_setpoint_time_s, NO_REQUESTS)
-        triggers = tuple(name for name, _ in failsafe_triggers(self.supervisor.config, probe,
-                                                                require_closed_loop=True))
+        # The frozen-encoder history lives in the supervisor: its last cycle's view.
+        triggers = tuple(name for name, _ in failsafe_triggers(
+            self.supervisor.config, probe, require_closed_loop=True,
+            encoder_frozen_s=self.supervisor.encoder_frozen_s))
         request = self.operator.decide(now, self.supervisor.state, triggers, inp.drives)
         out = super().step(dataclasses.replace(
             inp, gcs_heartbeat_time_s=gcs_t, requests=inp.requests if request is None else request))

@@ -24,6 +24,9 @@ def test_failsafe_defaults_match_the_documented_values():
     assert (c.arming_timeout_s, c.command_retry_s) == (1.0, 0.2)
     # stops 12 rad/s within 2 periods of 0.05 s: 12 / 0.1 = 120 <= 150 rad/s^2
     assert c.stop_decel_radps2 == 150.0
+    # frozen encoder: 4 periods of T = 0.05 s; 1 rad/s is ~1300 counts/s at 8192 counts/turn
+    assert c.encoder_frozen_timeout_s == pytest.approx(4 * 0.05)
+    assert c.encoder_frozen_min_cmd_radps == 1.0
 
 
 @pytest.mark.parametrize(("key", "value"), [
@@ -39,6 +42,10 @@ def test_failsafe_defaults_match_the_documented_values():
     ("max_consecutive_overruns", True),
     ("failsafe_action", "brake"),
     ("drive_fault_check", 1),
+    ("encoder_frozen_timeout_s", 0.0),
+    ("encoder_frozen_min_cmd_radps", 0.0),
+    ("encoder_frozen_min_cmd_radps", math.nan),
+    ("encoder_frozen_min_cmd_radps", None),
 ])
 def test_failsafe_bad_value_raises_parameter_error_naming_key(key, value):
     with pytest.raises(ParameterError) as info:
@@ -47,7 +54,8 @@ def test_failsafe_bad_value_raises_parameter_error_naming_key(key, value):
 
 
 @pytest.mark.parametrize("key", ["encoder_timeout_s", "heartbeat_timeout_s", "battery_low_v",
-                                 "guided_timeout_s", "max_consecutive_overruns"])
+                                 "guided_timeout_s", "max_consecutive_overruns",
+                                 "encoder_frozen_timeout_s"])
 def test_failsafe_none_disables_trigger(key):
     assert getattr(FailsafeConfig(**{key: None}), key) is None
 
