@@ -341,8 +341,11 @@ def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -
     row["stop"]["what"] = "the controller's wheel command (the emulated wheels died with the process)"
     checks["command at zero within bound"] = row["stop"]["within_physical_bound"]
     hb = heartbeats(c_frames, sent=False)
-    before = [h for h in hb if h[0] <= t_kill]
-    after = [h for h in hb if h[0] > t_kill]
+    # The controller stamps a frame when its cycle drains the bus: a heartbeat the old emulator sent just
+    # before the kill can carry a stamp up to one (late) period after it. Such a frame is not the new drive's.
+    in_flight_s = t_kill + period + late
+    before = [h for h in hb if h[0] <= in_flight_s]
+    after = [h for h in hb if h[0] > in_flight_s]
     gap = (after[0][0] - before[-1][0]) if before and after else None
     # Log stamps have microsecond resolution: the arming frames of the operator's cycle print just below it.
     tx_moving = [k for k, t in _tx(c_frames) if t_e2 <= t < t_arm_req - 1e-5 and moves_robot(k)]
