@@ -178,20 +178,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 NOTES = (
-    "- *Stopping takes time.* Issue 8 asks for zero wheel speed within the timeout + 2T. A wheel at w rad/s "
-    "cannot stop in less than w / a (a = 60 rad/s^2, the stop ramp; the drives' coast-down is 62.8 rad/s^2), "
-    "which at the figure-eight's 6-12 rad/s is 0.1-0.2 s, 2-4 periods, on top of detection (up to the timeout "
-    "+ T, the staleness being seen at the next cycle). Rows that stop from speed therefore miss the issue's "
-    "bound and are judged on the physical one; both figures are in the table. A separate, higher failsafe "
-    "deceleration (e.g. `failsafe.stop_decel_radps2`) would bring them closer.",
-    "- *Frozen encoder estimates* are not detected: the frames keep coming, only their value is stale, and no "
-    "trigger compares the commanded with the measured wheel speed (docs/supervisor.md, \"not covered yet\"). "
-    "A 1 s freeze stays in the lane; a longer one would not be caught.",
+    "- *Stopping takes time.* Issue 8 asks for zero wheel speed within the timeout + 2T. Detection itself takes "
+    "up to the timeout + T (staleness is seen at the next cycle), and a wheel at w rad/s cannot stop in less "
+    "than w / a: the failsafe ramp asks for 150 rad/s^2 (`failsafe.stop_decel_radps2`), the emulated drive "
+    "brakes at most at its 20 turns/s^2 = 125.7 rad/s^2 acceleration limit, and a drive that disarmed (its "
+    "watchdog) coasts down at 62.8 rad/s^2. From the figure-eight's 6-9 rad/s that is 0.05-0.15 s, so rows "
+    "that stop from speed can miss the issue's bound by a few tens of ms; they are judged on the physical "
+    "bound (the issue's plus w_max / a); both figures are in the table.",
+    "- *Frozen encoder estimates* (frames still arriving, values stale) are caught by `encoder_frozen_<side>`: "
+    "an angle unchanged for `failsafe.encoder_frozen_timeout_s` while the streamed command exceeds "
+    "`failsafe.encoder_frozen_min_cmd_radps`.",
     "- *Corrupted payloads* are harsher than a real bus, whose CRC catches them: a heartbeat whose state byte "
     "still decodes (8 -> 10) trips `drive_not_closed_loop_*`, which stops the robot (the safe direction).",
-    "- *Delays up to 2T*: the drive client stamps feedback when it is taken from the bus, so a delayed encoder "
-    "frame looks fresh; a failsafe fires only when a whole period passes without one (`encoder_timeout_s` "
-    "= 0.05 s = T by default, so an age of exactly one period trips or not by floating-point rounding).",
+    "- *Delays up to 2T*: in lockstep a delayed frame is released at the next bus call, so an encoder frame "
+    "held back looks fresher than it is; a failsafe fires only when `failsafe.encoder_timeout_s` (0.1 s) "
+    "passes without one.",
     "- *Resuming* after a mid-path stop restarts the reference at its step 0 (the loop's rule for entering "
     "AUTO), so the resumed robot first drives back to the start; tracking figures after a resume include that.",
     "- *Process cases* widen the staleness limits (encoder 0.2 s, heartbeat 0.5 s) because the machine is "
@@ -200,8 +201,8 @@ NOTES = (
     "- *Overruns* are injected (one slot skipped after every cycle for 0.5 s in the lockstep scheduler): "
     "simulated time cannot overrun by itself.",
     "- *Ground station*: the real MAVLink endpoint, fed HEARTBEATs of a simulated GCS over an in-memory "
-    "transport by the campaign's loop wrapper (the harness's `--mavlink` wiring was not in place when this "
-    "campaign was written).",
+    "transport by the campaign's loop wrapper (`difftrack run --mavlink` with MAVProxy is tested "
+    "separately, tests/hil_sim/test_mavproxy_e2e.py).",
 )
 
 
