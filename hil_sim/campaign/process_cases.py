@@ -233,7 +233,10 @@ def run_controller_restart(case: Case, out_dir: Path, *, quick: bool, port: int)
                        "detect_timeout_s": watchdog, "detect_bound_s": watchdog + 2 * period}
     first_state = trace2[0]["state"] if trace2 else None
     refused = [e for e in events2 if "arming refused" in e["reason"] and "error" in e["reason"]]
-    e_rx_after = [k for k, t in _rx(e_frames) if t_kill <= t < t_arm - 1e-5]
+    # The emulator stamps a frame at the sub-step it handles it in (rounded
+    # down, up to one sub-step before its arrival): frames stamped within two
+    # sub-steps before the ARMING event are that cycle's arming frames.
+    e_rx_after = [k for k, t in _rx(e_frames) if t_kill <= t < t_arm - 2.0 * config.emulator.substep_s]
     moving_cmds = sum(1 for k in e_rx_after if moves_robot(k))
     moving_truth = [r for r in truth if row["stop"]["t_zero_s"] is not None and
                     row["stop"]["t_zero_s"] <= r[0] < t_arm and (abs(r[4]) >= ZERO_RADPS or abs(r[5]) >= ZERO_RADPS)]
