@@ -140,8 +140,10 @@ class FirmwareLoop:
 
     Notes
     -----
-    The reference restarts at step 0 each time AUTO is entered from another
-    state, and the controller is reset then from the estimated pose at rest.
+    The first time AUTO is entered (and after a new or restarted mission) the
+    reference starts at step 0; re-entering AUTO after a stop (HOLD, a
+    failsafe, a re-arm) resumes it at the step the robot had tracked when it
+    stopped. Each time, the controller is reset from the estimated pose at rest.
     When the reference's last step has been tracked, :attr:`reference_done`
     becomes true and the loop holds (decelerates to zero) from then on.
     """
@@ -172,6 +174,7 @@ class FirmwareLoop:
         self.auto_steps = 0
         self.odometry_reorigins = 0
         self._tracked_prev = 0.0
+        self._restart_path = True
         self._reorigin_pending = False
         self._hb_gap_s = failsafe_cfg.heartbeat_timeout_s or 0.35
         self._last_angles: tuple[float, float] | None = None
@@ -239,8 +242,14 @@ class FirmwareLoop:
         tracked_k = self._ref_k
         if state is State.AUTO and not self.reference_done:
             if self._prev_state is not State.AUTO:
-                self._ref_k = 0
-                self._tracked_prev = 0.0
+                # Entering AUTO: a new path starts at step 0; an unfinished one
+                # resumes where the robot was on it when it stopped (the
+                # tracked, possibly re-timed, step), from rest.
+                if self._restart_path:
+                    self._ref_k, self._tracked_prev = 0, 0.0
+                    self._restart_path = False
+                else:
+                    self._ref_k = int(self._tracked_prev)
                 self.controller.reset(x1, x2, th)
                 self.limiter.reset(*self._prev_cmd)
             else:
@@ -384,7 +393,8 @@ class FirmwareLoop:
         self.mission = mission
         self.reference = mission.reference
         self.reference_done = False
-        self._prev_state = State.DISARMED  # the next AUTO cycle starts the path at step 0
+        self._prev_state = State.DISARMED
+        self._restart_path = True  # the next AUTO cycle starts the path at step 0
         return None
 
     def restart_mission(self) -> str | None:

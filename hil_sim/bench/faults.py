@@ -193,8 +193,8 @@ NOTES = (
     "- *Delays up to 2T*: in lockstep a delayed frame is released at the next bus call, so an encoder frame "
     "held back looks fresher than it is; a failsafe fires only when `failsafe.encoder_timeout_s` (0.1 s) "
     "passes without one.",
-    "- *Resuming* after a mid-path stop restarts the reference at its step 0 (the loop's rule for entering "
-    "AUTO), so the resumed robot first drives back to the start; tracking figures after a resume include that.",
+    "- *Resuming* after a mid-path stop continues the path at the step the robot had tracked when it "
+    "stopped (from rest), so the tracking figures of resumed cases include the stop and the restart only.",
     "- *Process cases* widen the staleness limits (encoder 0.2 s, heartbeat 0.5 s) because the machine is "
     "shared; the case of the killed emulator stops the controller's command (the emulated wheels die with "
     "the process). Their times are seconds after the kill.",
