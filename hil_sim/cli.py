@@ -57,7 +57,11 @@ def _default_out_dir() -> Path:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
-    parser = argparse.ArgumentParser(prog="difftrack", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="difftrack",
+        description="Discrete-time path tracking for differential-drive robots: the firmware loop against "
+                    "an emulated robot on CAN (run), alone on a bus (controller), the emulator alone "
+                    "(emulator), benchmarks (bench).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     run = sub.add_parser("run", help="run the firmware loop against the emulator or the exact plant")
