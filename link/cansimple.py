@@ -509,14 +509,17 @@ class Codec:
     def set_input_vel(self, node_id: int, vel_turns_per_s: float,
                       torque_ff_nm: float = 0.0) -> can.Message:
         """Set_Input_Vel (0x0D): velocity setpoint and torque feed-forward."""
-        if not _finite(vel_turns_per_s, torque_ff_nm):
-            raise EncodeError(f"Set_Input_Vel values must be finite, got "
-                              f"{vel_turns_per_s!r}, {torque_ff_nm!r}")
+        return self._f32_pair(node_id, 0x0D, "Set_Input_Vel", vel_turns_per_s, torque_ff_nm)
+
+    def _f32_pair(self, node_id: int, cmd_id: int, name: str, a: float, b: float) -> can.Message:
+        """A frame of two little-endian float32 (the hot-path encoders, struct-packed)."""
+        if not _finite(a, b):
+            raise EncodeError(f"{name} values must be finite, got {a!r}, {b!r}")
         try:
-            data = _F32X2.pack(vel_turns_per_s, torque_ff_nm)
+            data = _F32X2.pack(a, b)
         except (OverflowError, struct.error) as exc:
-            raise EncodeError(f"Set_Input_Vel: {exc}") from exc
-        return can.Message(arbitration_id=self._node(node_id) | 0x0D, data=data,
+            raise EncodeError(f"{name}: {exc}") from exc
+        return can.Message(arbitration_id=self._node(node_id) | cmd_id, data=data,
                            is_extended_id=False)
 
     def set_axis_state(self, node_id: int, state: int) -> can.Message:
@@ -571,15 +574,7 @@ class Codec:
     def encoder_estimates(self, node_id: int, pos_turns: float,
                           vel_turns_per_s: float) -> can.Message:
         """Get_Encoder_Estimates (0x09) reply / cyclic frame."""
-        if not _finite(pos_turns, vel_turns_per_s):
-            raise EncodeError(f"Get_Encoder_Estimates values must be finite, got "
-                              f"{pos_turns!r}, {vel_turns_per_s!r}")
-        try:
-            data = _F32X2.pack(pos_turns, vel_turns_per_s)
-        except (OverflowError, struct.error) as exc:
-            raise EncodeError(f"Get_Encoder_Estimates: {exc}") from exc
-        return can.Message(arbitration_id=self._node(node_id) | 0x09, data=data,
-                           is_extended_id=False)
+        return self._f32_pair(node_id, 0x09, "Get_Encoder_Estimates", pos_turns, vel_turns_per_s)
 
     def bus_voltage_current(self, node_id: int, bus_voltage_v: float,
                             bus_current_a: float) -> can.Message:
