@@ -387,6 +387,24 @@ def fuzz_mavlink(n: int, seed: int) -> dict[str, Any]:
     return _finish(res)
 
 
+
+def loop_changing_messages() -> list[Any]:
+    """Messages that would change the loop (arm, disarm, mode, mission, parameters) if accepted."""
+    from pymavlink.dialects.v20 import all as M  # type: ignore[import-untyped]
+
+    return [
+        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0),
+        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0),
+        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 10, 0, 0, 0, 0, 0),
+        M.MAVLink_set_mode_message(1, 1, 10),
+        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0),
+        M.MAVLink_param_set_message(1, 1, b"CTL_EPS", 0.02, M.MAV_PARAM_TYPE_REAL32),
+        M.MAVLink_param_set_message(1, 1, b"FS_ACTION", 2.0, M.MAV_PARAM_TYPE_INT32),
+        M.MAVLink_mission_count_message(1, 1, 3, 0),
+        M.MAVLink_mission_clear_all_message(1, 1, 0),
+    ]
+
+
 def fuzz_signing(n: int, seed: int) -> dict[str, Any]:
     """``n`` refused packets (unsigned / wrong key / replayed) to an endpoint with signing on."""
     from pymavlink.dialects.v20 import all as mavlink2
@@ -411,17 +429,7 @@ def fuzz_signing(n: int, seed: int) -> dict[str, Any]:
                                    ParameterTable.from_sections(sections), apply_params=store.apply,
                                    transport=transport, wall_clock=lambda: 1.7e9 + now[0])
     M = mavlink2
-    messages = [
-        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0),
-        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0),
-        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 10, 0, 0, 0, 0, 0),
-        M.MAVLink_set_mode_message(1, 1, 10),
-        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0),
-        M.MAVLink_param_set_message(1, 1, b"CTL_EPS", 0.02, M.MAV_PARAM_TYPE_REAL32),
-        M.MAVLink_param_set_message(1, 1, b"FS_ACTION", 2.0, M.MAV_PARAM_TYPE_INT32),
-        M.MAVLink_mission_count_message(1, 1, 3, 0),
-        M.MAVLink_mission_clear_all_message(1, 1, 0),
-    ]
+    messages = loop_changing_messages()
 
     def sender(k: bytes | None, link: int) -> Any:
         mav = M.MAVLink(None, srcSystem=255, srcComponent=190)

@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+from hil_sim.bench.fuzz import loop_changing_messages
+
 import collections
 import math
 import struct
@@ -230,21 +232,7 @@ def test_param_set_out_of_range_nan_or_wrong_type_is_refused_counted_and_old_val
 # ---------------------------------------------------------------- signing
 
 
-def _loop_messages() -> list[Any]:
-    return [
-        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0),
-        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0),
-        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 10, 0, 0, 0, 0, 0),
-        M.MAVLink_set_mode_message(1, 1, 10),
-        M.MAVLink_command_long_message(1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0),
-        M.MAVLink_param_set_message(1, 1, b"CTL_EPS", 0.02, M.MAV_PARAM_TYPE_REAL32),
-        M.MAVLink_param_set_message(1, 1, b"FS_ACTION", 2.0, M.MAV_PARAM_TYPE_INT32),
-        M.MAVLink_mission_count_message(1, 1, 3, 0),
-        M.MAVLink_mission_clear_all_message(1, 1, 0),
-    ]
-
-
-LOOP_MESSAGES = _loop_messages()
+LOOP_MESSAGES = loop_changing_messages()
 
 
 @settings(max_examples=120, deadline=None)
