@@ -2,41 +2,38 @@
 
 ``difftrack run`` is the main job: the firmware loop against the emulated
 robot (or the exact plant), with a report, a trace, a CAN log and a plot in
-the run directory. ``difftrack config`` prints the effective configuration.
+the run directory. ``difftrack controller`` is the loop alone on a bus, as a
+robot runs it (:mod:`link.runtime.main`: nothing of the bench is imported
+for it); ``difftrack emulator`` the emulated drives alone; ``difftrack
+plot`` draws a finished run; ``difftrack config`` prints the effective
+configuration; ``difftrack bench`` runs the benchmarks (imported only when
+asked for).
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import sys
 from pathlib import Path
 
-from firmware_model.errors import ParameterError
+from link.runtime.main import (
+    add_config_args,
+    add_controller_arguments,
+    add_gcs_args,
+    default_out_dir,
+    print_config_error,
+    run_controller,
+)
+
+_DESCRIPTION = ("Discrete-time path tracking for differential-drive robots: the firmware loop against "
+                "an emulated robot on CAN (run), alone on a bus (controller), the emulator alone "
+                "(emulator), plots of a run (plot), benchmarks (bench).")
 
 
-def _add_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", type=Path, default=None, metavar="FILE",
-                   help="TOML configuration file (default: the shipped defaults)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one key; VALUE is parsed as TOML (repeatable), e.g. "
-                        "--set 'controller.poles_full_1=[0.3,0.7]'")
-
-
-def _add_gcs_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--mavlink", default=None, metavar="URL", nargs="?", const="udpout:127.0.0.1:14550",
-                   help="serve a MAVLink ground station: udpout:127.0.0.1:PORT (default port 14550) or "
-                        "tcpin:127.0.0.1:PORT. The ground station then arms and picks modes; the run "
-                        "goes on until Ctrl-C or --duration")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="end the run after S seconds (default: at the reference's end, or with "
-                        "--mavlink at Ctrl-C)")
-
-
-def _run_options(args: argparse.Namespace, *, plant: str, clock: str, auto: bool) -> object:
+def _run_options(args: argparse.Namespace, *, auto: bool) -> object:
     from hil_sim.harness import START_REQUEST, RunOptions
 
-    return RunOptions(plant=plant, clock=clock, bus=args.bus, out_dir=args.out or _default_out_dir(),
+    return RunOptions(plant=args.plant, clock=args.clock, bus=args.bus, out_dir=args.out or default_out_dir(),
                       progress=not args.no_progress, plot=not args.no_plot,
                       operator_script=((0.0, START_REQUEST),) if auto else (),
                       max_duration_s=args.duration,
@@ -45,23 +42,9 @@ def _run_options(args: argparse.Namespace, *, plant: str, clock: str, auto: bool
                       mavlink=args.mavlink)
 
 
-def _default_out_dir() -> Path:
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / stamp
-    out, n = base, 1
-    while out.exists():
-        n += 1
-        out = Path(f"{base}-{n}")
-    return out
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every sub-command."""
-    parser = argparse.ArgumentParser(
-        prog="difftrack",
-        description="Discrete-time path tracking for differential-drive robots: the firmware loop against "
-                    "an emulated robot on CAN (run), alone on a bus (controller), the emulator alone "
-                    "(emulator), benchmarks (bench).")
+def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
+    """The argument parser of every sub-command (the benches' own only ``with_bench``)."""
+    parser = argparse.ArgumentParser(prog="difftrack", description=_DESCRIPTION)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     run = sub.add_parser("run", help="run the firmware loop against the emulator or the exact plant")
@@ -78,8 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plot", action="store_true", help="skip plot.png")
     run.add_argument("--arm-auto", action="store_true",
                      help="with --mavlink: still arm and follow the scenario at once (as without it)")
-    _add_gcs_args(run)
-    _add_config_args(run)
+    add_gcs_args(run)
+    add_config_args(run)
 
     emu = sub.add_parser("emulator", help="run the emulated drives and robot alone on a bus, in wall time")
     emu.add_argument("--bus", default="udp", help="bus spec (default udp; see 'run --help')")
@@ -89,50 +72,84 @@ def build_parser() -> argparse.ArgumentParser:
     emu.add_argument("--truth", type=Path, default=None, metavar="FILE", help="write the true pose (CSV)")
     emu.add_argument("--summary", type=Path, default=None, metavar="FILE", help="write counters (JSON)")
     emu.add_argument("--ready", type=Path, default=None, help=argparse.SUPPRESS)
-    _add_config_args(emu)
+    add_config_args(emu)
 
     ctl = sub.add_parser("controller", help="run the firmware loop alone on a bus, as deployed on a robot")
-    ctl.add_argument("--bus", default="udp",
-                     help="bus spec: socketcan:can0 on a robot; udp (default) against 'difftrack emulator'")
-    ctl.add_argument("--out", type=Path, default=None, metavar="DIR",
-                     help="run directory (default: ./runs/<timestamp>/)")
-    ctl.add_argument("--arm-auto", action="store_true",
-                     help="arm the drives and follow the scenario at once (else the ground station arms)")
-    ctl.add_argument("--no-progress", action="store_true", help="no live progress line")
-    ctl.add_argument("--no-plot", action="store_true", help="skip plot.png")
-    _add_gcs_args(ctl)
-    _add_config_args(ctl)
+    add_controller_arguments(ctl)
+
+    plot = sub.add_parser("plot", help="draw plot.png of a finished run directory")
+    plot.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (with report.json, trace.csv)")
+    plot.add_argument("--out", type=Path, default=None, metavar="PNG", help="where to write (default RUN_DIR/plot.png)")
 
     cfg = sub.add_parser("config", help="print the effective configuration as TOML")
-    _add_config_args(cfg)
+    cfg.add_argument("--robot", action="store_true",
+                     help="only the robot's sections (what 'difftrack controller --config' reads)")
+    add_config_args(cfg)
 
-    from hil_sim.bench import register
+    if with_bench:
+        from hil_sim.bench import register
 
-    register(sub)
+        register(sub)
+    else:
+        sub.add_parser("bench", help="benchmarks and campaigns (results in ./bench/); 'difftrack bench --help'")
     return parser
+
+
+def _plot_after(result: object) -> None:
+    from hil_sim.plot import plot_run_dir
+    from link.runtime.report import write_report
+    from link.runtime.runner import RunResult
+
+    assert isinstance(result, RunResult)
+    plot_run_dir(result.out_dir, timing=result.timing, reference=result.reference)
+    result.report["outputs"].append("plot.png")
+    write_report(result.report, result.out_dir / "report.json")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``difftrack`` console script."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(with_bench=bool(argv) and argv[0] == "bench")
     args = parser.parse_args(argv)
     if args.command is None:
-        args = parser.parse_args(["run", *(argv or [])])
+        args = parser.parse_args(["run", *argv])
     if args.command == "bench":
         if getattr(args, "bench_run", None) is None:
             parser.parse_args(["bench", "--help"])
         return int(args.bench_run(args))
+    if args.command == "controller":
+        return run_controller(args, after=_plot_after if args.plot else None)
+    if args.command == "plot":
+        from hil_sim.plot import plot_run_dir
+
+        try:
+            png = plot_run_dir(args.run_dir, png_path=args.out)
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"difftrack plot: {args.run_dir}: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 2
+        print(png)
+        return 0
+    return _bench_command(args, parser)
+
+
+def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """``config``, ``emulator`` and ``run``: the commands that load the bench's configuration."""
+    from firmware_model.errors import ParameterError
     from hil_sim.config import dump_toml, load_config
 
     try:
         config = load_config(args.config, args.overrides)
     except ParameterError as exc:
-        print("difftrack: invalid configuration:", file=sys.stderr)
-        for key, msg in exc.violations:
-            print(f"  {key}: {msg}", file=sys.stderr)
+        print_config_error(exc)
         return 2
     if args.command == "config":
-        sys.stdout.write(dump_toml(config))
+        if args.robot:
+            from link.runtime.config import RuntimeConfig
+
+            robot = RuntimeConfig(**{name: getattr(config, name) for name in RuntimeConfig.SECTIONS})
+            sys.stdout.write(dump_toml(robot))
+        else:
+            sys.stdout.write(dump_toml(config))
         return 0
     if args.command == "emulator":
         from hil_sim.emulator_process import run_emulator
@@ -146,15 +163,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"difftrack emulator: done; frames rx {summary['frames_rx']}, tx {summary['frames_tx']}, "
               f"watchdog trips {summary['watchdog_trips']}", file=sys.stderr)
         return 0
-    if args.command == "controller":
-        from hil_sim.harness import run_and_report
-
-        if not args.arm_auto and args.mavlink is None:
-            print("difftrack controller: nothing would arm the robot; give --mavlink (a ground "
-                  "station arms it) or --arm-auto (arm at start and follow the scenario)", file=sys.stderr)
-            return 2
-        return run_and_report(config, _run_options(args, plant="robot", clock="wall",  # type: ignore[arg-type]
-                                                   auto=args.arm_auto))
     if args.command == "run":
         from hil_sim.harness import run_and_report
 
@@ -162,8 +170,7 @@ def main(argv: list[str] | None = None) -> int:
             print("difftrack run: --mavlink needs --clock wall (a ground station lives in real time)",
                   file=sys.stderr)
             return 2
-        return run_and_report(config, _run_options(args, plant=args.plant, clock=args.clock,  # type: ignore[arg-type]
-                                                   auto=args.mavlink is None or args.arm_auto))
+        return run_and_report(config, _run_options(args, auto=args.mavlink is None or args.arm_auto))  # type: ignore[arg-type]
     parser.print_help()
     return 2
 

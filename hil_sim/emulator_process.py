@@ -44,7 +44,7 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
     plus the configured offsets), as the in-process runs do.
     """
     from hil_sim.config import RunConfig
-    from hil_sim.harness import load_reference
+    from link.runtime.parts import load_reference
 
     assert isinstance(config, RunConfig)
     start = initial_pose(config.scenario, load_reference(config))

@@ -1,22 +1,33 @@
-"""What the firmware loop drives in a run: the exact plant, or the emulator on a bus.
+"""The bench's drive ports: what the robot's runner drives when there is no robot.
 
-A plant adapter gives the harness three calls per cycle, in this order:
-``sense(now_s)`` (the newest drive feedback, taken without blocking),
-``act(now_s, action, wheel_cmd)`` (what the supervisor decided, sent), and
-the truth for the trace (``true_pose``, ``wheel_speeds_radps``).
+Each is a :class:`~link.runtime.ports.DriveIO` (the runner's door to the
+drives) and a :class:`~link.runtime.ports.TruthSource` (where the robot
+really is), handed to the same :class:`~link.runtime.runner.Runner` that
+``difftrack controller`` runs on a robot:
 
 - :class:`IdealPlant`: the exact discrete model (6) with perfect encoders and
   drives that confirm arming at the next cycle. No bus.
-- :class:`EmulatedPlant`: the firmware's CAN drive client (``link.drives``)
-  on a python-can bus, and the emulated drives and robot
-  (``hil_sim.emulator``) on the same bus: in lockstep (the emulator advanced
-  to each cycle's time before the loop reads the bus) or in wall time (the
-  emulator in a thread on the monotonic clock).
+- :class:`EmulatedPlant`: the robot's own CAN drive port
+  (:class:`~link.runtime.bus_drives.BusDrives`) on a python-can bus, and the
+  emulated drives and robot (:mod:`hil_sim.emulator`) on the same bus: in
+  lockstep (the emulator advanced to each cycle's time before the loop reads
+  the bus) or in wall time (the emulator in a thread on the monotonic clock).
+- :class:`ProcessEmulatedPlant`: the same drive port here, the emulator in
+  another process (``difftrack emulator``) on a bus that crosses processes;
+  the truth it records is read after the run.
+
+Fault injection (``[faults]``, :class:`~hil_sim.faults.FaultyBus`) wraps the
+drive port's bus here, and only here: the robot's runtime never sees it.
 """
 
 from __future__ import annotations
 
+import bisect
+import json
 import math
+import signal
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -28,14 +39,18 @@ from firmware_model.feedback import AXIS_STATE_CLOSED_LOOP_CONTROL, AXIS_STATE_I
 from firmware_model.kinematics import wheels_to_body
 from firmware_model.params import RobotConfig
 from firmware_model.plant import exact_step
+from firmware_model.reference import Pose
 from firmware_model.supervisor import DriveAction
+from hil_sim.config import RunConfig, dump_toml
 from hil_sim.emulator.node import EmulatorNode
 from hil_sim.faults import FaultyBus
-from link.bus import open_bus, parse_spec
-from link.canlog import CanLogger
+from link.bus import open_bus
 from link.drives import DrivePair
+from link.runtime.bus_drives import BusDrives, BusWrapper, wait_for_heartbeats
+from link.runtime.ports import Feedback, TruthSample
 
-Pose = tuple[float, float, float]
+#: The emulator process's truth file columns after its time column.
+_TRUTH_COLUMNS = 5
 
 
 class IdealPlant:
@@ -46,7 +61,8 @@ class IdealPlant:
     pose to rounding. Drives confirm arming with the next heartbeat.
     """
 
-    kind = "ideal"
+    outputs: tuple[str, ...] = ()
+    deferred = False
 
     def __init__(self, robot: RobotConfig, start_pose: Pose) -> None:
         self.robot = robot
@@ -57,7 +73,14 @@ class IdealPlant:
         self._armed = False
         self._arm_request_s: float | None = None
 
-    def sense(self, now_s: float) -> tuple[DriveFeedback, DriveFeedback]:
+    def start(self, t0_s: float) -> None:
+        """Nothing runs beside the loop."""
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Always ready."""
+        return True
+
+    def sense(self, now_s: float) -> Feedback:
         """Integrate the held command up to ``now_s``; the feedback at ``now_s``."""
         if self._t is not None and now_s > self._t:
             dt = now_s - self._t
@@ -87,16 +110,53 @@ class IdealPlant:
         else:
             self.wheel_speeds_radps = wheel_cmd
 
+    def truth_now(self) -> TruthSample:
+        """The exact pose and wheel speeds now."""
+        return TruthSample(*self.true_pose, *self.wheel_speeds_radps)
+
+    def truth_at(self, t_s: float) -> TruthSample:
+        """Live truth only: the truth now."""
+        return self.truth_now()
+
     def report(self) -> dict[str, object]:
         """Nothing bus-related to report."""
         return {}
+
+    def command_intervals_s(self) -> list[float] | None:
+        """No bus: not measured."""
+        return None
+
+    def watchdog_trips(self) -> int | None:
+        """No drives: none."""
+        return None
 
     def close(self) -> None:
         """Nothing to release."""
 
 
+class FaultInjection:
+    """The bench's wrapper of a drive port's bus: fault injection, then the caller's own wrapper."""
+
+    def __init__(self, config: RunConfig, clock: Callable[[], float], extra: BusWrapper | None) -> None:
+        self.config = config
+        self.clock = clock
+        self.extra = extra
+        self.faulty: FaultyBus | None = None
+
+    def __call__(self, raw: can.BusABC) -> can.BusABC:
+        bus = raw
+        if self.config.faults.bus_faults_on:
+            self.faulty = FaultyBus(raw, self.config.faults, self.clock, self.config.seed)
+            bus = self.faulty
+        return self.extra(bus) if self.extra is not None else bus
+
+    def report(self) -> dict[str, object]:
+        """The ``faulty_bus`` section when faults were injected."""
+        return {"faulty_bus": self.faulty.counts()} if self.faulty is not None else {}
+
+
 class EmulatedPlant:
-    """The drive client and the emulated robot on one python-can bus.
+    """The robot's drive port and the emulated robot on one in-process python-can bus.
 
     Parameters
     ----------
@@ -114,39 +174,39 @@ class EmulatedPlant:
         False: it runs in a thread on the monotonic clock.
     clock
         The loop's time base (the scheduler's ``now_s``), for fault timing.
+    wrap_ctl_bus, wrap_emu_bus
+        More wrappers of the firmware's bus (outside the fault injection)
+        and of the emulator's (the campaign's witnesses).
     """
 
-    kind = "realistic"
+    outputs: tuple[str, ...] = BusDrives.outputs
+    deferred = False
 
-    def __init__(self, config: object, bus_spec: str, start_pose: Pose, out_dir: Path, *,
-                 lockstep: bool, clock: Callable[[], float]) -> None:
-        from hil_sim.config import RunConfig
-
-        assert isinstance(config, RunConfig)
+    def __init__(self, config: RunConfig, bus_spec: str, start_pose: Pose, out_dir: Path, *,
+                 lockstep: bool, clock: Callable[[], float], wrap_ctl_bus: BusWrapper | None = None,
+                 wrap_emu_bus: BusWrapper | None = None) -> None:
         self.lockstep = lockstep
-        self._ctl_raw = open_bus(bus_spec)
+        self._faults = FaultInjection(config, clock, wrap_ctl_bus)
+        self.port = BusDrives(bus_spec, config.drives, config.robot, Path(out_dir) / "can.log",
+                              lockstep=lockstep, wrap_bus=self._faults)
         try:
-            self._emu_bus = open_bus(bus_spec)
-        except Exception:
-            self._ctl_raw.shutdown()
+            emu_bus = open_bus(bus_spec)
+            self._emu_bus = wrap_emu_bus(emu_bus) if wrap_emu_bus is not None else emu_bus
+            self.emulator = EmulatorNode(self._emu_bus, config.emulator, config.drives, config.robot,
+                                         config.seed, fault_cfg=config.faults, initial_pose=start_pose)
+        except BaseException:
+            self.port.close()
             raise
-        self.faulty: FaultyBus | None = None
-        ctl_bus: can.BusABC = self._ctl_raw
-        if config.faults.bus_faults_on:
-            self.faulty = FaultyBus(self._ctl_raw, config.faults, clock, config.seed)
-            ctl_bus = self.faulty
-        self.logger = CanLogger(out_dir / "can.log")
-        # Wall time: frames stamped with their honest receive time (python-can's
-        # time.time() stamps); lockstep keeps the poll's time (deterministic).
-        self.drives = DrivePair(ctl_bus, config.drives, config.robot, logger=self.logger,
-                                rx_clock=None if lockstep else rx_clock_for(bus_spec))
-        self.emulator = EmulatorNode(self._emu_bus, config.emulator, config.drives, config.robot,
-                                     config.seed, fault_cfg=config.faults, initial_pose=start_pose)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._t0 = 0.0
         if not lockstep:
             self._thread = threading.Thread(target=self._run_emulator, name="emulator", daemon=True)
+
+    @property
+    def drives(self) -> DrivePair:
+        """The firmware's drive client."""
+        return self.port.drives
 
     def start(self, t0_s: float) -> None:
         """Wall time: start the emulator thread, its time 0 at the loop's ``t0_s``."""
@@ -156,57 +216,38 @@ class EmulatedPlant:
 
     def wait_ready(self, timeout_s: float) -> bool:
         """Wall time: poll the bus until both drives have sent a heartbeat."""
-        return wait_for_heartbeats(self.drives, timeout_s)
+        return self.port.wait_ready(timeout_s)
 
     def _run_emulator(self) -> None:
         self.emulator.run_realtime(self._stop, clock=lambda: time.monotonic() - self._t0)
 
-    @property
-    def true_pose(self) -> Pose:
-        """The emulated robot's true pose now."""
-        return self.emulator.pose
+    def truth_now(self) -> TruthSample:
+        """The emulated robot's true pose and wheel speeds now."""
+        return TruthSample(*self.emulator.pose, *self.emulator.wheel_speeds_radps)
 
-    @property
-    def wheel_speeds_radps(self) -> tuple[float, float]:
-        """The emulated wheels' actual speeds now."""
-        return self.emulator.wheel_speeds_radps
+    def truth_at(self, t_s: float) -> TruthSample:
+        """Live truth only: the truth now."""
+        return self.truth_now()
 
-    def sense(self, now_s: float) -> tuple[DriveFeedback, DriveFeedback]:
+    def sense(self, now_s: float) -> Feedback:
         """Lockstep: advance the emulator to ``now_s``; then drain the bus."""
         if self.lockstep:
             self.emulator.advance(now_s)
-        self.drives.poll(now_s)
-        return self.drives.snapshot()
+        return self.port.sense(now_s)
 
     def act(self, now_s: float, action: DriveAction, wheel_cmd: tuple[float, float] | None) -> None:
-        """Send what the supervisor decided: arming, setpoints, disarm, estop."""
-        d = self.drives
-        if action is DriveAction.REQUEST_ARM:
-            d.arm(now_s)
-        elif action is DriveAction.DISARM:
-            d.disarm(now_s)
-        elif action is DriveAction.ESTOP:
-            d.estop(now_s)
-        elif action is DriveAction.CLEAR_ERRORS:
-            d.clear_errors(now_s)
-        if wheel_cmd is not None and action is not DriveAction.DISARM and action is not DriveAction.ESTOP:
-            d.command(wheel_cmd, now_s)
+        """Send what the supervisor decided (see :meth:`BusDrives.act`)."""
+        self.port.act(now_s, action, wheel_cmd)
 
     def report(self) -> dict[str, object]:
         """The ``can`` counters, the emulator's figures and the injected faults."""
-        out: dict[str, object] = {"can": {**self.drives.counters(),
-                                          "log_records": self.logger.records_written,
-                                          "log_write_errors": self.logger.write_errors},
-                                  "emulator": self.emulator.summary()}
-        if self.faulty is not None:
-            out["faulty_bus"] = self.faulty.counts()
-        return out
+        return {**self.port.report(), "emulator": self.emulator.summary(), **self._faults.report()}
 
-    def command_intervals_s(self) -> list[float]:
+    def command_intervals_s(self) -> list[float] | None:
         """Intervals between Set_Input_Vel frames as the emulated drives received them."""
         return [x for series in self.emulator.stats.command_intervals_s for x in series]
 
-    def watchdog_trips(self) -> int:
+    def watchdog_trips(self) -> int | None:
         """Watchdog expiries of both emulated drives."""
         return sum(d.watchdog_trips for d in self.emulator.drives)
 
@@ -215,103 +256,15 @@ class EmulatedPlant:
         self._stop.set()
         if self._thread is not None and self._thread.is_alive():
             self._thread.join(timeout=5.0)
-        self.logger.close()
-        for bus in (self.faulty or self._ctl_raw, self._emu_bus):
-            try:
-                bus.shutdown()
-            except Exception:  # noqa: BLE001 - shutting down, nothing to do about it
-                pass
-
-
-def rx_clock_for(bus_spec: str) -> Callable[[], float] | None:
-    """The clock a bus stamps received frames on, for honest receive times in wall time.
-
-    ``time.time`` for python-can's virtual, udp_multicast and socketcan
-    buses; ``None`` (frames stamped with the poll's time) for other
-    interfaces, whose stamps may be on another time base.
-    """
-    return time.time if parse_spec(bus_spec)[0] in ("virtual", "udp_multicast", "socketcan") else None
-
-
-def wait_for_heartbeats(drives: DrivePair, timeout_s: float) -> bool:
-    """Poll ``drives`` on the monotonic clock until both have a heartbeat or time runs out."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        now = time.monotonic()
-        drives.poll(now)
-        if all(fb.heartbeat_time_s is not None for fb in drives.snapshot()):
-            return True
-        if now > deadline:
-            return False
-        time.sleep(0.005)
-
-
-class BusPlant:
-    """The firmware's drive client on a bus shared with drives elsewhere: a real
-    robot (``difftrack controller --bus socketcan:can0``) or an emulator in
-    another process. The true pose is unknown here (NaN in the trace).
-    """
-
-    kind = "robot"
-    lockstep = False
-
-    def __init__(self, config: object, bus_spec: str, out_dir: Path, *,
-                 clock: Callable[[], float]) -> None:
-        from hil_sim.config import RunConfig
-
-        assert isinstance(config, RunConfig)
-        self.out_dir = out_dir
-        self._ctl_raw = open_bus(bus_spec)
-        self.faulty: FaultyBus | None = None
-        ctl_bus: can.BusABC = self._ctl_raw
-        if config.faults.bus_faults_on:
-            self.faulty = FaultyBus(self._ctl_raw, config.faults, clock, config.seed)
-            ctl_bus = self.faulty
-        self.logger = CanLogger(out_dir / "can.log")
-        self.drives = DrivePair(ctl_bus, config.drives, config.robot, logger=self.logger,
-                                rx_clock=rx_clock_for(bus_spec),
-                                bus_echoes=parse_spec(bus_spec)[0] == "udp_multicast")
-        self.true_pose: Pose = (math.nan, math.nan, math.nan)
-        self.wheel_speeds_radps = (math.nan, math.nan)
-
-    def start(self, t0_s: float) -> None:
-        """Nothing to start: the drives are already on the bus."""
-
-    def wait_ready(self, timeout_s: float) -> bool:
-        """Poll until both drives have sent a heartbeat."""
-        return wait_for_heartbeats(self.drives, timeout_s)
-
-    sense = EmulatedPlant.sense
-    act = EmulatedPlant.act
-
-    def close(self) -> None:
-        """Flush the log and release the bus."""
-        self.logger.close()
+        self.port.close()
         try:
-            (self.faulty or self._ctl_raw).shutdown()
-        except Exception:  # noqa: BLE001 - shutting down
+            self._emu_bus.shutdown()
+        except Exception:  # noqa: BLE001 - shutting down, nothing to do about it
             pass
 
-    def report(self) -> dict[str, object]:
-        """The ``can`` counters."""
-        out: dict[str, object] = {"can": {**self.drives.counters(),
-                                          "log_records": self.logger.records_written,
-                                          "log_write_errors": self.logger.write_errors}}
-        if self.faulty is not None:
-            out["faulty_bus"] = self.faulty.counts()
-        return out
 
-    def command_intervals_s(self) -> list[float] | None:
-        """Not measured: no emulator on this side."""
-        return None
-
-    def watchdog_trips(self) -> int | None:
-        """Not measured: no emulator on this side."""
-        return None
-
-
-class ProcessEmulatedPlant(BusPlant):
-    """The drive client here, the emulator in another process (``difftrack emulator``).
+class ProcessEmulatedPlant:
+    """The robot's drive port here, the emulator in another process (``difftrack emulator``).
 
     For buses that cross processes (``udp``, ``socketcan:...``). The true pose
     is not visible during the run: the emulator process records it on the
@@ -319,17 +272,14 @@ class ProcessEmulatedPlant(BusPlant):
     loop's cycle times afterwards.
     """
 
-    kind = "realistic"
+    outputs: tuple[str, ...] = (*BusDrives.outputs, "emulator.log", "truth.csv", "emulator.json")
+    deferred = True
 
-    def __init__(self, config: object, bus_spec: str, out_dir: Path, *,
-                 clock: Callable[[], float]) -> None:
-        import subprocess
-        import sys
-
-        from hil_sim.config import dump_toml
-
+    def __init__(self, config: RunConfig, bus_spec: str, out_dir: Path, *, clock: Callable[[], float],
+                 wrap_bus: BusWrapper | None = None) -> None:
+        out_dir = Path(out_dir)
         cfg_path = out_dir / "run-config.toml"
-        cfg_path.write_text(dump_toml(config), encoding="utf-8")  # type: ignore[arg-type]
+        cfg_path.write_text(dump_toml(config), encoding="utf-8")
         self._ready = out_dir / "emulator.ready"
         self._ready.unlink(missing_ok=True)
         self._summary_path = out_dir / "emulator.json"
@@ -340,15 +290,25 @@ class ProcessEmulatedPlant(BusPlant):
              "--log", str(out_dir / "emulator.log"), "--truth", str(self._truth_path),
              "--summary", str(self._summary_path), "--ready", str(self._ready)],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._stderr)
+        self._faults = FaultInjection(config, clock, wrap_bus)
         try:
-            super().__init__(config, bus_spec, out_dir, clock=clock)
-        except Exception:
+            self.port = BusDrives(bus_spec, config.drives, config.robot, out_dir / "can.log",
+                                  wrap_bus=self._faults)
+        except BaseException:
             self.proc.kill()
             self.proc.wait()
             self._stderr.close()
             raise
         self.summary: dict[str, object] = {}
         self._truth: list[list[float]] | None = None
+
+    @property
+    def drives(self) -> DrivePair:
+        """The firmware's drive client."""
+        return self.port.drives
+
+    def start(self, t0_s: float) -> None:
+        """The emulator process is already starting."""
 
     def wait_ready(self, timeout_s: float) -> bool:
         """Wait for the process to be on the bus and both drives' heartbeats."""
@@ -357,14 +317,22 @@ class ProcessEmulatedPlant(BusPlant):
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 return False
             time.sleep(0.01)
-        return wait_for_heartbeats(self.drives, max(0.1, deadline - time.monotonic()))
+        return wait_for_heartbeats(self.port.drives, max(0.1, deadline - time.monotonic()))
+
+    def sense(self, now_s: float) -> Feedback:
+        """Drain the bus; the newest feedback."""
+        return self.port.sense(now_s)
+
+    def act(self, now_s: float, action: DriveAction, wheel_cmd: tuple[float, float] | None) -> None:
+        """Send what the supervisor decided."""
+        self.port.act(now_s, action, wheel_cmd)
+
+    def truth_now(self) -> TruthSample:
+        """Not known during the run (see :meth:`truth_at`)."""
+        return TruthSample(math.nan, math.nan, math.nan, math.nan, math.nan)
 
     def close(self) -> None:
         """Stop the emulator process (SIGTERM, then kill), read its summary, release the bus."""
-        import json
-        import signal
-        import subprocess
-
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
@@ -372,36 +340,39 @@ class ProcessEmulatedPlant(BusPlant):
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=5.0)
-        self._stderr.close()
+        if not self._stderr.closed:
+            self._stderr.close()
         self._ready.unlink(missing_ok=True)
-        super().close()
-        if self._summary_path.exists():
+        self.port.close()
+        if self._summary_path.exists() and not self.summary:
             self.summary = json.loads(self._summary_path.read_text(encoding="utf-8"))
 
-    def truth_at(self, t_s: float) -> tuple[float, float, float, float, float]:
-        """True (x1, x2, theta, wheel_left, wheel_right) at monotonic time ``t_s``, interpolated."""
-        import bisect
-
+    def _read_truth(self) -> list[list[float]]:
         if self._truth is None:
-            cols: list[list[float]] = [[] for _ in range(6)]
+            cols: list[list[float]] = [[] for _ in range(_TRUTH_COLUMNS + 1)]
             if self._truth_path.exists():
                 for line in self._truth_path.read_text(encoding="utf-8").splitlines()[1:]:
-                    for c, v in zip(cols, line.split(",")):
+                    for c, v in zip(cols, line.split(","), strict=False):
                         c.append(float(v))
             self._truth = cols
-        ts = self._truth[0]
+        return self._truth
+
+    def truth_at(self, t_s: float) -> TruthSample:
+        """True pose and wheel speeds at monotonic time ``t_s``, interpolated (after :meth:`close`)."""
+        truth = self._read_truth()
+        ts = truth[0]
         if not ts:
-            return (math.nan,) * 5  # type: ignore[return-value]
-        j = min(max(bisect.bisect_right(ts, t_s), 1), len(ts) - 1)
+            return TruthSample(math.nan, math.nan, math.nan, math.nan, math.nan)
         if len(ts) == 1:
-            return tuple(c[0] for c in self._truth[1:])  # type: ignore[return-value]
+            return TruthSample(*(c[0] for c in truth[1:]))
+        j = min(max(bisect.bisect_right(ts, t_s), 1), len(ts) - 1)
         span = ts[j] - ts[j - 1]
         f = min(max((t_s - ts[j - 1]) / span, 0.0), 1.0) if span > 0.0 else 1.0
-        return tuple(c[j - 1] + f * (c[j] - c[j - 1]) for c in self._truth[1:])  # type: ignore[return-value]
+        return TruthSample(*(c[j - 1] + f * (c[j] - c[j - 1]) for c in truth[1:]))
 
     def report(self) -> dict[str, object]:
-        """``can`` counters and the emulator process's summary."""
-        out = super().report()
+        """``can`` counters, the emulator process's summary and its exit code."""
+        out = {**self.port.report(), **self._faults.report()}
         out["emulator"] = {k: v for k, v in self.summary.items() if k != "command_intervals_s"}
         out["emulator_exit_code"] = self.proc.returncode
         return out
@@ -409,14 +380,11 @@ class ProcessEmulatedPlant(BusPlant):
     def command_intervals_s(self) -> list[float] | None:
         """Set_Input_Vel intervals as the emulator process saw them."""
         series = self.summary.get("command_intervals_s", [])
-        return [float(x) for s in series for x in s]  # type: ignore[union-attr]
+        assert isinstance(series, list)
+        return [float(x) for s in series for x in s]
 
     def watchdog_trips(self) -> int | None:
         """Watchdog expiries reported by the emulator process."""
         trips = self.summary.get("watchdog_trips", [])
         return int(sum(trips)) if isinstance(trips, list) else 0
 
-
-def finite_or_nan(x: float) -> float:
-    """``x`` when finite, else NaN (for the trace)."""
-    return x if math.isfinite(x) else math.nan

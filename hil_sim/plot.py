@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import Any
 
 from firmware_model.reference import Reference
-from hil_sim.timing import TimingLog
-from hil_sim.trace import read_trace
+from link.runtime.timing import TimingLog
+from link.runtime.trace import read_trace
 
 
 def _col(rows: list[dict[str, str]], name: str) -> list[float]:
@@ -33,7 +33,7 @@ def _timing_panel(ax: Any, timing: TimingLog, period_s: float) -> None:
     (milliseconds) both show and T is on the same axis; values at or below
     1 us land in the first bin. p50 / p99 of the lateness are marked.
     """
-    from hil_sim.timing import percentile
+    from link.runtime.timing import percentile
 
     late_us = [1e6 * x for x in timing.series("lateness_s") if math.isfinite(x)]
     comp_us = [1e6 * x for x in timing.series("compute_s") if math.isfinite(x)]
@@ -128,3 +128,33 @@ def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: Tim
     fig.tight_layout()
     fig.savefig(png_path, dpi=90)
     plt.close(fig)
+
+
+def plot_run_dir(run_dir: Path, *, png_path: Path | None = None, timing: TimingLog | None = None,
+                 reference: Reference | None = None) -> Path:
+    """Draw ``plot.png`` of a finished run directory (``report.json`` and ``trace.csv``).
+
+    The reference is rebuilt from the configuration the report recorded,
+    and the timing panel from ``timing.csv`` (wall-clock runs), unless given.
+    Returns the PNG's path.
+    """
+    from hil_sim.config import RunConfig, default_table
+    from link.runtime.config import load_sections
+    from link.runtime.parts import load_reference
+    from link.runtime.report import read_report
+    from link.runtime.timing import read_timing_csv
+
+    run_dir = Path(run_dir)
+    report = read_report(run_dir / "report.json")
+    config = load_sections(RunConfig, [default_table(), report["config"]])
+    if reference is None:
+        reference = load_reference(config)
+    t = report["timing"]
+    if timing is None and (run_dir / "timing.csv").exists():
+        timing = read_timing_csv(run_dir / "timing.csv", period_s=t["period_s"], clock=t["clock"],
+                                 overruns=t["overruns"], skipped_slots=t["skipped_slots"])
+    png = Path(png_path) if png_path is not None else run_dir / "plot.png"
+    plot_run(run_dir / "trace.csv", png, reference, timing,
+             title=f"{report['scenario']}, T = {report['period_s']} s, {report['plant']} plant, "
+                   f"{report['clock']} clock")
+    return png

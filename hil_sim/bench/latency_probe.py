@@ -33,7 +33,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from hil_sim.timing import percentile
+from link.runtime.timing import percentile
 from link.cansimple import CMD_IDS, Cmd
 
 ENCODER_ID = CMD_IDS[Cmd.GET_ENCODER_ESTIMATES]

@@ -44,14 +44,15 @@ from typing import Any
 
 from firmware_model.controller_api import make_controller
 from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
-from firmware_model.loop import FirmwareLoop, LoopInputs
+from firmware_model.loop import LoopInputs
 from firmware_model.plant import exact_step
-from firmware_model.reference import initial_pose
 from firmware_model.supervisor import NO_REQUESTS
 from hil_sim.config import RunConfig, load_config
-from hil_sim.harness import START_REQUEST, RunOptions, load_reference
+from hil_sim.harness import RunOptions
 from hil_sim.harness import run as harness_run
 from hil_sim.plants import EmulatedPlant
+from link.runtime.operator import START_REQUEST
+from link.runtime.parts import build_loop, load_reference, start_pose
 
 #: Controller rows of the compute table -> overrides.
 CONTROLLERS: dict[str, tuple[str, ...]] = {
@@ -88,7 +89,7 @@ def controller_compute(name: str, *, steps: int, repeats: int) -> dict[str, Any]
     for _ in range(repeats):
         ctrl = make_controller(cfg.controller, cfg.robot)
         limiter = WheelLimiter.from_robot(cfg.robot)
-        pose = initial_pose(cfg.scenario, ref)
+        pose = start_pose(cfg, ref)
         ctrl.reset(*pose)
         gc.collect()
         t_loop = perf()
@@ -126,8 +127,8 @@ def full_stack_loop(cfg: RunConfig, out_dir: Path) -> tuple[int, float]:
     """
     T = cfg.controller.period_s
     reference = load_reference(cfg)
-    start = initial_pose(cfg.scenario, reference)
-    loop = FirmwareLoop(cfg.robot, cfg.controller, cfg.failsafe, reference, start)
+    start = start_pose(cfg, reference)
+    loop = build_loop(cfg, reference)
     now = [0.0]
     out_dir.mkdir(parents=True, exist_ok=True)
     plant = EmulatedPlant(cfg, "virtual", start, out_dir, lockstep=True, clock=lambda: now[0])

@@ -1,9 +1,10 @@
 """``python -m hil_sim.campaign.controller_main``: the controller of a process case, in a process of its own.
 
-The harness's robot plant (the firmware loop and the drive client on a bus
-shared with a ``difftrack emulator`` process) in wall time, with the
-campaign's operator (:mod:`hil_sim.campaign.operator`) and a witness under
-the drive client. When the run ends by itself it writes ``campaign.json``:
+The robot's runtime (:class:`link.runtime.runner.Runner`: the firmware loop
+and the CAN drive port on a bus shared with a ``difftrack emulator``
+process) in wall time, with the campaign's operator
+(:mod:`hil_sim.campaign.operator`), and the bench's fault injection and a
+witness under the drive client. When the run ends by itself it writes ``campaign.json``:
 the operator's requests, the log check of ``can.log`` against the witness
 (the bus's echoes of our own frames removed, as the drive client removes
 them) and of ``trace.csv``, and any exception that escaped. A process that
@@ -21,15 +22,17 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from hil_sim.campaign.hooks import CampaignLoop, campaign_harness
+from hil_sim.campaign.hooks import CampaignBusDrives
 from hil_sim.campaign.logcheck import check_log, check_trace
 from hil_sim.campaign.operator import Operator, OperatorPolicy
+from link.runtime.parts import build_loop, load_reference
+from link.runtime.runner import Runner, RunnerOptions
+from link.runtime.scheduler import FixedRateScheduler
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run one controller; see the module docstring."""
     from hil_sim.config import load_config
-    from hil_sim.harness import RunOptions, run
 
     p = argparse.ArgumentParser(prog="python -m hil_sim.campaign.controller_main")
     p.add_argument("--bus", required=True)
@@ -43,22 +46,23 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     result: dict[str, Any] = {"crashed": False, "error": None}
 
-    def make_loop(loop_args: tuple[Any, ...], options: dict[str, Any]) -> CampaignLoop:
-        return CampaignLoop(*loop_args, operator=operator, loop_options=options)
-
-    with campaign_harness(bus_plant=True, loop_factory=make_loop) as cap:
-        try:
-            run(config, RunOptions(plant="robot", clock="wall", bus=args.bus, out_dir=args.out, progress=False,
-                                   plot=False, operator_script=(), stop_on_disarm=False,
-                                   max_duration_s=args.max_duration))
-        except Exception:  # noqa: BLE001 - reported: the campaign counts escaped exceptions
-            result["crashed"] = True
-            result["error"] = traceback.format_exc()
+    port: CampaignBusDrives | None = None
+    try:
+        scheduler = FixedRateScheduler(config.controller.period_s, config.loop)
+        loop = build_loop(config, load_reference(config))
+        port = CampaignBusDrives(config, args.bus, args.out, clock=scheduler.now_s)
+        Runner(config, port, loop=loop, scheduler=scheduler, operator=operator,
+               options=RunnerOptions(out_dir=args.out, plant="robot", bus=args.bus, seed=config.seed,
+                                     progress=False, stop_on_disarm=False,
+                                     max_duration_s=args.max_duration)).run()
+    except Exception:  # noqa: BLE001 - reported: the campaign counts escaped exceptions
+        result["crashed"] = True
+        result["error"] = traceback.format_exc()
     checks: dict[str, Any] = {}
     report_path = args.out / "report.json"
     report = json.loads(report_path.read_text(encoding="utf-8")) if report_path.exists() else None
-    if cap.plant is not None:
-        frames, echoes = cap.plant.echo_free_witness()
+    if port is not None:
+        frames, echoes = port.echo_free_witness()
         checks["can_log"] = check_log(args.out / "can.log", frames).as_dict()
         result["echoes_witnessed"] = echoes
         result["echoes_counted"] = (report or {}).get("can", {}).get("frames_echo")

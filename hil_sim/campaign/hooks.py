@@ -1,67 +1,52 @@
-"""What the harness runs with during a campaign.
+"""The fault campaign's parts, handed to the robot's own runner.
 
-The harness (:func:`hil_sim.harness.run`) builds its plant, loop and
-scheduler itself and offers no injection point for them yet, so
-:func:`campaign_harness` swaps the names it builds them from
-(``EmulatedPlant``, ``BusPlant``, ``FirmwareLoop``, ``LockstepScheduler``
-in :mod:`hil_sim.harness`) for the campaign's versions for the duration of
-one run, and puts them back afterwards. Everything else, the cycle, the
-trace, the report, is the harness's own code, unchanged:
+The campaign runs the deployed runtime (:class:`link.runtime.runner.Runner`,
+through :func:`hil_sim.harness.run` in simulated time, or directly in a
+controller process of its own) and hands it these parts as keyword
+arguments; nothing of the runtime is patched or stood in for:
 
 - :class:`CampaignPlant`: the in-process emulated plant with a
   :class:`~hil_sim.campaign.witness.BusWitness` under the drive client and
   under the emulator node, an ``emulator.log`` written from the node's frame
   hook (as the ``difftrack emulator`` process writes its own), and the true
   wheel speeds sampled at every encoder frame (``truth.csv``, 10 ms);
-- :class:`CampaignBusPlant`: the controller-side plant of a process case
+- :class:`CampaignBusDrives`: the robot's CAN drive port of a process case
   (the drive client on a bus shared with an emulator process), witnessed;
-- :class:`CampaignLoop`: the firmware loop with the campaign's
-  :class:`~hil_sim.campaign.operator.Operator` and, when the case needs a
-  ground station, the real MAVLink endpoint fed by :class:`SimulatedGcs`
-  over an in-memory transport (the harness does not wire MAVLink into the
-  loop yet), its ``gcs_last_seen_s`` handed to the supervisor;
+- :class:`SimulatedGcsTransport` and :class:`SimulatedGcs`: a ground station
+  that sends heartbeats (or stops, to be lost) over an in-memory link into the
+  real MAVLink endpoint behind the deployed
+  :class:`~link.runtime.gcs.GcsBridge`;
 - :class:`OverrunScheduler`: the lockstep scheduler with *injected* overruns
   (slots skipped on purpose in a window). In simulated time a cycle cannot
   really overrun; this reproduces what the wall-clock scheduler does after
   one (the next slot skipped, the measured time handed over, the count of
   consecutive overruns), and is labelled as injected in the report.
+
+The operator is :class:`hil_sim.campaign.operator.Operator`, which speaks the
+runtime's operator protocol itself.
 """
 
 from __future__ import annotations
 
 import collections
-import dataclasses
 import math
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass, field
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import can
 from pymavlink.dialects.v20 import all as mavlink2  # type: ignore[import-untyped]
 
-from firmware_model.loop import FirmwareLoop, LoopInputs, LoopOutputs
-from firmware_model.params import ControllerConfig, RobotConfig
-from firmware_model.reference import Reference
-from firmware_model.supervisor import (
-    ARMED_STATES,
-    NO_REQUESTS,
-    State,
-    SupervisorInput,
-    failsafe_triggers,
-)
-from firmware_model.supervisor_params import FailsafeConfig
-from hil_sim.campaign.operator import Operator
+from firmware_model.reference import Pose
 from hil_sim.campaign.witness import BusWitness, FrameKey
+from hil_sim.config import RunConfig
 from hil_sim.emulator.params import in_window
-from hil_sim.plants import BusPlant, EmulatedPlant, Pose
-from hil_sim.scheduler import Cycle, LockstepScheduler
-from hil_sim.timing import TimingLog
+from hil_sim.plants import EmulatedPlant, FaultInjection
 from link.canlog import CanLogger
 from link.errors import DecodeError
-from link.mavlink import MODE_AUTO, MODE_HOLD, MavlinkConfig, MavlinkEndpoint, ParameterTable, VehicleStatus
 from link.mavlink.transport import Transport
+from link.runtime.bus_drives import BusDrives
+from link.runtime.scheduler import Cycle, LockstepScheduler
+from link.runtime.timing import TimingLog
 
 _ENCODER_CMD = 0x09
 
@@ -81,14 +66,11 @@ class CampaignPlant(EmulatedPlant):
         at every encoder frame the emulator sent.
     """
 
-    def __init__(self, config: object, bus_spec: str, start_pose: Pose, out_dir: Path, *,
+    def __init__(self, config: RunConfig, bus_spec: str, start_pose: Pose, out_dir: Path, *,
                  lockstep: bool, clock: Callable[[], float]) -> None:
-        super().__init__(config, bus_spec, start_pose, out_dir, lockstep=lockstep, clock=clock)
         self.out_dir = Path(out_dir)
-        self.ctl_witness = BusWitness(self.drives.bus)
-        self.drives.bus = self.ctl_witness
-        self.emu_witness = BusWitness(self.emulator.bus)
-        self.emulator.bus = self.emu_witness
+        super().__init__(config, bus_spec, start_pose, out_dir, lockstep=lockstep, clock=clock,
+                         wrap_ctl_bus=self._witness_ctl, wrap_emu_bus=self._witness_emu)
         self.emu_logger = CanLogger(self.out_dir / "emulator.log")
         self.truth: list[tuple[float, float, float, float, float, float]] = []
         node = self.emulator
@@ -100,6 +82,14 @@ class CampaignPlant(EmulatedPlant):
                 self.truth.append((t_s, *node.pose, wl, wr))
 
         node.frame_hook = hook
+
+    def _witness_ctl(self, bus: can.BusABC) -> can.BusABC:
+        self.ctl_witness = BusWitness(bus)
+        return self.ctl_witness
+
+    def _witness_emu(self, bus: can.BusABC) -> can.BusABC:
+        self.emu_witness = BusWitness(bus)
+        return self.emu_witness
 
     def emulator_logs(self, key: FrameKey) -> bool:
         """Whether the emulator node reports this witnessed frame to its frame hook.
@@ -124,12 +114,10 @@ class CampaignPlant(EmulatedPlant):
         return dec.is_request or self.emulator.codec.is_host_to_drive(dec.cmd)
 
     def close(self) -> None:
-        """Close as the plant does, then the witnesses, the emulator log and ``truth.csv``."""
+        """Close as the plant does (the witnesses with the buses), then the emulator log and ``truth.csv``."""
         try:
             super().close()
         finally:
-            self.ctl_witness.shutdown()
-            self.emu_witness.shutdown()
             self.emu_logger.close()
             write_truth(self.out_dir / "truth.csv", self.truth)
 
@@ -142,23 +130,26 @@ def write_truth(path: Path, rows: list[tuple[float, float, float, float, float, 
             fh.write(",".join(repr(v) for v in row) + "\n")
 
 
-class CampaignBusPlant(BusPlant):
-    """:class:`~hil_sim.plants.BusPlant` with a witness under the drive client.
+class CampaignBusDrives(BusDrives):
+    """The robot's :class:`~link.runtime.bus_drives.BusDrives` with the bench's faults and a witness.
 
     ``echo_free_witness()`` is what the drive client saw minus its own
     frames looped back by the bus (``udp`` loops every frame back; the
     client recognises and neither logs nor counts them as received).
     """
 
-    _capture: Captured | None = None
+    def __init__(self, config: RunConfig, bus_spec: str, out_dir: Path, *, clock: Callable[[], float]) -> None:
+        self._faults = FaultInjection(config, clock, self._witness)
+        super().__init__(bus_spec, config.drives, config.robot, Path(out_dir) / "can.log",
+                         wrap_bus=self._faults)
 
-    def __init__(self, config: object, bus_spec: str, out_dir: Path, *,
-                 clock: Callable[[], float]) -> None:
-        super().__init__(config, bus_spec, out_dir, clock=clock)
-        self.witness = BusWitness(self.drives.bus)
-        self.drives.bus = self.witness
-        if self._capture is not None:
-            self._capture.plant = self
+    def _witness(self, bus: can.BusABC) -> can.BusABC:
+        self.witness = BusWitness(bus)
+        return self.witness
+
+    def report(self) -> dict[str, object]:
+        """The ``can`` counters and the injected faults."""
+        return {**super().report(), **self._faults.report()}
 
     def echo_free_witness(self) -> tuple[list[FrameKey], int]:
         """Witnessed frames without the echoes of our own, and the number of echoes removed."""
@@ -176,13 +167,6 @@ class CampaignBusPlant(BusPlant):
             else:
                 out.append(key)
         return out, echoes
-
-    def close(self) -> None:
-        """Close as the plant does, then the witness."""
-        try:
-            super().close()
-        finally:
-            self.witness.shutdown()
 
 
 # ---------------------------------------------------------------------- ground station
@@ -254,81 +238,18 @@ class SimulatedGcs:
         return out
 
 
-def mavlink_sections(robot: RobotConfig, controller: ControllerConfig,
-                     failsafe: FailsafeConfig) -> dict[str, Any]:
-    """The configuration sections the endpoint's default parameter table reads."""
-    return {"controller": controller, "robot": robot, "failsafe": failsafe}
+class SimulatedGcsTransport(MemoryTransport):
+    """The endpoint's link to a :class:`SimulatedGcs`: what it sends is due at the loop's time ``clock()``."""
 
-
-# ---------------------------------------------------------------------- loop
-
-
-class CampaignLoop(FirmwareLoop):
-    """The firmware loop with the campaign's operator and, optionally, a ground-station link.
-
-    Parameters
-    ----------
-    robot, controller_cfg, failsafe_cfg, reference, start_pose
-        As :class:`~firmware_model.loop.FirmwareLoop`.
-    operator
-        Decides the operator's requests each cycle (the harness's own script
-        must be empty).
-    gcs
-        A simulated ground station; with it, a MAVLink endpoint is serviced
-        once per cycle before the loop steps and its ``gcs_last_seen_s`` is
-        the cycle's ``gcs_heartbeat_time_s``.
-    loop_options
-        Keyword arguments the harness passes to ``FirmwareLoop`` (forwarded
-        as they are: the loop's options are still growing, and the campaign
-        must run the loop exactly as the harness configures it).
-    """
-
-    def __init__(self, robot: RobotConfig, controller_cfg: ControllerConfig, failsafe_cfg: FailsafeConfig,
-                 reference: Reference, start_pose: tuple[float, float, float], *, operator: Operator,
-                 gcs: SimulatedGcs | None = None, loop_options: dict[str, Any] | None = None) -> None:
-        super().__init__(robot, controller_cfg, failsafe_cfg, reference, start_pose, **(loop_options or {}))
-        self.operator = operator
+    def __init__(self, gcs: SimulatedGcs, clock: Callable[[], float]) -> None:
+        super().__init__()
         self.gcs = gcs
-        self.transport: MemoryTransport | None = None
-        self.endpoint: MavlinkEndpoint | None = None
-        self._status = VehicleStatus()
-        self._now_s = 0.0
-        if gcs is not None:
-            self.transport = MemoryTransport()
-            table = ParameterTable.from_sections(mavlink_sections(robot, controller_cfg, failsafe_cfg))
-            self.endpoint = MavlinkEndpoint(MavlinkConfig(), table, transport=self.transport,
-                                            wall_clock=lambda: 1.7e9 + self._now_s)
+        self.clock = clock
 
-    def step(self, inp: LoopInputs) -> LoopOutputs:
-        """Service the ground-station link, let the operator decide, then run the cycle."""
-        now = inp.now_s
-        self._now_s = now
-        gcs_t = inp.gcs_heartbeat_time_s
-        if self.endpoint is not None and self.gcs is not None and self.transport is not None:
-            for datagram in self.gcs.due(now):
-                self.transport.push(datagram)
-            self.endpoint.service(now, self._status)
-            gcs_t = self.endpoint.gcs_last_seen_s
-        probe = SupervisorInput(now, inp.drives, inp.consecutive_overruns, gcs_t,
-                                inp.guided_setpoint_time_s, NO_REQUESTS)
-        # The frozen-encoder history lives in the supervisor: its last cycle's view.
-        triggers = tuple(name for name, _ in failsafe_triggers(
-            self.supervisor.config, probe, require_closed_loop=True,
-            encoder_frozen_s=self.supervisor.encoder_frozen_s))
-        request = self.operator.decide(now, self.supervisor.state, triggers, inp.drives)
-        out = super().step(dataclasses.replace(
-            inp, gcs_heartbeat_time_s=gcs_t, requests=inp.requests if request is None else request))
-        st = out.status
-        self._status = VehicleStatus(armed=st.state in ARMED_STATES,
-                                     mode=MODE_AUTO if st.state is State.AUTO else MODE_HOLD,
-                                     failsafe=st.state is State.FAILSAFE, estop=st.state is State.ESTOP,
-                                     x1_m=st.x1_est_m, x2_m=st.x2_est_m, theta_rad=st.theta_est_rad)
-        return out
-
-    def close(self) -> None:
-        """Close the endpoint, if any."""
-        if self.endpoint is not None:
-            self.endpoint.close()
+    def receive(self, max_chunks: int) -> list[bytes]:
+        for datagram in self.gcs.due(self.clock()):
+            self.push(datagram)
+        return super().receive(max_chunks)
 
 
 # ---------------------------------------------------------------------- scheduler
@@ -379,64 +300,3 @@ class OverrunScheduler(LockstepScheduler):
                 pending += self.skip
         self._k = slot
         return log
-
-
-# ---------------------------------------------------------------------- the swap
-
-
-@dataclass(slots=True)
-class Captured:
-    """The campaign objects the harness built during one run."""
-
-    plant: Any = None
-    loop: CampaignLoop | None = None
-    scheduler: LockstepScheduler | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
-#: Called with the harness's ``FirmwareLoop`` arguments: the five positional ones and its keyword options.
-LoopFactory = Callable[[tuple[Any, ...], dict[str, Any]], CampaignLoop]
-
-
-@contextmanager
-def campaign_harness(*, emulated_plant: bool = False, bus_plant: bool = False,
-                     loop_factory: LoopFactory | None = None,
-                     scheduler_factory: Callable[[float], LockstepScheduler] | None = None) -> Iterator[Captured]:
-    """Run :func:`hil_sim.harness.run` with the campaign's plant, loop and scheduler.
-
-    Yields a :class:`Captured` that holds what was built once the run has
-    started. The harness's names are restored on exit, whatever happened.
-    """
-    import hil_sim.harness as harness
-
-    cap = Captured()
-    saved: dict[str, Any] = {}
-
-    def swap(name: str, value: Any) -> None:
-        saved[name] = getattr(harness, name)
-        setattr(harness, name, value)
-
-    if emulated_plant:
-        def make_plant(*args: Any, **kwargs: Any) -> CampaignPlant:
-            cap.plant = CampaignPlant(*args, **kwargs)
-            return cap.plant
-        swap("EmulatedPlant", make_plant)
-    if bus_plant:
-        swap("BusPlant", type("CapturedBusPlant", (CampaignBusPlant,), {"_capture": cap}))
-    if loop_factory is not None:
-        def make_loop(*args: Any, **options: Any) -> CampaignLoop:
-            cap.loop = loop_factory(args, options)
-            return cap.loop
-        swap("FirmwareLoop", make_loop)
-    if scheduler_factory is not None:
-        def make_scheduler(period_s: float) -> LockstepScheduler:
-            cap.scheduler = scheduler_factory(period_s)
-            return cap.scheduler
-        swap("LockstepScheduler", make_scheduler)
-    try:
-        yield cap
-    finally:
-        for name, value in saved.items():
-            setattr(harness, name, value)
-        if cap.loop is not None:
-            cap.loop.close()

@@ -1,7 +1,8 @@
 """A scripted operator who reacts to what the supervisor shows, as a person at a console would.
 
-The harness's own operator script delivers requests at fixed times; a fault
-campaign needs one that reacts: arm once the link is up, resume after a
+The runner's scripted operator delivers requests at fixed times; a fault
+campaign needs one that reacts (and is handed to the same runner, through the
+same door, :class:`link.runtime.operator.Operator`): arm once the link is up, resume after a
 failsafe only once every trigger has been clear for a while, and clear
 latched drive errors (a disarm while disarmed) before arming again. The
 operator only ever *asks*; the supervisor decides, and the campaign checks
@@ -24,7 +25,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from firmware_model.feedback import DriveFeedback
-from firmware_model.supervisor import Mode, OperatorRequests, State
+from firmware_model.loop import FirmwareLoop, LoopInputs
+from firmware_model.supervisor import (
+    NO_REQUESTS,
+    Mode,
+    OperatorRequests,
+    State,
+    SupervisorInput,
+    failsafe_triggers,
+)
 
 #: Triggers that only a disarm and re-arm can clear (the drive left closed loop).
 DRIVE_TRIGGERS = ("drive_error_", "drive_not_closed_loop_")
@@ -118,3 +127,24 @@ class Operator:
             self._last_request_s = now_s
             self.actions.append({"time_s": now_s, "state": state.value, "request": what})
         return request
+
+    # -- the runtime's operator door (link.runtime.operator.Operator) -----------------
+
+    @property
+    def pending(self) -> bool:
+        """Always more to come: the operator watches the whole run."""
+        return True
+
+    def requests(self, t_run_s: float, loop: FirmwareLoop, inputs: LoopInputs) -> OperatorRequests:
+        """This cycle's request, from the supervisor's state and the failsafe triggers of ``inputs``.
+
+        The triggers are those the supervisor would see on this input
+        (its frozen-encoder history is the last cycle's view).
+        """
+        probe = SupervisorInput(inputs.now_s, inputs.drives, inputs.consecutive_overruns,
+                                inputs.gcs_heartbeat_time_s, inputs.guided_setpoint_time_s, NO_REQUESTS)
+        sup = loop.supervisor
+        triggers = tuple(name for name, _ in failsafe_triggers(sup.config, probe, require_closed_loop=True,
+                                                                encoder_frozen_s=sup.encoder_frozen_s))
+        request = self.decide(inputs.now_s, sup.state, triggers, inputs.drives)
+        return NO_REQUESTS if request is None else request

@@ -1,12 +1,14 @@
 """One simulated-time run of the campaign: a case or a baseline, through the real harness.
 
 :func:`run_sim` builds the configuration (shipped defaults + the quick
-path when asked + the case's setup + its fault), runs
-:func:`hil_sim.harness.run` in lockstep simulated time under
-:func:`~hil_sim.campaign.hooks.campaign_harness`, catches anything that
-escapes it (a crash, which the campaign must never see), runs the log
-check against the witnesses, and writes ``campaign.json`` beside the run's
-own outputs. It returns plain data, so it can run in a worker process.
+path when asked + the case's setup + its fault) and the campaign's parts
+(:mod:`hil_sim.campaign.hooks`: the witnessed plant, the scheduler with
+injected overruns, the reactive operator, a simulated ground station behind
+the deployed bridge), hands them to :func:`hil_sim.harness.run` in lockstep
+simulated time, catches anything that escapes it (a crash, which the
+campaign must never see), runs the log check against the witnesses, and
+writes ``campaign.json`` beside the run's own outputs. It returns plain
+data, so it can run in a worker process.
 """
 
 from __future__ import annotations
@@ -18,10 +20,16 @@ from pathlib import Path
 from typing import Any
 
 from hil_sim.campaign.cases import Case, quick_setup
-from hil_sim.campaign.hooks import CampaignLoop, OverrunScheduler, SimulatedGcs, campaign_harness
+from hil_sim.campaign.hooks import CampaignPlant, OverrunScheduler, SimulatedGcs, SimulatedGcsTransport
 from hil_sim.campaign.logcheck import check_log, check_trace
 from hil_sim.campaign.operator import Operator, OperatorPolicy
 from hil_sim.config import RunConfig, load_config
+from link.runtime.gcs import GcsBridge
+from link.runtime.parts import build_loop, load_reference, start_pose
+from link.runtime.scheduler import LockstepScheduler
+
+#: The simulated ground station's wall clock: the loop's time after this epoch (for signing stamps).
+_GCS_EPOCH_S = 1.7e9
 
 
 def case_overrides(case: Case | None, setup: tuple[str, ...], *, quick: bool) -> list[str]:
@@ -58,29 +66,33 @@ def run_sim(name: str, case: Case | None, setup: tuple[str, ...], out_dir: Path,
         lost = case.gcs_lost if case is not None else None
         gcs = SimulatedGcs(lost_start_s=lost[0] if lost else None, lost_duration_s=lost[1] if lost else None)
 
-    def make_loop(args: tuple[Any, ...], options: dict[str, Any]) -> CampaignLoop:
-        return CampaignLoop(*args, operator=operator, gcs=gcs, loop_options=options)
-
-    scheduler_factory = None
+    scheduler: LockstepScheduler = LockstepScheduler(config.controller.period_s)
     if case is not None and case.overruns is not None:
         start, duration, skip = case.overruns
-
-        def scheduler_factory(period_s: float) -> OverrunScheduler:
-            return OverrunScheduler(period_s, window_start_s=start, window_duration_s=duration, skip=skip)
-
+        scheduler = OverrunScheduler(config.controller.period_s, window_start_s=start,
+                                     window_duration_s=duration, skip=skip)
     path_s = config.scenario.duration_s
     # Room for a stop, a resume (the reference restarts at step 0) and at most two replays.
     max_duration_s = 3.0 * path_s + 12.0
-    with campaign_harness(emulated_plant=True, loop_factory=make_loop,
-                          scheduler_factory=scheduler_factory) as cap:
-        try:
-            run(config, RunOptions(plant="realistic", clock="sim", bus=f"virtual:campaign-{name}",
-                                   out_dir=out_dir, progress=False, plot=False, operator_script=(),
-                                   stop_on_disarm=False, max_duration_s=max_duration_s))
-        except Exception:  # noqa: BLE001 - an escaped exception is what the campaign looks for
-            result["crashed"] = True
-            result["error"] = traceback.format_exc()
-    plant = cap.plant
+    plant: CampaignPlant | None = None
+    bridge: GcsBridge | None = None
+    try:
+        loop = build_loop(config, load_reference(config))
+        plant = CampaignPlant(config, f"virtual:campaign-{name}", start_pose(config, loop.reference), out_dir,
+                              lockstep=True, clock=scheduler.now_s)
+        if gcs is not None:
+            clock = scheduler.now_s
+            bridge = GcsBridge.open(config, loop, transport=SimulatedGcsTransport(gcs, clock),
+                                    wall_clock=lambda: _GCS_EPOCH_S + clock())
+        run(config, RunOptions(plant="realistic", clock="sim", bus=f"virtual:campaign-{name}",
+                               out_dir=out_dir, progress=False, plot=False, operator_script=(),
+                               stop_on_disarm=False, max_duration_s=max_duration_s),
+            port=plant, scheduler=scheduler, loop=loop, operator=operator, gcs=bridge)
+    except Exception:  # noqa: BLE001 - an escaped exception is what the campaign looks for
+        result["crashed"] = True
+        result["error"] = traceback.format_exc()
+        if plant is not None:
+            plant.close()  # idempotent: closed already if the run got to start
     checks: dict[str, Any] = {}
     if plant is not None:
         checks["can_log"] = check_log(out_dir / "can.log", plant.ctl_witness.frames).as_dict()
@@ -95,13 +107,13 @@ def run_sim(name: str, case: Case | None, setup: tuple[str, ...], out_dir: Path,
     result["log_checks"] = checks
     result["operator"] = operator.actions
     result["t0_s"] = operator.t0_s
-    if gcs is not None and cap.loop is not None and cap.loop.endpoint is not None:
-        counters = cap.loop.endpoint.counters
+    if gcs is not None and bridge is not None:
+        counters = bridge.endpoint.counters
         result["gcs"] = {"heartbeats_sent": gcs.sent, "heartbeats_suppressed": gcs.suppressed,
                          "endpoint_rx_packets": counters.get("rx_packets", 0),
                          "endpoint_internal_errors": counters.get("internal_errors", 0)
                          + counters.get("handler_errors", 0)}
-    if isinstance(cap.scheduler, OverrunScheduler):
-        result["injected_overruns"] = cap.scheduler.injected_overruns
+    if isinstance(scheduler, OverrunScheduler):
+        result["injected_overruns"] = scheduler.injected_overruns
     (out_dir / "campaign.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
     return result

@@ -12,7 +12,7 @@ import can
 from hil_sim.cli import main
 from hil_sim.config import load_config
 from hil_sim.harness import RunOptions, run
-from hil_sim.trace import TRACE_COLUMNS
+from link.runtime.trace import TRACE_COLUMNS
 
 CONTRACT_COLUMNS = ("k", "t_s", "law", "x1_m", "x2_m", "theta_rad", "x1_est_m", "x2_est_m",
                     "theta_est_rad", "x1d_m", "x2d_m", "thetad_rad", "e1_full", "e2_full", "e1_comp",
@@ -113,15 +113,16 @@ def _wall_run(tmp_path: Path, name: str, bus: str, overrides: list[str]) -> dict
 
 
 @pytest.mark.wall
-def test_udp_two_process_run_tracks_like_the_in_process_run_and_ends_cleanly(tmp_path: Path) -> None:
-    # Port of this test's own (other tests use other ports).
+def test_udp_two_process_run_tracks_like_the_in_process_run_and_ends_cleanly(tmp_path: Path,
+                                                                             free_udp_port: int) -> None:
+    # A port of this test's own, free when the test starts (a fixed one met other runs' frames).
     # Staleness timeouts widened: this test is about two processes working
     # together, not about riding out a loaded CI machine's scheduling stalls.
     common = ["scenario.duration_s=6.0", "scenario.initial_offset_x2_m=0.0",
               "failsafe.encoder_timeout_s=0.3", "failsafe.heartbeat_timeout_s=0.6",
               "failsafe.max_consecutive_overruns=none"]
     local = _wall_run(tmp_path, "local", "virtual", common)
-    remote = _wall_run(tmp_path, "udp", "udp:47311", common)
+    remote = _wall_run(tmp_path, "udp", f"udp:{free_udp_port}", common)
     assert local["completed"], local["events"]
     assert remote["completed"], remote["events"]
     assert remote["emulator_exit_code"] == 0

@@ -21,14 +21,14 @@ import os, signal, sys
 from pathlib import Path
 import can
 from link.canlog import CanLogger
-from hil_sim.trace import TRACE_COLUMNS, TraceWriter
+from link.runtime.trace import TRACE_COLUMNS, TraceRow, TraceWriter
 out, n = Path(sys.argv[1]), int(sys.argv[2])
 log = CanLogger(out / "can.log")
 trace = TraceWriter(out / "trace.csv")
 for i in range(n):
     log.write(can.Message(arbitration_id=i % 0x800, data=bytes([i % 256]), is_extended_id=False),
               i * 0.01, is_rx=bool(i % 2))
-    trace.write(tuple(i if c == "k" else 0.0 for c in TRACE_COLUMNS))
+    trace.write(TraceRow(**{c: i if c == "k" else 0.0 for c in TRACE_COLUMNS}))
 os.kill(os.getpid(), signal.SIGKILL)
 """
 

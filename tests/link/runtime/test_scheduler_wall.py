@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from hil_sim.scheduler import FixedRateScheduler
+from link.runtime.scheduler import FixedRateScheduler
 
 T = 0.005
 N = 200

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from hil_sim.timing import (
+from link.runtime.timing import (
     EMULATOR_KEYS,
     SUMMARY_KEYS,
     TimingLog,

@@ -17,8 +17,8 @@ import threading
 
 import pytest
 
-from hil_sim.scheduler import apply_loop_options
-from hil_sim.timing_params import LoopTimingConfig
+from link.runtime.os_options import apply_loop_options
+from link.runtime.timing_params import LoopTimingConfig
 
 ALL_OFF = LoopTimingConfig(timer_slack_ns=None, gc_freeze=False, numpy_single_thread=False)
 KEYS = {"numpy_single_thread", "cpu_affinity", "mlockall", "timer_slack_ns", "sched_fifo_priority",
@@ -94,8 +94,8 @@ def test_privileged_options_fail_soft_when_unprivileged():
     # root (if it has it) and its rt/memlock limits, then asks for every privileged option.
     out = _child("""
         import json, os, resource
-        from hil_sim.scheduler import apply_loop_options
-        from hil_sim.timing_params import LoopTimingConfig
+        from link.runtime.os_options import apply_loop_options
+        from link.runtime.timing_params import LoopTimingConfig
         if os.geteuid() == 0:
             os.setgroups([]); os.setgid(65534); os.setuid(65534)
         resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
@@ -135,7 +135,7 @@ def test_numpy_limit_before_import_means_no_blas_helper_threads():
     out = _child("""
         import json, os
         before = os.environ.get("OPENBLAS_CORETYPE")
-        from hil_sim.scheduler import limit_numpy_threads
+        from link.runtime.os_options import limit_numpy_threads
         entry, undo = limit_numpy_threads()
         import numpy
         print(json.dumps({"entry": entry, "undo": undo is None, "threads": len(os.listdir("/proc/self/task")),
@@ -150,7 +150,7 @@ def test_numpy_limit_after_import_limits_blas_at_run_time_and_undo_restores():
     out = _child("""
         import ctypes, json, os
         import numpy
-        from hil_sim.scheduler import limit_numpy_threads
+        from link.runtime.os_options import limit_numpy_threads
         def blas_threads():
             for line in open("/proc/self/maps"):
                 path = line.split()[-1]

@@ -14,7 +14,11 @@ the next :class:`~link.mavlink.records.VehicleStatus`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
 
 from firmware_model.feedback import DriveFeedback
 from firmware_model.loop import FirmwareLoop, GuidedCommand, LoopOutputs
@@ -32,12 +36,15 @@ from link.mavlink import (
     MissionSetCurrent,
     MissionStart,
     MissionUploaded,
+    ParameterTable,
     SectionStore,
     SetMode,
     Severity,
     StatusEvent,
     VehicleStatus,
 )
+from link.mavlink.transport import Transport
+from link.runtime.config import RuntimeConfig
 
 #: Shortest time between two cross-track estimates for telemetry (s).
 XTE_REFRESH_S = 0.05
@@ -68,9 +75,13 @@ class GcsBridge:
         (``SectionStore.apply`` is the endpoint's ``apply_params``).
     loop
         The firmware loop; its reference is replaced by uploaded missions.
+    outputs
+        Files the endpoint writes into the run directory (``telemetry.tlog``).
     """
 
-    def __init__(self, endpoint: MavlinkEndpoint, store: SectionStore, loop: FirmwareLoop) -> None:
+    def __init__(self, endpoint: MavlinkEndpoint, store: SectionStore, loop: FirmwareLoop, *,
+                 outputs: tuple[str, ...] = ()) -> None:
+        self.outputs = outputs
         self.endpoint = endpoint
         self.store = store
         self.loop = loop
@@ -86,6 +97,38 @@ class GcsBridge:
         self._angle0: tuple[float, float] | None = None
         self.requests_seen = 0
         self.param_changes = 0
+
+    @classmethod
+    def open(cls, config: RuntimeConfig, loop: FirmwareLoop, *, url: str | None = None,
+             tlog_path: Path | None = None, transport: Transport | None = None,
+             wall_clock: Callable[[], float] = time.time) -> GcsBridge:
+        """Open the MAVLink endpoint of ``config.mavlink`` (``url`` overrides its url) for ``loop``.
+
+        The ground station's parameter sets change the ``controller``,
+        ``robot`` and ``failsafe`` sections, applied to the loop between two
+        cycles. ``transport`` replaces the url's socket (the bench's
+        simulated ground station); ``tlog_path`` records every message.
+
+        Raises
+        ------
+        link.errors.LinkError, OSError
+            The url or the signing key cannot be used.
+        """
+        cfg = config.mavlink if url is None else replace(config.mavlink, url=url)
+        store = SectionStore({"controller": config.controller, "robot": config.robot,
+                              "failsafe": config.failsafe})
+        endpoint = MavlinkEndpoint(cfg, ParameterTable.from_sections(store.sections), apply_params=store.apply,
+                                   tlog_path=tlog_path, transport=transport, wall_clock=wall_clock)
+        return cls(endpoint, store, loop, outputs=(tlog_path.name,) if tlog_path is not None else ())
+
+    def report(self) -> dict[str, Any]:
+        """The report's ``mavlink`` section: the endpoint's counters and the bridge's."""
+        return {"url": self.endpoint.cfg.url, "signing": self.endpoint.signing_enabled,
+                **self.endpoint.counters, "requests": self.requests_seen, "param_changes": self.param_changes}
+
+    def close(self) -> None:
+        """Close the endpoint (and its tlog)."""
+        self.endpoint.close()
 
     @property
     def guided(self) -> GuidedCommand | None:

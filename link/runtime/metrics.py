@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from link.runtime.report import TrackingSection
+
 
 def rms(values: Sequence[float]) -> float:
     """Root mean square (0.0 for an empty series)."""
@@ -38,17 +40,17 @@ def wrap_angle(a: float) -> float:
 
 
 def tracking_section(position_errors: Sequence[float], cross_track_errors: Sequence[float],
-                     heading_errors: Sequence[float], period_s: float) -> dict[str, float | None]:
+                     heading_errors: Sequence[float], period_s: float) -> TrackingSection:
     """The report's ``tracking`` section."""
     pos = list(position_errors)
     cte = [abs(e) for e in cross_track_errors]
-    return {
-        "rms_position_error_m": rms(pos),
-        "max_position_error_m": max(pos, default=0.0),
-        "final_position_error_m": pos[-1] if pos else 0.0,
-        "rms_cross_track_error_m": rms(cte),
-        "max_cross_track_error_m": max(cte, default=0.0),
-        "final_cross_track_error_m": cte[-1] if cte else 0.0,
-        "rms_heading_error_rad": rms([wrap_angle(h) for h in heading_errors]),
-        "settling_time_s": settling_time_s(cte, period_s, 0.01),
-    }
+    return TrackingSection(
+        rms_position_error_m=rms(pos),
+        max_position_error_m=max(pos, default=0.0),
+        final_position_error_m=pos[-1] if pos else 0.0,
+        rms_cross_track_error_m=rms(cte),
+        max_cross_track_error_m=max(cte, default=0.0),
+        final_cross_track_error_m=cte[-1] if cte else 0.0,
+        rms_heading_error_rad=rms([wrap_angle(h) for h in heading_errors]),
+        settling_time_s=settling_time_s(cte, period_s, 0.01),
+    )

@@ -25,9 +25,11 @@ from __future__ import annotations
 import math
 from array import array
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 from typing import Any
 
 from firmware_model.config import Violations, check, finite_positive, raise_if
+from link.runtime.report import TimingSection, TimingSummary
 
 SERIES = ("slot", "wake_s", "lateness_s", "compute_s", "sensor_age_s", "command_time_s")
 
@@ -157,7 +159,7 @@ class TimingLog:
         start = self.cycles % self.capacity
         return [float(x) for x in buf[start:]] + [float(x) for x in buf[:start]]
 
-    def summary(self) -> dict[str, object]:
+    def summary(self) -> TimingSummary:
         """The report's ``timing`` section, loop side (keys :data:`SUMMARY_KEYS`).
 
         Percentiles cover the cycles held (all of them unless the run
@@ -205,16 +207,48 @@ def command_interval_stats(intervals_s: Sequence[float], period_s: float) -> dic
 
 
 def timing_section(log: TimingLog, *, command_intervals_s: Sequence[float] | None,
-                   watchdog_trips: int | None) -> dict[str, object]:
+                   watchdog_trips: int | None) -> TimingSection:
     """The whole ``timing`` section: the loop's summary plus the emulator's figures.
 
     ``command_intervals_s`` and ``watchdog_trips`` are ``None`` when no
     emulator measured them (a real robot); their keys are then ``None``.
     """
-    section = log.summary()
-    if command_intervals_s is None:
-        section.update({"command_interval_p50_s": None, "command_interval_p99_abs_error_s": None})
-    else:
-        section.update(command_interval_stats(command_intervals_s, log.period_s))
-    section["watchdog_trips"] = watchdog_trips
-    return section
+    stats = (command_interval_stats(command_intervals_s, log.period_s) if command_intervals_s is not None
+             else {"command_interval_p50_s": None, "command_interval_p99_abs_error_s": None})
+    return TimingSection(**log.summary(), command_interval_p50_s=stats["command_interval_p50_s"],
+                         command_interval_p99_abs_error_s=stats["command_interval_p99_abs_error_s"],
+                         watchdog_trips=watchdog_trips)
+
+
+def write_timing_csv(log: TimingLog, path: Path) -> None:
+    """Write the cycles ``log`` holds, one row each (``timing.csv``: :data:`SERIES` columns).
+
+    Floats are written with ``repr``; a missing sample (no encoder sample
+    used, no command sent) is an empty cell.
+    """
+    columns = [log.series(name) for name in SERIES]
+    with open(path, "w", encoding="utf-8", newline="") as fh:
+        fh.write(",".join(SERIES) + "\n")
+        for values in zip(*columns, strict=True):
+            fh.write(",".join(("" if math.isnan(v) else repr(v)) if i else str(int(v))
+                              for i, v in enumerate(values)) + "\n")
+
+
+def read_timing_csv(path: Path, *, period_s: float, clock: str, overruns: int = 0,
+                    skipped_slots: int = 0) -> TimingLog:
+    """A :class:`TimingLog` back from ``timing.csv`` (counts that the file does not hold are given)."""
+    with open(path, encoding="utf-8") as fh:
+        lines = fh.read().splitlines()
+    header = lines[0].split(",") if lines else []
+    if tuple(header) != SERIES:
+        raise ValueError(f"{path}: not a timing log (columns {header}, expected {list(SERIES)})")
+    log = TimingLog(max(1, len(lines) - 1), period_s, clock)
+    for line in lines[1:]:
+        cells = line.split(",")
+        value = [math.nan if c == "" else float(c) for c in cells]
+        log.begin_cycle(int(value[0]), value[1], value[2])
+        log.end_cycle(value[3])
+        log.note_sensor_age(value[4])
+        log.note_command_sent(value[5])
+    log.overruns, log.skipped_slots = overruns, skipped_slots
+    return log

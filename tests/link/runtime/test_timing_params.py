@@ -8,7 +8,7 @@ import pytest
 
 from firmware_model.config import section_from_mapping
 from firmware_model.errors import ParameterError
-from hil_sim.timing_params import LoopTimingConfig
+from link.runtime.timing_params import LoopTimingConfig
 
 
 def test_loop_defaults_need_no_privilege():

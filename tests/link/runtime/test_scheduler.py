@@ -13,8 +13,8 @@ import gc
 import pytest
 
 from firmware_model.errors import ParameterError
-from hil_sim.scheduler import FixedRateScheduler, LockstepScheduler
-from hil_sim.timing_params import LoopTimingConfig
+from link.runtime.scheduler import FixedRateScheduler, LockstepScheduler
+from link.runtime.timing_params import LoopTimingConfig
 
 MS = 1_000_000
 T_NS = 10 * MS

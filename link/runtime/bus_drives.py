@@ -1,0 +1,149 @@
+"""The drive port of a robot: the CANSimple drive client on a python-can bus.
+
+:class:`BusDrives` is the :class:`~link.runtime.ports.DriveIO` that
+``difftrack controller`` runs: it opens the bus from a spec
+(:func:`link.bus.open_bus`), logs every frame both ways to ``can.log``
+(:class:`~link.canlog.CanLogger`) and talks to the two drives through
+:class:`~link.drives.DrivePair`. The bench builds its emulated plants on
+the same class; it may hand in ``wrap_bus`` to put its own
+``can.BusABC`` wrappers (fault injection, a witness) between the bus and the
+drive client. A robot never does.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import can
+
+from firmware_model.supervisor import DriveAction
+from link.bus import open_bus, parse_spec
+from link.canlog import CanLogger
+from link.drives import DrivePair
+from link.params import DrivesConfig
+from firmware_model.params import RobotConfig
+from link.runtime.ports import Feedback
+
+BusWrapper = Callable[[can.BusABC], can.BusABC]
+"""Wraps the opened bus in another ``can.BusABC`` (python-can's pattern); owns the inner bus."""
+
+
+def rx_clock_for(bus_spec: str) -> Callable[[], float] | None:
+    """The clock a bus stamps received frames on, for honest receive times in wall time.
+
+    ``time.time`` for python-can's virtual, udp_multicast and socketcan
+    buses; ``None`` (frames stamped with the poll's time) for other
+    interfaces, whose stamps may be on another time base.
+    """
+    return time.time if parse_spec(bus_spec)[0] in ("virtual", "udp_multicast", "socketcan") else None
+
+
+def wait_for_heartbeats(drives: DrivePair, timeout_s: float) -> bool:
+    """Poll ``drives`` on the monotonic clock until both have a heartbeat or time runs out."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        now = time.monotonic()
+        drives.poll(now)
+        if all(fb.heartbeat_time_s is not None for fb in drives.snapshot()):
+            return True
+        if now > deadline:
+            return False
+        time.sleep(0.005)
+
+
+class BusDrives:
+    """Both drives on one python-can bus, with every frame logged.
+
+    Parameters
+    ----------
+    bus_spec
+        A :func:`link.bus.open_bus` spec (``socketcan:can0`` on a robot).
+    drives, robot
+        The ``[drives]`` and ``[robot]`` sections (node ids, profile, gear,
+        limits).
+    log_path
+        Where every frame sent and received is written (``can.log``).
+    lockstep
+        True in simulated time: every frame is stamped with the poll's time
+        (deterministic); False: with its python-can receive time.
+    wrap_bus
+        The bench's wrapper of the opened bus (fault injection, a witness);
+        ``None`` on a robot.
+
+    Raises
+    ------
+    BusSpecError, can.CanError, OSError
+        The bus cannot be opened (nothing is left open then).
+    """
+
+    outputs: tuple[str, ...] = ("can.log",)
+
+    def __init__(self, bus_spec: str, drives: DrivesConfig, robot: RobotConfig, log_path: Path, *,
+                 lockstep: bool = False, wrap_bus: BusWrapper | None = None) -> None:
+        interface = parse_spec(bus_spec)[0]
+        self.raw_bus = open_bus(bus_spec)
+        bus = self.raw_bus
+        try:
+            if wrap_bus is not None:
+                bus = wrap_bus(self.raw_bus)
+            self.logger = CanLogger(log_path)
+        except BaseException:
+            bus.shutdown()
+            raise
+        self.bus = bus
+        self.drives = DrivePair(bus, drives, robot, logger=self.logger,
+                                rx_clock=None if lockstep else rx_clock_for(bus_spec),
+                                bus_echoes=interface == "udp_multicast")
+        self._closed = False
+
+    def start(self, t0_s: float) -> None:
+        """Nothing to start: the drives are already on the bus."""
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Poll until both drives have sent a heartbeat."""
+        return wait_for_heartbeats(self.drives, timeout_s)
+
+    def sense(self, now_s: float) -> Feedback:
+        """Drain the bus (bounded, never blocking); the newest feedback of both drives."""
+        self.drives.poll(now_s)
+        return self.drives.snapshot()
+
+    def act(self, now_s: float, action: DriveAction, wheel_cmd: tuple[float, float] | None) -> None:
+        """Send what the supervisor decided: arming, setpoints, disarm, e-stop."""
+        d = self.drives
+        if action is DriveAction.REQUEST_ARM:
+            d.arm(now_s)
+        elif action is DriveAction.DISARM:
+            d.disarm(now_s)
+        elif action is DriveAction.ESTOP:
+            d.estop(now_s)
+        elif action is DriveAction.CLEAR_ERRORS:
+            d.clear_errors(now_s)
+        if wheel_cmd is not None and action is not DriveAction.DISARM and action is not DriveAction.ESTOP:
+            d.command(wheel_cmd, now_s)
+
+    def report(self) -> dict[str, object]:
+        """The ``can`` counters (the drive client's and the log's)."""
+        return {"can": {**self.drives.counters(), "log_records": self.logger.records_written,
+                        "log_write_errors": self.logger.write_errors}}
+
+    def command_intervals_s(self) -> list[float] | None:
+        """Not measured here: only the drives see when setpoints arrive."""
+        return None
+
+    def watchdog_trips(self) -> int | None:
+        """Not measured here: a drive's watchdog trips on the drive."""
+        return None
+
+    def close(self) -> None:
+        """Flush the log and shut the bus (and any wrapper) down; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self.logger.close()
+        try:
+            self.bus.shutdown()
+        except Exception:  # noqa: BLE001 - shutting down, nothing to do about it
+            pass

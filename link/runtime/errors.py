@@ -1,0 +1,9 @@
+"""Errors of the onboard runtime."""
+
+from __future__ import annotations
+
+from link.errors import LinkError
+
+
+class RunError(LinkError, RuntimeError):
+    """A run cannot start or go on: no drives on the bus, a bad combination of parts."""

@@ -1,0 +1,145 @@
+"""``difftrack controller``: the firmware loop alone on a bus, as deployed on a robot.
+
+What runs here is everything a robot runs and nothing else: the robot's
+configuration (:mod:`link.runtime.config`; no emulator, no fault injection),
+the CAN drive port (:class:`~link.runtime.bus_drives.BusDrives`), an optional
+MAVLink ground station (:class:`~link.runtime.gcs.GcsBridge`), the wall-clock
+scheduler and the :class:`~link.runtime.runner.Runner`. It imports nothing
+of the bench and no plotting library; ``difftrack plot RUN_DIR`` draws a run
+later, on a laptop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from firmware_model.errors import ParameterError
+from link.errors import LinkError
+from link.runtime.runner import RunResult
+
+DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
+
+
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    """``--config FILE`` and ``--set SECTION.KEY=VALUE``."""
+    p.add_argument("--config", type=Path, default=None, metavar="FILE",
+                   help="TOML configuration file (default: the shipped defaults)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one key; VALUE is parsed as TOML (repeatable), e.g. "
+                        "--set 'controller.poles_full_1=[0.3,0.7]'")
+
+
+def add_gcs_args(p: argparse.ArgumentParser) -> None:
+    """``--mavlink [URL]`` and ``--duration S``."""
+    p.add_argument("--mavlink", default=None, metavar="URL", nargs="?", const=DEFAULT_GCS_URL,
+                   help="serve a MAVLink ground station: udpout:127.0.0.1:PORT (default port 14550) or "
+                        "tcpin:127.0.0.1:PORT. The ground station then arms and picks modes; the run "
+                        "goes on until Ctrl-C or --duration")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="end the run after S seconds (default: at the reference's end, or with "
+                        "--mavlink at Ctrl-C)")
+
+
+def add_controller_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``difftrack controller``."""
+    p.add_argument("--bus", default="udp",
+                   help="bus spec: socketcan:can0 on a robot; udp (default) against 'difftrack emulator'")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="run directory (default: ./runs/<timestamp>/)")
+    p.add_argument("--arm-auto", action="store_true",
+                   help="arm the drives and follow the scenario at once (else the ground station arms)")
+    p.add_argument("--no-progress", action="store_true", help="no live progress line")
+    p.add_argument("--plot", action="store_true",
+                   help="draw plot.png after the run (needs matplotlib; a robot has no use for it: "
+                        "'difftrack plot RUN_DIR' draws it later)")
+    p.add_argument("--no-plot", action="store_true", help=argparse.SUPPRESS)  # the default; kept for old scripts
+    add_gcs_args(p)
+    add_config_args(p)
+
+
+def default_out_dir() -> Path:
+    """``./runs/<timestamp>`` (with a suffix when that exists already)."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / stamp
+    out, n = base, 1
+    while out.exists():
+        n += 1
+        out = Path(f"{base}-{n}")
+    return out
+
+
+def print_config_error(exc: ParameterError) -> None:
+    """Every violation of a configuration, one line each, on stderr."""
+    print("difftrack: invalid configuration:", file=sys.stderr)
+    for key, msg in exc.violations:
+        print(f"  {key}: {msg}", file=sys.stderr)
+
+
+def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], None] | None = None) -> int:
+    """Run ``difftrack controller`` with parsed ``args``; the exit code.
+
+    ``after`` is called with the result before the summary is printed (the
+    bench's CLI draws the plot there when ``--plot`` is given).
+    """
+    from link.runtime.bus_drives import BusDrives
+    from link.runtime.config import load_config
+    from link.runtime.gcs import GcsBridge
+    from link.runtime.operator import START_REQUEST, ScriptedOperator
+    from link.runtime.parts import build_loop, load_reference
+    from link.runtime.report import summary_table
+    from link.runtime.runner import Runner, RunnerOptions
+    from link.runtime.scheduler import FixedRateScheduler
+
+    if not args.arm_auto and args.mavlink is None:
+        print("difftrack controller: nothing would arm the robot; give --mavlink (a ground "
+              "station arms it) or --arm-auto (arm at start and follow the scenario)", file=sys.stderr)
+        return 2
+    try:
+        config = load_config(args.config, args.overrides)
+        loop = build_loop(config, load_reference(config))
+    except ParameterError as exc:
+        print_config_error(exc)
+        return 2
+    out_dir = args.out or default_out_dir()
+    gcs = None
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        port = BusDrives(args.bus, config.drives, config.robot, out_dir / "can.log")
+        try:
+            if args.mavlink is not None:
+                gcs = GcsBridge.open(config, loop, url=args.mavlink, tlog_path=out_dir / "telemetry.tlog")
+        except BaseException:
+            port.close()
+            raise
+        runner = Runner(config, port, loop=loop, gcs=gcs,
+                        scheduler=FixedRateScheduler(config.controller.period_s, config.loop),
+                        operator=ScriptedOperator([(0.0, START_REQUEST)] if args.arm_auto else []),
+                        options=RunnerOptions(out_dir=out_dir, plant="robot", bus=args.bus,
+                                              progress=not args.no_progress, stop_on_disarm=args.mavlink is None,
+                                              max_duration_s=args.duration,
+                                              end_at_reference_end=args.mavlink is None and args.duration is None))
+        result = runner.run()
+    except (LinkError, OSError) as exc:
+        print(f"difftrack controller: {exc}", file=sys.stderr)
+        return 2
+    if after is not None:
+        after(result)
+    print(summary_table(result.report))
+    print(f"  outputs: {result.out_dir}/ ({', '.join(result.report['outputs'])})")
+    return 0 if result.report["completed"] else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m link.runtime.main``: ``difftrack controller`` without the bench installed."""
+    parser = argparse.ArgumentParser(prog="difftrack controller",
+                                     description="The firmware loop alone on a bus, as deployed on a robot.")
+    add_controller_arguments(parser)
+    return run_controller(parser.parse_args(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""``report.json``: the typed record of a run, how it is written, and its summary table.
+
+:class:`RunReport` and its sections are ``TypedDict`` records, so that what
+crosses the file boundary has one declared shape: writers and readers (the
+runner here, the bench's tables and campaign) are checked against it by
+mypy. Keys marked ``NotRequired`` appear only when their part ran (a CAN
+bus, an emulator, a ground station, a wall clock).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, NotRequired, TypedDict
+
+
+class TrackingSection(TypedDict):
+    """Tracking errors over the tracked steps (:func:`link.runtime.metrics.tracking_section`)."""
+
+    rms_position_error_m: float
+    max_position_error_m: float
+    final_position_error_m: float
+    rms_cross_track_error_m: float
+    max_cross_track_error_m: float
+    final_cross_track_error_m: float
+    rms_heading_error_rad: float
+    settling_time_s: float | None
+
+
+class CommutationSection(TypedDict):
+    """The controller's law counters (Eq. (17) for the paper's)."""
+
+    switches: int
+    steps_full: int
+    steps_complementary: int
+    fallbacks: int
+
+
+class LimitsSection(TypedDict):
+    """Wheel limits: how often and how hard they bit."""
+
+    saturated_steps: int
+    peak_wheel_speed_radps: float
+    peak_demanded_wheel_speed_radps: float
+    max_wheel_speed_radps: float | None
+
+
+#: One supervisor transition (or refusal), its time from the run's first cycle
+#: (the functional form: "from" is a Python keyword).
+EventRecord = TypedDict("EventRecord", {
+    "time_s": float, "from": str, "to": str, "reason": str, "triggers": list[str]})
+
+
+class TimingSummary(TypedDict):
+    """The loop's side of ``timing`` (:meth:`link.runtime.timing.TimingLog.summary`)."""
+
+    clock: str
+    period_s: float
+    cycles: int
+    overruns: int
+    skipped_slots: int
+    lateness_p50_s: float | None
+    lateness_p99_s: float | None
+    lateness_p999_s: float | None
+    lateness_max_s: float | None
+    compute_p50_s: float | None
+    compute_p99_s: float | None
+    sensor_age_p99_s: float | None
+
+
+class TimingSection(TimingSummary):
+    """The report's ``timing``: the loop's figures, the drives' side where known, OS options."""
+
+    command_interval_p50_s: float | None
+    command_interval_p99_abs_error_s: float | None
+    watchdog_trips: int | None
+    options: NotRequired[dict[str, dict[str, object]]]
+
+
+class CanSection(TypedDict):
+    """Frames through the drive client and its log."""
+
+    frames_tx: int
+    frames_rx: int
+    frames_rejected: int
+    frames_unknown: int
+    frames_echo: int
+    send_errors: int
+    setpoints_invalid: int
+    log_records: int
+    log_write_errors: int
+
+
+class RunReport(TypedDict):
+    """Everything ``report.json`` holds, in the order it is written."""
+
+    scenario: str
+    controller: str
+    controller_improvements: list[str]
+    period_s: float
+    steps: int
+    plant: str
+    clock: str
+    bus: str | None
+    seed: int | None
+    completed: bool
+    tracking: TrackingSection | None
+    estimated_tracking: TrackingSection | None
+    commutation: CommutationSection
+    limits: LimitsSection
+    auto_start_s: float | None
+    events: list[EventRecord]
+    trace_rows: int
+    can: NotRequired[CanSection]
+    emulator: NotRequired[dict[str, Any]]
+    faulty_bus: NotRequired[dict[str, Any]]
+    emulator_exit_code: NotRequired[int | None]
+    timing: TimingSection
+    wall_time_s: NotRequired[float]
+    mavlink: NotRequired[dict[str, Any]]
+    config: dict[str, Any]
+    outputs: list[str]
+
+
+def _json_clean(value: Any) -> Any:
+    """Replace non-finite floats by ``None`` (JSON has no NaN) and tuples by lists."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): _json_clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_clean(v) for v in value]
+    return value
+
+
+def write_json(doc: Any, path: Path) -> None:
+    """Write strict JSON (NaN and infinity become null), atomically: a temporary file, then rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(_json_clean(doc), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def write_report(report: RunReport, path: Path) -> None:
+    """Write ``report.json`` (strict JSON, atomically)."""
+    write_json(report, path)
+
+
+def read_report(path: Path) -> RunReport:
+    """Read a ``report.json`` back."""
+    doc: RunReport = json.loads(Path(path).read_text(encoding="utf-8"))
+    return doc
+
+
+def summary_table(report: RunReport) -> str:
+    """A short human summary of a report (printed at the end of a run)."""
+    tr = report["tracking"] or report["estimated_tracking"]
+    est = "" if report["tracking"] else " (estimated: odometry)"
+    improvements = report["controller_improvements"]
+    rows = [
+        ("scenario / controller", f"{report['scenario']} / {report['controller']}"
+                                  + (f" + {', '.join(improvements)}" if improvements else "")
+                                  + f", T = {report['period_s']} s"),
+        ("plant / clock", f"{report['plant']} / {report['clock']}"
+                          + (f" on {report['bus']}" if report.get("bus") else "")),
+        ("steps tracked", f"{report['steps']}" + ("" if report["completed"] else "  (NOT completed)")),
+    ]
+    if tr is not None:
+        rows += [
+            ("position error rms / max / final" + est,
+             f"{tr['rms_position_error_m']:.4g} / {tr['max_position_error_m']:.4g} / "
+             f"{tr['final_position_error_m']:.4g} m"),
+            ("cross-track rms / max / final" + est,
+             f"{tr['rms_cross_track_error_m']:.4g} / {tr['max_cross_track_error_m']:.4g} / "
+             f"{tr['final_cross_track_error_m']:.4g} m"),
+            ("heading error rms" + est, f"{tr['rms_heading_error_rad']:.4g} rad"),
+        ]
+    com, lim = report["commutation"], report["limits"]
+    rows += [
+        ("law switches (full / comp steps)",
+         f"{com['switches']} ({com['steps_full']} / {com['steps_complementary']})"),
+        ("saturated steps / peak wheel",
+         f"{lim['saturated_steps']} / {lim['peak_wheel_speed_radps']:.3g} rad/s"),
+    ]
+    if "can" in report:
+        c = report["can"]
+        rows.append(("CAN tx / rx / rejected / unknown",
+                     f"{c['frames_tx']} / {c['frames_rx']} / {c['frames_rejected']} / {c['frames_unknown']}"))
+    t = report["timing"]
+    if report["clock"] == "wall" and t["lateness_p99_s"] is not None:
+        rows.append(("timing: overruns / lateness p50 / p99 / max",
+                     f"{t['overruns']} / {1e3 * (t['lateness_p50_s'] or 0.0):.3f} / "
+                     f"{1e3 * t['lateness_p99_s']:.3f} / {1e3 * (t['lateness_max_s'] or 0.0):.3f} ms"))
+    if t["watchdog_trips"] is not None:
+        rows.append(("drive watchdog trips", str(t["watchdog_trips"])))
+    failsafes = [e for e in report["events"] if e["to"] in ("FAILSAFE", "ESTOP")]
+    rows.append(("events (failsafes)", f"{len(report['events'])} ({len(failsafes)})"))
+    width = max(len(r[0]) for r in rows)
+    return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)
