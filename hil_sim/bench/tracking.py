@@ -24,25 +24,42 @@ peak commanded / demanded / actual wheel speed, saturated steps (wheel
 speed or acceleration limit active). Results: ``bench/tracking.json``,
 ``bench/tracking.md`` and plots (:mod:`hil_sim.bench.tracking_report`).
 Cells run in worker processes (``--workers``, default 2).
+
+The plots need each plotted cell's cross-track error over time: the cells
+of :data:`~hil_sim.bench.tracking_report.PLOT_CELLS` read that series from
+their own trace as they run (only they; no trace is kept). The bench writes
+the series to ``tracking_xte.json`` beside ``tracking.json`` (not into it)
+and hands them to the report, which only draws.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import multiprocessing
 import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hil_sim.config import load_config
 from firmware_model.reference import Reference
+from hil_sim.bench.tracking_report import (
+    PLOT_CELLS,
+    PLOT_DATA_FILE,
+    QUICK_PLOT_CELLS,
+    PlotCell,
+    PlotData,
+    XteSeries,
+    make_plots,
+    markdown,
+    write_plot_data,
+)
+from hil_sim.config import load_config
 from hil_sim.harness import RunOptions, load_reference
 from hil_sim.harness import run as harness_run
 
@@ -109,15 +126,23 @@ class Cell:
         return out
 
 
-def run_cell(cell: Cell, keep_trace: Path | None = None) -> dict[str, Any]:
-    """Run one cell in simulated time; its figures (and the trace, if asked).
+def run_cell(cell: Cell, *, keep_xte: bool = False) -> dict[str, Any]:
+    """Run one cell in simulated time; its figures (and its cross-track series, if asked).
 
     Parameters
     ----------
     cell
         What to run.
-    keep_trace
-        Copy the run's ``trace.csv`` to this path (for the plots).
+    keep_xte
+        Also return the cross-track error over time under ``"xte_series"``
+        (an :class:`~hil_sim.bench.tracking_report.XteSeries`, for the
+        plots), read from the run's trace before it is deleted.
+
+    Returns
+    -------
+    dict
+        The cell's figures (the row of ``tracking.json``), plus
+        ``"xte_series"`` when ``keep_xte``.
     """
     cfg = load_config(None, cell.overrides())
     tmp = Path(tempfile.mkdtemp(prefix="difftrack-bench-"))
@@ -128,15 +153,13 @@ def run_cell(cell: Cell, keep_trace: Path | None = None) -> dict[str, Any]:
         wall = time.perf_counter() - t0
         extra = _trace_figures(tmp / "trace.csv", cell.period_s, report.get("auto_start_s"),
                                min(STEADY_AFTER_S, 0.5 * cell.duration_s), load_reference(cfg))
-        if keep_trace is not None:
-            keep_trace.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(tmp / "trace.csv", keep_trace)
+        series = _xte_series(tmp / "trace.csv") if keep_xte else None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     tr = report["tracking"]
     lim = report["limits"]
     com = report["commutation"]
-    return {
+    out: dict[str, Any] = {
         "controller": cell.controller, "scenario": cell.scenario, "period_s": cell.period_s,
         "plant": cell.plant, "steps": report["steps"], "completed": report["completed"],
         "rms_position_error_m": tr["rms_position_error_m"],
@@ -158,6 +181,22 @@ def run_cell(cell: Cell, keep_trace: Path | None = None) -> dict[str, Any]:
         "fallbacks": com["fallbacks"],
         "wall_s": wall,
     }
+    if series is not None:
+        out["xte_series"] = series
+    return out
+
+
+def _xte_series(path: Path) -> XteSeries:
+    """The cross-track error over time from a trace: every row where it is finite."""
+    t_s: list[float] = []
+    xte_m: list[float] = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            v = float(row["cross_track_error_m"])
+            if math.isfinite(v):
+                t_s.append(float(row["t_s"]))
+                xte_m.append(v)
+    return {"t_s": t_s, "cross_track_error_m": xte_m}
 
 
 def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
@@ -193,10 +232,10 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
             "rms_cross_track_after_5s_m": steady, "final_estimated_cross_track_error_m": est}
 
 
-def _run_cell_safe(cell: Cell) -> dict[str, Any]:
+def _run_cell_safe(cell: Cell, keep_xte: bool = False) -> dict[str, Any]:
     """A cell's figures, or its error (one bad cell does not stop the sweep)."""
     try:
-        return run_cell(cell)
+        return run_cell(cell, keep_xte=keep_xte)
     except Exception as exc:  # noqa: BLE001 - reported in the table, not hidden
         return {"controller": cell.controller, "scenario": cell.scenario,
                 "period_s": cell.period_s, "plant": cell.plant,
@@ -212,8 +251,27 @@ def cells_for(*, quick: bool, controllers: tuple[str, ...] | None = None) -> lis
     return [Cell(c, s, T, p, dur) for p in PLANTS for s in scn for T in per for c in ctl]
 
 
-def run_sweep(cells: list[Cell], *, workers: int, progress: bool) -> list[dict[str, Any]]:
-    """Run the cells, ``workers`` at a time (1: in this process), in the given order."""
+def run_sweep(cells: list[Cell], *, workers: int, progress: bool,
+              keep_xte: Collection[Cell] = ()) -> list[dict[str, Any]]:
+    """Run the cells, ``workers`` at a time (1: in this process), in the given order.
+
+    Parameters
+    ----------
+    cells
+        What to run.
+    workers
+        Worker processes (1: in this process).
+    progress
+        Show a progress bar on stderr.
+    keep_xte
+        The cells whose results also carry their cross-track series
+        (``"xte_series"``, see :func:`run_cell`).
+
+    Returns
+    -------
+    list of dict
+        One result per cell, in the order of ``cells``.
+    """
     results: list[dict[str, Any] | None] = [None] * len(cells)
     t0 = time.monotonic()
 
@@ -237,12 +295,13 @@ def run_sweep(cells: list[Cell], *, workers: int, progress: bool) -> list[dict[s
     show(0)
     if workers <= 1:
         for i, cell in enumerate(cells):
-            results[i] = _run_cell_safe(cell)
+            results[i] = _run_cell_safe(cell, cell in keep_xte)
             show(i + 1)
     else:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(workers) as pool:
-            for n, (i, res) in enumerate(pool.imap_unordered(_indexed, list(enumerate(cells)))):
+            items = [(i, cell, cell in keep_xte) for i, cell in enumerate(cells)]
+            for n, (i, res) in enumerate(pool.imap_unordered(_indexed, items)):
                 results[i] = res
                 show(n + 1)
             pool.close()
@@ -252,8 +311,8 @@ def run_sweep(cells: list[Cell], *, workers: int, progress: bool) -> list[dict[s
     return [r for r in results if r is not None]
 
 
-def _indexed(item: tuple[int, Cell]) -> tuple[int, dict[str, Any]]:
-    return item[0], _run_cell_safe(item[1])
+def _indexed(item: tuple[int, Cell, bool]) -> tuple[int, dict[str, Any]]:
+    return item[0], _run_cell_safe(item[1], item[2])
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -262,15 +321,67 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
+def plot_data(chosen: tuple[PlotCell, ...], results: list[dict[str, Any]]) -> list[PlotData]:
+    """Take the cross-track series out of ``results`` and group them by plot.
+
+    Parameters
+    ----------
+    chosen
+        The plots.
+    results
+        The sweep's results; their ``"xte_series"`` entries are removed
+        (``tracking.json`` does not hold them).
+
+    Returns
+    -------
+    list of PlotData
+        One per plot, controllers in the order of :data:`CONTROLLERS`; a
+        controller whose cell failed is missing.
+    """
+    kept: dict[tuple[str, str, str, float], XteSeries] = {}
+    for r in results:
+        if "xte_series" in r:
+            kept[(r["controller"], r["scenario"], r["plant"], r["period_s"])] = r.pop("xte_series")
+    out: list[PlotData] = []
+    for p in chosen:
+        series = {ctl: kept[(ctl, p.scenario, p.plant, p.period_s)] for ctl in CONTROLLERS
+                  if (ctl, p.scenario, p.plant, p.period_s) in kept}
+        out.append({"scenario": p.scenario, "plant": p.plant, "period_s": p.period_s, "title": p.title,
+                    "series": series})
+    return out
+
+
 def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
               plots: bool) -> dict[str, Any]:
-    """Run the sweep and write ``tracking.json``, ``tracking.md`` (and plots) to ``out_dir``."""
-    from hil_sim.bench.tracking_report import make_plots, markdown
+    """Run the sweep and write its results to ``out_dir``.
 
+    Parameters
+    ----------
+    out_dir
+        Where ``tracking.json``, ``tracking.md`` and, with ``plots``, the
+        PNGs and their data (``tracking_xte.json``) go.
+    quick
+        The small sweep (:func:`cells_for`).
+    workers
+        Worker processes (1: in this process).
+    progress
+        Show a progress bar on stderr.
+    plots
+        Keep the plotted cells' series and draw them.
+
+    Returns
+    -------
+    dict
+        The results document, as written to ``tracking.json``.
+    """
     cells = cells_for(quick=quick)
+    chosen = (QUICK_PLOT_CELLS if quick else PLOT_CELLS) if plots else ()
+    plotted = {(p.scenario, p.plant, p.period_s) for p in chosen}
+    keep_xte = {c for c in cells if (c.scenario, c.plant, c.period_s) in plotted}
     t0 = time.monotonic()
-    results = run_sweep(cells, workers=workers, progress=progress)
+    results = run_sweep(cells, workers=workers, progress=progress, keep_xte=keep_xte)
     wall = time.monotonic() - t0
+    data = plot_data(chosen, results)
     meta = {
         "command": "difftrack bench tracking" + (" --quick" if quick else ""),
         "quick": quick, "workers": workers, "wall_time_s": wall, "cells": len(cells),
@@ -288,7 +399,8 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
     write_report(doc, out_dir / "tracking.json")
     plot_names: list[str] = []
     if plots:
-        plot_names = make_plots(out_dir, quick=quick)
+        write_plot_data(data, out_dir / PLOT_DATA_FILE)
+        plot_names = make_plots(data, out_dir)
     (out_dir / "tracking.md").write_text(markdown(doc, plot_names), encoding="utf-8")
     return doc
 

@@ -4,27 +4,66 @@
 of issue 7 checked against the numbers, a head-to-head table per plant
 (RMS cross-track error of every controller per scenario and period, the
 winner and the improved paper controller's ratio to the best peer), what
-each improvement changes, and every cell in full. :func:`make_plots` re-runs
-a few telling cells to plot their cross-track error over time.
+each improvement changes, and every cell in full. :func:`make_plots` draws
+the cross-track error over time of a few telling cells (:data:`PLOT_CELLS`)
+from the series the bench kept when it ran them (:class:`PlotData`, also
+written to ``tracking_xte.json``): nothing here runs a simulation.
+
+Imports point one way: :mod:`hil_sim.bench.tracking` imports this module,
+never the reverse, so the report can be rendered from data alone.
 """
 
 from __future__ import annotations
 
+import json
 import math
-import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple, TypedDict
 
 PEERS = ("kanayama", "pure_pursuit", "dfl")
 IMPROVED = "paper+improved"
 PAPER_ROWS = ("paper", "paper+local_origin", "paper+rejoin", "paper+time_scaling", IMPROVED)
-#: (scenario, plant, period) of the plotted cells, and what each shows.
+
+
+class PlotCell(NamedTuple):
+    """One plot: every controller on one scenario, plant and period."""
+
+    scenario: str
+    plant: str
+    period_s: float
+    #: What the plot shows (its title).
+    title: str
+
+
+#: The plotted cells of the full sweep, and what each shows.
 PLOT_CELLS = (
-    ("line", "realistic", 0.05, "the line: w_tilde alone never removes the 0.3 m offset; the re-join does"),
-    ("figure8", "realistic", 0.2, "figure-eight at T = 0.2 s: sampled continuous designs against the discrete one"),
-    ("square", "realistic", 0.05, "square with 5 cm corners: saturation without and with time scaling"),
+    PlotCell("line", "realistic", 0.05, "the line: w_tilde alone never removes the 0.3 m offset; the re-join does"),
+    PlotCell("figure8", "realistic", 0.2,
+             "figure-eight at T = 0.2 s: sampled continuous designs against the discrete one"),
+    PlotCell("square", "realistic", 0.05, "square with 5 cm corners: saturation without and with time scaling"),
 )
+#: The plotted cell of the quick sweep (one small plot, to exercise the code).
+QUICK_PLOT_CELLS = (PlotCell("line", "realistic", 0.1, "the line (quick)"),)
+#: Where the bench writes the plotted series, beside ``tracking.json``.
+PLOT_DATA_FILE = "tracking_xte.json"
+
+
+class XteSeries(TypedDict):
+    """The cross-track error of one run over time (the trace rows where it is finite)."""
+
+    t_s: list[float]
+    cross_track_error_m: list[float]
+
+
+class PlotData(TypedDict):
+    """What one plot needs: its cell and every controller's series (in table order)."""
+
+    scenario: str
+    plant: str
+    period_s: float
+    title: str
+    series: dict[str, XteSeries]
 
 
 def _mm(x: float | None) -> str:
@@ -202,46 +241,86 @@ def markdown(doc: dict[str, Any], plots: list[str]) -> str:
     return "\n".join(out)
 
 
-def make_plots(out_dir: Path, *, quick: bool) -> list[str]:
-    """Re-run the :data:`PLOT_CELLS` (every controller) and plot |xte| over time.
+def plot_file_name(plot: PlotCell | PlotData) -> str:
+    """The PNG file name of a plot, e.g. ``tracking_line_realistic_T0.05.png``."""
+    if isinstance(plot, PlotCell):
+        scenario, plant, period_s = plot.scenario, plot.plant, plot.period_s
+    else:
+        scenario, plant, period_s = plot["scenario"], plot["plant"], plot["period_s"]
+    return f"tracking_{scenario}_{plant}_T{period_s}.png"
 
-    Returns the PNG file names written in ``out_dir``. In quick mode one
-    small plot (the line at T = 0.1 s, 5 s), to exercise the code.
+
+def write_plot_data(plots: Sequence[PlotData], path: Path) -> None:
+    """Write the plotted series (strict JSON) so the plots can be redrawn without a run.
+
+    Parameters
+    ----------
+    plots
+        The plots' data, as :func:`make_plots` takes it.
+    path
+        The file, normally :data:`PLOT_DATA_FILE` beside ``tracking.json``.
     """
-    import csv
+    path.write_text(json.dumps({"plots": list(plots)}, allow_nan=False) + "\n", encoding="utf-8")
 
+
+def read_plot_data(path: Path) -> list[PlotData]:
+    """Read what :func:`write_plot_data` wrote.
+
+    Parameters
+    ----------
+    path
+        A ``tracking_xte.json``.
+
+    Returns
+    -------
+    list of PlotData
+        The plots' data, in the order written.
+    """
+    plots: list[PlotData] = json.loads(path.read_text(encoding="utf-8"))["plots"]
+    return plots
+
+
+def make_plots(plots: Sequence[PlotData], out_dir: Path) -> list[str]:
+    """Plot |cross-track error| over time, every controller of each plot on one axis.
+
+    Parameters
+    ----------
+    plots
+        One entry per plot: the cell and each controller's series, as the
+        bench kept them when it ran the cells.
+    out_dir
+        Where the PNGs go (:func:`plot_file_name`).
+
+    Returns
+    -------
+    list of str
+        The PNG file names written in ``out_dir``, in the order of ``plots``.
+
+    Notes
+    -----
+    The axis is logarithmic: an error of exactly zero is drawn at 1e-9 m.
+    Paper rows are solid lines, peers dashed. A controller whose cell
+    failed has no series and is missing from its plot.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hil_sim.bench.tracking import CONTROLLERS, QUICK_DURATION_S, Cell, run_cell
-
-    chosen = [("line", "realistic", 0.1, "the line (quick)")] if quick else list(PLOT_CELLS)
     names: list[str] = []
-    for scenario, plant, T, title in chosen:
+    for plot in plots:
         fig, ax = plt.subplots(figsize=(7.0, 3.4), dpi=80)
-        with tempfile.TemporaryDirectory() as tmp:
-            for ctl in CONTROLLERS:
-                path = Path(tmp) / f"{ctl}.csv"
-                cell = Cell(ctl, scenario, T, plant, QUICK_DURATION_S) if quick else Cell(ctl, scenario, T, plant)
-                run_cell(cell, keep_trace=path)
-                ts, xs = [], []
-                with open(path, newline="", encoding="utf-8") as fh:
-                    for row in csv.DictReader(fh):
-                        v = float(row["cross_track_error_m"])
-                        if math.isfinite(v):
-                            ts.append(float(row["t_s"]))
-                            xs.append(max(abs(v), 1e-9))
-                style = "-" if ctl.startswith("paper") else "--"
-                ax.semilogy(ts, xs, style, lw=1.2, label=ctl)
+        for ctl, series in plot["series"].items():
+            xs = [max(abs(v), 1e-9) for v in series["cross_track_error_m"]]
+            style = "-" if ctl.startswith("paper") else "--"
+            ax.semilogy(series["t_s"], xs, style, lw=1.2, label=ctl)
         ax.set_xlabel("t (s)")
         ax.set_ylabel("|cross-track error| (m)")
-        ax.set_title(f"{title}", fontsize=9)
+        ax.set_title(plot["title"], fontsize=9)
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=6, ncol=2, loc="best")
         fig.tight_layout()
-        name = f"tracking_{scenario}_{plant}_T{T}.png"
+        name = plot_file_name(plot)
         fig.savefig(out_dir / name)
         plt.close(fig)
         names.append(name)

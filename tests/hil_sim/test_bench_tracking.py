@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from hil_sim.bench.tracking import CONTROLLERS, PLANTS, QUICK_PERIODS, QUICK_SCENARIOS, run_bench
+from hil_sim.bench.tracking import (
+    CONTROLLERS,
+    PLANTS,
+    QUICK_PERIODS,
+    QUICK_SCENARIOS,
+    run_bench,
+)
+from hil_sim.bench.tracking_report import PLOT_DATA_FILE, QUICK_PLOT_CELLS
 from hil_sim.cli import main
 
 KEYS = ("rms_position_error_m", "max_position_error_m", "final_position_error_m",
@@ -84,3 +93,20 @@ def test_bench_tracking_cli_with_workers_writes_results_and_a_plot(tmp_path: Pat
     pngs = list(tmp_path.glob("*.png"))
     assert len(pngs) == 1 and 0 < pngs[0].stat().st_size < 200_000
     assert f"]({pngs[0].name})" in (tmp_path / "tracking.md").read_text()
+    # The plot was drawn from the series the sweep kept, written beside the
+    # results: one plot, every controller, and nothing of it in tracking.json.
+    (plot,) = json.loads((tmp_path / PLOT_DATA_FILE).read_text())["plots"]
+    (want,) = QUICK_PLOT_CELLS
+    assert (plot["scenario"], plot["plant"], plot["period_s"]) == (want.scenario, want.plant, want.period_s)
+    assert list(plot["series"]) == list(CONTROLLERS)
+    for series in plot["series"].values():
+        # 5 s at T = 0.1 s: at least one finite cross-track error per step.
+        assert len(series["t_s"]) == len(series["cross_track_error_m"]) >= round(5.0 / 0.1)
+    assert all("xte_series" not in c for c in doc["cells"])
+
+
+def test_tracking_report_imports_nothing_of_the_bench_that_runs_cells() -> None:
+    # Imports point one way (tracking -> tracking_report): the report renders from data.
+    code = ("import sys, hil_sim.bench.tracking_report; "
+            "sys.exit('hil_sim.bench.tracking' in sys.modules or 'hil_sim.harness' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
