@@ -47,6 +47,9 @@ PLOT_CELLS = (
 QUICK_PLOT_CELLS = (PlotCell("line", "realistic", 0.1, "the line (quick)"),)
 #: Where the bench writes the plotted series, beside ``tracking.json``.
 PLOT_DATA_FILE = "tracking_xte.json"
+#: Figure size (inches) and resolution of the plots: 1650 x 750 px.
+FIGSIZE_IN = (11.0, 5.0)
+DPI = 150
 
 
 class XteSeries(TypedDict):
@@ -280,6 +283,23 @@ def read_plot_data(path: Path) -> list[PlotData]:
     return plots
 
 
+def _save_png(fig: Any, path: Path) -> None:
+    """Save a figure as a 256-colour PNG: a third of the RGBA file's size, no visible change.
+
+    Line plots hold a few colours and their anti-aliasing; the committed
+    plots stay small in the repository.
+    """
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    buf.seek(0)
+    with Image.open(buf) as im:
+        im.convert("RGB").quantize(256).save(path, optimize=True)
+
+
 def make_plots(plots: Sequence[PlotData], out_dir: Path) -> list[str]:
     """Plot |cross-track error| over time, every controller of each plot on one axis.
 
@@ -309,19 +329,21 @@ def make_plots(plots: Sequence[PlotData], out_dir: Path) -> list[str]:
 
     names: list[str] = []
     for plot in plots:
-        fig, ax = plt.subplots(figsize=(7.0, 3.4), dpi=80)
+        fig, ax = plt.subplots(figsize=FIGSIZE_IN, dpi=DPI)
         for ctl, series in plot["series"].items():
             xs = [max(abs(v), 1e-9) for v in series["cross_track_error_m"]]
             style = "-" if ctl.startswith("paper") else "--"
-            ax.semilogy(series["t_s"], xs, style, lw=1.2, label=ctl)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("|cross-track error| (m)")
-        ax.set_title(plot["title"], fontsize=9)
+            ax.semilogy(series["t_s"], xs, style, lw=1.3, label=ctl)
+        ax.set_xlabel("t (s)", fontsize=11)
+        ax.set_ylabel("|cross-track error| (m)", fontsize=11)
+        ax.set_title(plot["title"], fontsize=12)
+        ax.tick_params(labelsize=10)
         ax.grid(True, which="major", alpha=0.3)
-        ax.legend(fontsize=6, ncol=2, loc="best")
+        # Beside the axes, not on it: eight curves leave no empty corner.
+        ax.legend(fontsize=10, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         fig.tight_layout()
         name = plot_file_name(plot)
-        fig.savefig(out_dir / name)
+        _save_png(fig, out_dir / name)
         plt.close(fig)
         names.append(name)
     return names

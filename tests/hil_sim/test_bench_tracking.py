@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from PIL import Image
 
 from hil_sim.bench.tracking import (
     CONTROLLERS,
@@ -93,6 +94,9 @@ def test_bench_tracking_cli_with_workers_writes_results_and_a_plot(tmp_path: Pat
     pngs = list(tmp_path.glob("*.png"))
     assert len(pngs) == 1 and 0 < pngs[0].stat().st_size < 200_000
     assert f"]({pngs[0].name})" in (tmp_path / "tracking.md").read_text()
+    # Readable: at least 1400 px wide (11 in at 150 dpi: 1650 px).
+    with Image.open(pngs[0]) as im:
+        assert im.width >= 1400
     # The plot was drawn from the series the sweep kept, written beside the
     # results: one plot, every controller, and nothing of it in tracking.json.
     (plot,) = json.loads((tmp_path / PLOT_DATA_FILE).read_text())["plots"]
