@@ -29,13 +29,16 @@ The plots need each plotted cell's cross-track error over time: the cells
 of :data:`~hil_sim.bench.tracking_report.PLOT_CELLS` read that series from
 their own trace as they run (only they; no trace is kept). The bench writes
 the series to ``tracking_xte.json`` beside ``tracking.json`` (not into it)
-and hands them to the report, which only draws.
+and hands them to the report, which only draws. ``--quick`` writes to
+``bench/quick/`` (git-ignored) unless ``--out`` is given, and refuses a
+directory that holds the full results.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import multiprocessing
 import shutil
@@ -60,6 +63,7 @@ from hil_sim.bench.tracking_report import (
     write_plot_data,
 )
 from hil_sim.config import load_config
+from hil_sim.errors import SimError
 from hil_sim.harness import RunOptions, load_reference
 from hil_sim.harness import run as harness_run
 
@@ -104,6 +108,14 @@ QUICK_CONTROLLERS = tuple(CONTROLLERS)
 QUICK_SCENARIOS = ("circle", "line")
 QUICK_PERIODS = (0.1,)
 QUICK_DURATION_S = 5.0
+#: Where results go without ``--out``: the committed full results, and the
+#: quick version's own (git-ignored) directory, so it never replaces them.
+FULL_OUT_DIR = Path("bench")
+QUICK_OUT_DIR = Path("bench") / "quick"
+
+
+class FullResultsError(SimError, FileExistsError):
+    """A quick sweep was asked to write over the results of a full one."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -316,9 +328,51 @@ def _indexed(item: tuple[int, Cell, bool]) -> tuple[int, dict[str, Any]]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already)."""
+    """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already).
+
+    ``--out`` loses its shared default (``./bench``): :func:`run` picks it
+    from ``--quick``, and the shared options' help says so.
+    """
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1 = in-process)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.set_defaults(out=None)
+    # The shared options are declared for every bench in hil_sim/bench/__init__.py;
+    # only their help text differs here, so it is reworded in place.
+    helps = {"out": f"where results are written (default ./{FULL_OUT_DIR.as_posix()}, with --quick "
+                    f"./{QUICK_OUT_DIR.as_posix()}/)",
+             "quick": f"a small version (what the test suite runs); writes to ./{QUICK_OUT_DIR.as_posix()}/ "
+                      "(git-ignored) unless --out is given, and never over the full results"}
+    for action in parser._actions:
+        if action.dest in helps:
+            action.help = helps[action.dest]
+
+
+def out_dir_for(out: Path | None, *, quick: bool) -> Path:
+    """Where results go: ``out`` if given, else :data:`QUICK_OUT_DIR` or :data:`FULL_OUT_DIR`."""
+    if out is not None:
+        return out
+    return QUICK_OUT_DIR if quick else FULL_OUT_DIR
+
+
+def _check_not_full_results(out_dir: Path) -> None:
+    """Refuse to write a quick sweep where a full sweep's ``tracking.json`` is.
+
+    Raises
+    ------
+    FullResultsError
+        ``out_dir/tracking.json`` holds the results of a full sweep (or is
+        not readable as results at all: then it is not ours to replace).
+    """
+    path = out_dir / "tracking.json"
+    if not path.exists():
+        return
+    try:
+        quick = json.loads(path.read_text(encoding="utf-8"))["meta"]["quick"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise FullResultsError(f"{path} is not the result of a quick sweep; not overwriting it") from exc
+    if quick is not True:
+        raise FullResultsError(f"{path} holds the full results; a quick sweep does not overwrite them "
+                               f"(without --out it writes to ./{QUICK_OUT_DIR.as_posix()}/)")
 
 
 def plot_data(chosen: tuple[PlotCell, ...], results: list[dict[str, Any]]) -> list[PlotData]:
@@ -373,7 +427,14 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
     -------
     dict
         The results document, as written to ``tracking.json``.
+
+    Raises
+    ------
+    FullResultsError
+        With ``quick``, when ``out_dir`` holds the results of a full sweep.
     """
+    if quick:
+        _check_not_full_results(out_dir)
     cells = cells_for(quick=quick)
     chosen = (QUICK_PLOT_CELLS if quick else PLOT_CELLS) if plots else ()
     plotted = {(p.scenario, p.plant, p.period_s) for p in chosen}
@@ -406,13 +467,18 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
 
 
 def run(args: argparse.Namespace) -> int:
-    """``difftrack bench tracking``: exit 0 when every cell ran."""
-    doc = run_bench(Path(args.out), quick=args.quick, workers=args.workers,
-                    progress=not args.no_progress, plots=not args.no_plots)
+    """``difftrack bench tracking``: exit 0 when every cell ran (2: refused to overwrite full results)."""
+    out_dir = out_dir_for(None if args.out is None else Path(args.out), quick=args.quick)
+    try:
+        doc = run_bench(out_dir, quick=args.quick, workers=args.workers,
+                        progress=not args.no_progress, plots=not args.no_plots)
+    except FullResultsError as exc:
+        sys.stderr.write(f"bench tracking: {exc}\n")
+        return 2
     errors = [c for c in doc["cells"] if "error" in c]
-    print(f"bench tracking: {len(doc['cells'])} cells in {doc['meta']['wall_time_s']:.1f} s "
-          f"({doc['meta']['workers']} workers); results in {args.out}/tracking.md, tracking.json")
+    sys.stdout.write(f"bench tracking: {len(doc['cells'])} cells in {doc['meta']['wall_time_s']:.1f} s "
+                     f"({doc['meta']['workers']} workers); results in {out_dir}/tracking.md, tracking.json\n")
     for c in errors:
-        print(f"  error in {c['controller']} / {c['scenario']} / T={c['period_s']} / {c['plant']}: "
-              f"{c['error']}", file=sys.stderr)
+        sys.stderr.write(f"  error in {c['controller']} / {c['scenario']} / T={c['period_s']} / {c['plant']}: "
+                         f"{c['error']}\n")
     return 1 if errors else 0

@@ -13,12 +13,15 @@ from PIL import Image
 from hil_sim.bench.tracking import (
     CONTROLLERS,
     PLANTS,
+    QUICK_OUT_DIR,
     QUICK_PERIODS,
     QUICK_SCENARIOS,
+    FullResultsError,
+    out_dir_for,
     run_bench,
 )
 from hil_sim.bench.tracking_report import PLOT_DATA_FILE, QUICK_PLOT_CELLS
-from hil_sim.cli import main
+from hil_sim.cli import build_parser, main
 
 KEYS = ("rms_position_error_m", "max_position_error_m", "final_position_error_m",
         "rms_cross_track_error_m", "max_cross_track_error_m", "final_cross_track_error_m",
@@ -107,6 +110,27 @@ def test_bench_tracking_cli_with_workers_writes_results_and_a_plot(tmp_path: Pat
         # 5 s at T = 0.1 s: at least one finite cross-track error per step.
         assert len(series["t_s"]) == len(series["cross_track_error_m"]) >= round(5.0 / 0.1)
     assert all("xte_series" not in c for c in doc["cells"])
+
+
+def test_quick_bench_defaults_to_its_own_directory_and_the_full_run_to_bench() -> None:
+    parser = build_parser()
+    quick = parser.parse_args(["bench", "tracking", "--quick"])
+    full = parser.parse_args(["bench", "tracking"])
+    given = parser.parse_args(["bench", "tracking", "--quick", "--out", "elsewhere"])
+    assert out_dir_for(quick.out, quick=quick.quick) == QUICK_OUT_DIR == Path("bench/quick")
+    assert out_dir_for(full.out, quick=full.quick) == Path("bench")
+    assert out_dir_for(given.out, quick=given.quick) == Path("elsewhere")
+
+
+def test_quick_bench_refuses_a_directory_holding_full_results(tmp_path: Path) -> None:
+    # A full sweep's results (meta.quick false) are not replaced by a quick one;
+    # the check comes before any cell runs.
+    full = {"meta": {"quick": False}, "cells": []}
+    (tmp_path / "tracking.json").write_text(json.dumps(full))
+    with pytest.raises(FullResultsError):
+        run_bench(tmp_path, quick=True, workers=1, progress=False, plots=False)
+    assert main(["bench", "tracking", "--quick", "--out", str(tmp_path), "--no-progress"]) == 2
+    assert json.loads((tmp_path / "tracking.json").read_text()) == full
 
 
 def test_tracking_report_imports_nothing_of_the_bench_that_runs_cells() -> None:
