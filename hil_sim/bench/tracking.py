@@ -24,6 +24,14 @@ peak commanded / demanded / actual wheel speed, saturated steps (wheel
 speed or acceleration limit active). Results: ``bench/tracking.json``,
 ``bench/tracking.md`` and plots (:mod:`hil_sim.bench.tracking_report`).
 Cells run in worker processes (``--workers``, default 2).
+
+The plots need each plotted cell's cross-track error over time: the cells
+of :data:`~hil_sim.bench.tracking_report.PLOT_CELLS` read that series from
+their own trace as they run (only they; no trace is kept). The bench writes
+the series to ``tracking_xte.json`` beside ``tracking.json`` (not into it)
+and hands them to the report, which only draws. ``--quick`` writes to
+``bench/quick/`` (git-ignored) unless ``--out`` is given, and refuses a
+directory that holds the full results.
 """
 
 from __future__ import annotations
@@ -37,12 +45,25 @@ import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hil_sim.config import load_config
 from firmware_model.reference import Reference
+from hil_sim.bench.tracking_report import (
+    PLOT_CELLS,
+    PLOT_DATA_FILE,
+    QUICK_PLOT_CELLS,
+    PlotCell,
+    PlotData,
+    XteSeries,
+    make_plots,
+    markdown,
+    write_plot_data,
+)
+from hil_sim.config import load_config
+from hil_sim.errors import SimError
 from hil_sim.harness import RunOptions, load_reference
 from hil_sim.harness import run as harness_run
 
@@ -87,6 +108,14 @@ QUICK_CONTROLLERS = tuple(CONTROLLERS)
 QUICK_SCENARIOS = ("circle", "line")
 QUICK_PERIODS = (0.1,)
 QUICK_DURATION_S = 5.0
+#: Where results go without ``--out``: the committed full results, and the
+#: quick version's own (git-ignored) directory, so it never replaces them.
+FULL_OUT_DIR = Path("bench")
+QUICK_OUT_DIR = Path("bench") / "quick"
+
+
+class FullResultsError(SimError, FileExistsError):
+    """A quick sweep was asked to write over the results of a full one."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,15 +138,23 @@ class Cell:
         return out
 
 
-def run_cell(cell: Cell, keep_trace: Path | None = None) -> dict[str, Any]:
-    """Run one cell in simulated time; its figures (and the trace, if asked).
+def run_cell(cell: Cell, *, keep_xte: bool = False) -> dict[str, Any]:
+    """Run one cell in simulated time; its figures (and its cross-track series, if asked).
 
     Parameters
     ----------
     cell
         What to run.
-    keep_trace
-        Copy the run's ``trace.csv`` to this path (for the plots).
+    keep_xte
+        Also return the cross-track error over time under ``"xte_series"``
+        (an :class:`~hil_sim.bench.tracking_report.XteSeries`, for the
+        plots), read from the run's trace before it is deleted.
+
+    Returns
+    -------
+    dict
+        The cell's figures (the row of ``tracking.json``), plus
+        ``"xte_series"`` when ``keep_xte``.
     """
     cfg = load_config(None, cell.overrides())
     tmp = Path(tempfile.mkdtemp(prefix="difftrack-bench-"))
@@ -128,15 +165,13 @@ def run_cell(cell: Cell, keep_trace: Path | None = None) -> dict[str, Any]:
         wall = time.perf_counter() - t0
         extra = _trace_figures(tmp / "trace.csv", cell.period_s, report.get("auto_start_s"),
                                min(STEADY_AFTER_S, 0.5 * cell.duration_s), load_reference(cfg))
-        if keep_trace is not None:
-            keep_trace.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(tmp / "trace.csv", keep_trace)
+        series = _xte_series(tmp / "trace.csv") if keep_xte else None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     tr = report["tracking"]
     lim = report["limits"]
     com = report["commutation"]
-    return {
+    out: dict[str, Any] = {
         "controller": cell.controller, "scenario": cell.scenario, "period_s": cell.period_s,
         "plant": cell.plant, "steps": report["steps"], "completed": report["completed"],
         "rms_position_error_m": tr["rms_position_error_m"],
@@ -158,6 +193,22 @@ def run_cell(cell: Cell, keep_trace: Path | None = None) -> dict[str, Any]:
         "fallbacks": com["fallbacks"],
         "wall_s": wall,
     }
+    if series is not None:
+        out["xte_series"] = series
+    return out
+
+
+def _xte_series(path: Path) -> XteSeries:
+    """The cross-track error over time from a trace: every row where it is finite."""
+    t_s: list[float] = []
+    xte_m: list[float] = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            v = float(row["cross_track_error_m"])
+            if math.isfinite(v):
+                t_s.append(float(row["t_s"]))
+                xte_m.append(v)
+    return {"t_s": t_s, "cross_track_error_m": xte_m}
 
 
 def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
@@ -193,10 +244,10 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
             "rms_cross_track_after_5s_m": steady, "final_estimated_cross_track_error_m": est}
 
 
-def _run_cell_safe(cell: Cell) -> dict[str, Any]:
+def _run_cell_safe(cell: Cell, keep_xte: bool = False) -> dict[str, Any]:
     """A cell's figures, or its error (one bad cell does not stop the sweep)."""
     try:
-        return run_cell(cell)
+        return run_cell(cell, keep_xte=keep_xte)
     except Exception as exc:  # noqa: BLE001 - reported in the table, not hidden
         return {"controller": cell.controller, "scenario": cell.scenario,
                 "period_s": cell.period_s, "plant": cell.plant,
@@ -212,8 +263,27 @@ def cells_for(*, quick: bool, controllers: tuple[str, ...] | None = None) -> lis
     return [Cell(c, s, T, p, dur) for p in PLANTS for s in scn for T in per for c in ctl]
 
 
-def run_sweep(cells: list[Cell], *, workers: int, progress: bool) -> list[dict[str, Any]]:
-    """Run the cells, ``workers`` at a time (1: in this process), in the given order."""
+def run_sweep(cells: list[Cell], *, workers: int, progress: bool,
+              keep_xte: Collection[Cell] = ()) -> list[dict[str, Any]]:
+    """Run the cells, ``workers`` at a time (1: in this process), in the given order.
+
+    Parameters
+    ----------
+    cells
+        What to run.
+    workers
+        Worker processes (1: in this process).
+    progress
+        Show a progress bar on stderr.
+    keep_xte
+        The cells whose results also carry their cross-track series
+        (``"xte_series"``, see :func:`run_cell`).
+
+    Returns
+    -------
+    list of dict
+        One result per cell, in the order of ``cells``.
+    """
     results: list[dict[str, Any] | None] = [None] * len(cells)
     t0 = time.monotonic()
 
@@ -237,12 +307,13 @@ def run_sweep(cells: list[Cell], *, workers: int, progress: bool) -> list[dict[s
     show(0)
     if workers <= 1:
         for i, cell in enumerate(cells):
-            results[i] = _run_cell_safe(cell)
+            results[i] = _run_cell_safe(cell, cell in keep_xte)
             show(i + 1)
     else:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(workers) as pool:
-            for n, (i, res) in enumerate(pool.imap_unordered(_indexed, list(enumerate(cells)))):
+            items = [(i, cell, cell in keep_xte) for i, cell in enumerate(cells)]
+            for n, (i, res) in enumerate(pool.imap_unordered(_indexed, items)):
                 results[i] = res
                 show(n + 1)
             pool.close()
@@ -252,25 +323,126 @@ def run_sweep(cells: list[Cell], *, workers: int, progress: bool) -> list[dict[s
     return [r for r in results if r is not None]
 
 
-def _indexed(item: tuple[int, Cell]) -> tuple[int, dict[str, Any]]:
-    return item[0], _run_cell_safe(item[1])
+def _indexed(item: tuple[int, Cell, bool]) -> tuple[int, dict[str, Any]]:
+    return item[0], _run_cell_safe(item[1], item[2])
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already)."""
+    """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already).
+
+    ``--out`` loses its shared default (``./bench``): :func:`run` picks it
+    from ``--quick``, and the shared options' help says so.
+    """
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1 = in-process)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.set_defaults(out=None)
+    # The shared options are declared for every bench in hil_sim/bench/__init__.py;
+    # only their help text differs here, so it is reworded in place.
+    helps = {"out": f"where results are written (default ./{FULL_OUT_DIR.as_posix()}, with --quick "
+                    f"./{QUICK_OUT_DIR.as_posix()}/)",
+             "quick": f"a small version (what the test suite runs); writes to ./{QUICK_OUT_DIR.as_posix()}/ "
+                      "(git-ignored) unless --out is given, and never over the full results"}
+    for action in parser._actions:
+        if action.dest in helps:
+            action.help = helps[action.dest]
+
+
+def out_dir_for(out: Path | None, *, quick: bool) -> Path:
+    """Where results go: ``out`` if given, else :data:`QUICK_OUT_DIR` or :data:`FULL_OUT_DIR`."""
+    if out is not None:
+        return out
+    return QUICK_OUT_DIR if quick else FULL_OUT_DIR
+
+
+def _check_not_full_results(out_dir: Path) -> None:
+    """Refuse to write a quick sweep where a full sweep's ``tracking.json`` is.
+
+    Raises
+    ------
+    FullResultsError
+        ``out_dir/tracking.json`` holds the results of a full sweep (or is
+        not readable as results at all: then it is not ours to replace).
+    """
+    path = out_dir / "tracking.json"
+    if not path.exists():
+        return
+    try:
+        quick = json.loads(path.read_text(encoding="utf-8"))["meta"]["quick"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise FullResultsError(f"{path} is not the result of a quick sweep; not overwriting it") from exc
+    if quick is not True:
+        raise FullResultsError(f"{path} holds the full results; a quick sweep does not overwrite them "
+                               f"(without --out it writes to ./{QUICK_OUT_DIR.as_posix()}/)")
+
+
+def plot_data(chosen: tuple[PlotCell, ...], results: list[dict[str, Any]]) -> list[PlotData]:
+    """Take the cross-track series out of ``results`` and group them by plot.
+
+    Parameters
+    ----------
+    chosen
+        The plots.
+    results
+        The sweep's results; their ``"xte_series"`` entries are removed
+        (``tracking.json`` does not hold them).
+
+    Returns
+    -------
+    list of PlotData
+        One per plot, controllers in the order of :data:`CONTROLLERS`; a
+        controller whose cell failed is missing.
+    """
+    kept: dict[tuple[str, str, str, float], XteSeries] = {}
+    for r in results:
+        if "xte_series" in r:
+            kept[(r["controller"], r["scenario"], r["plant"], r["period_s"])] = r.pop("xte_series")
+    out: list[PlotData] = []
+    for p in chosen:
+        series = {ctl: kept[(ctl, p.scenario, p.plant, p.period_s)] for ctl in CONTROLLERS
+                  if (ctl, p.scenario, p.plant, p.period_s) in kept}
+        out.append({"scenario": p.scenario, "plant": p.plant, "period_s": p.period_s, "title": p.title,
+                    "series": series})
+    return out
 
 
 def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
               plots: bool) -> dict[str, Any]:
-    """Run the sweep and write ``tracking.json``, ``tracking.md`` (and plots) to ``out_dir``."""
-    from hil_sim.bench.tracking_report import make_plots, markdown
+    """Run the sweep and write its results to ``out_dir``.
 
+    Parameters
+    ----------
+    out_dir
+        Where ``tracking.json``, ``tracking.md`` and, with ``plots``, the
+        PNGs and their data (``tracking_xte.json``) go.
+    quick
+        The small sweep (:func:`cells_for`).
+    workers
+        Worker processes (1: in this process).
+    progress
+        Show a progress bar on stderr.
+    plots
+        Keep the plotted cells' series and draw them.
+
+    Returns
+    -------
+    dict
+        The results document, as written to ``tracking.json``.
+
+    Raises
+    ------
+    FullResultsError
+        With ``quick``, when ``out_dir`` holds the results of a full sweep.
+    """
+    if quick:
+        _check_not_full_results(out_dir)
     cells = cells_for(quick=quick)
+    chosen = (QUICK_PLOT_CELLS if quick else PLOT_CELLS) if plots else ()
+    plotted = {(p.scenario, p.plant, p.period_s) for p in chosen}
+    keep_xte = {c for c in cells if (c.scenario, c.plant, c.period_s) in plotted}
     t0 = time.monotonic()
-    results = run_sweep(cells, workers=workers, progress=progress)
+    results = run_sweep(cells, workers=workers, progress=progress, keep_xte=keep_xte)
     wall = time.monotonic() - t0
+    data = plot_data(chosen, results)
     meta = {
         "command": "difftrack bench tracking" + (" --quick" if quick else ""),
         "quick": quick, "workers": workers, "wall_time_s": wall, "cells": len(cells),
@@ -288,19 +460,25 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
     write_report(doc, out_dir / "tracking.json")
     plot_names: list[str] = []
     if plots:
-        plot_names = make_plots(out_dir, quick=quick)
+        write_plot_data(data, out_dir / PLOT_DATA_FILE)
+        plot_names = make_plots(data, out_dir)
     (out_dir / "tracking.md").write_text(markdown(doc, plot_names), encoding="utf-8")
     return doc
 
 
 def run(args: argparse.Namespace) -> int:
-    """``difftrack bench tracking``: exit 0 when every cell ran."""
-    doc = run_bench(Path(args.out), quick=args.quick, workers=args.workers,
-                    progress=not args.no_progress, plots=not args.no_plots)
+    """``difftrack bench tracking``: exit 0 when every cell ran (2: refused to overwrite full results)."""
+    out_dir = out_dir_for(None if args.out is None else Path(args.out), quick=args.quick)
+    try:
+        doc = run_bench(out_dir, quick=args.quick, workers=args.workers,
+                        progress=not args.no_progress, plots=not args.no_plots)
+    except FullResultsError as exc:
+        sys.stderr.write(f"bench tracking: {exc}\n")
+        return 2
     errors = [c for c in doc["cells"] if "error" in c]
-    print(f"bench tracking: {len(doc['cells'])} cells in {doc['meta']['wall_time_s']:.1f} s "
-          f"({doc['meta']['workers']} workers); results in {args.out}/tracking.md, tracking.json")
+    sys.stdout.write(f"bench tracking: {len(doc['cells'])} cells in {doc['meta']['wall_time_s']:.1f} s "
+                     f"({doc['meta']['workers']} workers); results in {out_dir}/tracking.md, tracking.json\n")
     for c in errors:
-        print(f"  error in {c['controller']} / {c['scenario']} / T={c['period_s']} / {c['plant']}: "
-              f"{c['error']}", file=sys.stderr)
+        sys.stderr.write(f"  error in {c['controller']} / {c['scenario']} / T={c['period_s']} / {c['plant']}: "
+                         f"{c['error']}\n")
     return 1 if errors else 0

@@ -3,12 +3,25 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
+from PIL import Image
 
-from hil_sim.bench.tracking import CONTROLLERS, PLANTS, QUICK_PERIODS, QUICK_SCENARIOS, run_bench
-from hil_sim.cli import main
+from hil_sim.bench.tracking import (
+    CONTROLLERS,
+    PLANTS,
+    QUICK_OUT_DIR,
+    QUICK_PERIODS,
+    QUICK_SCENARIOS,
+    FullResultsError,
+    out_dir_for,
+    run_bench,
+)
+from hil_sim.bench.tracking_report import PLOT_DATA_FILE, QUICK_PLOT_CELLS
+from hil_sim.cli import build_parser, main
 
 KEYS = ("rms_position_error_m", "max_position_error_m", "final_position_error_m",
         "rms_cross_track_error_m", "max_cross_track_error_m", "final_cross_track_error_m",
@@ -84,3 +97,44 @@ def test_bench_tracking_cli_with_workers_writes_results_and_a_plot(tmp_path: Pat
     pngs = list(tmp_path.glob("*.png"))
     assert len(pngs) == 1 and 0 < pngs[0].stat().st_size < 200_000
     assert f"]({pngs[0].name})" in (tmp_path / "tracking.md").read_text()
+    # Readable: at least 1400 px wide (11 in at 150 dpi: 1650 px).
+    with Image.open(pngs[0]) as im:
+        assert im.width >= 1400
+    # The plot was drawn from the series the sweep kept, written beside the
+    # results: one plot, every controller, and nothing of it in tracking.json.
+    (plot,) = json.loads((tmp_path / PLOT_DATA_FILE).read_text())["plots"]
+    (want,) = QUICK_PLOT_CELLS
+    assert (plot["scenario"], plot["plant"], plot["period_s"]) == (want.scenario, want.plant, want.period_s)
+    assert list(plot["series"]) == list(CONTROLLERS)
+    for series in plot["series"].values():
+        # 5 s at T = 0.1 s: at least one finite cross-track error per step.
+        assert len(series["t_s"]) == len(series["cross_track_error_m"]) >= round(5.0 / 0.1)
+    assert all("xte_series" not in c for c in doc["cells"])
+
+
+def test_quick_bench_defaults_to_its_own_directory_and_the_full_run_to_bench() -> None:
+    parser = build_parser()
+    quick = parser.parse_args(["bench", "tracking", "--quick"])
+    full = parser.parse_args(["bench", "tracking"])
+    given = parser.parse_args(["bench", "tracking", "--quick", "--out", "elsewhere"])
+    assert out_dir_for(quick.out, quick=quick.quick) == QUICK_OUT_DIR == Path("bench/quick")
+    assert out_dir_for(full.out, quick=full.quick) == Path("bench")
+    assert out_dir_for(given.out, quick=given.quick) == Path("elsewhere")
+
+
+def test_quick_bench_refuses_a_directory_holding_full_results(tmp_path: Path) -> None:
+    # A full sweep's results (meta.quick false) are not replaced by a quick one;
+    # the check comes before any cell runs.
+    full = {"meta": {"quick": False}, "cells": []}
+    (tmp_path / "tracking.json").write_text(json.dumps(full))
+    with pytest.raises(FullResultsError):
+        run_bench(tmp_path, quick=True, workers=1, progress=False, plots=False)
+    assert main(["bench", "tracking", "--quick", "--out", str(tmp_path), "--no-progress"]) == 2
+    assert json.loads((tmp_path / "tracking.json").read_text()) == full
+
+
+def test_tracking_report_imports_nothing_of_the_bench_that_runs_cells() -> None:
+    # Imports point one way (tracking -> tracking_report): the report renders from data.
+    code = ("import sys, hil_sim.bench.tracking_report; "
+            "sys.exit('hil_sim.bench.tracking' in sys.modules or 'hil_sim.harness' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
