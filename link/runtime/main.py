@@ -52,6 +52,8 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
                    help="run directory (default: ./runs/<timestamp>/)")
     p.add_argument("--arm-auto", action="store_true",
                    help="arm the drives and follow the scenario at once (else the ground station arms)")
+    p.add_argument("--ready-timeout", type=float, default=20.0, metavar="S",
+                   help="how long to wait for both drives' heartbeats before giving up (default 20 s)")
     p.add_argument("--no-progress", action="store_true", help="no live progress line")
     p.add_argument("--plot", action="store_true",
                    help="draw plot.png after the run (needs matplotlib; a robot has no use for it: "
@@ -120,6 +122,7 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
                         operator=ScriptedOperator([(0.0, START_REQUEST)] if args.arm_auto else []),
                         options=RunnerOptions(out_dir=out_dir, plant="robot", bus=args.bus,
                                               progress=not args.no_progress, stop_on_disarm=args.mavlink is None,
+                                              ready_timeout_s=args.ready_timeout,
                                               max_duration_s=args.duration,
                                               end_at_reference_end=args.mavlink is None and args.duration is None))
         result = runner.run()

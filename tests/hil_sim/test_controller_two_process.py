@@ -1,0 +1,58 @@
+"""``difftrack controller`` against ``difftrack emulator``: the deployed path in two processes.
+
+The controller is the robot's runtime alone (no bench module is loaded, see
+tests/link/runtime/test_layering.py); the emulator is the bench's, in its own
+process on the interface-local udp bus, on a port of this test's own. The
+controller draws no plot (a robot has no use for one); ``difftrack plot``
+draws it afterwards from the run directory, as on a laptop.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.wall
+
+# Staleness timeouts widened: this test is about two processes working together,
+# not about riding out a loaded CI machine's scheduling stalls.
+COMMON = ["--set", "scenario.duration_s=4.0", "--set", "failsafe.encoder_timeout_s=0.3",
+          "--set", "failsafe.heartbeat_timeout_s=0.6", "--set", "failsafe.max_consecutive_overruns=none"]
+
+
+def test_controller_tracks_the_emulator_in_another_process_and_plots_later(tmp_path: Path,
+                                                                          free_udp_port: int) -> None:
+    bus = f"udp:{free_udp_port}"
+    emu = subprocess.Popen([sys.executable, "-m", "hil_sim.cli", "emulator", "--bus", bus, "--duration", "60",
+                            *COMMON], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        out = tmp_path / "robot"
+        ctl = subprocess.run([sys.executable, "-m", "hil_sim.cli", "controller", "--bus", bus, "--arm-auto",
+                              "--no-progress", "--out", str(out), *COMMON],
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        emu.send_signal(signal.SIGTERM)
+        _, emu_err = emu.communicate(timeout=20)
+    assert ctl.returncode == 0, ctl.stdout + ctl.stderr
+    assert "estimated: odometry" in ctl.stdout
+    report = json.loads((out / "report.json").read_text())
+    assert (report["plant"], report["clock"], report["bus"], report["completed"]) == ("robot", "wall", bus, True)
+    assert report["tracking"] is None
+    # 4 s at T = 0.05 s; the firmware's own estimate of its errors (no offset at the start here:
+    # the default 0.1 m lateral offset, so the max is that offset and the rms well below).
+    assert report["steps"] == 80
+    est = report["estimated_tracking"]
+    assert est["max_position_error_m"] < 0.15 and est["rms_cross_track_error_m"] < 0.05
+    assert report["can"]["frames_rejected"] == 0 and report["can"]["frames_tx"] > 0
+    assert "plot.png" not in report["outputs"] and not (out / "plot.png").exists()
+    assert "done; frames rx" in emu_err
+
+    drawn = subprocess.run([sys.executable, "-m", "hil_sim.cli", "plot", str(out)], capture_output=True,
+                           text=True, timeout=120)
+    assert drawn.returncode == 0, drawn.stderr
+    assert (out / "plot.png").stat().st_size > 10_000

@@ -1,0 +1,53 @@
+"""The robot's configuration: its sections only, the shipped defaults, errors naming keys."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from firmware_model.errors import ParameterError
+from link.runtime.config import RUNTIME_SECTIONS, RuntimeConfig, default_table, dump_toml, load_config
+
+
+def test_robot_defaults_file_equals_the_defaults_in_code() -> None:
+    assert default_table() == tomllib.loads(dump_toml(RuntimeConfig()))
+
+
+def test_a_robot_has_no_emulator_no_faults_and_no_seed() -> None:
+    assert set(RUNTIME_SECTIONS) == {"robot", "controller", "estimator", "scenario", "failsafe", "loop",
+                                     "drives", "mavlink"}
+    assert "[faults]" not in dump_toml(load_config())
+
+
+@pytest.mark.parametrize("override, key", [
+    ("faults.drop_rate=0.3", "faults.drop_rate"),
+    ("emulator.vel_lag_tau_s=0.02", "emulator.vel_lag_tau_s"),
+    ("seed=3", "seed"),
+    ("drives.bogus=1", "drives.bogus"),
+])
+def test_bench_keys_and_unknown_keys_are_refused_on_the_robot_naming_the_key(override: str, key: str) -> None:
+    with pytest.raises(ParameterError) as info:
+        load_config(None, [override])
+    assert [k for k, _ in info.value.violations] == [key]
+
+
+def test_a_file_with_a_bench_section_is_refused_naming_file_and_section(tmp_path: Path) -> None:
+    path = tmp_path / "robot.toml"
+    path.write_text("[faults]\ndrop_rate = 0.3\n")
+    with pytest.raises(ParameterError) as info:
+        load_config(path)
+    assert info.value.violations[0][0] == f"{path}:faults"
+
+
+def test_the_benchs_configuration_is_the_robots_plus_its_own_sections() -> None:
+    from hil_sim.config import SECTIONS, RunConfig, load_config as load_bench
+
+    assert set(SECTIONS) == set(RUNTIME_SECTIONS) | {"emulator", "faults"}
+    bench = load_bench(None, ["faults.drop_rate=0.3", "seed=4"])
+    assert isinstance(bench, RuntimeConfig) and isinstance(bench, RunConfig)
+    assert (bench.faults.drop_rate, bench.seed) == (0.3, 4)
+    # The robot's sections are the same values either way.
+    robot = load_config()
+    assert all(getattr(robot, name) == getattr(load_bench(), name) for name in RUNTIME_SECTIONS)

@@ -1,0 +1,35 @@
+"""``difftrack controller`` as the robot runs it: refusals before anything opens, and a run with no drives."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from link.runtime.main import main
+
+
+@pytest.mark.parametrize("key", ["faults.drop_rate=0.3", "emulator.substep_s=0.002"])
+def test_bench_keys_exit_2_naming_the_key_before_any_bus_opens(key: str, tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["--bus", "virtual:nobody", "--arm-auto", "--out", str(tmp_path / "run"), "--set", key])
+    assert rc == 2
+    assert key.split("=")[0] in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_nothing_to_arm_the_robot_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--bus", "virtual:nobody"]) == 2
+    assert "nothing would arm the robot" in capsys.readouterr().err
+
+
+def test_no_drives_on_the_bus_exits_2_after_the_wait_with_the_bus_released(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # A virtual bus with nobody on it: the wait for both heartbeats runs out, the port is
+    # closed (the no_leaks fixture fails the test on an open bus) and nothing is reported.
+    rc = main(["--bus", "virtual:nobody", "--arm-auto", "--no-progress", "--out", str(tmp_path / "run"),
+               "--ready-timeout", "0.3"])
+    assert rc == 2
+    assert "no heartbeat from both drives" in capsys.readouterr().err
+    assert not (tmp_path / "run" / "report.json").exists()
