@@ -25,13 +25,23 @@ bounds
 resumed
     The first entry into AUTO after the stop, and whether tracking then
     ran for at least 1 s.
+
+Structure
+---------
+:class:`CaseContext` holds one case's outputs and derives, once each, what
+the row is made of (the failsafe after the fault, the stop, the resume...).
+:data:`CHECKS` is the table of the row's checks, ``(name, check)`` pairs in
+the order they are reported; a check says ``None`` when it does not apply
+to the case. :func:`analyse` puts the figures and the verdicts together.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, TypedDict
 
 from hil_sim.campaign.cases import LANE_HALF_WIDTH_M, ZERO_RADPS, Case, resolve_timeout
 from hil_sim.config import RunConfig
@@ -92,6 +102,20 @@ def stop_decel_radps2(config: RunConfig) -> float:
     return min(rates) if rates else math.inf
 
 
+def first_auto_entry(events: Sequence[dict[str, Any]], *, after_s: float = -math.inf) -> float | None:
+    """Time of the first transition into AUTO (from another state) after ``after_s``; ``None`` if none."""
+    autos = [e for e in events if e["to"] == "AUTO" and e["from"] != "AUTO" and e["time_s"] > after_s]
+    t_auto: float | None = autos[0]["time_s"] if autos else None
+    return t_auto
+
+
+def tracked_s_after(trace: Sequence[dict[str, str]], t_s: float | None, period_s: float) -> float:
+    """Seconds of path tracking (trace rows with a reference step) from ``t_s`` on; 0 when ``t_s`` is ``None``."""
+    if t_s is None:
+        return 0.0
+    return period_s * sum(1 for r in trace if float(r["t_s"]) >= t_s and int(r["ref_k"]) >= 0)
+
+
 def _baseline_title(overrides: Sequence[str]) -> str:
     setup = [o for o in overrides if not o.startswith("scenario.")]
     return "baseline (no fault)" + (f", with {', '.join(f'`{o}`' for o in setup)}" if setup else "")
@@ -116,133 +140,478 @@ def _tracking(report: dict[str, Any] | None) -> dict[str, float | None]:
 
 
 def _rows_equal(a: Sequence[dict[str, str]], b: Sequence[dict[str, str]]) -> bool:
-    return len(a) == len(b) and all(x == y for x, y in zip(a, b))
+    return len(a) == len(b) and all(x == y for x, y in zip(a, b, strict=False))
+
+
+def _within(latency_s: float | None, bound_s: float) -> bool:
+    return latency_s is not None and latency_s <= bound_s + 1e-9
+
+
+class FailsafeFigures(TypedDict):
+    """The row's ``failsafe``: the first failsafe at or after the fault (times in run time, s)."""
+
+    time_s: float
+    triggers: list[str]
+    reason: str
+    detection_s: float | None
+    detect_timeout_s: float | None
+    detect_bound_s: float | None
+
+
+class StopFigures(TypedDict):
+    """The row's ``stop``: when the wheels reached zero after ``t_ref_s``, against both bounds."""
+
+    t_ref_s: float
+    t_zero_s: float | None
+    latency_s: float | None
+    w_max_radps: float
+    timeout_s: float
+    decel_radps2: float
+    bound_issue_s: float
+    bound_physical_s: float
+    within_issue_bound: bool
+    within_physical_bound: bool
+    held_until_s: float | None
+
+
+class ResumeFigures(TypedDict):
+    """The row's ``resume``: the operator's request, the entry into AUTO, tracking after it."""
+
+    commanded_s: float | None
+    auto_s: float | None
+    after_fault_end_s: float | None
+    tracked_s_after: float
+
+
+@dataclass(frozen=True, eq=False)
+class CaseContext:
+    """One case's outputs, and what its row is derived from (each computed once, on first use).
+
+    Attributes
+    ----------
+    case
+        The case, ``None`` for a baseline row.
+    config
+        The configuration the run had.
+    result
+        What :func:`~hil_sim.campaign.simrun.run_sim` returned (``campaign.json``).
+    report
+        The harness's ``report.json`` (``None`` when the run left none).
+    trace
+        ``trace.csv`` rows by column name.
+    truth
+        The emulator's ``truth.csv`` rows.
+    baseline
+        The baseline's ``report`` and ``trace`` (``None`` for a baseline row).
+
+    Notes
+    -----
+    Not ``slots``: :func:`functools.cached_property` keeps its values in the
+    instance ``__dict__``.
+    """
+
+    case: Case | None
+    config: RunConfig
+    result: dict[str, Any]
+    report: dict[str, Any] | None
+    trace: Sequence[dict[str, str]]
+    truth: Truth
+    baseline: dict[str, Any] | None
+
+    @property
+    def period_s(self) -> float:
+        """The controller's period T."""
+        return self.config.controller.period_s
+
+    @property
+    def response(self) -> str:
+        """What the case expects (``tolerate`` for a baseline)."""
+        return self.case.response if self.case is not None else "tolerate"
+
+    @property
+    def expected_triggers(self) -> tuple[str, ...]:
+        """Trigger prefixes the case expects or allows (none for a baseline)."""
+        return self.case.triggers if self.case is not None else ()
+
+    @property
+    def is_process(self) -> bool:
+        """The case runs in wall time with processes."""
+        return self.case is not None and self.case.process
+
+    @property
+    def t_fault_s(self) -> float | None:
+        """The configured start of the fault window (``None``: at a rate, or a baseline)."""
+        return self.case.start_s if self.case is not None else None
+
+    @property
+    def crashed(self) -> bool:
+        """An exception escaped the run."""
+        return bool(self.result.get("crashed"))
+
+    @property
+    def completed(self) -> bool:
+        """The report says the path was completed."""
+        return bool((self.report or {}).get("completed"))
+
+    @property
+    def log_checks(self) -> dict[str, Any]:
+        """The run's log checks (``can.log``, ``emulator.log``, ``trace.csv``)."""
+        checks: dict[str, Any] = self.result.get("log_checks", {})
+        return checks
+
+    @cached_property
+    def events(self) -> list[dict[str, Any]]:
+        """The supervisor's transitions."""
+        events: list[dict[str, Any]] = (self.report or {}).get("events", [])
+        return events
+
+    @cached_property
+    def unrequested_resumes(self) -> list[dict[str, Any]]:
+        """Transitions into motion no operator request started (:func:`self_resumes`)."""
+        return self_resumes(self.events)
+
+    @cached_property
+    def failsafe_count(self) -> int:
+        """Failsafes during the whole run."""
+        return len(failsafe_events(self.events))
+
+    @cached_property
+    def failsafes_after_fault(self) -> list[dict[str, Any]]:
+        """Failsafes at or after the fault instant (all of them for a fault at a rate)."""
+        return failsafe_events(self.events, self.t_fault_s if self.t_fault_s is not None else -math.inf)
+
+    @property
+    def first_failsafe(self) -> dict[str, Any] | None:
+        """The first of :attr:`failsafes_after_fault`."""
+        return self.failsafes_after_fault[0] if self.failsafes_after_fault else None
+
+    @property
+    def t_ref_s(self) -> float | None:
+        """``t_f``: the fault instant, or for a fault at a rate the first failsafe."""
+        if self.t_fault_s is None and self.first_failsafe is not None:
+            t_first: float = self.first_failsafe["time_s"]
+            return t_first
+        return self.t_fault_s
+
+    @cached_property
+    def detect_timeout_s(self) -> float | None:
+        """The timeout of the detecting mechanism (``Case.detect``)."""
+        return resolve_timeout(self.case.detect, self.config, self.case) if self.case is not None else None
+
+    @cached_property
+    def stop_timeout_s(self) -> float | None:
+        """The timeout of the mechanism that stops the wheels (``Case.stop_by``, else the detecting one)."""
+        if self.case is not None and self.case.stop_by:
+            return resolve_timeout(self.case.stop_by, self.config, self.case)
+        return self.detect_timeout_s
+
+    @property
+    def judges_detection(self) -> bool:
+        """A simulated-time ``stop`` case with a fault instant: the failsafe must fire, in time."""
+        return self.response == "stop" and self.t_fault_s is not None and not self.is_process
+
+    @property
+    def judges_stop(self) -> bool:
+        """The wheels must stop: a ``stop`` case, or a ``may_stop`` case whose failsafe fired."""
+        return self.t_ref_s is not None and (
+            self.response == "stop" or (self.response == "may_stop" and self.first_failsafe is not None))
+
+    @cached_property
+    def emulator(self) -> dict[str, Any]:
+        """The report's emulator summary (empty when none)."""
+        emu: dict[str, Any] = (self.report or {}).get("emulator", {}) or {}
+        return emu
+
+    @cached_property
+    def watchdog_trips(self) -> int:
+        """Trips of the drives' watchdog, both drives."""
+        trips = self.emulator.get("watchdog_trips", [0, 0])
+        return int(sum(trips)) if isinstance(trips, list) else int(trips or 0)
+
+    @cached_property
+    def counts(self) -> dict[str, Any]:
+        """The fault and frame counters of the run (bus, faulty bus, emulator, GCS, overruns)."""
+        report = self.report or {}
+        counts = {"can": report.get("can"), "faulty_bus": report.get("faulty_bus"),
+                  "emulator_faults": self.emulator.get("faults_injected"),
+                  "emulator_frames_rejected": self.emulator.get("frames_rejected")}
+        counts.update({key: self.result[key] for key in ("gcs", "injected_overruns") if key in self.result})
+        return counts
+
+    @cached_property
+    def counted_faults(self) -> int | None:
+        """How often the injected fault was counted (``None``: the case names no counter)."""
+        if self.case is None or self.case.counted is None:
+            return None
+        return fault_count(self.case.counted[0], self.counts)
+
+    @property
+    def counted_minimum(self) -> int | None:
+        """How often the fault must have been counted."""
+        return None if self.case is None or self.case.counted is None else self.case.counted[1]
+
+    @cached_property
+    def motions_after_stop(self) -> list[float]:
+        """Operator requests that could start motion after ``t_f`` (the first ends the stop window)."""
+        return [] if self.t_ref_s is None else motion_requests(self.result.get("operator", []), self.t_ref_s)
+
+    @cached_property
+    def stop(self) -> StopFigures | None:
+        """The stop after ``t_f`` (``None`` when the case is not judged on one)."""
+        t_ref = self.t_ref_s
+        if t_ref is None or not self.judges_stop:
+            return None
+        motions = self.motions_after_stop
+        t_until = motions[0] if motions else math.inf
+        t_zero, w_max = stop_time(self.truth, t_ref, t_until)
+        latency = None if t_zero is None else t_zero - t_ref
+        timeout, decel, issue_bound, physical = _stop_bounds(self, w_max)
+        return {"t_ref_s": t_ref, "t_zero_s": t_zero, "latency_s": latency, "w_max_radps": w_max,
+                "timeout_s": timeout, "decel_radps2": decel,
+                "bound_issue_s": issue_bound, "bound_physical_s": physical,
+                "within_issue_bound": _within(latency, issue_bound),
+                "within_physical_bound": _within(latency, physical),
+                "held_until_s": None if not motions else t_until}
+
+    @cached_property
+    def resume(self) -> ResumeFigures | None:
+        """The first entry into AUTO after the stop, and how long tracking ran from it."""
+        stop = self.stop
+        if stop is None:
+            return None
+        t_stopped = stop["t_zero_s"] if stop["t_zero_s"] is not None else stop["t_ref_s"]
+        t_auto = first_auto_entry(self.events, after_s=t_stopped)
+        end = self.case.fault_end_s if self.case is not None else None
+        motions = self.motions_after_stop
+        return {"commanded_s": motions[0] if motions else None, "auto_s": t_auto,
+                "after_fault_end_s": None if t_auto is None or end is None else t_auto - end,
+                "tracked_s_after": tracked_s_after(self.trace, t_auto, self.period_s)}
+
+    @cached_property
+    def tracking(self) -> dict[str, float | None]:
+        """The report's tracking errors."""
+        return _tracking(self.report)
+
+    @cached_property
+    def prefix_identical(self) -> bool | None:
+        """The trace before the fault equals the baseline's (``None``: no baseline or no fault instant)."""
+        if self.baseline is None or self.t_fault_s is None:
+            return None
+        t_fault = self.t_fault_s
+        before = [r for r in self.trace if float(r["t_s"]) < t_fault]
+        base_before = [r for r in self.baseline.get("trace", []) if float(r["t_s"]) < t_fault]
+        return _rows_equal(before, base_before)
+
+    @cached_property
+    def identical(self) -> bool | None:
+        """The whole trace equals the baseline's (``None`` unless the case says it must)."""
+        if self.baseline is None or self.case is None or not self.case.identical:
+            return None
+        return _rows_equal(self.trace, self.baseline.get("trace", []))
+
+
+def _stop_bounds(c: CaseContext, w_max_radps: float) -> tuple[float, float, float, float]:
+    """``(timeout_s, decel_radps2, bound_issue_s, bound_physical_s)`` of a stop from ``w_max_radps``."""
+    timeout = 0.0 if c.t_fault_s is None else (c.stop_timeout_s or 0.0)
+    decel = stop_decel_radps2(c.config)
+    issue_bound = timeout + 2 * c.period_s
+    physical = issue_bound + (w_max_radps / decel if math.isfinite(w_max_radps) else 0.0)
+    physical += c.case.transport_delay_s if c.case is not None else 0.0
+    return timeout, decel, issue_bound, physical
+
+
+Check = Callable[[CaseContext], bool | None]
+
+
+def _no_crash(c: CaseContext) -> bool | None:
+    """Every row: nothing escaped the run, and it left a report."""
+    return not c.crashed and c.report is not None
+
+
+def _logs_intact(c: CaseContext) -> bool | None:
+    """Every row: there are log checks and each passed."""
+    logs = c.log_checks
+    return bool(logs) and all(v.get("ok") for v in logs.values())
+
+
+def _no_unrequested_motion(c: CaseContext) -> bool | None:
+    """Every row: nothing moved the robot that the operator did not ask for."""
+    return not c.unrequested_resumes
+
+
+def _fault_counted(c: CaseContext) -> bool | None:
+    """Cases with ``Case.counted``: the report counted the fault at least the minimum times."""
+    if c.counted_faults is None or c.counted_minimum is None:
+        return None
+    return c.counted_faults >= c.counted_minimum
+
+
+def _no_failsafe(c: CaseContext) -> bool | None:
+    """``tolerate``: no failsafe and no trip of the drives' watchdog in the whole run."""
+    if c.response != "tolerate":
+        return None
+    return c.failsafe_count == 0 and c.watchdog_trips == 0
+
+
+def _completes(c: CaseContext) -> bool | None:
+    """``tolerate``: the path was completed."""
+    return c.completed if c.response == "tolerate" else None
+
+
+def _only_allowed_triggers(c: CaseContext) -> bool | None:
+    """``may_stop`` with failsafes after the fault: each fired only allowed triggers."""
+    allowed = c.expected_triggers
+    if c.response != "may_stop" or not allowed or not c.failsafes_after_fault:
+        return None
+    return all(all(t.startswith(allowed) for t in e["triggers"]) for e in c.failsafes_after_fault)
+
+
+def _expected_trigger(c: CaseContext) -> bool | None:
+    """Other responses with named triggers and a failsafe: the first one fired one of them."""
+    allowed, first = c.expected_triggers, c.first_failsafe
+    if c.response == "may_stop" or not allowed or first is None:
+        return None
+    return any(t.startswith(allowed) for t in first["triggers"])
+
+
+def _failsafe_fired(c: CaseContext) -> bool | None:
+    """Simulated ``stop`` cases with a fault instant: a failsafe fired after it."""
+    return c.first_failsafe is not None if c.judges_detection else None
+
+
+def _detected_in_time(c: CaseContext) -> bool | None:
+    """The same, when it fired and a timeout is named: within that timeout + 2T."""
+    first, t_fault, detect = c.first_failsafe, c.t_fault_s, c.detect_timeout_s
+    if not c.judges_detection or first is None or t_fault is None or detect is None:
+        return None
+    return bool(first["time_s"] - t_fault <= detect + 2 * c.period_s + 1e-9)
+
+
+def _stopped_in_time(c: CaseContext) -> bool | None:
+    """Cases judged on a stop: zero wheel speed within the physical bound."""
+    return None if c.stop is None else c.stop["within_physical_bound"]
+
+
+def _resumed_on_command(c: CaseContext) -> bool | None:
+    """Cases judged on a stop: AUTO again afterwards, and at least 1 s of tracking from it."""
+    if c.resume is None:
+        return None
+    return c.resume["auto_s"] is not None and c.resume["tracked_s_after"] >= 1.0
+
+
+def _prefix_identical(c: CaseContext) -> bool | None:
+    """Cases with a baseline and a fault instant: the trace equals the baseline's before it."""
+    return c.prefix_identical
+
+
+def _trace_identical(c: CaseContext) -> bool | None:
+    """Cases marked ``identical``: the whole trace equals the baseline's."""
+    return c.identical
+
+
+def _within_lane(c: CaseContext) -> bool | None:
+    """Other simulated ``tolerate`` cases: the cross-track error stayed inside the lane."""
+    if c.baseline is None or c.case is None or c.case.identical or c.response != "tolerate" or c.is_process:
+        return None
+    xte = c.tracking.get("max_cross_track_error_m")
+    return xte is not None and xte <= LANE_HALF_WIDTH_M
+
+
+#: The checks of a row, in the order they are reported. ``{minimum}`` in a name is the case's
+#: ``Case.counted`` minimum. A check returns ``None`` when it does not apply to the case.
+CHECKS: tuple[tuple[str, Check], ...] = (
+    ("no crash", _no_crash),
+    ("logs intact", _logs_intact),
+    ("no motion without an operator request", _no_unrequested_motion),
+    ("fault counted (>= {minimum})", _fault_counted),
+    ("no failsafe", _no_failsafe),
+    ("completes", _completes),
+    ("only allowed triggers", _only_allowed_triggers),
+    ("expected trigger", _expected_trigger),
+    ("failsafe fired", _failsafe_fired),
+    ("detected within timeout + 2T", _detected_in_time),
+    ("zero wheel speed within bound", _stopped_in_time),
+    ("resumed on command", _resumed_on_command),
+    ("identical to the baseline before the fault", _prefix_identical),
+    ("trace identical to the baseline", _trace_identical),
+    (f"within the {LANE_HALF_WIDTH_M:g} m lane", _within_lane),
+)
+
+
+def run_checks(context: CaseContext, *, checks: Sequence[tuple[str, Check]] = CHECKS) -> dict[str, bool]:
+    """The verdicts of the checks that apply to the case, by name, in table order."""
+    verdicts: dict[str, bool] = {}
+    for name, check in checks:
+        verdict = check(context)
+        if verdict is not None:
+            verdicts[name.format(minimum=context.counted_minimum)] = verdict
+    return verdicts
+
+
+def _header(c: CaseContext) -> dict[str, Any]:
+    case = c.case
+    overrides = c.result.get("overrides", [])
+    return {
+        "name": c.result["name"], "title": case.title if case else _baseline_title(overrides),
+        "kind": "process" if c.is_process else "sim", "response": c.response,
+        "expectation": case.expectation() if case else "no failsafe; completes; logs intact",
+        "overrides": overrides, "note": case.note if case else "",
+        "crashed": c.crashed, "error": c.result.get("error"), "completed": c.completed,
+    }
+
+
+def _failsafe_figures(c: CaseContext) -> FailsafeFigures | None:
+    first, t_fault, detect = c.first_failsafe, c.t_fault_s, c.detect_timeout_s
+    if first is None:
+        return None
+    return {"time_s": first["time_s"], "triggers": first["triggers"], "reason": first["reason"],
+            "detection_s": None if t_fault is None else first["time_s"] - t_fault,
+            "detect_timeout_s": detect, "detect_bound_s": None if detect is None else detect + 2 * c.period_s}
+
+
+def _figures(c: CaseContext) -> dict[str, Any]:
+    """The row without its verdicts, key by key in the order of ``faults.json``."""
+    row: dict[str, Any] = {**_header(c), "log_check": c.log_checks, "self_resumes": c.unrequested_resumes,
+                           "failsafes": c.failsafe_count, "watchdog_trips": c.watchdog_trips, "counts": c.counts}
+    if c.counted_faults is not None:
+        row["fault_count"] = c.counted_faults
+    row.update(failsafe=_failsafe_figures(c), stop=c.stop, resume=c.resume, tracking=c.tracking)
+    if c.baseline is not None:
+        row["baseline_tracking"] = _tracking(c.baseline.get("report"))
+    if c.prefix_identical is not None:
+        row["prefix_identical"] = c.prefix_identical
+    if c.identical is not None:
+        row["identical"] = c.identical
+    return row
 
 
 def analyse(case: Case | None, config: RunConfig, result: dict[str, Any], report: dict[str, Any] | None,
             trace: Sequence[dict[str, str]], truth: Truth, baseline: dict[str, Any] | None) -> dict[str, Any]:
     """One row of the campaign table (plain data); ``pass`` is the verdict on the case's expectation.
 
-    ``baseline`` holds the baseline's ``report`` and ``trace`` (``None`` for a baseline row).
+    Parameters
+    ----------
+    case
+        The case, ``None`` for a baseline row.
+    config
+        The configuration of the run.
+    result
+        What :func:`~hil_sim.campaign.simrun.run_sim` returned.
+    report, trace, truth
+        The run's ``report.json`` (``None`` when missing), ``trace.csv`` and ``truth.csv``.
+    baseline
+        The baseline's ``report`` and ``trace`` (``None`` for a baseline row).
+
+    Returns
+    -------
+    dict
+        The figures (see the module docstring), ``checks`` (name -> verdict,
+        the applicable rows of :data:`CHECKS`) and ``pass`` (all of them).
     """
-    period = config.controller.period_s
-    events = (report or {}).get("events", [])
-    actions = result.get("operator", [])
-    row: dict[str, Any] = {
-        "name": result["name"], "title": case.title if case else _baseline_title(result.get("overrides", [])),
-        "kind": "process" if case is not None and case.process else "sim",
-        "response": case.response if case else "tolerate",
-        "expectation": case.expectation() if case else "no failsafe; completes; logs intact",
-        "overrides": result.get("overrides", []), "note": case.note if case else "",
-        "crashed": bool(result.get("crashed")), "error": result.get("error"),
-        "completed": bool((report or {}).get("completed")),
-    }
-    checks: dict[str, bool] = {"no crash": not row["crashed"] and report is not None}
-    logs = result.get("log_checks", {})
-    checks["logs intact"] = bool(logs) and all(v.get("ok") for v in logs.values())
-    row["log_check"] = logs
-    wrong_resumes = self_resumes(events)
-    checks["no motion without an operator request"] = not wrong_resumes
-    row["self_resumes"] = wrong_resumes
-
-    t_fault = case.start_s if case is not None else None
-    all_fs = failsafe_events(events, t_fault if t_fault is not None else -math.inf)
-    row["failsafes"] = len(failsafe_events(events))
-    emu = (report or {}).get("emulator", {}) or {}
-    trips = emu.get("watchdog_trips", [0, 0])
-    row["watchdog_trips"] = int(sum(trips)) if isinstance(trips, list) else int(trips or 0)
-    row["counts"] = {"can": (report or {}).get("can"), "faulty_bus": (report or {}).get("faulty_bus"),
-                     "emulator_faults": emu.get("faults_injected"),
-                     "emulator_frames_rejected": emu.get("frames_rejected")}
-    for key in ("gcs", "injected_overruns"):
-        if key in result:
-            row["counts"][key] = result[key]
-    if case is not None and case.counted is not None:
-        name, minimum = case.counted
-        row["fault_count"] = fault_count(name, row["counts"])
-        checks[f"fault counted (>= {minimum})"] = row["fault_count"] >= minimum
-    first = all_fs[0] if all_fs else None
-    response = row["response"]
-    if t_fault is None and first is not None:
-        t_ref: float | None = first["time_s"]
-    else:
-        t_ref = t_fault
-    detect_s = resolve_timeout(case.detect, config, case) if case is not None else None
-    stop_timeout = resolve_timeout(case.stop_by, config, case) if case is not None and case.stop_by else detect_s
-    if first is not None:
-        row["failsafe"] = {"time_s": first["time_s"], "triggers": first["triggers"], "reason": first["reason"],
-                           "detection_s": None if t_fault is None else first["time_s"] - t_fault,
-                           "detect_timeout_s": detect_s,
-                           "detect_bound_s": None if detect_s is None else detect_s + 2 * period}
-    else:
-        row["failsafe"] = None
-
-    if response == "tolerate":
-        checks["no failsafe"] = row["failsafes"] == 0 and row["watchdog_trips"] == 0
-        checks["completes"] = row["completed"]
-    if case is not None and case.triggers and all_fs:
-        allowed = case.triggers
-        bad = [e for e in all_fs if not all(t.startswith(allowed) for t in e["triggers"])]
-        if response == "may_stop":
-            checks["only allowed triggers"] = not bad
-        else:
-            checks["expected trigger"] = any(t.startswith(allowed) for t in first["triggers"])  # type: ignore[index]
-    if response == "stop" and t_fault is not None and not (case is not None and case.process):
-        checks["failsafe fired"] = first is not None
-        if first is not None and detect_s is not None:
-            checks["detected within timeout + 2T"] = first["time_s"] - t_fault <= detect_s + 2 * period + 1e-9
-
-    row["stop"] = None
-    if t_ref is not None and response in ("stop", "may_stop") and (response == "stop" or first is not None):
-        motions = motion_requests(actions, t_ref)
-        t_until = motions[0] if motions else math.inf
-        t_zero, w_max = stop_time(truth, t_ref, t_until)
-        base_timeout = 0.0 if t_fault is None else (stop_timeout or 0.0)
-        decel = stop_decel_radps2(config)
-        latency = None if t_zero is None else t_zero - t_ref
-        issue_bound = base_timeout + 2 * period
-        physical = issue_bound + (w_max / decel if math.isfinite(w_max) else 0.0)
-        physical += case.transport_delay_s if case is not None else 0.0
-        row["stop"] = {"t_ref_s": t_ref, "t_zero_s": t_zero, "latency_s": latency, "w_max_radps": w_max,
-                       "timeout_s": base_timeout, "decel_radps2": decel,
-                       "bound_issue_s": issue_bound, "bound_physical_s": physical,
-                       "within_issue_bound": latency is not None and latency <= issue_bound + 1e-9,
-                       "within_physical_bound": latency is not None and latency <= physical + 1e-9,
-                       "held_until_s": None if not motions else t_until}
-        if response == "stop" or first is not None:
-            checks["zero wheel speed within bound"] = row["stop"]["within_physical_bound"]
-        resume_auto = [e for e in events if e["to"] == "AUTO" and e["from"] != "AUTO"
-                       and e["time_s"] > (t_zero if t_zero is not None else t_ref)]
-        t_auto = resume_auto[0]["time_s"] if resume_auto else None
-        tracked_after = 0
-        if t_auto is not None:
-            tracked_after = sum(1 for r in trace if float(r["t_s"]) >= t_auto and int(r["ref_k"]) >= 0)
-        end = case.fault_end_s if case is not None else None
-        row["resume"] = {"commanded_s": motions[0] if motions else None, "auto_s": t_auto,
-                         "after_fault_end_s": None if t_auto is None or end is None else t_auto - end,
-                         "tracked_s_after": tracked_after * period}
-        checks["resumed on command"] = t_auto is not None and tracked_after * period >= 1.0
-    else:
-        row["resume"] = None
-
-    tracking = _tracking(report)
-    row["tracking"] = tracking
-    if baseline is not None:
-        row["baseline_tracking"] = _tracking(baseline.get("report"))
-        base_trace = baseline.get("trace", [])
-        if t_fault is not None:
-            before = [r for r in trace if float(r["t_s"]) < t_fault]
-            base_before = [r for r in base_trace if float(r["t_s"]) < t_fault]
-            row["prefix_identical"] = _rows_equal(before, base_before)
-            checks["identical to the baseline before the fault"] = row["prefix_identical"]
-        if case is not None and case.identical:
-            row["identical"] = _rows_equal(trace, base_trace)
-            checks["trace identical to the baseline"] = row["identical"]
-        elif response == "tolerate" and case is not None and not case.process:
-            xte = tracking.get("max_cross_track_error_m")
-            checks[f"within the {LANE_HALF_WIDTH_M:g} m lane"] = xte is not None and xte <= LANE_HALF_WIDTH_M
-    row["checks"] = checks
-    row["pass"] = all(checks.values())
+    context = CaseContext(case, config, result, report, trace, truth, baseline)
+    row = _figures(context)
+    row["checks"] = run_checks(context)
+    row["pass"] = all(row["checks"].values())
     return row
 
 
