@@ -26,6 +26,7 @@ from typing import Any
 
 from hil_sim.campaign.analysis import analyse, read_truth
 from hil_sim.campaign.cases import Case, process_cases, sim_cases
+from hil_sim.campaign.jsonfile import load_json
 from hil_sim.campaign.logcheck import read_trace
 from hil_sim.config import load_config
 
@@ -54,14 +55,6 @@ def _fuzz_task(target: str, n: int, seed: int) -> dict[str, Any]:
     from hil_sim.bench.fuzz import run_target
 
     return run_target(target, n, seed)
-
-
-def _load(path: Path) -> dict[str, Any] | None:
-    try:
-        data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return data
 
 
 def _say(enabled: bool, text: str) -> None:
@@ -119,7 +112,7 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
         name = baseline_name[s]
         res = results[name]
         d = Path(res["out_dir"])
-        report = _load(d / "report.json")
+        report = load_json(d / "report.json")
         trace = read_trace(d / "trace.csv") if (d / "trace.csv").exists() else []
         base_data[s] = {"report": report, "trace": trace}
         rows.append(analyse(None, load_config(None, res["overrides"]), res, report, trace,
@@ -127,7 +120,7 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
     for c in cases:
         res = results[c.name]
         d = Path(res["out_dir"])
-        report = _load(d / "report.json")
+        report = load_json(d / "report.json")
         trace = read_trace(d / "trace.csv") if (d / "trace.csv").exists() else []
         rows.append(analyse(c, load_config(None, res["overrides"]), res, report, trace,
                             read_truth(str(d / "truth.csv")), base_data[c.setup]))

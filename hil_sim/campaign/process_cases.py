@@ -44,6 +44,7 @@ from hil_sim.campaign.analysis import (
     stop_time,
 )
 from hil_sim.campaign.cases import ZERO_RADPS, Case, quick_setup, resolve_timeout
+from hil_sim.campaign.jsonfile import load_json
 from hil_sim.campaign.logcheck import LogCheck, check_trace, compare, read_log, read_trace
 from hil_sim.campaign.procs import Children, controller_argv, emulator_argv, free_udp_ports, max_ref_k, wait_until
 from hil_sim.campaign.witness import FrameKey
@@ -52,14 +53,6 @@ from hil_sim.config import RunConfig, dump_toml, load_config
 WALL_SETUP = ("failsafe.encoder_timeout_s=0.2", "failsafe.heartbeat_timeout_s=0.5")
 _SET_AXIS_STATE, _SET_INPUT_VEL, _HEARTBEAT = 0x07, 0x0D, 0x01
 _CLOSED_LOOP = 8
-
-
-def _load(path: Path) -> dict[str, Any] | None:
-    try:
-        data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return data
 
 
 def _frames(path: Path) -> list[tuple[FrameKey, float]]:
@@ -203,9 +196,9 @@ def run_controller_restart(case: Case, out_dir: Path, *, quick: bool, port: int)
     c1_frames, c2_frames = _frames(c1_dir / "can.log"), _frames(c2_dir / "can.log")
     e_frames = _frames(out_dir / "emulator.log")
     truth = read_truth(str(out_dir / "emulator-truth.csv"))
-    summary = _load(out_dir / "emulator.json") or {}
-    rep2 = _load(c2_dir / "report.json")
-    camp2 = _load(c2_dir / "campaign.json") or {}
+    summary = load_json(out_dir / "emulator.json") or {}
+    rep2 = load_json(c2_dir / "report.json")
+    camp2 = load_json(c2_dir / "campaign.json") or {}
     trace2 = read_trace(c2_dir / "trace.csv") if (c2_dir / "trace.csv").exists() else []
     events2, trace2 = on_monotonic(rep2, trace2, camp2.get("t0_s"))
     tb = _tracebacks(c1.stderr(), c2.stderr(), emu.stderr())
@@ -308,8 +301,8 @@ def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -
     c_frames = _frames(c_dir / "can.log")
     e1_frames, e2_frames = _frames(out_dir / "emulator-1.log"), _frames(out_dir / "emulator-2.log")
     truth2 = read_truth(str(out_dir / "emulator-2-truth.csv"))
-    rep = _load(c_dir / "report.json")
-    camp = _load(c_dir / "campaign.json") or {}
+    rep = load_json(c_dir / "report.json")
+    camp = load_json(c_dir / "campaign.json") or {}
     trace = read_trace(c_dir / "trace.csv") if (c_dir / "trace.csv").exists() else []
     events, trace = on_monotonic(rep, trace, camp.get("t0_s"))
     tb = _tracebacks(ctl.stderr(), e1.stderr(), e2.stderr())
