@@ -22,6 +22,11 @@ the defaults. The log check of a killed process is a prefix check against
 what its peer logged: records it had written must match, in order, and what
 it never wrote (its unflushed buffer, and frames in flight at the kill) is
 counted as ``lost_tail``.
+
+Each case runs its processes, collects what they left in a
+:class:`RestartRun`, and judges it in two steps: its own figures and checks
+(:class:`RestartFindings`), then :func:`restart_row`, the tail both share
+(crash verdict, resume, log checks, the row).
 """
 
 from __future__ import annotations
@@ -32,16 +37,19 @@ import shutil
 import struct
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from hil_sim.campaign.analysis import (
     failsafe_events,
+    first_auto_entry,
     motion_requests,
     read_truth,
     self_resumes,
     stop_decel_radps2,
     stop_time,
+    tracked_s_after,
 )
 from hil_sim.campaign.cases import ZERO_RADPS, Case, quick_setup, resolve_timeout
 from hil_sim.campaign.jsonfile import load_json
@@ -52,7 +60,8 @@ from hil_sim.config import RunConfig, dump_toml, load_config
 
 WALL_SETUP = ("failsafe.encoder_timeout_s=0.2", "failsafe.heartbeat_timeout_s=0.5")
 _SET_AXIS_STATE, _SET_INPUT_VEL, _HEARTBEAT = 0x07, 0x0D, 0x01
-_CLOSED_LOOP = 8
+_CLOSED_LOOP, _IDLE = 8, 1  # ODrive AxisState
+_WATCHDOG_TIMER_EXPIRED = 0x01000000  # ODrive axis error bit, in the heartbeat
 
 
 def _frames(path: Path) -> list[tuple[FrameKey, float]]:
@@ -60,7 +69,7 @@ def _frames(path: Path) -> list[tuple[FrameKey, float]]:
         keys, stamps = read_log(path)
     except (OSError, ValueError):
         return []
-    return list(zip(keys, stamps))
+    return list(zip(keys, stamps, strict=False))
 
 
 def moves_robot(key: FrameKey) -> bool:
@@ -165,26 +174,181 @@ def on_monotonic(report: dict[str, Any] | None, trace: list[dict[str, str]],
     return events, trace
 
 
-def _tracked_after(trace: list[dict[str, str]], t_s: float | None, period: float) -> float:
-    if t_s is None:
-        return 0.0
-    return period * sum(1 for r in trace if float(r["t_s"]) >= t_s and int(r["ref_k"]) >= 0)
+@dataclass(frozen=True, slots=True)
+class ControllerOutputs:
+    """What the controller that ran to the end left in its directory, times on the monotonic clock.
+
+    Attributes
+    ----------
+    out_dir
+        Its output directory.
+    report
+        ``report.json`` (``None`` when it wrote none).
+    campaign
+        ``campaign.json``: its crash record, operator actions, log checks, ``t0_s``.
+    events, trace
+        Its supervisor events and ``trace.csv`` rows, shifted onto the monotonic clock.
+    """
+
+    out_dir: Path
+    report: dict[str, Any] | None
+    campaign: dict[str, Any]
+    events: list[dict[str, Any]]
+    trace: list[dict[str, str]]
+
+    @property
+    def actions(self) -> list[dict[str, Any]]:
+        """The operator's requests to this controller."""
+        actions: list[dict[str, Any]] = self.campaign.get("operator", [])
+        return actions
+
+
+def read_controller_outputs(out_dir: Path) -> ControllerOutputs:
+    """Read what a campaign controller process left in ``out_dir`` (see :class:`ControllerOutputs`)."""
+    report = load_json(out_dir / "report.json")
+    campaign = load_json(out_dir / "campaign.json") or {}
+    trace = read_trace(out_dir / "trace.csv") if (out_dir / "trace.csv").exists() else []
+    events, trace = on_monotonic(report, trace, campaign.get("t0_s"))
+    return ControllerOutputs(out_dir, report, campaign, events, trace)
+
+
+@dataclass(frozen=True, slots=True)
+class RestartRun:
+    """One restart case once its processes are gone: what both cases' rows are judged from.
+
+    Attributes
+    ----------
+    case, config, overrides
+        The case, and the configuration its processes ran with.
+    out_dir
+        The case's run directory.
+    t_kill_s
+        Monotonic time of the SIGKILL.
+    kill_k
+        The reference step the killed process had reached.
+    reached_check, reached
+        Name and verdict of the check that the run got to the kill point.
+    exit_codes
+        ``(process name, exit status)`` of the processes that must end cleanly (``None``: timed out).
+    stderr
+        What every process of the case wrote to stderr.
+    controller
+        The outputs of the controller that ran to the end.
+    truth
+        Truth of the drives it ran on after the kill (the emulator, or the restarted one).
+    """
+
+    case: Case
+    config: RunConfig
+    overrides: list[str]
+    out_dir: Path
+    t_kill_s: float
+    kill_k: int
+    reached_check: str
+    reached: bool
+    exit_codes: tuple[tuple[str, int | None], ...]
+    stderr: tuple[str, ...]
+    controller: ControllerOutputs
+    truth: list[tuple[float, ...]]
+
+
+@dataclass(frozen=True, slots=True)
+class RestartFindings:
+    """What one restart case's own checks found; :func:`restart_row` adds what both share.
+
+    Attributes
+    ----------
+    figures
+        Row entries of the case (``failsafe``, ``stop``, ``restart``, ``tracking``, ``counts``...).
+    checks
+        The case's own checks, in the order they are reported.
+    logs
+        Checks of the logs the killed process left (beside the survivor's own).
+    t_auto_s
+        The surviving controller's first entry into AUTO after the kill (monotonic; ``None``: none).
+    commanded_s
+        The operator's request to move again, seconds after the kill (``None``: none).
+    """
+
+    figures: dict[str, Any]
+    checks: dict[str, bool]
+    logs: dict[str, Any]
+    t_auto_s: float | None
+    commanded_s: float | None
+
+
+def restart_row(run: RestartRun, findings: RestartFindings) -> dict[str, Any]:
+    """The row of a restart case: crash verdict, the case's own findings, resume, logs.
+
+    Parameters
+    ----------
+    run
+        What the case's processes left (see :class:`RestartRun`).
+    findings
+        The case's own figures and checks (see :class:`RestartFindings`).
+
+    Returns
+    -------
+    dict
+        The row, checks in the order ``no crash``, the kill-point check, the
+        case's own, ``resumed on command``, ``logs intact``.
+    """
+    ctl, t_auto = run.controller, findings.t_auto_s
+    row = _base_row(run.case, run.overrides)
+    row["crashed"], row["error"] = _crash(run)
+    row["completed"] = bool((ctl.report or {}).get("completed"))
+    row.update(findings.figures)
+    tracked = tracked_s_after(ctl.trace, t_auto, run.config.controller.period_s)
+    row["resume"] = {"commanded_s": findings.commanded_s,
+                     "auto_s": None if t_auto is None else t_auto - run.t_kill_s, "after_fault_end_s": None,
+                     "tracked_s_after": tracked}
+    logs = {**(ctl.campaign.get("log_checks") or {}), **findings.logs}
+    row["log_check"] = logs
+    resumed = t_auto is not None and tracked >= 1.0 and _left_wheel_moved_after(run.truth, t_auto)
+    return _finish(row, {"no crash": not row["crashed"], run.reached_check: run.reached, **findings.checks,
+                         "resumed on command": resumed, "logs intact": all(v.get("ok") for v in logs.values())})
+
+
+def _crash(run: RestartRun) -> tuple[bool, str | None]:
+    """``(crashed, error)``: the survivor's own crash record, an unclean exit, a traceback, or no report."""
+    ctl = run.controller
+    tracebacks = _tracebacks(*run.stderr)
+    crashed = (bool(ctl.campaign.get("crashed")) or any(rc != 0 for _, rc in run.exit_codes)
+               or tracebacks > 0 or ctl.report is None)
+    exits = ", ".join(f"{name} {rc}" for name, rc in run.exit_codes)
+    error: str | None = ctl.campaign.get("error") or (
+        None if not crashed else f"exit codes {exits}; {tracebacks} tracebacks")
+    return crashed, error
+
+
+def _left_wheel_moved_after(truth: Sequence[tuple[float, ...]], t_s: float) -> bool:
+    return any(abs(r[4]) >= ZERO_RADPS for r in truth if r[0] > t_s)
+
+
+def _not_started(case: Case, overrides: list[str], emulator_stderr: str) -> dict[str, Any]:
+    row = _base_row(case, overrides)
+    row.update(crashed=True, error="emulator did not start: " + emulator_stderr[-2000:])
+    return _finish(row, {"no crash": False})
+
+
+def _wheels_moving(sample: tuple[float, ...]) -> bool:
+    return abs(sample[4]) >= ZERO_RADPS or abs(sample[5]) >= ZERO_RADPS
+
+
+def _ends_with(records: list[FrameKey], tail: list[FrameKey]) -> bool:
+    return len(tail) == 0 or records[-len(tail):] == tail
 
 
 def run_controller_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:
     """Controller killed mid-path and restarted (see the module docstring)."""
     cfg_path, config, overrides = _config(out_dir, quick)
-    row = _base_row(case, overrides)
-    period = config.controller.period_s
     bus = f"udp:{port}"
     kill_k = 30 if quick else 100
     c1_dir, c2_dir = out_dir / "controller-1", out_dir / "controller-2"
-    checks: dict[str, bool] = {}
     with Children(out_dir) as kids:
         emu = kids.start("emulator", emulator_argv(bus, cfg_path, out_dir, "emulator"))
         if not wait_until(lambda: (out_dir / "emulator.ready").exists(), 30.0, alive=(emu,)):
-            row.update(crashed=True, error="emulator did not start: " + emu.stderr()[-2000:])
-            return _finish(row, {"no crash": False})
+            return _not_started(case, overrides, emu.stderr())
         c1 = kids.start("controller-1", controller_argv(bus, cfg_path, c1_dir, {}, 60.0))
         reached = wait_until(lambda: max_ref_k(c1_dir / "trace.csv") >= kill_k, 60.0, alive=(c1,))
         t_kill = kids.kill(c1)
@@ -193,102 +357,112 @@ def run_controller_restart(case: Case, out_dir: Path, *, quick: bool, port: int)
         c2 = kids.start("controller-2", controller_argv(bus, cfg_path, c2_dir, policy2, 7.0 if quick else 9.0))
         rc2 = kids.wait(c2, 60.0)
         rc_emu = kids.stop(emu)
-    c1_frames, c2_frames = _frames(c1_dir / "can.log"), _frames(c2_dir / "can.log")
-    e_frames = _frames(out_dir / "emulator.log")
-    truth = read_truth(str(out_dir / "emulator-truth.csv"))
-    summary = load_json(out_dir / "emulator.json") or {}
-    rep2 = load_json(c2_dir / "report.json")
-    camp2 = load_json(c2_dir / "campaign.json") or {}
-    trace2 = read_trace(c2_dir / "trace.csv") if (c2_dir / "trace.csv").exists() else []
-    events2, trace2 = on_monotonic(rep2, trace2, camp2.get("t0_s"))
-    tb = _tracebacks(c1.stderr(), c2.stderr(), emu.stderr())
-    row["crashed"] = bool(camp2.get("crashed")) or rc2 != 0 or rc_emu != 0 or tb > 0 or rep2 is None
-    row["error"] = camp2.get("error") or (None if not row["crashed"] else
-                                          f"exit codes controller-2 {rc2}, emulator {rc_emu}; {tb} tracebacks")
-    checks["no crash"] = not row["crashed"]
-    checks["controller 1 reached the kill point"] = reached
-    row["completed"] = bool((rep2 or {}).get("completed"))
+    run = RestartRun(case, config, overrides, out_dir, t_kill, kill_k, "controller 1 reached the kill point", reached,
+                     ((c2.name, rc2), (emu.name, rc_emu)), tuple(c.stderr() for c in kids.children),
+                     read_controller_outputs(c2_dir), read_truth(str(out_dir / "emulator-truth.csv")))
+    return restart_row(run, _controller_restart_findings(run, c1_dir))
+
+
+def _controller_restart_findings(run: RestartRun, c1_dir: Path) -> RestartFindings:
+    """The killed controller's stop (by the drives' watchdog) and how the new one came up."""
+    ctl, config, t_kill = run.controller, run.config, run.t_kill_s
+    e_frames = _frames(run.out_dir / "emulator.log")
+    summary = load_json(run.out_dir / "emulator.json") or {}
     trips = summary.get("watchdog_trips", [0, 0])
-    row["watchdog_trips"] = int(sum(trips)) if isinstance(trips, list) else 0
-    checks["drives' watchdog tripped"] = row["watchdog_trips"] >= 1
-    actions2 = camp2.get("operator", [])
-    motions = motion_requests(actions2, t_kill)
-    arm_events = [e for e in events2 if e["to"] == "ARMING"]
-    t_arm = arm_events[0]["time_s"] if arm_events else math.inf
-    t_until = min([t_arm, *motions]) if motions or arm_events else math.inf
-    watchdog = resolve_timeout("drives.watchdog_timeout_s", config, case) or 0.0
-    row["stop"] = _stop_row(truth, t_kill, t_until, watchdog, config)
-    checks["zero wheel speed within bound"] = row["stop"]["within_physical_bound"]
-    trips_hb = [h for h in heartbeats(e_frames, sent=True) if h[0] >= t_kill and h[3] & 0x01000000]
-    row["failsafe"] = {"time_s": None if not trips_hb else trips_hb[0][0] - t_kill, "triggers": ["drive watchdog"],
-                       "reason": "WATCHDOG_TIMER_EXPIRED in the drives' heartbeat",
-                       "detection_s": None if not trips_hb else trips_hb[0][0] - t_kill,
-                       "detect_timeout_s": watchdog, "detect_bound_s": watchdog + 2 * period}
-    first_state = trace2[0]["state"] if trace2 else None
-    refused = [e for e in events2 if "arming refused" in e["reason"] and "error" in e["reason"]]
+    watchdog_trips = int(sum(trips)) if isinstance(trips, list) else 0
+    motions = motion_requests(ctl.actions, t_kill)
+    arming = [e["time_s"] for e in ctl.events if e["to"] == "ARMING"]
+    t_arm = arming[0] if arming else math.inf
+    watchdog = resolve_timeout("drives.watchdog_timeout_s", config, run.case) or 0.0
+    stop = _stop_row(run.truth, t_kill, min([t_arm, *motions]), watchdog, config)
+    t_auto = first_auto_entry(ctl.events)
+    restart, start_checks = _new_controller_start(run, e_frames, stop["t_zero_s"], t_arm, t_auto)
+    report = ctl.report or {}
+    figures = {"watchdog_trips": watchdog_trips, "stop": stop,
+               "failsafe": _watchdog_failsafe(e_frames, t_kill, watchdog, config.controller.period_s),
+               "restart": restart, "tracking": {"estimated (controller 2)": report.get("estimated_tracking")},
+               "counts": {"controller_2_can": report.get("can"), "emulator": {
+                   k: summary.get(k) for k in ("frames_rx", "frames_tx", "frames_rejected", "watchdog_trips")}}}
+    checks = {"drives' watchdog tripped": watchdog_trips >= 1,
+              "zero wheel speed within bound": stop["within_physical_bound"], **start_checks}
+    return RestartFindings(figures, checks, _controller_restart_logs(run, c1_dir, e_frames), t_auto,
+                           motions[0] - t_kill if motions else None)
+
+
+def _watchdog_failsafe(e_frames: list[tuple[FrameKey, float]], t_kill: float, watchdog_s: float,
+                       period_s: float) -> dict[str, Any]:
+    """The drives' watchdog trip, as the emulator's first heartbeat after the kill that reports it."""
+    trips = [h for h in heartbeats(e_frames, sent=True) if h[0] >= t_kill and h[3] & _WATCHDOG_TIMER_EXPIRED]
+    t_trip = None if not trips else trips[0][0] - t_kill
+    return {"time_s": t_trip, "triggers": ["drive watchdog"],
+            "reason": "WATCHDOG_TIMER_EXPIRED in the drives' heartbeat",
+            "detection_s": t_trip, "detect_timeout_s": watchdog_s, "detect_bound_s": watchdog_s + 2 * period_s}
+
+
+def _new_controller_start(run: RestartRun, e_frames: list[tuple[FrameKey, float]], t_zero: float | None,
+                          t_arm: float, t_auto: float | None) -> tuple[dict[str, Any], dict[str, bool]]:
+    """How the new controller came up: its first state, the refused arming, nothing moving until armed."""
+    ctl, t_kill = run.controller, run.t_kill_s
+    first_state = ctl.trace[0]["state"] if ctl.trace else None
+    refused = [e for e in ctl.events if "arming refused" in e["reason"] and "error" in e["reason"]]
+    moving_cmds, moving_truth = _motion_before_arm(run, e_frames, t_zero, t_arm)
+    restart = {
+        "killed_at_ref_k": run.kill_k, "first_state": first_state,
+        "arming_refused": refused[0]["reason"] if refused else None,
+        "frames_that_could_move_before_arm": moving_cmds, "wheel_motion_samples_before_arm": moving_truth,
+        "arm_request_after_kill_s": None if not math.isfinite(t_arm) else t_arm - t_kill,
+        "auto_after_kill_s": None if t_auto is None else t_auto - t_kill}
+    checks = {"comes up DISARMED": first_state == "DISARMED",
+              "sees the drives' state (arming refused on the latched error)": bool(refused),
+              "nothing moves the robot until armed": moving_cmds == 0 and moving_truth == 0,
+              "no motion without an operator request": not self_resumes(ctl.events)}
+    return restart, checks
+
+
+def _motion_before_arm(run: RestartRun, e_frames: list[tuple[FrameKey, float]], t_zero: float | None,
+                       t_arm: float) -> tuple[int, int]:
+    """``(frames, samples)``: frames the emulator received that could move a drive, between the kill and
+    the new controller's arming, and truth samples of turning wheels between the stop and the arming."""
     # The emulator stamps a frame at the sub-step it handles it in (rounded
     # down, up to one sub-step before its arrival): frames stamped within two
     # sub-steps before the ARMING event are that cycle's arming frames.
-    e_rx_after = [k for k, t in _rx(e_frames) if t_kill <= t < t_arm - 2.0 * config.emulator.substep_s]
-    moving_cmds = sum(1 for k in e_rx_after if moves_robot(k))
-    moving_truth = [r for r in truth if row["stop"]["t_zero_s"] is not None and
-                    row["stop"]["t_zero_s"] <= r[0] < t_arm and (abs(r[4]) >= ZERO_RADPS or abs(r[5]) >= ZERO_RADPS)]
-    auto = [e for e in events2 if e["to"] == "AUTO" and e["from"] != "AUTO"]
-    t_auto = auto[0]["time_s"] if auto else None
-    moved_after = any(abs(r[4]) >= ZERO_RADPS for r in truth if t_auto is not None and r[0] > t_auto)
-    row["restart"] = {
-        "killed_at_ref_k": kill_k, "first_state": first_state,
-        "arming_refused": refused[0]["reason"] if refused else None,
-        "frames_that_could_move_before_arm": moving_cmds, "wheel_motion_samples_before_arm": len(moving_truth),
-        "arm_request_after_kill_s": None if not math.isfinite(t_arm) else t_arm - t_kill,
-        "auto_after_kill_s": None if t_auto is None else t_auto - t_kill}
-    checks["comes up DISARMED"] = first_state == "DISARMED"
-    checks["sees the drives' state (arming refused on the latched error)"] = bool(refused)
-    checks["nothing moves the robot until armed"] = moving_cmds == 0 and not moving_truth
-    checks["no motion without an operator request"] = not self_resumes(events2)
-    tracked = _tracked_after(trace2, t_auto, period)
-    row["resume"] = {"commanded_s": motions[0] - t_kill if motions else None,
-                     "auto_s": None if t_auto is None else t_auto - t_kill, "after_fault_end_s": None,
-                     "tracked_s_after": tracked}
-    checks["resumed on command"] = t_auto is not None and tracked >= 1.0 and moved_after
-    row["tracking"] = {"estimated (controller 2)": (rep2 or {}).get("estimated_tracking")}
-    # Logs: controller 2 against its witness (checked in its process); controller 1, killed, a prefix
-    # of what the emulator received from it; the emulator's log holds both controllers' frames, in order.
-    logs: dict[str, Any] = dict((camp2.get("log_checks") or {}))
+    t_arming_frames = t_arm - 2.0 * run.config.emulator.substep_s
+    frames = sum(1 for k, t in _rx(e_frames) if run.t_kill_s <= t < t_arming_frames and moves_robot(k))
+    if t_zero is None:
+        return frames, 0
+    return frames, sum(1 for r in run.truth if t_zero <= r[0] < t_arm and _wheels_moving(r))
+
+
+def _controller_restart_logs(run: RestartRun, c1_dir: Path, e_frames: list[tuple[FrameKey, float]]) -> dict[str, Any]:
+    """Controller 1, killed: a prefix of what the emulator received from it; the emulator's log: both, in order.
+
+    Controller 2's own logs were checked against its witness in its process (its ``campaign.json``).
+    """
     e_rx = [k for k, _ in _rx(e_frames)]
-    c1_tx = [_as_rx(k) for k, _ in _tx(c1_frames)]
-    c2_tx = [_as_rx(k) for k, _ in _tx(c2_frames)]
+    c1_tx = [_as_rx(k) for k, _ in _tx(_frames(c1_dir / "can.log"))]
+    c2_tx = [_as_rx(k) for k, _ in _tx(_frames(run.controller.out_dir / "can.log"))]
     head_ok = e_rx[:len(c1_tx)] == c1_tx
-    tail_ok = len(c2_tx) == 0 or e_rx[-len(c2_tx):] == c2_tx
+    tail_ok = _ends_with(e_rx, c2_tx)
     lost = len(e_rx) - len(c1_tx) - len(c2_tx)  # negative: the emulator has fewer frames than were logged
-    logs["controller_1_can_log (killed)"] = {
-        "path": str(c1_dir / "can.log"), "logged_tx": len(c1_tx), "matches_emulator_rx_in_order": head_ok,
-        "lost_tail": lost, "ok": head_ok and tail_ok and lost == 0}
-    logs["emulator_log vs both controllers"] = {"path": str(out_dir / "emulator.log"), "rx_records": len(e_rx),
-                                                "controller_2_tx_all_received_in_order": tail_ok, "ok": tail_ok}
-    c1_trace = check_trace(c1_dir / "trace.csv", cycles=None, period_s=period, sim=False).as_dict()
-    logs["controller_1_trace (killed)"] = c1_trace
-    row["log_check"] = logs
-    checks["logs intact"] = all(v.get("ok") for v in logs.values())
-    row["counts"] = {"controller_2_can": (rep2 or {}).get("can"), "emulator": {
-        k: summary.get(k) for k in ("frames_rx", "frames_tx", "frames_rejected", "watchdog_trips")}}
-    return _finish(row, checks)
+    c1_trace = check_trace(c1_dir / "trace.csv", cycles=None, period_s=run.config.controller.period_s, sim=False)
+    return {"controller_1_can_log (killed)": {
+                "path": str(c1_dir / "can.log"), "logged_tx": len(c1_tx), "matches_emulator_rx_in_order": head_ok,
+                "lost_tail": lost, "ok": head_ok and tail_ok and lost == 0},
+            "emulator_log vs both controllers": {"path": str(run.out_dir / "emulator.log"), "rx_records": len(e_rx),
+                                                 "controller_2_tx_all_received_in_order": tail_ok, "ok": tail_ok},
+            "controller_1_trace (killed)": c1_trace.as_dict()}
 
 
 def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:
     """Emulator killed mid-path and restarted (see the module docstring)."""
     cfg_path, config, overrides = _config(out_dir, quick)
-    row = _base_row(case, overrides)
-    period = config.controller.period_s
     bus = f"udp:{port}"
     kill_k = 30 if quick else 100
     c_dir = out_dir / "controller"
-    checks: dict[str, bool] = {}
     with Children(out_dir) as kids:
         e1 = kids.start("emulator-1", emulator_argv(bus, cfg_path, out_dir, "emulator-1"))
         if not wait_until(lambda: (out_dir / "emulator-1.ready").exists(), 30.0, alive=(e1,)):
-            row.update(crashed=True, error="emulator did not start: " + e1.stderr()[-2000:])
-            return _finish(row, {"no crash": False})
+            return _not_started(case, overrides, e1.stderr())
         ctl = kids.start("controller", controller_argv(bus, cfg_path, c_dir, {}, 12.0 if quick else 16.0))
         reached = wait_until(lambda: max_ref_k(c_dir / "trace.csv") >= kill_k, 60.0, alive=(ctl,))
         t_kill = kids.kill(e1)
@@ -298,91 +472,125 @@ def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -
         t_e2 = time.monotonic()
         rc_c = kids.wait(ctl, 60.0)
         rc_e2 = kids.stop(e2)
-    c_frames = _frames(c_dir / "can.log")
-    e1_frames, e2_frames = _frames(out_dir / "emulator-1.log"), _frames(out_dir / "emulator-2.log")
-    truth2 = read_truth(str(out_dir / "emulator-2-truth.csv"))
-    rep = load_json(c_dir / "report.json")
-    camp = load_json(c_dir / "campaign.json") or {}
-    trace = read_trace(c_dir / "trace.csv") if (c_dir / "trace.csv").exists() else []
-    events, trace = on_monotonic(rep, trace, camp.get("t0_s"))
-    tb = _tracebacks(ctl.stderr(), e1.stderr(), e2.stderr())
-    row["crashed"] = bool(camp.get("crashed")) or rc_c != 0 or rc_e2 != 0 or tb > 0 or rep is None
-    row["error"] = camp.get("error") or (None if not row["crashed"] else
-                                         f"exit codes controller {rc_c}, emulator-2 {rc_e2}; {tb} tracebacks")
-    checks["no crash"] = not row["crashed"]
-    checks["controller reached the kill point"] = reached
-    row["completed"] = bool((rep or {}).get("completed"))
-    detect = resolve_timeout(case.detect, config, case) or 0.0
-    fs = failsafe_events(events, t_kill)
-    first = fs[0] if fs else None
+    run = RestartRun(case, config, overrides, out_dir, t_kill, kill_k, "controller reached the kill point", reached,
+                     ((ctl.name, rc_c), (e2.name, rc_e2)), tuple(c.stderr() for c in kids.children),
+                     read_controller_outputs(c_dir), read_truth(str(out_dir / "emulator-2-truth.csv")))
+    return restart_row(run, _emulator_restart_findings(run, t_e2))
+
+
+def _emulator_restart_findings(run: RestartRun, t_e2: float) -> RestartFindings:
+    """The controller's detection and stop when its drives vanished, and how it met the new ones."""
+    ctl, config, t_kill = run.controller, run.config, run.t_kill_s
+    c_frames = _frames(ctl.out_dir / "can.log")
+    detect = resolve_timeout(run.case.detect, config, run.case) or 0.0
     # Wall time on a shared machine: the controller's worst wake-up lateness in this run (measured by its
     # scheduler) is allowed on top, since a cycle that wakes late sees the staleness late.
-    late = float(((rep or {}).get("timing") or {}).get("lateness_max_s") or 0.0)
-    bound = detect + 2 * period + late
-    row["failsafe"] = None if first is None else {
-        "time_s": first["time_s"] - t_kill, "triggers": first["triggers"], "reason": first["reason"],
-        "detection_s": first["time_s"] - t_kill, "detect_timeout_s": detect, "detect_bound_s": bound,
-        "lateness_allowance_s": late}
-    checks["expected trigger"] = first is not None and any(t.startswith(case.triggers) for t in first["triggers"])
-    checks["detected within timeout + 2T"] = first is not None and first["time_s"] - t_kill <= bound
-    actions = camp.get("operator", [])
-    arm_after = [a for a in actions if a["time_s"] > t_kill and str(a["request"]).startswith("arm")]
-    t_arm_req = arm_after[0]["time_s"] if arm_after else math.inf
+    late = float(((ctl.report or {}).get("timing") or {}).get("lateness_max_s") or 0.0)
+    failsafe, detect_checks = _staleness_failsafe(run, detect, late)
+    t_arm_req = _first_arm_request(ctl.actions, t_kill)
     # The emulated wheels died with the process; what stops is the controller's command (trace, every cycle).
-    cmd_truth = [(float(r["t_s"]), 0.0, 0.0, 0.0,
-                  0.0 if r["wheel_left_cmd_radps"] in ("nan", "") else float(r["wheel_left_cmd_radps"]),
-                  0.0 if r["wheel_right_cmd_radps"] in ("nan", "") else float(r["wheel_right_cmd_radps"]))
-                 for r in trace]
-    row["stop"] = _stop_row(cmd_truth, t_kill, t_arm_req, detect, config, allowance_s=late)
-    row["stop"]["what"] = "the controller's wheel command (the emulated wheels died with the process)"
-    checks["command at zero within bound"] = row["stop"]["within_physical_bound"]
-    hb = heartbeats(c_frames, sent=False)
+    stop = _stop_row(_command_truth(ctl.trace), t_kill, t_arm_req, detect, config, allowance_s=late)
+    stop["what"] = "the controller's wheel command (the emulated wheels died with the process)"
+    t_auto = first_auto_entry(ctl.events, after_s=t_kill)
+    restart, meet_checks = _new_drives_met(run, c_frames, t_e2, t_arm_req, t_auto, late)
+    jump = _odometry_jump(ctl.trace, stop["t_zero_s"], t_arm_req)
+    restart["odometry_moved_at_rest_m"] = jump
+    report = ctl.report or {}
+    figures = {"failsafe": failsafe, "stop": stop, "restart": restart,
+               "tracking": {"estimated": report.get("estimated_tracking")},
+               "counts": {"controller_can": report.get("can")}}
+    checks = {**detect_checks, "command at zero within bound": stop["within_physical_bound"], **meet_checks,
+              "odometry unchanged while at rest (< 0.01 m)": jump is not None and jump < 0.01}
+    return RestartFindings(figures, checks, _emulator_restart_logs(run, c_frames, t_e2), t_auto,
+                           None if not math.isfinite(t_arm_req) else t_arm_req - t_kill)
+
+
+def _first_arm_request(actions: list[dict[str, Any]], after_s: float) -> float:
+    """When the operator first asked to arm after ``after_s`` (``inf``: never)."""
+    arms = [a["time_s"] for a in actions if a["time_s"] > after_s and str(a["request"]).startswith("arm")]
+    t_arm: float = arms[0] if arms else math.inf
+    return t_arm
+
+
+def _staleness_failsafe(run: RestartRun, detect_s: float,
+                        late_s: float) -> tuple[dict[str, Any] | None, dict[str, bool]]:
+    """The controller's first failsafe after the kill (times after it), and whether it fired right and in time."""
+    fs = failsafe_events(run.controller.events, run.t_kill_s)
+    first = fs[0] if fs else None
+    bound = detect_s + 2 * run.config.controller.period_s + late_s
+    checks = {"expected trigger": first is not None and any(t.startswith(run.case.triggers) for t in first["triggers"]),
+              "detected within timeout + 2T": first is not None and first["time_s"] - run.t_kill_s <= bound}
+    if first is None:
+        return None, checks
+    after_kill = first["time_s"] - run.t_kill_s
+    return {"time_s": after_kill, "triggers": first["triggers"], "reason": first["reason"],
+            "detection_s": after_kill, "detect_timeout_s": detect_s, "detect_bound_s": bound,
+            "lateness_allowance_s": late_s}, checks
+
+
+def _command_truth(trace: list[dict[str, str]]) -> list[tuple[float, ...]]:
+    """The controller's wheel commands in the shape of truth rows (``t_s, 0, 0, 0, left, right``; NaN -> 0)."""
+    def cmd(value: str) -> float:
+        return 0.0 if value in ("nan", "") else float(value)
+
+    return [(float(r["t_s"]), 0.0, 0.0, 0.0, cmd(r["wheel_left_cmd_radps"]), cmd(r["wheel_right_cmd_radps"]))
+            for r in trace]
+
+
+def _new_drives_met(run: RestartRun, c_frames: list[tuple[FrameKey, float]], t_e2: float, t_arm_req: float,
+                    t_auto: float | None, late_s: float) -> tuple[dict[str, Any], dict[str, bool]]:
+    """The new drives as the controller saw them (heartbeat gap, IDLE), and that it held until armed."""
+    ctl, t_kill = run.controller, run.t_kill_s
     # The controller stamps a frame when its cycle drains the bus: a heartbeat the old emulator sent just
     # before the kill can carry a stamp up to one (late) period after it. Such a frame is not the new drive's.
-    in_flight_s = t_kill + period + late
-    before = [h for h in hb if h[0] <= in_flight_s]
-    after = [h for h in hb if h[0] > in_flight_s]
-    gap = (after[0][0] - before[-1][0]) if before and after else None
+    gap, new_state = _heartbeat_gap(c_frames, t_kill + run.config.controller.period_s + late_s)
     # Log stamps have microsecond resolution: the arming frames of the operator's cycle print just below it.
     tx_moving = [k for k, t in _tx(c_frames) if t_e2 <= t < t_arm_req - 1e-5 and moves_robot(k)]
-    auto = [e for e in events if e["to"] == "AUTO" and e["from"] != "AUTO" and e["time_s"] > t_kill]
-    t_auto = auto[0]["time_s"] if auto else None
-    truth_moving = [r for r in truth2 if r[0] < (t_auto if t_auto is not None else math.inf)
-                    and (abs(r[4]) >= ZERO_RADPS or abs(r[5]) >= ZERO_RADPS)]
-    moved_after = any(abs(r[4]) >= ZERO_RADPS for r in truth2 if t_auto is not None and r[0] > t_auto)
-    est = [(float(r["t_s"]), float(r["x1_est_m"]), float(r["x2_est_m"])) for r in trace]
-    at_rest = [p for p in est if row["stop"]["t_zero_s"] is not None and row["stop"]["t_zero_s"] <= p[0] < t_arm_req]
-    jump = (max(math.hypot(p[1] - at_rest[0][1], p[2] - at_rest[0][2]) for p in at_rest) if at_rest else None)
-    row["restart"] = {
-        "killed_at_ref_k": kill_k, "heartbeat_gap_s": gap,
-        "first_new_heartbeat_state": after[0][2] if after else None,
+    t_end = t_auto if t_auto is not None else math.inf
+    truth_moving = [r for r in run.truth if r[0] < t_end and _wheels_moving(r)]
+    restart = {
+        "killed_at_ref_k": run.kill_k, "heartbeat_gap_s": gap,
+        "first_new_heartbeat_state": new_state,
         "new_emulator_ready_after_kill_s": t_e2 - t_kill,
         "frames_that_could_move_before_arm": len(tx_moving), "new_drive_motion_before_auto": len(truth_moving),
-        "arm_request_after_kill_s": None if not math.isfinite(t_arm_req) else t_arm_req - t_kill,
-        "odometry_moved_at_rest_m": jump}
-    checks["restart detected (heartbeat gap, IDLE)"] = gap is not None and gap > 0.5 and bool(after) and after[0][2] == 1
-    checks["holds: nothing that moves the new drives sent before the operator arms"] = not tx_moving and not truth_moving
-    checks["no motion without an operator request"] = not self_resumes(events)
-    checks["odometry unchanged while at rest (< 0.01 m)"] = jump is not None and jump < 0.01
-    tracked = _tracked_after(trace, t_auto, period)
-    row["resume"] = {"commanded_s": None if not math.isfinite(t_arm_req) else t_arm_req - t_kill,
-                     "auto_s": None if t_auto is None else t_auto - t_kill, "after_fault_end_s": None,
-                     "tracked_s_after": tracked}
-    checks["resumed on command"] = t_auto is not None and tracked >= 1.0 and moved_after
-    row["tracking"] = {"estimated": (rep or {}).get("estimated_tracking")}
-    logs: dict[str, Any] = dict(camp.get("log_checks") or {})
-    c_tx_before = [_as_rx(k) for k, t in _tx(c_frames) if t <= t_kill]
-    logs["emulator_1_log (killed)"] = _prefix_check(out_dir / "emulator-1.log", _rx(e1_frames), c_tx_before).as_dict()
+        "arm_request_after_kill_s": None if not math.isfinite(t_arm_req) else t_arm_req - t_kill}
+    checks = {
+        "restart detected (heartbeat gap, IDLE)": gap is not None and gap > 0.5 and new_state == _IDLE,
+        "holds: nothing that moves the new drives sent before the operator arms": not tx_moving and not truth_moving,
+        "no motion without an operator request": not self_resumes(ctl.events)}
+    return restart, checks
+
+
+def _heartbeat_gap(c_frames: list[tuple[FrameKey, float]], t_old_s: float) -> tuple[float | None, int | None]:
+    """``(gap, state)``: the silence between the last heartbeat stamped by ``t_old_s`` and the next, and its state."""
+    hb = heartbeats(c_frames, sent=False)
+    before = [h for h in hb if h[0] <= t_old_s]
+    after = [h for h in hb if h[0] > t_old_s]
+    gap = (after[0][0] - before[-1][0]) if before and after else None
+    return gap, (after[0][2] if after else None)
+
+
+def _odometry_jump(trace: list[dict[str, str]], t_zero: float | None, t_until: float) -> float | None:
+    """How far the position estimate moved while the robot was at rest (``t_zero`` to ``t_until``)."""
+    est = [(float(r["t_s"]), float(r["x1_est_m"]), float(r["x2_est_m"])) for r in trace]
+    at_rest = [p for p in est if t_zero is not None and t_zero <= p[0] < t_until]
+    if not at_rest:
+        return None
+    return max(math.hypot(p[1] - at_rest[0][1], p[2] - at_rest[0][2]) for p in at_rest)
+
+
+def _emulator_restart_logs(run: RestartRun, c_frames: list[tuple[FrameKey, float]], t_e2: float) -> dict[str, Any]:
+    """Emulator 1, killed: a prefix of what the controller sent it; emulator 2: all it sent once it was up."""
+    out_dir = run.out_dir
+    c_tx_before = [_as_rx(k) for k, t in _tx(c_frames) if t <= run.t_kill_s]
+    killed = _prefix_check(out_dir / "emulator-1.log", _rx(_frames(out_dir / "emulator-1.log")), c_tx_before)
     c_tx_after = [_as_rx(k) for k, t in _tx(c_frames) if t >= t_e2]
-    e2_rx = [k for k, _ in _rx(e2_frames)]
-    tail_ok = len(c_tx_after) == 0 or e2_rx[-len(c_tx_after):] == c_tx_after
-    logs["emulator_2_log vs the controller"] = {"path": str(out_dir / "emulator-2.log"), "rx_records": len(e2_rx),
-                                                "controller_tx_after_ready": len(c_tx_after),
-                                                "all_received_in_order": tail_ok, "ok": tail_ok}
-    row["log_check"] = logs
-    checks["logs intact"] = all(v.get("ok") for v in logs.values())
-    row["counts"] = {"controller_can": (rep or {}).get("can")}
-    return _finish(row, checks)
+    e2_rx = [k for k, _ in _rx(_frames(out_dir / "emulator-2.log"))]
+    tail_ok = _ends_with(e2_rx, c_tx_after)
+    return {"emulator_1_log (killed)": killed.as_dict(),
+            "emulator_2_log vs the controller": {"path": str(out_dir / "emulator-2.log"), "rx_records": len(e2_rx),
+                                                 "controller_tx_after_ready": len(c_tx_after),
+                                                 "all_received_in_order": tail_ok, "ok": tail_ok}}
 
 
 def _finish(row: dict[str, Any], checks: dict[str, bool]) -> dict[str, Any]:
