@@ -249,7 +249,7 @@ class RestartRun:
     exit_codes: tuple[tuple[str, int | None], ...]
     stderr: tuple[str, ...]
     controller: ControllerOutputs
-    truth: list[tuple[float, ...]]
+    truth: Sequence[tuple[float, ...]]
 
 
 @dataclass(frozen=True, slots=True)

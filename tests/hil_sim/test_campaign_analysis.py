@@ -51,13 +51,13 @@ def _stop_case_outputs(t_failsafe_s: float) -> tuple[dict[str, Any], dict[str, A
               {"time_s": t_failsafe_s, "from": "AUTO", "to": "FAILSAFE", "reason": "failsafe: heartbeat lost",
                "triggers": ["heartbeat_lost_left"]},
               {"time_s": 9.6, "from": "FAILSAFE", "to": "AUTO", "reason": "operator: mode AUTO", "triggers": []}]
-    report = {"completed": True, "events": events,
-              "emulator": {"watchdog_trips": [0, 0], "faults_injected": {"heartbeats_suppressed": 10}}}
+    report: dict[str, Any] = {"completed": True, "events": events, "emulator": {
+        "watchdog_trips": [0, 0], "faults_injected": {"heartbeats_suppressed": 10}}}
     result = _result("heartbeat_stop_1s", operator=[{"time_s": 9.5, "request": "arm"}])
     # Tracking (ref_k >= 0) until the failsafe, held at -1 until AUTO at 9.6 s, then again.
     trace = _trace(lambda t, k: k if t < t_failsafe_s or t >= 9.6 - 1e-9 else -1)
     # Wheels at 5 rad/s until 8.40 s, at zero from 8.41 s (10 ms truth samples), moving again after 9.6 s.
-    truth = [(i * 0.01, 0.0, 0.0, 0.0, w, w) for i in range(1200)
+    truth: list[tuple[float, ...]] = [(i * 0.01, 0.0, 0.0, 0.0, w, w) for i in range(1200)
              for w in [5.0 if i * 0.01 < 8.405 or i * 0.01 > 9.6 else 0.0]]
     return result, report, trace, truth
 
