@@ -90,8 +90,8 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
         if logger is not None:
             summary["log_records"] = logger.records_written
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)  # type: ignore[arg-type]
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)  # type: ignore[arg-type]
         if logger is not None:
             logger.close()
         bus.shutdown()

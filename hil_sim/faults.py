@@ -118,7 +118,7 @@ class FaultyBus(can.BusABC):
         self._rx_on = cfg.bus_directions in ("both", "rx")
         self._excluded = frozenset(cfg.garbage_exclude_nodes)
         self.channel_info = f"FaultyBus({bus.channel_info})"
-        super().__init__(channel=None)
+        super().__init__(channel="faulty")
 
     # ------------------------------------------------------------------ public
 

@@ -445,7 +445,7 @@ class Codec:
             return Decoded(entry.node_id, entry.cmd, _EMPTY, False)
         fast = entry.fast
         if fast is not None:
-            values = {snake: v for (_, snake), v in zip(entry.names, fast.unpack(data))}
+            values = {snake: v for (_, snake), v in zip(entry.names, fast.unpack(data), strict=True)}
         else:
             raw = entry.message.decode(data, decode_choices=False, scaling=True)
             assert isinstance(raw, Mapping)  # not a container message (none in our DBCs)

@@ -429,7 +429,7 @@ class DrivePair:
         if not (self.left.armed and self.right.armed):
             return False
         ok = True
-        for client, speed in zip(self.clients, wheel_speed_radps):
+        for client, speed in zip(self.clients, wheel_speed_radps, strict=True):
             try:
                 frame = client.setpoint_frame(speed)
             except EncodeError:

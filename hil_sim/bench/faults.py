@@ -100,7 +100,7 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
         with concurrent.futures.ThreadPoolExecutor(max_workers=2) as threads:
             ports = free_udp_ports(len(proc_cases))
             pfuts = [threads.submit(run_process_case, c, runs / c.name, quick=quick, port=p)
-                     for c, p in zip(proc_cases, ports)]
+                     for c, p in zip(proc_cases, ports, strict=True)]
             for fut in pfuts:
                 proc_rows.append(fut.result())
                 _say(progress, f"  {proc_rows[-1]['name']:<22} {'pass' if proc_rows[-1]['pass'] else 'FAIL'}")
@@ -241,7 +241,8 @@ def markdown(data: dict[str, Any]) -> str:
         f"`{s['command']}` on {s['date']} (Python {s['python']}, {s['machine']}): "
         f"**{s['passed']}/{s['rows']} rows passed**, {s['crashes']} crashes, {s['escaped_exceptions']} escaped "
         f"exceptions, {s['log_records_lost_or_duplicated']} log records lost or duplicated in the campaign "
-        f"and {s['fuzz_frames_not_logged']} in the fuzz runs, {s['fuzz_inputs']} fuzz inputs. Wall time {s['wall_time_s']['total']:.0f} s "
+        f"and {s['fuzz_frames_not_logged']} in the fuzz runs, {s['fuzz_inputs']} fuzz inputs. "
+        f"Wall time {s['wall_time_s']['total']:.0f} s "
         f"(simulated-time cases and fuzzing {s['wall_time_s']['sim_and_fuzz']:.0f} s, "
         f"process cases {s['wall_time_s']['process']:.0f} s).",
         "",

@@ -251,9 +251,9 @@ def _random_value(rng: random.Random, ftype: str) -> Any:
 
 def random_mavlink_message(rng: random.Random, msg_cls: Any, *, target: int) -> Any:
     """A message of ``msg_cls`` with random field values; ``target_system`` = ``target`` when it has one."""
-    lengths = dict(zip(msg_cls.ordered_fieldnames, msg_cls.array_lengths))
+    lengths = dict(zip(msg_cls.ordered_fieldnames, msg_cls.array_lengths, strict=True))
     args: list[Any] = []
-    for name, ftype in zip(msg_cls.fieldnames, msg_cls.fieldtypes):
+    for name, ftype in zip(msg_cls.fieldnames, msg_cls.fieldtypes, strict=True):
         n = lengths.get(name, 0)
         if name == "target_system":
             args.append(target)
@@ -274,10 +274,11 @@ def _must_refuse(spec: Any, wire: float, param_type: int) -> bool:
         return True
     if spec.none_value is not None and wire == spec.none_value:
         return False
-    f32 = struct.unpack("<f", struct.pack("<f", wire))[0]
+    f32: float = struct.unpack("<f", struct.pack("<f", wire))[0]
     if spec.kind == "float":
         # 1e-6 relative slack: a value within float32 rounding of a limit may go either way.
-        lo, hi = spec.minimum, spec.maximum
+        lo: float = spec.minimum
+        hi: float = spec.maximum
         return f32 < lo - 1e-6 * abs(lo) or f32 > hi + 1e-6 * abs(hi)
     if abs(wire - round(wire)) > 1e-2:
         return True
@@ -390,7 +391,7 @@ def fuzz_mavlink(n: int, seed: int) -> dict[str, Any]:
 
 def loop_changing_messages() -> list[Any]:
     """Messages that would change the loop (arm, disarm, mode, mission, parameters) if accepted."""
-    from pymavlink.dialects.v20 import all as M  # type: ignore[import-untyped]
+    from pymavlink.dialects.v20 import all as M
 
     return [
         M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0),

@@ -33,8 +33,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from link.runtime.timing import percentile
 from link.cansimple import CMD_IDS, Cmd
+from link.runtime.timing import percentile
 
 ENCODER_ID = CMD_IDS[Cmd.GET_ENCODER_ESTIMATES]
 SETPOINT_ID = CMD_IDS[Cmd.SET_INPUT_VEL]

@@ -39,6 +39,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +70,7 @@ TARGET_FULL_STACK_CPS = 5000.0
 TARGET_COMPUTE_MEDIAN_US = 50.0
 
 
-def _percentile(sorted_values: list[float], p: float) -> float:
+def _percentile(sorted_values: Sequence[float], p: float) -> float:
     """Nearest-rank percentile of an ascending list."""
     n = len(sorted_values)
     i = min(n - 1, max(0, -(-int(p * n) // 100) - 1)) if p < 100 else n - 1
@@ -210,7 +211,7 @@ def profile_full_stack(duration_s: float, top: int) -> list[dict[str, Any]]:
     stats = pstats.Stats(prof, stream=io.StringIO())
     total = sum(v[2] for v in stats.stats.values())  # type: ignore[attr-defined]
     rows = []
-    for (filename, line, func), (cc, nc, tt, ct, _) in stats.stats.items():  # type: ignore[attr-defined]
+    for (filename, line, func), (_cc, nc, tt, ct, _) in stats.stats.items():  # type: ignore[attr-defined]
         rows.append({"function": f"{_short(filename)}:{line}({func})", "calls": nc,
                      "own_s": tt, "own_share": tt / total if total else 0.0, "cumulative_s": ct})
     rows.sort(key=lambda r: r["own_s"], reverse=True)

@@ -236,8 +236,8 @@ def loop_config(overrides: list[str], period_s: float, cycles: int) -> Any:
 def run_loop(config: Any, cycles: int, port: int, run_dir: Path) -> dict[str, Any]:
     """One wall-clock loop run against the emulator in its own process; its figures."""
     from hil_sim.bench.latency_probe import measure_run
-    from hil_sim.harness import RunOptions, run
     from hil_sim.errors import SimError
+    from hil_sim.harness import RunOptions, run
 
     period = config.controller.period_s
     options = RunOptions(plant="realistic", clock="wall", bus=f"udp:{port}", out_dir=run_dir,
@@ -309,7 +309,8 @@ def markdown(result: dict[str, Any]) -> str:
         t_ms = 1e3 * per["period_s"]
         lines += [f"## T = {t_ms:g} ms", "",
                   "| run | lateness p50 / p99 / p99.9 / max (µs) | overruns (% of cycles) | compute p50 / p99 (µs) "
-                  "| cyclictest p99 / max (µs) | p99 ratio | delay: sensor leg p50, actuation leg p50, total p50 / p99 (µs) |",
+                  "| cyclictest p99 / max (µs) | p99 ratio "
+                  "| delay: sensor leg p50, actuation leg p50, total p50 / p99 (µs) |",
                   "| --- | --- | --- | --- | --- | --- | --- |"]
         for i, r in enumerate(per["runs"], 1):
             lp, ct = r["loop"], r.get("cyclictest") or {}
@@ -328,8 +329,10 @@ def markdown(result: dict[str, Any]) -> str:
         m = per["median"]
         lines += [f"| **median** | {_fmt_us(m['lateness_p50_s'])} / **{_fmt_us(m['lateness_p99_s'])}** / "
                   f"{_fmt_us(m['lateness_p999_s'])} / {_fmt_us(m['lateness_max_s'])} | "
-                  f"**{_fmt(m['overrun_pct'], '.3f')}** | {_fmt_us(m['compute_p50_s'])} / {_fmt_us(m['compute_p99_s'])} | "
-                  f"**{_fmt_us(m['cyclictest_p99_s'])}** / {_fmt_us(m['cyclictest_max_s'])} | **{_fmt(m['ratio_p99'], '.2g')}** | "
+                  f"**{_fmt(m['overrun_pct'], '.3f')}** | "
+                  f"{_fmt_us(m['compute_p50_s'])} / {_fmt_us(m['compute_p99_s'])} | "
+                  f"**{_fmt_us(m['cyclictest_p99_s'])}** / {_fmt_us(m['cyclictest_max_s'])} | "
+                  f"**{_fmt(m['ratio_p99'], '.2g')}** | "
                   f"{_fmt_us(m['delay_sensor_leg_p50_s'])}, {_fmt_us(m['delay_actuation_leg_p50_s'])}, "
                   f"{_fmt_us(m['delay_total_p50_s'])} / {_fmt_us(m['delay_total_p99_s'])} |", ""]
         if per["runs"] and per["runs"][0].get("cyclictest"):

@@ -66,6 +66,7 @@ from hil_sim.config import load_config
 from hil_sim.errors import SimError
 from hil_sim.harness import RunOptions, load_reference
 from hil_sim.harness import run as harness_run
+from link.runtime.report import write_json
 
 _OFF = ("controller.local_origin=false", "controller.rejoin=false", "controller.time_scaling=false")
 
@@ -169,6 +170,7 @@ def run_cell(cell: Cell, *, keep_xte: bool = False) -> dict[str, Any]:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     tr = report["tracking"]
+    assert tr is not None, "a bench plant knows the truth"
     lim = report["limits"]
     com = report["commutation"]
     out: dict[str, Any] = {
@@ -455,9 +457,7 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
     }
     doc = {"meta": meta, "cells": results}
     out_dir.mkdir(parents=True, exist_ok=True)
-    from hil_sim.harness import write_report
-
-    write_report(doc, out_dir / "tracking.json")
+    write_json(doc, out_dir / "tracking.json")
     plot_names: list[str] = []
     if plots:
         write_plot_data(data, out_dir / PLOT_DATA_FILE)

@@ -47,7 +47,8 @@ _IMPROVED = ("controller.law=paper", "controller.local_origin=true", "controller
 
 def _poles(scale: str) -> tuple[str, ...]:
     """Pole sets for the paper's laws: faster / the default / slower."""
-    sets = {"faster": ("[0.15, 0.2]", "[0.15, 0.2, 0.25]"), "fast": ("[0.3, 0.4]", "[0.3, 0.35, 0.4]"), "default": ("[0.5, 0.6]", "[0.5, 0.55, 0.6]"),
+    sets = {"faster": ("[0.15, 0.2]", "[0.15, 0.2, 0.25]"), "fast": ("[0.3, 0.4]", "[0.3, 0.35, 0.4]"),
+            "default": ("[0.5, 0.6]", "[0.5, 0.55, 0.6]"),
             "slow": ("[0.7, 0.8]", "[0.7, 0.75, 0.8]")}
     full1, full2 = sets[scale]
     return (f"controller.poles_full_1={full1}", f"controller.poles_full_2={full2}",
@@ -95,6 +96,7 @@ def evaluate(point: tuple[str, ...], strict: bool = False) -> dict[str, Any]:
                                               progress=False, plot=False)).report
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+        assert rep["tracking"] is not None, "a bench plant knows the truth"
         rms.append(rep["tracking"]["rms_cross_track_error_m"])
         dem.append(rep["limits"]["peak_demanded_wheel_speed_radps"])
         sat += rep["limits"]["saturated_steps"]
@@ -102,7 +104,8 @@ def evaluate(point: tuple[str, ...], strict: bool = False) -> dict[str, Any]:
         limit = rep["limits"]["max_wheel_speed_radps"]
     return {"point": point, "mean_rms_xte_m": sum(rms) / len(rms), "rms_xte_m": rms,
             "peak_demanded_radps": max(dem), "saturated_steps": sat,
-            "admissible": sat <= MAX_SATURATED_SHARE * steps and (not strict or max(dem) <= limit)}
+            "admissible": sat <= MAX_SATURATED_SHARE * steps and (not strict or limit is None
+                                                                  or max(dem) <= limit)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -80,7 +80,7 @@ def read_log(path: str | Path) -> tuple[list[FrameKey], list[float]]:
 
 
 def _first_mismatch(a: Sequence[FrameKey], b: Sequence[FrameKey]) -> int | None:
-    for i, (x, y) in enumerate(zip(a, b)):
+    for i, (x, y) in enumerate(zip(a, b, strict=False)):
         if x != y:
             return i
     return None if len(a) == len(b) else min(len(a), len(b))
@@ -98,7 +98,7 @@ def compare(path: str | Path, witnessed: Sequence[FrameKey], logged: Sequence[Fr
     ``prefix=True`` is for a process that was killed: the log must be a
     prefix of the witness; frames after the last record are ``lost_tail``.
     """
-    monotonic = all(b >= a for a, b in zip(stamps, stamps[1:]))
+    monotonic = all(b >= a for a, b in zip(stamps, stamps[1:], strict=False))
     if prefix:
         head = list(witnessed[:len(logged)])
         mismatch = _first_mismatch(head, logged)
@@ -184,7 +184,7 @@ def check_trace(path: str | Path, *, cycles: int | None, period_s: float, sim: b
         return TraceCheck(str(path), 0, cycles, False, False, False)
     ks = [int(r["k"]) for r in rows]
     ts = [float(r["t_s"]) for r in rows]
-    steps = [b - a for a, b in zip(ts, ts[1:])]
+    steps = [b - a for a, b in zip(ts, ts[1:], strict=False)]
     on_grid = True
     if sim:
         # Lockstep times are start + slot * T, so each step is a whole number (>= 1) of periods.

@@ -183,8 +183,8 @@ class EmulatorNode:
     @property
     def wheel_speeds_radps(self) -> tuple[float, float]:
         """Actual (left, right) wheel speeds, rad/s at the wheel (forward positive)."""
-        l, r = self.drives
-        return (l.vel_turns_per_s * self._to_wheel[0], r.vel_turns_per_s * self._to_wheel[1])
+        left, right = self.drives
+        return (left.vel_turns_per_s * self._to_wheel[0], right.vel_turns_per_s * self._to_wheel[1])
 
     @property
     def battery_voltage_v(self) -> float:
@@ -207,7 +207,7 @@ class EmulatorNode:
             "refused_state_requests": [d.refused_requests for d in self.drives],
             "rejected_inputs": [d.rejected_inputs for d in self.drives],
             "set_input_vel_frames": [len(c) + (t is not None) for c, t in
-                                     zip(s.command_intervals_s, self._last_cmd_tick)],
+                                     zip(s.command_intervals_s, self._last_cmd_tick, strict=True)],
             "faults_injected": dict(s.faults_injected),
         }
 
@@ -480,7 +480,7 @@ class EmulatorNode:
         self._hook_rx(msg)
         v = dec.values
         if cmd is Cmd.SET_INPUT_VEL:
-            if drive.set_input_vel(v["input_vel"], v["input_torque_ff"]):  # type: ignore[arg-type]
+            if drive.set_input_vel(v["input_vel"], v["input_torque_ff"]):
                 drive.frame_received(tick, is_setpoint=True)
                 last = self._last_cmd_tick[i]
                 if last is not None:

@@ -119,7 +119,7 @@ class RobotBody:
         k0 = self._k[0] * scale[0]
         k1 = self._k[1] * scale[1]
         v = w = 0.0
-        for wl, wr in zip(omega_left_radps, omega_right_radps):
+        for wl, wr in zip(omega_left_radps, omega_right_radps, strict=True):
             if noise:
                 vl = wl * r0 * (1.0 - (s0 + g(0.0, noise)))
                 vr = wr * r1 * (1.0 - (s1 + g(0.0, noise)))

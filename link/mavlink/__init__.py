@@ -11,9 +11,24 @@ from link.mavlink.endpoint import COMPONENT_ID, MavlinkEndpoint
 from link.mavlink.mission import LocalOrigin
 from link.mavlink.params import DEFAULT_SPECS, ParameterTable, ParamSpec, SectionStore, updated_sections
 from link.mavlink.records import (
-    MODE_AUTO, MODE_GUIDED, MODE_HOLD, MODE_MANUAL, ArmDisarm, CommandRequest, CommandResult, Estop,
-    EstopReset, GcsRequest, GuidedSetpoint, MissionSetCurrent, MissionStart, MissionUploaded, SetMode,
-    Severity, StatusEvent, VehicleStatus,
+    MODE_AUTO,
+    MODE_GUIDED,
+    MODE_HOLD,
+    MODE_MANUAL,
+    ArmDisarm,
+    CommandRequest,
+    CommandResult,
+    Estop,
+    EstopReset,
+    GcsRequest,
+    GuidedSetpoint,
+    MissionSetCurrent,
+    MissionStart,
+    MissionUploaded,
+    SetMode,
+    Severity,
+    StatusEvent,
+    VehicleStatus,
 )
 from link.mavlink.signing import SigningKeyError, key_from_passphrase, load_signing_key
 

@@ -22,8 +22,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from link.mavlink.records import (
-    MODE_AUTO, MODE_HOLD, MODE_NAMES, ArmDisarm, CommandRequest, Estop, EstopReset, MissionSetCurrent,
-    MissionStart, SetMode,
+    MODE_AUTO,
+    MODE_HOLD,
+    MODE_NAMES,
+    ArmDisarm,
+    CommandRequest,
+    Estop,
+    EstopReset,
+    MissionSetCurrent,
+    MissionStart,
+    SetMode,
 )
 
 FORCE_ARM_MAGIC = 21196

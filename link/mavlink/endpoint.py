@@ -41,7 +41,14 @@ from link.mavlink.guided import guided_setpoint
 from link.mavlink.mission import LocalOrigin, MissionProtocol
 from link.mavlink.params import ApplyFn, ParameterTable
 from link.mavlink.records import (
-    MODE_AUTO, MODE_GUIDED, MODE_HOLD, CommandRequest, CommandResult, GcsRequest, Severity, VehicleStatus,
+    MODE_AUTO,
+    MODE_GUIDED,
+    MODE_HOLD,
+    CommandRequest,
+    CommandResult,
+    GcsRequest,
+    Severity,
+    VehicleStatus,
 )
 from link.mavlink.signing import advance_timestamp, install_signing, load_signing_key, signing_timestamp
 from link.mavlink.statustext import StatusTexts

@@ -18,12 +18,12 @@ from pathlib import Path
 
 import can
 
+from firmware_model.params import RobotConfig
 from firmware_model.supervisor import DriveAction
 from link.bus import open_bus, parse_spec
 from link.canlog import CanLogger
 from link.drives import DrivePair
 from link.params import DrivesConfig
-from firmware_model.params import RobotConfig
 from link.runtime.ports import Feedback
 
 BusWrapper = Callable[[can.BusABC], can.BusABC]

@@ -195,8 +195,12 @@ class GcsBridge:
 
     def after_step(self, out: LoopOutputs, drives: tuple[DriveFeedback, DriveFeedback]) -> None:
         """Answer the commands now decided; build the next status."""
-        st = out.status
-        state = st.state
+        self._answer_pending(out)
+        self._status = self._vehicle_status(out, drives, self._status_events(out))
+
+    def _answer_pending(self, out: LoopOutputs) -> None:
+        """Complete the commands whose outcome this cycle decided; keep those still in progress."""
+        state = out.status.state
         still: list[_Pending] = []
         for p in self._pending:
             req = p.request
@@ -209,20 +213,23 @@ class GcsBridge:
                     reasons = [e.reason for e in out.events if "arm" in e.reason]
                     self.endpoint.complete_command(req, CommandResult.FAILED,
                                                    reasons[-1] if reasons else f"not armed ({state.value})")
+                continue
+            wanted = State.AUTO if isinstance(req, MissionStart) else _MODES[req.mode].state
+            if state is wanted or (state in (State.DISARMED, State.ARMING)
+                                   and self.loop.supervisor.selected_mode.state is wanted):
+                self.endpoint.complete_command(req, CommandResult.ACCEPTED)
             else:
-                wanted = State.AUTO if isinstance(req, MissionStart) else _MODES[req.mode].state
-                if state is wanted or (state in (State.DISARMED, State.ARMING)
-                                       and self.loop.supervisor.selected_mode.state is wanted):
-                    self.endpoint.complete_command(req, CommandResult.ACCEPTED)
-                else:
-                    reasons = [e.reason for e in out.events if e.from_state is e.to_state]
-                    self.endpoint.complete_command(req, CommandResult.DENIED,
-                                                   reasons[-1] if reasons else f"in {state.value}")
+                reasons = [e.reason for e in out.events if e.from_state is e.to_state]
+                self.endpoint.complete_command(req, CommandResult.DENIED,
+                                               reasons[-1] if reasons else f"in {state.value}")
         self._pending = still
 
+    def _status_events(self, out: LoopOutputs) -> tuple[StatusEvent, ...]:
+        """This cycle's STATUSTEXTs: transitions, the path's end (once), a change of law."""
+        st = out.status
         events = [StatusEvent(e.reason, Severity.WARNING if e.to_state in (State.FAILSAFE, State.ESTOP)
                               else Severity.INFO) for e in out.events]
-        done = self.loop.reference_done and state is State.AUTO
+        done = self.loop.reference_done and st.state is State.AUTO
         if done and not self._done_said:
             events.append(StatusEvent("mission complete" if self.loop.has_mission else "path complete",
                                       Severity.INFO))
@@ -230,6 +237,23 @@ class GcsBridge:
         if st.law != self._last_law and st.law != "none":
             events.append(StatusEvent(f"law {st.law}", Severity.DEBUG))
         self._last_law = st.law
+        return tuple(events)
+
+    def _cross_track(self, tracking: bool, t_s: float) -> float | None:
+        """The estimated cross-track error for telemetry, refreshed at most every XTE_REFRESH_S."""
+        if not tracking:
+            self._xte = None
+        elif self._xte is None or t_s - self._xte_time_s >= XTE_REFRESH_S:
+            # The path search costs more than the rest of the status: at most 20 Hz
+            # (the NAV_CONTROLLER_OUTPUT stream is 5 Hz by default).
+            self._xte, self._xte_time_s = self.loop.cross_track_estimate, t_s
+        return self._xte
+
+    def _vehicle_status(self, out: LoopOutputs, drives: tuple[DriveFeedback, DriveFeedback],
+                        events: tuple[StatusEvent, ...]) -> VehicleStatus:
+        """What the endpoint reports until the next cycle."""
+        st = out.status
+        state = st.state
         left, right = drives
         if self._angle0 is None and left.encoder_time_s is not None and right.encoder_time_s is not None:
             self._angle0 = (left.wheel_angle_rad, right.wheel_angle_rad)
@@ -237,25 +261,19 @@ class GcsBridge:
         a0 = self._angle0 or (left.wheel_angle_rad, right.wheel_angle_rad)
         mode = _MODE_OF_STATE.get(state, _MODE_NUMBERS[self.loop.supervisor.selected_mode])
         tracking = st.ref_k >= 0
-        if not tracking:
-            self._xte = None
-        elif self._xte is None or st.t_s - self._xte_time_s >= XTE_REFRESH_S:
-            # The path search costs more than the rest of the status: at most 20 Hz
-            # (the NAV_CONTROLLER_OUTPUT stream is 5 Hz by default).
-            self._xte, self._xte_time_s = self.loop.cross_track_estimate, st.t_s
-        self._status = VehicleStatus(
+        return VehicleStatus(
             armed=state in ARMED_STATES, mode=mode, booting=False,
             failsafe=state is State.FAILSAFE, estop=state is State.ESTOP,
             x1_m=_finite(st.x1_est_m), x2_m=_finite(st.x2_est_m), theta_rad=_finite(st.theta_est_rad),
             speed_mps=_finite(st.u1_mps), yaw_rate_radps=_finite(st.u2_radps),
-            cross_track_error_m=self._xte,
+            cross_track_error_m=self._cross_track(tracking, st.t_s),
             law_error=(st.e1_comp if st.law == "complementary" else st.e1_full) if tracking else None,
             reference_heading_rad=st.thetad_rad if tracking else None,
             target_x1_m=None, target_x2_m=None,
             wheel_distance_m=((left.wheel_angle_rad - a0[0]) * r, (right.wheel_angle_rad - a0[1]) * r),
             battery_voltage_v=left.bus_voltage_v, battery_current_a=_sum_current(left, right),
             mission_index=self.loop.mission_index, mission_reached_index=self.loop.mission_reached_index,
-            events=tuple(events))
+            events=events)
 
 
 def _finite(x: float) -> float:

@@ -53,14 +53,37 @@ _TIMER_ABSTIME = 1
 
 
 class Scheduler(Protocol):
-    """What the runner needs from either scheduler."""
+    """What the runner needs from either scheduler (read-only views of their state)."""
 
-    period_s: float
-    clock_name: str
-    start_s: float | None
-    consecutive_overruns: int
-    timing: TimingLog | None
-    options_report: OptionReport
+    @property
+    def period_s(self) -> float:
+        """The period T (s)."""
+        ...
+
+    @property
+    def clock_name(self) -> str:
+        """``"wall"`` or ``"sim"``."""
+        ...
+
+    @property
+    def start_s(self) -> float | None:
+        """Time of slot 0 (``None`` before a wall-clock run started)."""
+        ...
+
+    @property
+    def consecutive_overruns(self) -> int:
+        """Overruns in a row up to and including the current cycle."""
+        ...
+
+    @property
+    def timing(self) -> TimingLog | None:
+        """The current (or last) run's timing log."""
+        ...
+
+    @property
+    def options_report(self) -> OptionReport:
+        """What the operating-system options did."""
+        ...
 
     def now_s(self) -> float: ...
 

@@ -26,7 +26,7 @@ import math
 from array import array
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from firmware_model.config import Violations, check, finite_positive, raise_if
 from link.runtime.report import TimingSection, TimingSummary
@@ -215,9 +215,8 @@ def timing_section(log: TimingLog, *, command_intervals_s: Sequence[float] | Non
     """
     stats = (command_interval_stats(command_intervals_s, log.period_s) if command_intervals_s is not None
              else {"command_interval_p50_s": None, "command_interval_p99_abs_error_s": None})
-    return TimingSection(**log.summary(), command_interval_p50_s=stats["command_interval_p50_s"],
-                         command_interval_p99_abs_error_s=stats["command_interval_p99_abs_error_s"],
-                         watchdog_trips=watchdog_trips)
+    section: dict[str, object] = {**log.summary(), **stats, "watchdog_trips": watchdog_trips}
+    return cast(TimingSection, section)
 
 
 def write_timing_csv(log: TimingLog, path: Path) -> None:

@@ -122,7 +122,7 @@ def test_prefix_check_counts_the_unwritten_tail_of_a_killed_process() -> None:
 
 
 def _trace(path: Path, ks: list[int], ts: list[float]) -> Path:
-    path.write_text("k,t_s,ref_k\n" + "".join(f"{k},{t!r},-1\n" for k, t in zip(ks, ts)))
+    path.write_text("k,t_s,ref_k\n" + "".join(f"{k},{t!r},-1\n" for k, t in zip(ks, ts, strict=True)))
     return path
 
 

@@ -124,7 +124,7 @@ def test_burst_drop_loses_runs_of_the_burst_length(pairs: list[Pair]) -> None:
     lost = [k for k in range(5000) if k not in got]
     assert len(lost) == p.faulty.counts_tx.dropped_burst > 0
     runs, start = [], lost[0]
-    for a, b in zip(lost, lost[1:] + [None]):  # type: ignore[operator]
+    for a, b in zip(lost, lost[1:] + [None], strict=False):  # type: ignore[operator]
         if b != a + 1:
             runs.append(a - start + 1)
             start = b
@@ -203,7 +203,7 @@ def test_corruption_flips_exactly_one_payload_bit(pairs: list[Pair]) -> None:
         p.faulty.send(m)
         got += drain(p.peer)
     assert p.faulty.counts_tx.corrupted == 200
-    for a, b in zip(sent, got):
+    for a, b in zip(sent, got, strict=True):
         diff = int.from_bytes(bytes(a.data), "little") ^ int.from_bytes(bytes(b.data), "little")
         assert bin(diff).count("1") == 1 and a.arbitration_id == b.arbitration_id
     # The sender's own message object is not modified.

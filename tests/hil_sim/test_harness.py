@@ -6,9 +6,9 @@ import csv
 import json
 from pathlib import Path
 
+import can
 import pytest
 
-import can
 from hil_sim.cli import main
 from hil_sim.config import load_config
 from hil_sim.harness import RunOptions, run

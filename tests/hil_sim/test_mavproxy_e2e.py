@@ -96,6 +96,6 @@ def test_mavproxy_arms_flies_a_mission_in_auto_on_the_emulator_then_holds(tmp_pa
     # The robot drove the mission: its true pose ended near the last waypoint.
     rows = (out / "trace.csv").read_text().splitlines()
     header = rows[0].split(",")
-    last = dict(zip(header, rows[-1].split(",")))
+    last = dict(zip(header, rows[-1].split(","), strict=True))
     assert abs(float(last["x1_m"]) - 1.0) < 0.05 and abs(float(last["x2_m"]) - 1.0) < 0.05, last
     assert (out / "telemetry.tlog").stat().st_size > 0

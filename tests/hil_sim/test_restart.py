@@ -26,7 +26,7 @@ def rows(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
     ports = free_udp_ports(len(cases))  # distinct: the two cases run side by side
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
         futures = {c.name: pool.submit(run_process_case, c, out / c.name, quick=True, port=p)
-                   for c, p in zip(cases, ports)}
+                   for c, p in zip(cases, ports, strict=True)}
         return {name: fut.result() for name, fut in futures.items()}
 
 

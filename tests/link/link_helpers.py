@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import can
 
-from link.cansimple import AxisState, Cmd, Codec, ODriveError06, AxisError056
+from link.cansimple import AxisError056, AxisState, Cmd, Codec, ODriveError06
 
 
 class FakeDrive:

@@ -65,7 +65,7 @@ def serve_drive(bus: can.BusABC, profile: str, nodes: tuple[int, int]) -> None:
     from link_helpers import FakeDrive
 
     drive = FakeDrive(bus, get_codec(profile), nodes)
-    for n, pos, vel in zip(nodes, ENCODER_POS_TURNS, ENCODER_VEL_TURNS_PER_S):
+    for n, pos, vel in zip(nodes, ENCODER_POS_TURNS, ENCODER_VEL_TURNS_PER_S, strict=True):
         drive.pos_turns[n] = pos
         drive.vel_turns_per_s[n] = vel
     deadline = time.monotonic() + LIFETIME_S

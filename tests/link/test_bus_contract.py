@@ -19,11 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import can
+import link_peer
 import pytest
 
 from link.bus import open_bus
-
-import link_peer
 
 PEER = Path(__file__).resolve().parent / "link_peer.py"
 WAIT_S = 15.0  # generous: the machine is shared; no test asserts on time
@@ -112,7 +111,7 @@ def test_frames_reach_the_peer_and_replies_come_back_intact_and_in_order(peer):
         peer.bus.send(msg)
     got = _replies(peer.bus, len(FRAMES))
     assert len(got) == len(FRAMES)
-    for sent, back in zip(FRAMES, got):
+    for sent, back in zip(FRAMES, got, strict=True):
         expected = link_peer.echo_reply(sent)
         assert back.arbitration_id == expected.arbitration_id
         assert back.is_remote_frame == sent.is_remote_frame

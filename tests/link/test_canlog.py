@@ -33,7 +33,7 @@ def test_records_read_back_with_direction_ids_and_data(tmp_path, suffix):
     assert log.records_written == len(RECORDS) and log.write_errors == 0
     back = list(can.LogReader(path))
     assert len(back) == len(RECORDS)
-    for got, (msg, _, is_rx) in zip(back, RECORDS):
+    for got, (msg, _, is_rx) in zip(back, RECORDS, strict=True):
         assert got.arbitration_id == msg.arbitration_id
         assert got.is_rx == is_rx
         assert got.is_remote_frame == msg.is_remote_frame

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import can
 import pytest
+from link_helpers import FakeDrive
 
 from firmware_model.feedback import DriveFeedback
 from firmware_model.params import RobotConfig
@@ -35,8 +36,6 @@ from link.canlog import CanLogger
 from link.cansimple import dbc_path, get_codec
 from link.drives import DrivePair
 from link.params import DrivesConfig
-
-from link_helpers import FakeDrive
 
 CFG = DrivesConfig(node_id_left=0, node_id_right=1, gear_ratio=4.0, direction_left=-1)
 WAIT_S = 15.0
@@ -122,7 +121,7 @@ def test_logconvert_to_asc_keeps_every_frame(exchange, tmp_path):
 
 def _same_feedback(got: tuple[DriveFeedback, DriveFeedback],
                    want: tuple[DriveFeedback, DriveFeedback]) -> None:
-    for g, w in zip(got, want):
+    for g, w in zip(got, want, strict=True):
         assert (g.axis_state, g.axis_error) == (w.axis_state, w.axis_error)
         assert g.wheel_angle_rad == pytest.approx(w.wheel_angle_rad)
         assert g.wheel_speed_radps == pytest.approx(w.wheel_speed_radps)

@@ -9,6 +9,7 @@ from pathlib import Path
 import can
 import cantools
 import pytest
+from link_helpers import frame
 
 from link import dbcgen
 from link.cansimple import (
@@ -22,8 +23,6 @@ from link.cansimple import (
     get_codec,
 )
 from link.errors import DecodeError, LinkError
-
-from link_helpers import frame
 
 # shared/ lies beside the checkout (a developer's tree and CI's clone alike).
 VENDOR_DBC = Path(__file__).resolve().parents[3] / "shared" / "external" / "odrive-cansimple-0.5.6.dbc"

@@ -8,12 +8,10 @@ import struct
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from link.cansimple import PROFILES, Cmd, DecodeError, get_codec
-from link.cansimple import Codec
-from link.errors import DecodeError as LinkDecodeError
-
 from link_helpers import frame
+
+from link.cansimple import PROFILES, Cmd, Codec, DecodeError, get_codec
+from link.errors import DecodeError as LinkDecodeError
 
 assert DecodeError is LinkDecodeError  # re-exported name is the link error
 

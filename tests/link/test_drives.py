@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import can
 import pytest
+from link_helpers import FakeDrive, frame
 
 from firmware_model.feedback import DriveFeedback
 from firmware_model.params import RobotConfig
@@ -17,8 +18,6 @@ from link.bus import open_bus
 from link.cansimple import PROFILES, AxisState, Cmd, get_codec
 from link.drives import DriveFault, DrivePair, motor_to_wheel_radps, wheel_to_motor_turns_per_s
 from link.params import DrivesConfig
-
-from link_helpers import FakeDrive, frame
 
 
 @dataclass
@@ -28,8 +27,10 @@ class Rig:
     host_bus: can.BusABC
 
 
+DEFAULT_ROBOT = RobotConfig()
+
 @contextlib.contextmanager
-def _rig(drives: DrivesConfig, robot: RobotConfig = RobotConfig()) -> Iterator[Rig]:
+def _rig(drives: DrivesConfig, robot: RobotConfig = DEFAULT_ROBOT) -> Iterator[Rig]:
     spec = f"virtual:{uuid.uuid4().hex}"
     with open_bus(spec) as host, open_bus(spec) as drive_bus:
         pair = DrivePair(host, drives, robot)

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import can
+import link_peer
 import pytest
 
 from firmware_model.params import RobotConfig
@@ -21,8 +22,6 @@ from link.bus import open_bus
 from link.cansimple import PROFILES, Cmd
 from link.drives import DriveFault, DrivePair
 from link.params import DrivesConfig
-
-import link_peer
 
 PEER = Path(__file__).resolve().parent / "link_peer.py"
 WAIT_S = 15.0

@@ -14,7 +14,6 @@ import tempfile
 from pathlib import Path
 
 import can
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_fuzz_cansimple import hostile_frames
@@ -142,7 +141,7 @@ def test_non_finite_or_overflowing_setpoints_go_out_as_zero_and_are_counted(
     # gear 1, direction +1: motor turns/s = w / (2 pi); not finite or beyond float32 -> 0 and counted.
     bad = [not math.isfinite(w) or abs(w / (2 * math.pi)) > F32_MAX for cmd in commands for w in cmd]
     assert invalid == sum(bad)
-    for dec, is_bad in zip(decoded, bad):
+    for dec, is_bad in zip(decoded, bad, strict=True):
         assert dec is not None and math.isfinite(dec.values["input_vel"])
         if is_bad:
             assert dec.values["input_vel"] == 0.0

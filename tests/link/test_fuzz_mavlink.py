@@ -13,8 +13,6 @@
 
 from __future__ import annotations
 
-from hil_sim.bench.fuzz import loop_changing_messages
-
 import collections
 import math
 import struct
@@ -28,6 +26,7 @@ from pymavlink.dialects.v20 import all as M
 
 from firmware_model.params import ControllerConfig, RobotConfig
 from firmware_model.supervisor_params import FailsafeConfig
+from hil_sim.bench.fuzz import loop_changing_messages
 from link.mavlink import MavlinkConfig, MavlinkEndpoint, ParameterTable, SectionStore, VehicleStatus
 from link.mavlink.signing import signing_timestamp
 from link.mavlink.transport import Transport
@@ -133,9 +132,9 @@ def _field(ftype: str, length: int) -> st.SearchStrategy[Any]:
 @st.composite
 def random_messages(draw: st.DrawFn) -> Any:
     cls = draw(st.sampled_from(HANDLED))
-    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
     args = []
-    for name, ftype in zip(cls.fieldnames, cls.fieldtypes):
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
         if name == "target_system":
             args.append(draw(st.sampled_from((1, 1, 0, 2))))
         elif name == "target_component":

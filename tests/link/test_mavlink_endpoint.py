@@ -21,8 +21,21 @@ from mavproxy_util import Bench, default_sections
 from pymavlink.dialects.v20 import all as M
 
 from link.mavlink import (
-    MODE_AUTO, MODE_GUIDED, MODE_HOLD, ArmDisarm, CommandResult, Estop, EstopReset, GuidedSetpoint,
-    MavlinkConfig, MavlinkEndpoint, ParameterTable, SectionStore, SetMode, Severity, StatusEvent,
+    MODE_AUTO,
+    MODE_GUIDED,
+    MODE_HOLD,
+    ArmDisarm,
+    CommandResult,
+    Estop,
+    EstopReset,
+    GuidedSetpoint,
+    MavlinkConfig,
+    MavlinkEndpoint,
+    ParameterTable,
+    SectionStore,
+    SetMode,
+    Severity,
+    StatusEvent,
     VehicleStatus,
 )
 
@@ -530,7 +543,7 @@ def test_statustext_flood_is_rate_limited_and_summarised(bench: Bench) -> None:
 
 
 def test_statustext_warning_survives_info_flood(bench: Bench) -> None:
-    events = tuple(StatusEvent(f"info {i}") for i in range(40)) + (StatusEvent("Failsafe: drive lost", Severity.CRITICAL),)
+    events = (*(StatusEvent(f"info {i}") for i in range(40)), StatusEvent("Failsafe: drive lost", Severity.CRITICAL))
     bench.status = VehicleStatus(events=events)
     bench.step(1)
     bench.status = VehicleStatus()
@@ -657,8 +670,8 @@ PARAM_NAMES = [spec.name for spec in ParameterTable.from_sections(default_sectio
 
 def _random_message(cls: type, rng: random.Random) -> object:
     values: list[object] = []
-    for name, ftype, length in zip(cls.fieldnames, cls.fieldtypes,
-                                   [cls.array_lengths[cls.ordered_fieldnames.index(n)] for n in cls.fieldnames]):
+    lengths = [cls.array_lengths[cls.ordered_fieldnames.index(n)] for n in cls.fieldnames]
+    for name, ftype, length in zip(cls.fieldnames, cls.fieldtypes, lengths, strict=True):
         if name == "target_system":
             values.append(rng.choice((0, 1)))
         elif name == "target_component":
@@ -676,7 +689,7 @@ def _random_message(cls: type, rng: random.Random) -> object:
             values.append([one() for _ in range(length)] if length else one())
         else:
             lo, hi = _INT_RANGES[ftype]
-            one = lambda: rng.choice((lo, hi, 0, 1)) if rng.random() < 0.5 else rng.randint(lo, hi)  # noqa: E731
+            one = lambda lo=lo, hi=hi: rng.choice((lo, hi, 0, 1)) if rng.random() < 0.5 else rng.randint(lo, hi)  # noqa: E731
             values.append([one() for _ in range(length)] if length else one())
     return cls(*values)
 

@@ -15,8 +15,15 @@ from mavproxy_util import Bench, default_sections
 from pymavlink.dialects.v20 import all as M
 
 from link.mavlink import (
-    MODE_AUTO, CommandResult, LocalOrigin, MavlinkConfig, MissionSetCurrent, MissionStart, MissionUploaded,
-    ParameterTable, VehicleStatus,
+    MODE_AUTO,
+    CommandResult,
+    LocalOrigin,
+    MavlinkConfig,
+    MissionSetCurrent,
+    MissionStart,
+    MissionUploaded,
+    ParameterTable,
+    VehicleStatus,
 )
 from link.mavlink.mission import EARTH_RADIUS_M
 
@@ -93,7 +100,7 @@ def test_upload_global_int_becomes_local_waypoints_without_home(bench: Bench) ->
     assert mission_acks(bench) == [M.MAV_MISSION_ACCEPTED]
     done = [r for r in bench.requests if isinstance(r, MissionUploaded)]
     assert len(done) == 1 and len(done[0].waypoints) == len(SQUARE)
-    for got, want in zip(done[0].waypoints, SQUARE):
+    for got, want in zip(done[0].waypoints, SQUARE, strict=True):
         assert got == pytest.approx(want, abs=2 * DEG_E7_HALF_M)
     assert bench.endpoint.waypoints == done[0].waypoints
 

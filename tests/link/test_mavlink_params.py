@@ -12,8 +12,15 @@ from mavproxy_util import default_sections
 
 from firmware_model.errors import ParameterError
 from link.mavlink.params import (
-    DEFAULT_SPECS, MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, ParameterTable, ParamSpec,
-    SectionStore, read_key, shortest_float32, updated_sections,
+    DEFAULT_SPECS,
+    MAV_PARAM_TYPE_INT32,
+    MAV_PARAM_TYPE_REAL32,
+    ParameterTable,
+    ParamSpec,
+    SectionStore,
+    read_key,
+    shortest_float32,
+    updated_sections,
 )
 
 

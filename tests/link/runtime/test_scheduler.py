@@ -123,7 +123,7 @@ def test_after_long_stall_no_catch_up_burst():
     calls, _, log = run({1: 105 * MS}, cycles=20)
     starts = [now for now, _, _ in calls]
     slots = [k for _, k, _ in calls]
-    assert all(b > a for a, b in zip(slots, slots[1:]))
+    assert all(b > a for a, b in zip(slots, slots[1:], strict=False))
     assert all(now >= START_S + k * T - 1e-12 for now, k, _ in calls)
     assert all(starts[i + 5] - starts[i] >= 5 * T - 1e-9 for i in range(len(starts) - 5))
     assert (log.overruns, log.skipped_slots) == (1, 10)  # ends at start+11.5T: slots 2..11 past

@@ -29,8 +29,8 @@ def test_wall_200_cycles_at_5ms_keep_grid_without_catch_up_burst():
     start_s = sched.start_s
     assert start_s is not None and log.cycles == N == len(starts)
     # each cycle has its own slot and never starts before it (so no burst is possible) ...
-    assert all(b > a for a, b in zip(slots, slots[1:]))
-    assert all(w >= start_s + k * T - 1e-6 for w, k in zip(starts, slots))
+    assert all(b > a for a, b in zip(slots, slots[1:], strict=False))
+    assert all(w >= start_s + k * T - 1e-6 for w, k in zip(starts, slots, strict=True))
     # ... and any two cycles two apart are at least one period apart: a catch-up burst would run
     # cycles back to back (gaps of a few us). Derivation: wake_i < slot_i time + T (a wake a whole
     # period late takes a newer slot), wake_{i+2} >= slot_i time + 2T.
