@@ -12,6 +12,12 @@ real and in (0, 1). The closed loops are
   ``m2 = -(l1 + l2 + l3)``, ``m1 = -(l1 l2 + l1 l3 + l2 l3)``,
   ``m0 = -l1 l2 l3``;
 * first channel of (16): ``et1[1] = kt0 et1``, so ``kt0`` is the pole.
+
+This module knows no configuration section: :mod:`firmware_model.params`
+validates its poles with :func:`pole_violations`, and the paper's controller
+turns a :class:`~firmware_model.params.ControllerConfig` into
+:class:`PaperGains` (:func:`firmware_model.paper_controller.paper_gains`),
+so the dependency runs one way, ``params -> gains``.
 """
 
 from __future__ import annotations
@@ -19,13 +25,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from firmware_model.config import Violations, raise_if
 from firmware_model.errors import ParameterError
-
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from firmware_model.params import ControllerConfig
 
 
 def pole_violations(key: str, poles: object, count: int) -> Violations:
@@ -180,24 +182,3 @@ class PaperGains:
     mt2: float
     mt1: float
     mt0: float
-
-
-def paper_gains(cfg: ControllerConfig, section: str = "controller") -> PaperGains:
-    """Gains of both laws from a :class:`~firmware_model.params.ControllerConfig`.
-
-    Raises
-    ------
-    ParameterError
-        Listing every bad pole as ``controller.poles_full_1[1]`` etc.
-    """
-    v: Violations = []
-    v += pole_violations(f"{section}.poles_full_1", cfg.poles_full_1, 2)
-    v += pole_violations(f"{section}.poles_full_2", cfg.poles_full_2, 3)
-    v += [(f"{section}.pole_comp_1", m)
-          for _, m in pole_violations(f"{section}.pole_comp_1", (cfg.pole_comp_1,), 1)]
-    v += pole_violations(f"{section}.poles_comp_2", cfg.poles_comp_2, 3)
-    raise_if(v)
-    k1, k0 = gains_from_poles_2(cfg.poles_full_1)
-    m2, m1, m0 = gains_from_poles_3(cfg.poles_full_2)
-    mt2, mt1, mt0 = gains_from_poles_3(cfg.poles_comp_2)
-    return PaperGains(k1, k0, m2, m1, m0, float(cfg.pole_comp_1), mt2, mt1, mt0)

@@ -45,13 +45,19 @@ from __future__ import annotations
 
 import math
 
+from firmware_model.config import Violations, raise_if
 from firmware_model.controller_api import (
     LAW_COMPLEMENTARY,
     LAW_FULL,
     ControllerCounters,
     ControlOutput,
 )
-from firmware_model.gains import PaperGains, paper_gains
+from firmware_model.gains import (
+    PaperGains,
+    gains_from_poles_2,
+    gains_from_poles_3,
+    pole_violations,
+)
 from firmware_model.params import ControllerConfig
 from firmware_model.plant import psi
 from firmware_model.reference import Reference
@@ -65,6 +71,30 @@ _sin = math.sin
 _cos = math.cos
 
 
+def paper_gains(cfg: ControllerConfig, section: str = "controller") -> PaperGains:
+    """Gains of w_bar (11) and w_tilde (15) from the poles in a controller section.
+
+    The map from poles to gains is :mod:`firmware_model.gains` (Eqs. (12), (16));
+    it lives here, beside its one user, so that ``gains`` needs no configuration.
+
+    Raises
+    ------
+    ParameterError
+        Listing every bad pole as ``controller.poles_full_1[1]`` etc.
+    """
+    v: Violations = []
+    v += pole_violations(f"{section}.poles_full_1", cfg.poles_full_1, 2)
+    v += pole_violations(f"{section}.poles_full_2", cfg.poles_full_2, 3)
+    v += [(f"{section}.pole_comp_1", m)
+          for _, m in pole_violations(f"{section}.pole_comp_1", (cfg.pole_comp_1,), 1)]
+    v += pole_violations(f"{section}.poles_comp_2", cfg.poles_comp_2, 3)
+    raise_if(v)
+    k1, k0 = gains_from_poles_2(cfg.poles_full_1)
+    m2, m1, m0 = gains_from_poles_3(cfg.poles_full_2)
+    mt2, mt1, mt0 = gains_from_poles_3(cfg.poles_comp_2)
+    return PaperGains(k1, k0, m2, m1, m0, float(cfg.pole_comp_1), mt2, mt1, mt0)
+
+
 class PaperController:
     """w_bar (11) / w_tilde (15) with commutation (17); see the module docstring.
 
@@ -72,7 +102,7 @@ class PaperController:
     ----------
     cfg
         Period, poles and eps. Gains follow from the poles
-        (:func:`firmware_model.gains.paper_gains`).
+        (:func:`paper_gains`).
     replan_on_applied
         Re-plan ``w2`` for the angular speed the loop reports as applied
         (see :meth:`applied`); off by default.

@@ -14,7 +14,6 @@ from firmware_model.gains import (
     gain_from_pole_1,
     gains_from_poles_2,
     gains_from_poles_3,
-    paper_gains,
     pole_violations,
     poles_from_gains_2,
     poles_from_gains_3,
@@ -118,14 +117,3 @@ def test_config_with_bad_poles_names_every_key_with_section() -> None:
     assert keys == ["controller.poles_full_1[1]", "controller.poles_full_2[2]",
                     "controller.pole_comp_1"]
     assert "controller.poles_full_1[1]: " in str(info.value)
-
-
-def test_paper_gains_from_default_config() -> None:
-    # Defaults: full_1 (0.6, 0.7) -> k1 = 1.3, k0 = 0.42; comp_1 0.7 -> kt0 = 0.7;
-    # (0.6, 0.65, 0.7) -> m2 = -1.95, m1 = -(0.39 + 0.42 + 0.455) = -1.265,
-    # m0 = -0.273.
-    g = paper_gains(ControllerConfig(poles_full_1=(0.6, 0.7), poles_full_2=(0.6, 0.65, 0.7),
-                                     pole_comp_1=0.7, poles_comp_2=(0.6, 0.65, 0.7)))
-    assert (g.k1, g.k0, g.kt0) == (pytest.approx(1.3), pytest.approx(0.42), 0.7)
-    assert (g.m2, g.m1, g.m0) == (pytest.approx(-1.95), pytest.approx(-1.265), pytest.approx(-0.273))
-    assert (g.mt2, g.mt1, g.mt0) == (g.m2, g.m1, g.m0)

@@ -33,9 +33,8 @@ from firmware_model.controller_api import (
     make_controller,
     paper_output_errors,
 )
-from firmware_model.gains import paper_gains
 from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
-from firmware_model.paper_controller import PaperController
+from firmware_model.paper_controller import PaperController, paper_gains
 from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
 from firmware_model.plant import exact_step
 from firmware_model.reference import Reference, build_reference
@@ -367,3 +366,14 @@ def test_step_cost_median_below_50_microseconds() -> None:
         times.append(time.perf_counter() - t0)
         pose = exact_step(*pose, out.u1_mps, out.u2_radps, cfg.period_s)
     assert statistics.median(times) < 50e-6
+
+
+def test_paper_gains_from_default_config() -> None:
+    # Defaults: full_1 (0.6, 0.7) -> k1 = 1.3, k0 = 0.42; comp_1 0.7 -> kt0 = 0.7;
+    # (0.6, 0.65, 0.7) -> m2 = -1.95, m1 = -(0.39 + 0.42 + 0.455) = -1.265,
+    # m0 = -0.273.
+    g = paper_gains(ControllerConfig(poles_full_1=(0.6, 0.7), poles_full_2=(0.6, 0.65, 0.7),
+                                     pole_comp_1=0.7, poles_comp_2=(0.6, 0.65, 0.7)))
+    assert (g.k1, g.k0, g.kt0) == (pytest.approx(1.3), pytest.approx(0.42), 0.7)
+    assert (g.m2, g.m1, g.m0) == (pytest.approx(-1.95), pytest.approx(-1.265), pytest.approx(-0.273))
+    assert (g.mt2, g.mt1, g.mt0) == (g.m2, g.m1, g.m0)
