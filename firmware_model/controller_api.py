@@ -1,5 +1,10 @@
 """The interface every tracking controller implements, and its factory.
 
+The controllers themselves are named in :mod:`firmware_model.controllers` (a
+registry of ``"module:attribute"`` strings) and imported only when
+:func:`make_controller` builds one, so this module imports no implementation
+and the implementations import their types from here, one way.
+
 One step of the loop, for any controller::
 
     out = controller.step(k, x1_m, x2_m, theta_rad, reference)   # control law
@@ -15,13 +20,21 @@ the call it assumes its output was applied unchanged.
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, cast, runtime_checkable
+
+from firmware_model.controllers import CONTROLLERS
+from firmware_model.errors import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
+    from collections.abc import Callable
+
     from firmware_model.params import ControllerConfig, RobotConfig
     from firmware_model.reference import Reference
+
+    ControllerFactory = Callable[[ControllerConfig, RobotConfig | None], "TrackingController"]
 
 LAW_FULL = "full"
 LAW_COMPLEMENTARY = "complementary"
@@ -147,9 +160,10 @@ def paper_output_errors(k: int, x1_m: float, x2_m: float, theta_rad: float,
 
 
 def make_controller(cfg: ControllerConfig, robot: RobotConfig | None = None) -> TrackingController:
-    """The controller named by ``cfg.law``.
+    """The controller named by ``cfg.law``, built by its registry entry.
 
-    ``"paper"`` is the paper's controller, wrapped by
+    The entry (:data:`firmware_model.controllers.CONTROLLERS`) is imported
+    on first use. ``"paper"`` is the paper's controller, wrapped by
     :class:`~firmware_model.improvements.ImprovedPaperController` when any of
     ``local_origin``, ``rejoin``, ``time_scaling`` is on (time scaling needs
     ``robot`` for the wheel limits); ``"kanayama"``, ``"pure_pursuit"`` and
@@ -158,28 +172,11 @@ def make_controller(cfg: ControllerConfig, robot: RobotConfig | None = None) -> 
     Raises
     ------
     ParameterError
-        On bad gains (poles), naming the key.
+        On bad gains (poles), or a law the registry does not name, naming the key.
     """
-    from firmware_model.errors import ParameterError
-
-    if cfg.law == "paper":
-        if cfg.local_origin or cfg.rejoin or cfg.time_scaling:
-            from firmware_model.improvements import ImprovedPaperController
-
-            return ImprovedPaperController(cfg, robot)
-        from firmware_model.paper_controller import PaperController
-
-        return PaperController(cfg)
-    if cfg.law == "kanayama":
-        from firmware_model.peers.kanayama import KanayamaController
-
-        return KanayamaController(cfg)
-    if cfg.law == "pure_pursuit":
-        from firmware_model.peers.pure_pursuit import PurePursuitController
-
-        return PurePursuitController(cfg)
-    if cfg.law == "dfl":
-        from firmware_model.peers.dfl import DflController
-
-        return DflController(cfg)
-    raise ParameterError([("controller.law", f"no controller named {cfg.law!r}")])
+    entry = CONTROLLERS.get(cfg.law)
+    if entry is None:
+        raise ParameterError([("controller.law", f"no controller named {cfg.law!r}")])
+    module, _, attribute = entry.partition(":")
+    factory = cast("ControllerFactory", getattr(importlib.import_module(module), attribute))
+    return factory(cfg, robot)

@@ -9,9 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from firmware_model.config import Violations, check, finite_positive, raise_if
+from firmware_model.controllers import LAWS
 from firmware_model.gains import pole_violations
 
-LAWS = ("paper", "kanayama", "pure_pursuit", "dfl")
 SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv", "scurve")
 
 
@@ -37,6 +37,9 @@ class RobotConfig:
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
     """The tracking controller: period, law, poles of (12) and (16), eps of (17).
+
+    ``law`` is one of the names in the registry
+    :data:`firmware_model.controllers.CONTROLLERS` (:data:`LAWS`).
 
     Notes
     -----

@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 
 from firmware_model.controller_api import ControlOutput
-from firmware_model.params import ControllerConfig
+from firmware_model.params import ControllerConfig, RobotConfig
 from firmware_model.peers import PeerBase
 from firmware_model.reference import Reference
 
@@ -58,11 +58,14 @@ class DflController(PeerBase):
     cfg
         ``period_s``, ``dfl_bandwidth_radps``, ``dfl_damping``,
         ``dfl_min_speed_mps``.
+    robot
+        Unused (the peer needs no wheel limits); taken because every
+        registry entry is built as ``(cfg, robot)`` (:mod:`firmware_model.controllers`).
     """
 
     name = "dfl"
 
-    def __init__(self, cfg: ControllerConfig) -> None:
+    def __init__(self, cfg: ControllerConfig, robot: RobotConfig | None = None) -> None:
         super().__init__()
         wn, zeta = cfg.dfl_bandwidth_radps, cfg.dfl_damping
         self.kp = wn * wn

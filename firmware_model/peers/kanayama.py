@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 
 from firmware_model.controller_api import ControlOutput
-from firmware_model.params import ControllerConfig
+from firmware_model.params import ControllerConfig, RobotConfig
 from firmware_model.peers import PeerBase
 from firmware_model.reference import Reference
 
@@ -43,11 +43,14 @@ class KanayamaController(PeerBase):
     ----------
     cfg
         ``kanayama_gains``: ``Kx`` (1/s), ``Ky`` (1/m^2), ``Kth`` (1/m).
+    robot
+        Unused (the peer needs no wheel limits); taken because every
+        registry entry is built as ``(cfg, robot)`` (:mod:`firmware_model.controllers`).
     """
 
     name = "kanayama"
 
-    def __init__(self, cfg: ControllerConfig) -> None:
+    def __init__(self, cfg: ControllerConfig, robot: RobotConfig | None = None) -> None:
         super().__init__()
         self.kx, self.ky, self.kth = (float(g) for g in cfg.kanayama_gains)
 

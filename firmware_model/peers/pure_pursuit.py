@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 
 from firmware_model.controller_api import ControlOutput
-from firmware_model.params import ControllerConfig
+from firmware_model.params import ControllerConfig, RobotConfig
 from firmware_model.peers import PeerBase
 from firmware_model.reference import Reference
 
@@ -49,11 +49,14 @@ class PurePursuitController(PeerBase):
     cfg
         ``pure_pursuit_lookahead_m`` (m), ``pure_pursuit_lookahead_time_s``
         (s) and ``pure_pursuit_speed_gain`` (1/s).
+    robot
+        Unused (the peer needs no wheel limits); taken because every
+        registry entry is built as ``(cfg, robot)`` (:mod:`firmware_model.controllers`).
     """
 
     name = "pure_pursuit"
 
-    def __init__(self, cfg: ControllerConfig) -> None:
+    def __init__(self, cfg: ControllerConfig, robot: RobotConfig | None = None) -> None:
         super().__init__()
         self.lookahead_m = cfg.pure_pursuit_lookahead_m
         self.lookahead_time_s = cfg.pure_pursuit_lookahead_time_s
