@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import ast
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from firmware_model import gains
 from firmware_model.config import section_from_mapping
 from firmware_model.errors import ParameterError
 from firmware_model.gains import (
@@ -60,7 +63,7 @@ def test_poles_round_trip_through_gains(l1: float, l2: float, l3: float) -> None
     assert poles_from_gains_2(*gains_from_poles_2((l1, l2))) == (
         pytest.approx(min(l1, l2), abs=1e-12), pytest.approx(max(l1, l2), abs=1e-12))
     back = poles_from_gains_3(*gains_from_poles_3((l1, l2, l3)))
-    for a, b in zip(back, s):
+    for a, b in zip(back, s, strict=True):
         assert a == pytest.approx(b, abs=1e-9)
 
 
@@ -117,3 +120,11 @@ def test_config_with_bad_poles_names_every_key_with_section() -> None:
     assert keys == ["controller.poles_full_1[1]", "controller.poles_full_2[2]",
                     "controller.pole_comp_1"]
     assert "controller.poles_full_1[1]: " in str(info.value)
+
+
+def test_gains_imports_no_configuration_section_so_params_to_gains_is_one_way() -> None:
+    # params validates poles with pole_violations; gains must not import params back
+    # (not even for typing), else the two modules form a circle.
+    tree = ast.parse(Path(str(gains.__file__)).read_text(encoding="utf-8"))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert "firmware_model.params" not in imported
