@@ -27,8 +27,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from firmware_model.controller_api import TrackingController, make_controller
-from firmware_model.feedback import DriveFeedback
 from firmware_model.errors import FirmwareModelError
+from firmware_model.feedback import DriveFeedback
 from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
 from firmware_model.latency import EstimatorConfig, LatencyCompensator
 from firmware_model.missions import Mission, mission_reference
@@ -36,11 +36,10 @@ from firmware_model.odometry import EncoderOdometry
 from firmware_model.params import ControllerConfig, RobotConfig
 from firmware_model.reference import Reference
 from firmware_model.supervisor import (
-    NO_REQUESTS,
+    CycleInputs,
     DriveAction,
     Event,
     Motion,
-    OperatorRequests,
     State,
     Supervisor,
     SupervisorInput,
@@ -53,15 +52,21 @@ _NAN = math.nan
 
 
 @dataclass(frozen=True, slots=True)
-class LoopInputs:
-    """Everything one cycle reads, taken without blocking by the caller."""
+class LoopInputs(CycleInputs):
+    """Everything one cycle reads, taken without blocking by the caller.
 
-    now_s: float
-    drives: tuple[DriveFeedback, DriveFeedback]
-    consecutive_overruns: int = 0
-    gcs_heartbeat_time_s: float | None = None
-    guided_setpoint_time_s: float | None = None
-    requests: OperatorRequests = NO_REQUESTS
+    The fields of :class:`~firmware_model.supervisor.CycleInputs` (declared
+    there once, shared with the supervisor's input), then ``guided``::
+
+        LoopInputs(now_s, drives, consecutive_overruns=0, gcs_heartbeat_time_s=None,
+                   guided_setpoint_time_s=None, requests=NO_REQUESTS, guided=None)
+
+    Attributes
+    ----------
+    guided
+        The newest GUIDED setpoint, ``None`` if none.
+    """
+
     guided: GuidedCommand | None = None
 
 

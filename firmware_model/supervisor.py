@@ -112,8 +112,13 @@ NO_REQUESTS = OperatorRequests()
 
 
 @dataclass(frozen=True, slots=True)
-class SupervisorInput:
-    """Everything the supervisor reads in one cycle.
+class CycleInputs:
+    """What one cycle takes in, without blocking, before anything is computed.
+
+    Declared once for the two records built from it:
+    :class:`SupervisorInput` adds the command streamed since the previous
+    cycle, the loop's :class:`~firmware_model.loop.LoopInputs` adds the
+    GUIDED setpoint. Both keep these fields first, in this order.
 
     Attributes
     ----------
@@ -129,11 +134,6 @@ class SupervisorInput:
         Receive time of the newest guided setpoint, ``None`` if none.
     requests
         Operator requests that arrived this cycle.
-    commanded_radps
-        The (left, right) wheel speed streamed to the drives since the
-        previous cycle (the loop's previous command; (0, 0) after a cycle
-        with none). ``None``: not known, and ``encoder_frozen_<side>``
-        cannot fire.
     """
 
     now_s: float
@@ -142,6 +142,24 @@ class SupervisorInput:
     gcs_heartbeat_time_s: float | None = None
     guided_setpoint_time_s: float | None = None
     requests: OperatorRequests = NO_REQUESTS
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorInput(CycleInputs):
+    """Everything the supervisor reads in one cycle: :class:`CycleInputs`, then the command streamed.
+
+    ``SupervisorInput(now_s, drives, consecutive_overruns,
+    gcs_heartbeat_time_s, guided_setpoint_time_s, requests, commanded_radps)``.
+
+    Attributes
+    ----------
+    commanded_radps
+        The (left, right) wheel speed streamed to the drives since the
+        previous cycle (the loop's previous command; (0, 0) after a cycle
+        with none). ``None``: not known, and ``encoder_frozen_<side>``
+        cannot fire.
+    """
+
     commanded_radps: tuple[float, float] | None = None
 
 
@@ -289,7 +307,7 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
     """
     now = inp.now_s
     out: list[Trigger] = []
-    for side, fb in zip(SIDES, inp.drives):
+    for side, fb in zip(SIDES, inp.drives, strict=False):
         hb = config.heartbeat_timeout_s
         if hb is not None and _stale(now, fb.heartbeat_time_s, hb):
             out.append((f"heartbeat_lost_{side}",
@@ -338,7 +356,7 @@ def prearm_failures(config: FailsafeConfig, inp: SupervisorInput) -> list[str]:
     """
     reasons: list[str] = []
     reported: set[str] = set()
-    for side, fb in zip(SIDES, inp.drives):
+    for side, fb in zip(SIDES, inp.drives, strict=False):
         reported.add(f"drive_error_{side}")
         if fb.heartbeat_time_s is None:
             reasons.append(f"no heartbeat from {side} drive")
@@ -519,7 +537,7 @@ class Supervisor:
             self._selected = Mode.HOLD
             return DriveAction.STREAM, self._motion(), ()
         if not (inp.now_s - self._arming_started_s <= self._cfg.arming_timeout_s):
-            missing = [s for s, fb in zip(SIDES, inp.drives) if not self._confirmed(fb)]
+            missing = [s for s, fb in zip(SIDES, inp.drives, strict=False) if not self._confirmed(fb)]
             self._go(State.DISARMED, f"arming timed out after {self._cfg.arming_timeout_s} s: "
                                      f"no closed-loop heartbeat after the request from {', '.join(missing)}")
             return self._drive_request(DriveAction.DISARM), Motion.NONE, ()
