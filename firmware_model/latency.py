@@ -18,6 +18,8 @@ Configuration (TOML ``[estimator]``): ``latency_compensation_s`` is
 ``difftrack bench timing`` measures it on the emulator), or ``"measured"``:
 ``tau`` per cycle is the sample's age at this cycle (from honest receive
 times, ``link.drives.DrivePair(rx_clock=...)``) plus ``actuation_delay_s``.
+The same section holds ``reorigin_silence_s``, the drive silence after which
+the estimate phase takes the next encoder sample as a new odometry origin.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from firmware_model.config import Violations, check, raise_if
+from firmware_model.config import Violations, check, finite_positive, raise_if
 from firmware_model.plant import exact_step
 
 Pose = tuple[float, float, float]
@@ -62,11 +64,21 @@ class EstimatorConfig:
     max_prediction_s
         Cap on the prediction horizon: a sample older than this (stale, the
         supervisor's business) is predicted over this much only.
+    reorigin_silence_s
+        Re-origin threshold of the odometry (s, finite, > 0): once a drive's
+        newest heartbeat is older than this (or there is none), the drive
+        may come back rebooted, its encoder count restarted at 0, so the
+        next encoder sample is taken as a new origin (the pose is kept; the
+        motion during the silence is lost). This is the threshold, whether
+        or not the heartbeat failsafe (``failsafe.heartbeat_timeout_s``) is
+        on and whatever its timeout; the default 0.35 s equals that
+        timeout's default (3.5 heartbeat periods of 100 ms).
     """
 
     latency_compensation_s: float | str | None = None
     actuation_delay_s: float = 0.0
     max_prediction_s: float = 0.1
+    reorigin_silence_s: float = 0.35
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -78,6 +90,8 @@ class EstimatorConfig:
               f"must be >= 0 s, got {self.actuation_delay_s!r}")
         mp = self.max_prediction_s
         check(v, "max_prediction_s", _non_negative(mp) and mp > 0.0, f"must be > 0 s, got {mp!r}")
+        check(v, "reorigin_silence_s", finite_positive(self.reorigin_silence_s),
+              f"must be finite and > 0 s, got {self.reorigin_silence_s!r}")
         if _non_negative(lc) and not isinstance(lc, str) and _non_negative(mp):
             check(v, "latency_compensation_s", lc <= mp,  # type: ignore[operator]
                   f"must not exceed max_prediction_s = {mp}, got {lc!r}")

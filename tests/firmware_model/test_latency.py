@@ -78,6 +78,15 @@ def test_estimator_defaults_are_off():
     assert cfg.latency_compensation_s is None and not cfg.enabled
 
 
+def test_reorigin_silence_defaults_to_the_heartbeat_timeout_default_and_takes_any_positive_time():
+    # 0.35 s = FailsafeConfig's heartbeat_timeout_s default (3.5 x 100 ms heartbeats), the
+    # threshold the loop used before it had its own key.
+    from firmware_model.supervisor_params import FailsafeConfig
+
+    assert EstimatorConfig().reorigin_silence_s == FailsafeConfig().heartbeat_timeout_s == 0.35
+    assert section_from_mapping(EstimatorConfig, {"reorigin_silence_s": 1.5}, "estimator").reorigin_silence_s == 1.5
+
+
 @pytest.mark.parametrize("value, expected", [("none", None), (0.02, 0.02), (0, 0.0), ("measured", "measured")])
 def test_estimator_section_accepts_none_a_number_or_measured(value, expected):
     cfg = section_from_mapping(EstimatorConfig, {"latency_compensation_s": value}, "estimator")
@@ -91,6 +100,10 @@ def test_estimator_section_accepts_none_a_number_or_measured(value, expected):
     ({"actuation_delay_s": -0.001}, "estimator.actuation_delay_s"),
     ({"max_prediction_s": 0.0}, "estimator.max_prediction_s"),
     ({"latency_compensation_s": True}, "estimator.latency_compensation_s"),
+    ({"reorigin_silence_s": 0.0}, "estimator.reorigin_silence_s"),
+    ({"reorigin_silence_s": -0.35}, "estimator.reorigin_silence_s"),
+    ({"reorigin_silence_s": math.inf}, "estimator.reorigin_silence_s"),
+    ({"reorigin_silence_s": math.nan}, "estimator.reorigin_silence_s"),
 ])
 def test_estimator_section_rejects_bad_values_naming_the_key(table, key):
     with pytest.raises(ParameterError) as err:
