@@ -33,7 +33,7 @@ from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_bo
 from firmware_model.latency import EstimatorConfig, LatencyCompensator
 from firmware_model.missions import Mission, mission_reference
 from firmware_model.odometry import EncoderOdometry
-from firmware_model.params import ControllerConfig, RobotConfig
+from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
 from firmware_model.reference import Reference
 from firmware_model.supervisor import (
     CycleInputs,
@@ -139,9 +139,14 @@ class FirmwareLoop:
     start_pose
         The pose odometry starts from ``(x1_m, x2_m, theta_rad)``.
     estimator_cfg
-        Sample-to-actuation delay compensation (``[estimator]``,
-        :mod:`firmware_model.latency`); ``None`` or disabled: the controller
-        gets the odometry pose at the sample.
+        The ``[estimator]`` section (:mod:`firmware_model.latency`):
+        sample-to-actuation delay compensation (disabled: the controller
+        gets the odometry pose at the sample) and ``reorigin_silence_s``,
+        the drive silence after which the next encoder sample is a new
+        odometry origin.
+    scenario_cfg
+        The ``[scenario]`` section: missions and GUIDED position targets are
+        driven at its ``speed_mps`` with corners of ``corner_radius_m``.
 
     Notes
     -----
@@ -156,8 +161,7 @@ class FirmwareLoop:
     def __init__(self, robot: RobotConfig, controller_cfg: ControllerConfig,
                  failsafe_cfg: FailsafeConfig, reference: Reference,
                  start_pose: tuple[float, float, float], *,
-                 estimator_cfg: EstimatorConfig | None = None,
-                 cruise_speed_mps: float = 0.3, corner_radius_m: float = 0.3) -> None:
+                 estimator_cfg: EstimatorConfig, scenario_cfg: ScenarioConfig) -> None:
         self.robot = robot
         self.period_s = controller_cfg.period_s
         self.reference = reference
@@ -166,8 +170,7 @@ class FirmwareLoop:
         self.limiter = WheelLimiter.from_robot(robot)
         self.odometry = EncoderOdometry(robot.wheel_radius_m, robot.track_width_m)
         self.odometry.reset(*start_pose)
-        self.latency = (LatencyCompensator(estimator_cfg, self.period_s)
-                        if estimator_cfg is not None and estimator_cfg.enabled else None)
+        self.latency = LatencyCompensator(estimator_cfg, self.period_s) if estimator_cfg.enabled else None
         self._last_encoder_time: float | None = None
         self._k = 0
         self._ref_k = -1
@@ -181,12 +184,12 @@ class FirmwareLoop:
         self._tracked_prev = 0.0
         self._restart_path = True
         self._reorigin_pending = False
-        self._hb_gap_s = failsafe_cfg.heartbeat_timeout_s or 0.35
+        self._reorigin_silence_s = estimator_cfg.reorigin_silence_s
         self._last_angles: tuple[float, float] | None = None
         self._stop_decel = (failsafe_cfg.stop_decel_radps2 if failsafe_cfg.stop_decel_radps2 is not None
                             else robot.max_wheel_accel_radps2)
-        self.cruise_speed_mps = cruise_speed_mps
-        self.corner_radius_m = corner_radius_m
+        self.cruise_speed_mps = scenario_cfg.speed_mps
+        self.corner_radius_m = scenario_cfg.corner_radius_m
         self.mission: Mission | None = None
         self._guided_target: tuple[float, float] | None = None
         self._guided_mission: Mission | None = None
@@ -203,7 +206,7 @@ class FirmwareLoop:
 
         # 2. estimate: odometry from the newest encoder sample (both wheels).
         enc_t = _newest_encoder_time(left, right)
-        if any(fb.heartbeat_time_s is None or not now - fb.heartbeat_time_s <= self._hb_gap_s
+        if any(fb.heartbeat_time_s is None or not now - fb.heartbeat_time_s <= self._reorigin_silence_s
                for fb in (left, right)):
             self._reorigin_pending = True  # a drive went silent: it may come back rebooted
         if enc_t is not None and enc_t != self._last_encoder_time:

@@ -135,8 +135,7 @@ def run(config: RunConfig, options: RunOptions) -> RunResult:
     reference = load_reference(config)
     start = initial_pose(config.scenario, reference)
     loop = FirmwareLoop(config.robot, config.controller, config.failsafe, reference, start,
-                        estimator_cfg=config.estimator, cruise_speed_mps=config.scenario.speed_mps,
-                        corner_radius_m=config.scenario.corner_radius_m)
+                        estimator_cfg=config.estimator, scenario_cfg=config.scenario)
 
     scheduler: LockstepScheduler | FixedRateScheduler
     if options.clock == "sim":

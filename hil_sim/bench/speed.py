@@ -127,7 +127,8 @@ def full_stack_loop(cfg: RunConfig, out_dir: Path) -> tuple[int, float]:
     T = cfg.controller.period_s
     reference = load_reference(cfg)
     start = initial_pose(cfg.scenario, reference)
-    loop = FirmwareLoop(cfg.robot, cfg.controller, cfg.failsafe, reference, start)
+    loop = FirmwareLoop(cfg.robot, cfg.controller, cfg.failsafe, reference, start,
+                        estimator_cfg=cfg.estimator, scenario_cfg=cfg.scenario)
     now = [0.0]
     out_dir.mkdir(parents=True, exist_ok=True)
     plant = EmulatedPlant(cfg, "virtual", start, out_dir, lockstep=True, clock=lambda: now[0])

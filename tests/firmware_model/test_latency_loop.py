@@ -67,14 +67,14 @@ class DelayedExactPlant:
         self.applied = self.queue.popleft()  # held over [now, now + T): sent delay_cycles ago
 
 
-def _run(delay_cycles: int, estimator: EstimatorConfig | None) -> tuple[list[Pose], list[Pose], list[object]]:
+def _run(delay_cycles: int, estimator: EstimatorConfig) -> tuple[list[Pose], list[Pose], list[object]]:
     """(estimates seen by the controller, true poses at each cycle, commands) per cycle."""
     from firmware_model.supervisor import DriveAction
 
     ref = build_reference(SCENARIO, T)
     start = initial_pose(SCENARIO, ref)
     loop = FirmwareLoop(ROBOT, ControllerConfig(period_s=T), FailsafeConfig(), ref, start,
-                        estimator_cfg=estimator)
+                        estimator_cfg=estimator, scenario_cfg=SCENARIO)
     plant = DelayedExactPlant(start, delay_cycles)
     est: list[Pose] = []
     truth: list[Pose] = []
@@ -92,17 +92,17 @@ def _run(delay_cycles: int, estimator: EstimatorConfig | None) -> tuple[list[Pos
 
 
 def _max_gap(a: list[Pose], b: list[Pose]) -> float:
-    return max(max(abs(p - q) for p, q in zip(pa, pb)) for pa, pb in zip(a, b))
+    return max(max(abs(p - q) for p, q in zip(pa, pb, strict=True)) for pa, pb in zip(a, b, strict=True))
 
 
 def test_compensated_one_period_delay_replays_the_delay_free_loop_one_period_late():
-    free_est, free_truth, free_cmds = _run(0, None)
+    free_est, free_truth, free_cmds = _run(0, EstimatorConfig())
     est, truth, cmds = _run(1, EstimatorConfig(latency_compensation_s=T))
     # the robot moves: the comparison is not between two robots at rest
     assert math.hypot(free_truth[-1][0] - free_truth[0][0], free_truth[-1][1] - free_truth[0][1]) > 0.5
     # the controller saw the same poses (to rounding) and sent the same commands ...
     assert _max_gap(est, free_est) < 1e-9
-    for c, f in zip(cmds, free_cmds):
+    for c, f in zip(cmds, free_cmds, strict=True):
         assert (c is None) == (f is None)
         if c is not None:
             assert c == pytest.approx(f, abs=1e-8)
@@ -114,8 +114,8 @@ def test_compensated_one_period_delay_replays_the_delay_free_loop_one_period_lat
 
 def test_uncompensated_one_period_delay_departs_from_the_delay_free_loop():
     # the contrast, so the test above can fail: the same delay, no prediction
-    _, free_truth, _ = _run(0, None)
-    _, truth, _ = _run(1, None)
+    _, free_truth, _ = _run(0, EstimatorConfig())
+    _, truth, _ = _run(1, EstimatorConfig())
     assert _max_gap(truth[1:], free_truth[:-1]) > 1e-3
 
 
