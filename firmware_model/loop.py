@@ -16,6 +16,10 @@ The phases run in one fixed order every cycle (as PX4's ``Run()``):
    FAILSAFE), zero or none;
 8. one frozen :class:`StatusRecord` for the log.
 
+Each phase after the first is one method of :class:`FirmwareLoop`
+(``_estimate``, ``_supervise``, ``_track`` for 4.-6., ``_command``,
+``_status``); what lives across cycles is in its named attributes.
+
 Time arrives as an argument (``now_s``): the same code runs in lockstep
 simulated time and on the monotonic clock. Nothing here does I/O.
 """
@@ -25,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from firmware_model.controller_api import TrackingController, make_controller
 from firmware_model.errors import FirmwareModelError
@@ -49,6 +54,7 @@ from firmware_model.supervisor import (
 from firmware_model.supervisor_params import FailsafeConfig
 
 _NAN = math.nan
+Pose = tuple[float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +133,38 @@ class LoopOutputs:
     events: tuple[Event, ...]
 
 
+class _Tracking(NamedTuple):
+    """What the track phase hands to the command and status phases, for one cycle.
+
+    Frozen like the other records, but a ``NamedTuple``: it is built every
+    following cycle, and a frozen dataclass's ``__init__`` costs about four
+    times as much (1.3 vs 0.3 us here). Read by name only.
+
+    ``law`` is ``"none"`` when nothing was tracked (:data:`_NOT_TRACKING`).
+    ``ref_k`` is the reference step tracked (-1: not the AUTO reference);
+    ``wheel_cmd_radps`` the controller's limited (left, right) command, used
+    only in FOLLOW; ``u1_mps``, ``u2_radps`` its body speeds.
+    """
+
+    law: str
+    ref_k: int
+    ref_pose: Pose
+    e1_full: float
+    e2_full: float
+    e1_comp: float
+    u1_mps: float
+    u2_radps: float
+    wheel_cmd_radps: tuple[float, float]
+    demanded_peak_radps: float
+    saturated: bool
+    fallback: bool
+
+
+_NO_POSE: Pose = (_NAN, _NAN, _NAN)
+#: The track phase's result when nothing follows (shared: no allocation while idle).
+_NOT_TRACKING = _Tracking("none", -1, _NO_POSE, 0.0, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0, False, False)
+
+
 class FirmwareLoop:
     """The firmware's fixed-step loop body.
 
@@ -171,41 +209,68 @@ class FirmwareLoop:
         self.odometry = EncoderOdometry(robot.wheel_radius_m, robot.track_width_m)
         self.odometry.reset(*start_pose)
         self.latency = LatencyCompensator(estimator_cfg, self.period_s) if estimator_cfg.enabled else None
-        self._last_encoder_time: float | None = None
+        self._stop_decel = (failsafe_cfg.stop_decel_radps2 if failsafe_cfg.stop_decel_radps2 is not None
+                            else robot.max_wheel_accel_radps2)
+        self._reorigin_silence_s = estimator_cfg.reorigin_silence_s
+        self.cruise_speed_mps = scenario_cfg.speed_mps
+        self.corner_radius_m = scenario_cfg.corner_radius_m
+        # Across cycles, the loop: cycle count, previous time, state and wheel command.
         self._k = 0
-        self._ref_k = -1
         self._prev_now: float | None = None
-        self._prev_cmd = (0.0, 0.0)
         self._prev_state = State.DISARMED
+        self._prev_cmd = (0.0, 0.0)
+        # Across cycles, the estimate phase: the newest sample taken, a re-origin owed.
+        self._last_encoder_time: float | None = None
+        self._last_angles: tuple[float, float] | None = None
+        self._reorigin_pending = False
+        self.odometry_reorigins = 0
+        # Across cycles, the track phase in AUTO: where on the reference, whether it is done.
+        self._ref_k = -1
+        self._tracked_prev = 0.0
+        self._restart_path = True
         self.reference_done = False
         self.saturated_steps = 0
         self.auto_steps = 0
-        self.odometry_reorigins = 0
-        self._tracked_prev = 0.0
-        self._restart_path = True
-        self._reorigin_pending = False
-        self._reorigin_silence_s = estimator_cfg.reorigin_silence_s
-        self._last_angles: tuple[float, float] | None = None
-        self._stop_decel = (failsafe_cfg.stop_decel_radps2 if failsafe_cfg.stop_decel_radps2 is not None
-                            else robot.max_wheel_accel_radps2)
-        self.cruise_speed_mps = scenario_cfg.speed_mps
-        self.corner_radius_m = scenario_cfg.corner_radius_m
         self.mission: Mission | None = None
+        # ... and in GUIDED: the position target and the path to it.
         self._guided_target: tuple[float, float] | None = None
         self._guided_mission: Mission | None = None
         self._guided_k = -1
-        self._guided_pose = (_NAN, _NAN, _NAN)
+        self._guided_pose: Pose = _NO_POSE
 
     def step(self, inp: LoopInputs) -> LoopOutputs:
-        """Run one cycle at time ``inp.now_s``; never raises on bad data."""
-        now = inp.now_s
-        period = self.period_s
-        dt = period if self._prev_now is None else now - self._prev_now
-        self._prev_now = now
-        left, right = inp.drives
+        """Run one cycle at time ``inp.now_s``; never raises on bad data.
 
-        # 2. estimate: odometry from the newest encoder sample (both wheels).
-        enc_t = _newest_encoder_time(left, right)
+        The phases of the module docstring, one method each, in this order:
+        :meth:`_estimate`, :meth:`_supervise`, :meth:`_track` (reference,
+        control law, limits), :meth:`_command`, :meth:`_status`. What lives
+        across cycles is in attributes; what passes between phases within
+        the cycle is in arguments (the track phase's is one :class:`_Tracking`).
+        """
+        # 1. the newest inputs are in inp; the newest encoder sample both wheels have:
+        now = inp.now_s
+        dt = self.period_s if self._prev_now is None else now - self._prev_now
+        self._prev_now = now
+        enc_t = _newest_encoder_time(*inp.drives)
+        pose = self._estimate(inp.drives, enc_t, now, dt)
+        sup = self._supervise(inp)
+        track = self._track(sup.state, inp.guided, pose, dt)
+        self._prev_state = sup.state
+        cmd = self._command(sup, track, dt)
+        status = self._status(now, sup.state, pose, track, cmd, enc_t)
+        self._k += 1
+        return LoopOutputs(sup.drive_action, cmd, status, sup.events)
+
+    # -- the phases, in cycle order ----------------------------------------------
+
+    def _estimate(self, drives: tuple[DriveFeedback, DriveFeedback], enc_t: float | None,
+                  now: float, dt: float) -> Pose:
+        """2. Estimate: odometry from the newest encoder sample (time ``enc_t``), delay predicted.
+
+        Returns the pose handed to the controller: latency-compensated when
+        the ``[estimator]`` section asks, else the odometry pose.
+        """
+        left, right = drives
         if any(fb.heartbeat_time_s is None or not now - fb.heartbeat_time_s <= self._reorigin_silence_s
                for fb in (left, right)):
             self._reorigin_pending = True  # a drive went silent: it may come back rebooted
@@ -223,106 +288,110 @@ class FirmwareLoop:
             self._last_encoder_time = enc_t
             self._last_angles = angles
             self.odometry.update(*angles)
-        x1, x2, th = self.odometry.pose
-        sensor_age = _NAN if enc_t is None else now - enc_t
+        pose = self.odometry.pose
         if self.latency is not None:
             # Latency compensation: the pose when this cycle's command will act,
             # the commands in flight integrated with (6) from the sample.
             if self._k > 0:
                 self.latency.note_command(now - dt, *wheels_to_body(*self._prev_cmd, self.robot))
             if enc_t is not None:
-                x1, x2, th = self.latency.predict((x1, x2, th), enc_t, now)
+                pose = self.latency.predict(pose, enc_t, now)
+        return pose
 
-        # 3. supervisor: staleness, drive state, failsafes, operator requests.
-        sup = self.supervisor.step(SupervisorInput(
-            now, inp.drives, inp.consecutive_overruns, inp.gcs_heartbeat_time_s,
+    def _supervise(self, inp: LoopInputs) -> SupervisorOutput:
+        """3. Supervisor: staleness, drive state, failsafes, operator requests."""
+        return self.supervisor.step(SupervisorInput(
+            inp.now_s, inp.drives, inp.consecutive_overruns, inp.gcs_heartbeat_time_s,
             inp.guided_setpoint_time_s, inp.requests, self._prev_cmd))
-        state = sup.state
 
-        # 4.-6. reference, control law and limits, only while following.
-        law = "none"
-        e1f = e2f = e1c = 0.0
-        u1 = u2 = 0.0
-        demanded = 0.0
-        saturated = fallback = False
-        ref_pose = (_NAN, _NAN, _NAN)
-        controller_cmd = (0.0, 0.0)
-        tracked_k = self._ref_k
+    def _track(self, state: State, guided: GuidedCommand | None, pose: Pose, dt: float) -> _Tracking:
+        """4.-6. Reference, control law and limits, only while following (AUTO, GUIDED)."""
+        if state is State.GUIDED and guided is not None:
+            x1, x2, th = pose
+            law, wheel_cmd, demanded, saturated = self._guided_step(guided, x1, x2, th, dt)
+            u1, u2 = wheels_to_body(*wheel_cmd, self.robot)
+            # Tracked step -1: not the AUTO reference, so no AUTO tracking figures.
+            ref_pose = _NO_POSE if law == "guided" else self._guided_pose
+            return _Tracking(law, -1, ref_pose, 0.0, 0.0, 0.0, u1, u2, wheel_cmd, demanded, saturated, False)
+        self._guided_target = None  # out of GUIDED (or no setpoint): a later target is new
         if state is State.AUTO and not self.reference_done:
-            if self._prev_state is not State.AUTO:
-                # Entering AUTO: a new path starts at step 0; an unfinished one
-                # resumes where the robot was on it when it stopped (the
-                # tracked, possibly re-timed, step), from rest.
-                if self._restart_path:
-                    self._ref_k, self._tracked_prev = 0, 0.0
-                    self._restart_path = False
-                else:
-                    self._ref_k = int(self._tracked_prev)
-                self.controller.reset(x1, x2, th)
-                self.limiter.reset(*self._prev_cmd)
+            return self._track_reference(pose, dt)
+        return _NOT_TRACKING
+
+    def _track_reference(self, pose: Pose, dt: float) -> _Tracking:
+        """4.-6. in AUTO: the reference step, the controller's command, the wheel limits."""
+        x1, x2, th = pose
+        # 4. reference: the step advances by the periods elapsed (an overrun never replays it).
+        if self._prev_state is not State.AUTO:
+            # Entering AUTO: a new path starts at step 0; an unfinished one
+            # resumes where the robot was on it when it stopped (the
+            # tracked, possibly re-timed, step), from rest.
+            if self._restart_path:
+                self._ref_k, self._tracked_prev = 0, 0.0
+                self._restart_path = False
             else:
-                self._ref_k += max(1, round(dt / period))
-            tracked_k = self._ref_k
-            ref = self.reference
-            # A mission ends when the path's own (possibly re-timed) clock has
-            # reached its end, so a slowed reference is still driven to the
-            # last waypoint (at most 3x its nominal time); a scenario ends on time.
-            end_k = self._tracked_prev if self.mission is not None else self._ref_k
-            if end_k >= ref.n_steps or self._ref_k >= 3 * ref.n_steps:
-                self.reference_done = True
-            else:
-                out = self.controller.step(self._ref_k, x1, x2, th, ref)
-                law, fallback = out.law, out.fallback
-                e1f, e2f, e1c = out.e1_full, out.e2_full, out.e1_comp
-                wl, wr = body_to_wheels(out.u1_mps, out.u2_radps, self.robot)
-                demanded = max(abs(wl), abs(wr))
-                lim = self.limiter.limit(wl, wr, dt)
-                saturated = lim.saturated
-                controller_cmd = (lim.left_radps, lim.right_radps)
-                u1, u2 = wheels_to_body(lim.left_radps, lim.right_radps, self.robot)
-                self.controller.applied(u1, u2)
-                # The reference this step stood for: with time scaling the
-                # path's pose at the controller's (slower) clock, not step k's.
-                ref_pose = ref.pose(self._ref_k) if out.reference_pose is None else out.reference_pose
-                if out.reference_step is not None:
-                    tracked_k = int(out.reference_step)
-                self._tracked_prev = (out.reference_step if out.reference_step is not None
-                                      else self._ref_k)
-                self.auto_steps += 1
-                self.saturated_steps += saturated
-        if self.reference_done and state is State.AUTO:
+                self._ref_k = int(self._tracked_prev)
+            self.controller.reset(x1, x2, th)
+            self.limiter.reset(*self._prev_cmd)
+        else:
+            self._ref_k += max(1, round(dt / self.period_s))
+        ref = self.reference
+        # A mission ends when the path's own (possibly re-timed) clock has
+        # reached its end, so a slowed reference is still driven to the
+        # last waypoint (at most 3x its nominal time); a scenario ends on time.
+        end_k = self._tracked_prev if self.mission is not None else self._ref_k
+        if end_k >= ref.n_steps or self._ref_k >= 3 * ref.n_steps:
+            self.reference_done = True
+            return _NOT_TRACKING
+        # 5. control law.
+        out = self.controller.step(self._ref_k, x1, x2, th, ref)
+        # 6. limits; the controller is told what was applied.
+        wl, wr = body_to_wheels(out.u1_mps, out.u2_radps, self.robot)
+        lim = self.limiter.limit(wl, wr, dt)
+        u1, u2 = wheels_to_body(lim.left_radps, lim.right_radps, self.robot)
+        self.controller.applied(u1, u2)
+        # The reference this step stood for: with time scaling the
+        # path's pose at the controller's (slower) clock, not step k's.
+        ref_pose = ref.pose(self._ref_k) if out.reference_pose is None else out.reference_pose
+        step = out.reference_step
+        self._tracked_prev = step if step is not None else self._ref_k
+        self.auto_steps += 1
+        self.saturated_steps += lim.saturated
+        return _Tracking(out.law, self._ref_k if step is None else int(step), ref_pose,
+                         out.e1_full, out.e2_full, out.e1_comp, u1, u2, (lim.left_radps, lim.right_radps),
+                         max(abs(wl), abs(wr)), lim.saturated, out.fallback)
+
+    def _command(self, sup: SupervisorOutput, track: _Tracking, dt: float) -> tuple[float, float] | None:
+        """7. Wheel commands: the controller's (FOLLOW), a ramp to zero (HOLD, FAILSAFE), zero or none."""
+        if self.reference_done and sup.state is State.AUTO:
             # The path is done: hold in place (ramp to zero) without leaving AUTO.
-            sup = SupervisorOutput(state, sup.drive_action, Motion.DECELERATE, sup.triggers, sup.events)
+            sup = SupervisorOutput(sup.state, sup.drive_action, Motion.DECELERATE, sup.triggers, sup.events)
+        cmd = wheel_command(sup, track.wheel_cmd_radps, self._prev_cmd, dt, self._stop_decel)
+        self._prev_cmd = (0.0, 0.0) if cmd is None else cmd
+        return cmd
 
-        if state is State.GUIDED and inp.guided is not None:
-            law, controller_cmd, demanded, saturated = self._guided_step(inp.guided, x1, x2, th, dt)
-            u1, u2 = wheels_to_body(*controller_cmd, self.robot)
-            tracked_k = -1  # not the AUTO reference: no AUTO tracking figures
-            if law != "guided":
-                ref_pose = self._guided_pose
-        elif self._guided_target is not None:
-            self._guided_target = None
+    def _status(self, now: float, state: State, pose: Pose, track: _Tracking,
+                cmd: tuple[float, float] | None, enc_t: float | None) -> StatusRecord:
+        """8. The frozen status record of this cycle.
 
-        # 7. wheel commands.
-        cmd = wheel_command(sup, controller_cmd, self._prev_cmd, dt, self._stop_decel)
+        ``u1_mps``, ``u2_radps``: the limited command tracked, or (nothing
+        tracked) the body speeds of the wheel command streamed;
+        ``sensor_age_s``: the age of the encoder sample at ``enc_t`` (NaN: none yet).
+        """
+        u1, u2 = track.u1_mps, track.u2_radps
         if cmd is None:
-            self._prev_cmd = (0.0, 0.0)
             cmd_l = cmd_r = _NAN
         else:
-            self._prev_cmd = cmd
             cmd_l, cmd_r = cmd
-            if law == "none":
+            if track.law == "none":
                 u1, u2 = wheels_to_body(cmd_l, cmd_r, self.robot)
-        self._prev_state = state
-
-        # 8. the frozen status record.
-        status = StatusRecord(
-            self._k, now, state, law, tracked_k if law != "none" else -1,
-            x1, x2, th, ref_pose[0], ref_pose[1], ref_pose[2], e1f, e2f, e1c, u1, u2,
-            cmd_l, cmd_r, demanded, saturated, fallback, sensor_age)
-        self._k += 1
-        return LoopOutputs(sup.drive_action, cmd, status, sup.events)
-
+        x1, x2, th = pose
+        ref_pose = track.ref_pose
+        sensor_age = _NAN if enc_t is None else now - enc_t
+        return StatusRecord(
+            self._k, now, state, track.law, track.ref_k, x1, x2, th, ref_pose[0], ref_pose[1], ref_pose[2],
+            track.e1_full, track.e2_full, track.e1_comp, u1, u2, cmd_l, cmd_r, track.demanded_peak_radps,
+            track.saturated, track.fallback, sensor_age)
 
     def _plausible_increment(self, angles: tuple[float, float], enc_t: float) -> bool:
         """Whether the wheel angles moved no faster than the wheels can turn.
