@@ -18,7 +18,7 @@ The phases run in one fixed order every cycle (as PX4's ``Run()``):
 
 Each phase after the first is one method of :class:`FirmwareLoop`
 (``_estimate``, ``_supervise``, ``_track`` for 4.-6., ``_command``,
-``_status``); what lives across cycles is in its named attributes.
+``_status_record``); what lives across cycles is in its named attributes.
 
 Time arrives as an argument (``now_s``): the same code runs in lockstep
 simulated time and on the monotonic clock. Nothing here does I/O.
@@ -243,7 +243,7 @@ class FirmwareLoop:
 
         The phases of the module docstring, one method each, in this order:
         :meth:`_estimate`, :meth:`_supervise`, :meth:`_track` (reference,
-        control law, limits), :meth:`_command`, :meth:`_status`. What lives
+        control law, limits), :meth:`_command`, :meth:`_status_record`. What lives
         across cycles is in attributes; what passes between phases within
         the cycle is in arguments (the track phase's is one :class:`_Tracking`).
         """
@@ -257,7 +257,7 @@ class FirmwareLoop:
         track = self._track(sup.state, inp.guided, pose, dt)
         self._prev_state = sup.state
         cmd = self._command(sup, track, dt)
-        status = self._status(now, sup.state, pose, track, cmd, enc_t)
+        status = self._status_record(now, sup.state, pose, track, cmd, enc_t)
         self._k += 1
         return LoopOutputs(sup.drive_action, cmd, status, sup.events)
 
@@ -370,7 +370,7 @@ class FirmwareLoop:
         self._prev_cmd = (0.0, 0.0) if cmd is None else cmd
         return cmd
 
-    def _status(self, now: float, state: State, pose: Pose, track: _Tracking,
+    def _status_record(self, now: float, state: State, pose: Pose, track: _Tracking,
                 cmd: tuple[float, float] | None, enc_t: float | None) -> StatusRecord:
         """8. The frozen status record of this cycle.
 
