@@ -19,11 +19,13 @@ predictions), so the checks need steps up to k+3 to exist.
 
 from __future__ import annotations
 
+import itertools
 import math
 import statistics
 import time
 
 import pytest
+from fm_loop import Run, run_closed_loop
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -38,8 +40,6 @@ from firmware_model.paper_controller import PaperController, paper_gains
 from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
 from firmware_model.plant import exact_step
 from firmware_model.reference import Reference, build_reference
-
-from fm_loop import Run, run_closed_loop
 
 POLE_SETS = [
     # (poles_full_1, poles_full_2, pole_comp_1, poles_comp_2)
@@ -143,7 +143,7 @@ def test_curved_paths_from_offset_converge_below_1e9_and_stay(
     assert k_settle is not None and k_settle < len(errors) // 2
     c = run.controller.counters()
     laws = [o.law for o in run.outputs]
-    changes = sum(1 for a, b in zip(laws, laws[1:]) if a != b)
+    changes = sum(1 for a, b in itertools.pairwise(laws) if a != b)
     assert c.switches == changes
     assert c.steps_full + c.steps_complementary + c.fallbacks == len(laws)
     assert c.fallbacks == 0
@@ -246,7 +246,7 @@ def test_wrapped_measured_heading_tracks_like_continuous() -> None:
                     lambda p: (p[0], p[1], p[2] + 2 * math.pi)):
         run = run_closed_loop(sc, cfg, measure=measure)
         assert run.poses[-1][2] > 5 * math.pi
-        assert max(abs(a.u1_mps - b.u1_mps) for a, b in zip(run.outputs, base.outputs)) < 1e-6
+        assert max(abs(a.u1_mps - b.u1_mps) for a, b in zip(run.outputs, base.outputs, strict=True)) < 1e-6
         assert run.position_errors()[-1] < 1e-9
 
 
@@ -254,7 +254,7 @@ def test_output_errors_helper_matches_controller() -> None:
     run = run_closed_loop(ScenarioConfig(kind="figure8", duration_s=10.0, initial_offset_x2_m=0.1),
                           ControllerConfig())
     prev_th = run.poses[0][2]                 # at rest: xi1 = th
-    for k, ((x1, x2, th), out) in enumerate(zip(run.poses, run.outputs)):
+    for k, ((x1, x2, th), out) in enumerate(zip(run.poses, run.outputs, strict=True)):
         e = paper_output_errors(k, x1, x2, th, prev_th, run.reference)
         assert e == pytest.approx((out.e1_full, out.e2_full, out.e1_comp), abs=1e-12)
         prev_th = th
