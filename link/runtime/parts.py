@@ -41,5 +41,4 @@ def build_loop(config: RuntimeConfig, reference: Reference) -> FirmwareLoop:
     """The firmware loop of ``config``, following ``reference`` from its start pose."""
     return FirmwareLoop(config.robot, config.controller, config.failsafe, reference,
                         start_pose(config, reference), estimator_cfg=config.estimator,
-                        cruise_speed_mps=config.scenario.speed_mps,
-                        corner_radius_m=config.scenario.corner_radius_m)
+                        scenario_cfg=config.scenario)

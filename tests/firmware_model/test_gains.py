@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
+import ast
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from firmware_model import gains
 from firmware_model.config import section_from_mapping
 from firmware_model.errors import ParameterError
 from firmware_model.gains import (
     gain_from_pole_1,
     gains_from_poles_2,
     gains_from_poles_3,
-    paper_gains,
     pole_violations,
     poles_from_gains_2,
     poles_from_gains_3,
@@ -61,7 +63,7 @@ def test_poles_round_trip_through_gains(l1: float, l2: float, l3: float) -> None
     assert poles_from_gains_2(*gains_from_poles_2((l1, l2))) == (
         pytest.approx(min(l1, l2), abs=1e-12), pytest.approx(max(l1, l2), abs=1e-12))
     back = poles_from_gains_3(*gains_from_poles_3((l1, l2, l3)))
-    for a, b in zip(back, s):
+    for a, b in zip(back, s, strict=True):
         assert a == pytest.approx(b, abs=1e-9)
 
 
@@ -120,12 +122,9 @@ def test_config_with_bad_poles_names_every_key_with_section() -> None:
     assert "controller.poles_full_1[1]: " in str(info.value)
 
 
-def test_paper_gains_from_default_config() -> None:
-    # Defaults: full_1 (0.6, 0.7) -> k1 = 1.3, k0 = 0.42; comp_1 0.7 -> kt0 = 0.7;
-    # (0.6, 0.65, 0.7) -> m2 = -1.95, m1 = -(0.39 + 0.42 + 0.455) = -1.265,
-    # m0 = -0.273.
-    g = paper_gains(ControllerConfig(poles_full_1=(0.6, 0.7), poles_full_2=(0.6, 0.65, 0.7),
-                                     pole_comp_1=0.7, poles_comp_2=(0.6, 0.65, 0.7)))
-    assert (g.k1, g.k0, g.kt0) == (pytest.approx(1.3), pytest.approx(0.42), 0.7)
-    assert (g.m2, g.m1, g.m0) == (pytest.approx(-1.95), pytest.approx(-1.265), pytest.approx(-0.273))
-    assert (g.mt2, g.mt1, g.mt0) == (g.m2, g.m1, g.m0)
+def test_gains_imports_no_configuration_section_so_params_to_gains_is_one_way() -> None:
+    # params validates poles with pole_violations; gains must not import params back
+    # (not even for typing), else the two modules form a circle.
+    tree = ast.parse(Path(str(gains.__file__)).read_text(encoding="utf-8"))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert "firmware_model.params" not in imported
