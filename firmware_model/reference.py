@@ -284,7 +284,7 @@ def parse_pose_csv(text: str, *, key: str = "scenario.csv_path") -> PoseTable:
         raise ParameterError([(key, "needs at least two poses")])
     col = {name: [r[j] for r in rows] for j, name in enumerate(cols)}
     t = col.get("t")
-    if t is not None and any(b <= a for a, b in zip(t, t[1:])):
+    if t is not None and any(b <= a for a, b in zip(t, t[1:], strict=False)):
         raise ParameterError([(key, "times must increase strictly")])
     return PoseTable(tuple(t) if t is not None else None, tuple(col["x"]), tuple(col["y"]),
                      tuple(_unwrap(col["theta"])))

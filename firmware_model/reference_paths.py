@@ -48,7 +48,7 @@ def _piece_at(p: _Piece, u: float) -> Pose:
     sx = sy = 0.0
     for j in range(n):
         mid = (j + 0.5) * h
-        for xg, wg in zip(_GL_X, _GL_W):
+        for xg, wg in zip(_GL_X, _GL_W, strict=True):
             uu = mid + 0.5 * h * xg
             t = p.th0 + uu * (p.k0 + 0.5 * p.sigma * uu)
             sx += wg * math.cos(t)
@@ -206,7 +206,7 @@ class Gerono:
 
     def _arc(self, p0: float, p1: float) -> float:
         mid, half = 0.5 * (p0 + p1), 0.5 * (p1 - p0)
-        return half * sum(w * self._speed(mid + half * x) for x, w in zip(_GL_X, _GL_W))
+        return half * sum(w * self._speed(mid + half * x) for x, w in zip(_GL_X, _GL_W, strict=True))
 
     def at_arclength(self, s: float) -> Pose:
         """Pose at arc length ``s`` from the origin crossing; heading wrapped."""

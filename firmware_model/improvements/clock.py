@@ -85,8 +85,8 @@ def feedforward_wheels(reference: Reference, wheel_radius_m: float,
     """Feed-forward wheel speeds ``(left, right)`` per sample at clock rate 1 (rad/s)."""
     half_b = 0.5 * track_width_m
     r = wheel_radius_m
-    left = [(u1 - u2 * half_b) / r for u1, u2 in zip(reference.u1d, reference.u2d)]
-    right = [(u1 + u2 * half_b) / r for u1, u2 in zip(reference.u1d, reference.u2d)]
+    left = [(u1 - u2 * half_b) / r for u1, u2 in zip(reference.u1d, reference.u2d, strict=True)]
+    right = [(u1 + u2 * half_b) / r for u1, u2 in zip(reference.u1d, reference.u2d, strict=True)]
     return left, right
 
 
@@ -143,7 +143,7 @@ def wheel_rate_caps(left: list[float], right: list[float], period_s: float,
     """
     n = len(left)
     b = FEEDFORWARD_SHARE * margin
-    W = [max(abs(a), abs(c)) for a, c in zip(left, right)]
+    W = [max(abs(a), abs(c)) for a, c in zip(left, right, strict=True)]
     caps = [1.0] * n
     if max_wheel_speed_radps is not None:
         lim = b * max_wheel_speed_radps

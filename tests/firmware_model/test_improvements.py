@@ -92,9 +92,9 @@ def test_feedforward_caps_keep_the_feedforward_within_the_speed_limit() -> None:
     assert all(0.0 <= c <= 1.0 for c in caps)
     # The 5 cm corners need 0.3/0.05 = 6 rad/s of turn: a wheel at 24 rad/s at
     # rate 1, so the clock must slow to at most 12/24 there.
-    assert max(max(abs(a), abs(b)) for a, b in zip(left, right)) > 20.0
+    assert max(max(abs(a), abs(b)) for a, b in zip(left, right, strict=True)) > 20.0
     assert min(caps) <= 0.5
-    for c, a, b in zip(caps, left, right):
+    for c, a, b in zip(caps, left, right, strict=True):
         assert c * max(abs(a), abs(b)) <= robot.max_wheel_speed_radps + 1e-9
     for i in range(len(caps) - 1):        # the backward pass: slow down before, not in
         assert caps[i] <= caps[i + 1] + dr / max(caps[i + 1], dr) + 1e-12
@@ -164,7 +164,7 @@ def test_rejoin_plan_starts_at_the_robot_and_ends_on_the_path() -> None:
     end = plan.end
     assert plan.pose(ref, end) == pose_at(ref, end)
     last = (plan.x1d[-1], plan.x2d[-1], plan.thd[-1])
-    for a, b in zip(last, pose_at(ref, end)):
+    for a, b in zip(last, pose_at(ref, end), strict=True):
         assert a == pytest.approx(b, abs=1e-12)
     # A trajectory of (6): each chord points along its mean heading.
     for i in range(1, len(plan.thd) - 1):
@@ -203,7 +203,7 @@ def test_time_scaling_keeps_the_wheels_within_the_limit_at_sharp_corners() -> No
     assert max(raw) > robot.max_wheel_speed_radps
     assert max(demands) <= robot.max_wheel_speed_radps
     clocks = [o.reference_step for o in outs]
-    assert all(b >= a for a, b in zip(clocks, clocks[1:]))      # never runs backwards
+    assert all(b >= a for a, b in zip(clocks, clocks[1:], strict=False))      # never runs backwards
     assert clocks[-1] < len(outs) - 1                            # it fell behind time
     ref = build_reference(SQUARE, 0.05)
     for o in outs[::25]:

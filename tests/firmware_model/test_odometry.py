@@ -117,5 +117,5 @@ def test_many_small_increments_equal_one_large_one(left: float, right: float, n:
     for _ in range(n):
         pose = integrate_arc(*pose, left / n, right / n, R, B)
     whole = integrate_arc(0.0, 0.0, th, left, right, R, B)
-    for a, b in zip(pose, whole):
+    for a, b in zip(pose, whole, strict=True):
         assert a == pytest.approx(b, abs=1e-11)

@@ -18,7 +18,8 @@ from firmware_model.reference import Reference, build_reference, initial_pose
 PEERS = {"kanayama": KanayamaController, "pure_pursuit": PurePursuitController, "dfl": DflController}
 
 
-def closed_loop(law: str, scenario: ScenarioConfig, period_s: float) -> tuple[Reference, list[tuple[float, float, float]], TrackingController]:
+def closed_loop(law: str, scenario: ScenarioConfig,
+                period_s: float) -> tuple[Reference, list[tuple[float, float, float]], TrackingController]:
     """The peer against exact_step, no wheel limits; the poses at every step."""
     cfg = ControllerConfig(period_s=period_s, law=law)
     ref = build_reference(scenario, period_s)

@@ -115,7 +115,7 @@ def test_exact_step_composes_two_half_periods_into_one(th: float, u1: float, u2:
     full = exact_step(0.0, 0.0, th, u1, u2, period_s)
     half = exact_step(0.0, 0.0, th, u1, u2, 0.5 * period_s)
     twice = exact_step(*half, u1, u2, 0.5 * period_s)
-    for a, b in zip(full, twice):
+    for a, b in zip(full, twice, strict=True):
         assert a == pytest.approx(b, abs=1e-14)
 
 

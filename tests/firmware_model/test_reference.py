@@ -55,7 +55,7 @@ def test_circle_quarter_lap_lands_at_radius_radius() -> None:
 def test_circle_heading_is_unwrapped_over_laps() -> None:
     # Two laps (2 * 2 pi * 1 m / 0.3 m/s = 41.9 s): thd grows past 4 pi steadily.
     ref = build("circle", duration_s=45.0)
-    steps = [b - a for a, b in zip(ref.thd, ref.thd[1:])]
+    steps = [b - a for a, b in zip(ref.thd, ref.thd[1:], strict=False)]
     assert ref.thd[-1] > 4 * math.pi
     assert max(steps) == pytest.approx(0.3 * T, abs=1e-12) and min(steps) > 0.0
 
@@ -79,7 +79,7 @@ def test_smooth_shapes_run_at_constant_speed_with_continuous_heading(kind: str) 
     # v T kappa_max = 0.3 * 0.05 / 0.3 = 0.05 rad (tightest: the 0.3 m corners).
     ref = build(kind, duration_s=60.0)
     assert max(abs(u - 0.3) for u in ref.u1d) < 3e-4
-    assert max(abs(b - a) for a, b in zip(ref.thd, ref.thd[1:])) <= 0.05 + 1e-12
+    assert max(abs(b - a) for a, b in zip(ref.thd, ref.thd[1:], strict=False)) <= 0.05 + 1e-12
 
 
 def test_figure8_heading_returns_each_lap() -> None:
@@ -98,7 +98,7 @@ def test_waypoint_corners_are_curvature_continuous_and_tangent_to_the_segments()
     # segments' midpoints and the last waypoint lie on the path (within the
     # plant-consistency drift, ~4e-6 m here).
     ref = build("waypoints", duration_s=25.0, corner_radius_m=0.3)
-    du2 = [abs(b - a) for a, b in zip(ref.u2d, ref.u2d[1:])]
+    du2 = [abs(b - a) for a, b in zip(ref.u2d, ref.u2d[1:], strict=False)]
     assert max(du2) < 0.07
     assert max(ref.u2d) == pytest.approx(0.3 / 0.3, rel=1e-3)   # the arc: kappa = 1/R
     for (x, y), k in [((1.0, 0.0), 67), ((2.0, 1.0), 200), ((1.0, 2.0), 333), ((0.0, 2.0), 400)]:
@@ -255,5 +255,5 @@ def test_every_kind_builds_with_continuous_heading(kind: str) -> None:
     # Unwrapped: no sample-to-sample heading step anywhere near 2 pi (the
     # csv's sharpest step is (pi/2) per second * 0.05 s = 0.079 rad).
     ref = build(kind, duration_s=30.0)
-    assert max(abs(b - a) for a, b in zip(ref.thd, ref.thd[1:])) < 0.1
+    assert max(abs(b - a) for a, b in zip(ref.thd, ref.thd[1:], strict=False)) < 0.1
     assert ref.kind == kind and ref.n_steps == 600

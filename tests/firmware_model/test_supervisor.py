@@ -355,7 +355,8 @@ def _bad(name: str, now: float) -> SupervisorInput:
     left, right = closed(now, T0), closed(now, T0)
     side = "left" if name.endswith("_left") else "right"
     faulty = {
-        "encoder_stale": lambda fb: dataclasses.replace(fb, encoder_time_s=now - (FailsafeConfig().encoder_timeout_s + 0.001)),
+        "encoder_stale": lambda fb: dataclasses.replace(
+            fb, encoder_time_s=now - (FailsafeConfig().encoder_timeout_s + 0.001)),
         "encoder_invalid": lambda fb: dataclasses.replace(fb, wheel_speed_radps=math.nan),
         "heartbeat_lost": lambda fb: dataclasses.replace(fb, heartbeat_time_s=now - 0.351),
         "drive_error": lambda fb: dataclasses.replace(fb, axis_error=0x200),

@@ -90,14 +90,14 @@ class Checker:
         moves = [(e.from_state, e.to_state) for e in out.events if e.from_state is not e.to_state]
         if state is not prev:
             assert moves and moves[0][0] is prev and moves[-1][1] is state
-            assert all(a[1] is b[0] for a, b in zip(moves, moves[1:]))
+            assert all(a[1] is b[0] for a, b in zip(moves, moves[1:], strict=False))
         else:
             assert moves == []
         # a nonzero command only in AUTO/GUIDED, or ramping down (never up, never flipping) in HOLD/FAILSAFE
         if cmd is not None and cmd != (0.0, 0.0):
             assert state in (State.AUTO, State.GUIDED, State.HOLD, State.FAILSAFE)
             if state in (State.HOLD, State.FAILSAFE):
-                for now_w, prev_w in zip(cmd, self.prev_cmd):
+                for now_w, prev_w in zip(cmd, self.prev_cmd, strict=True):
                     assert abs(now_w) <= abs(prev_w) and now_w * prev_w >= 0.0
         assert all(math.isfinite(w) for w in (cmd or (0.0, 0.0)))
         # the controller's output is used only in AUTO/GUIDED

@@ -60,7 +60,7 @@ def test_ramp_time_not_advancing_keeps_speeds(dt):
 @given(left=st.floats(-50, 50), right=st.floats(-50, 50), dt=st.floats(1e-4, 0.1), accel=st.floats(0.1, 500))
 def test_ramp_never_exceeds_accel_never_grows_never_flips_sign(left, right, dt, accel):
     new = ramp_to_zero((left, right), dt, accel)
-    for before, after in zip((left, right), new):
+    for before, after in zip((left, right), new, strict=True):
         assert abs(after - before) <= accel * dt * (1 + 1e-12) + 1e-12
         assert abs(after) <= abs(before)
         assert after * before >= 0.0
