@@ -336,11 +336,10 @@ class FirmwareLoop:
         else:
             self._ref_k += max(1, round(dt / self.period_s))
         ref = self.reference
-        # A mission ends when the path's own (possibly re-timed) clock has
-        # reached its end, so a slowed reference is still driven to the
-        # last waypoint (at most 3x its nominal time); a scenario ends on time.
-        end_k = self._tracked_prev if self.mission is not None else self._ref_k
-        if end_k >= ref.n_steps or self._ref_k >= 3 * ref.n_steps:
+        # The reference ends when its own (possibly re-timed) clock has
+        # reached its end, so a slowed reference is still driven to its end
+        # (a mission to its last waypoint), at most 3x its nominal time.
+        if self._tracked_prev >= ref.n_steps or self._ref_k >= 3 * ref.n_steps:
             self.reference_done = True
             return _NOT_TRACKING
         # 5. control law.

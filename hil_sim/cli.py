@@ -21,8 +21,10 @@ from link.runtime.main import (
     add_controller_arguments,
     add_gcs_args,
     default_out_dir,
+    describe_error,
     print_config_error,
     run_controller,
+    setup_logging,
 )
 
 _DESCRIPTION = ("Discrete-time path tracking for differential-drive robots: the firmware loop against "
@@ -44,7 +46,8 @@ def _run_options(args: argparse.Namespace, *, auto: bool) -> object:
 
 def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     """The argument parser of every sub-command (the benches' own only ``with_bench``)."""
-    parser = argparse.ArgumentParser(prog="difftrack", description=_DESCRIPTION)
+    parser = argparse.ArgumentParser(prog="difftrack", description=_DESCRIPTION,
+                                     epilog="--debug anywhere on the line shows the traceback of a failure.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     run = sub.add_parser("run", help="run the firmware loop against the emulator or the exact plant")
@@ -107,8 +110,32 @@ def _plot_after(result: object) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``difftrack`` console script."""
+    """Entry point of the ``difftrack`` console script.
+
+    A failure prints one line (``--debug``, anywhere on the line: the whole
+    traceback): exit 2 for bad input (see :func:`link.runtime.main.run_in_dir`),
+    1 for an internal error, 130 for Ctrl-C outside a run.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
+    setup_logging()
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print("difftrack: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if debug:
+            raise
+        print(f"difftrack: internal error: {describe_error(exc)} (run with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
+
+
+def _main(argv: list[str]) -> int:
     parser = build_parser(with_bench=bool(argv) and argv[0] == "bench")
     args = parser.parse_args(argv)
     if args.command is None:
@@ -156,10 +183,12 @@ def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
 
         try:
             summary = run_emulator(config, args.bus, duration_s=args.duration, log_path=args.log,
-                                   truth_path=args.truth, summary_path=args.summary, ready_path=args.ready)
+                                   truth_path=args.truth, summary_path=args.summary, ready_path=args.ready,
+                                   on_ready=lambda text: print(f"difftrack emulator: {text}", file=sys.stderr,
+                                                               flush=True))
         except Exception as exc:  # noqa: BLE001 - a bus that cannot be opened, said plainly
-            print(f"difftrack emulator: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 1
+            print(f"difftrack emulator: {describe_error(exc)}", file=sys.stderr)
+            return 2
         print(f"difftrack emulator: done; frames rx {summary['frames_rx']}, tx {summary['frames_tx']}, "
               f"watchdog trips {summary['watchdog_trips']}", file=sys.stderr)
         return 0

@@ -23,6 +23,7 @@ import json
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import can
@@ -37,6 +38,7 @@ from link.canlog import CanLogger
 def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = None,
                  log_path: Path | None = None, truth_path: Path | None = None,
                  summary_path: Path | None = None, ready_path: Path | None = None,
+                 on_ready: Callable[[str], None] | None = None,
                  stop_event: threading.Event | None = None) -> dict[str, object]:
     """Run the emulator on ``bus_spec`` in wall time; see the module docstring.
 
@@ -79,6 +81,11 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
         node_holder.append(node)
         if ready_path is not None:
             Path(ready_path).write_text("ready\n", encoding="utf-8")
+        if on_ready is not None:
+            d = config.drives
+            on_ready(f"serving two emulated ODrive drives ({d.profile}), nodes {d.node_id_left} (left) and "
+                     f"{d.node_id_right} (right), on {bus_spec}"
+                     + (f" for {duration_s:g} s" if duration_s is not None else " until Ctrl-C / SIGTERM"))
         t_start[0] = time.monotonic()
         node.run_realtime(stop, clock=time.monotonic, duration_s=duration_s)
         summary = node.summary()

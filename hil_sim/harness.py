@@ -19,23 +19,22 @@ on a simulated link.
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from firmware_model.errors import ParameterError
 from firmware_model.loop import FirmwareLoop
 from firmware_model.reference import Pose
 from firmware_model.supervisor import OperatorRequests
 from hil_sim.config import RunConfig
 from hil_sim.errors import SimError
 from hil_sim.plants import EmulatedPlant, IdealPlant, ProcessEmulatedPlant
-from link.errors import LinkError
+from link.bus import parse_spec
 from link.runtime.gcs import GcsBridge
+from link.runtime.main import run_in_dir
 from link.runtime.operator import START_REQUEST, Operator, ScriptedOperator
 from link.runtime.parts import build_loop, load_reference, start_pose
 from link.runtime.ports import DriveIO, TruthSource
-from link.runtime.report import summary_table, write_report
+from link.runtime.report import write_report
 from link.runtime.runner import Runner, RunnerOptions, RunResult
 from link.runtime.scheduler import FixedRateScheduler, LockstepScheduler, Scheduler
 
@@ -94,6 +93,7 @@ def make_plant(config: RunConfig, options: RunOptions, start: Pose, out_dir: Pat
     if options.plant == "ideal":
         return IdealPlant(config.robot, start)
     bus = options.bus
+    parse_spec(bus)  # a bad spec is refused before any process starts or file is written
     if bus == "virtual" or bus.startswith("virtual:"):
         return EmulatedPlant(config, bus, start, out_dir, lockstep=options.clock == "sim", clock=scheduler.now_s)
     if options.clock == "sim":
@@ -152,28 +152,20 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
                               end_at_reference_end=options.end_at_reference_end))
     result = runner.run()
     if options.plot:
-        from hil_sim.plot import plot_run
+        from hil_sim.plot import plot_run, run_title
 
         plot_run(out_dir / "trace.csv", out_dir / "plot.png", result.reference, result.timing,
-                 title=f"{config.scenario.kind}, T = {config.controller.period_s} s, {options.plant} plant, "
-                       f"{options.clock} clock")
+                 title=run_title(result.report), wheel_limit_radps=config.robot.max_wheel_speed_radps)
         result.report["outputs"].append("plot.png")
         write_report(result.report, out_dir / "report.json")
     return result
 
 
 def run_and_report(config: RunConfig, options: RunOptions) -> int:
-    """Run, print the summary table and where the outputs are; the exit code."""
-    try:
-        result = run(config, options)
-    except ParameterError as exc:
-        print("difftrack: invalid configuration:", file=sys.stderr)
-        for key, msg in exc.violations:
-            print(f"  {key}: {msg}", file=sys.stderr)
-        return 2
-    except (SimError, LinkError) as exc:
-        print(f"difftrack: {exc}", file=sys.stderr)
-        return 2
-    print(summary_table(result.report))
-    print(f"  outputs: {result.out_dir}/ ({', '.join(result.report['outputs'])})")
-    return 0 if result.report["completed"] else 1
+    """Run as ``difftrack run`` does: the summary table, where the outputs are, the outcome's exit code.
+
+    See :func:`link.runtime.main.run_in_dir` (one line per failure, exit 2
+    for bad input, a failed run's directory marked).
+    """
+    return run_in_dir(Path(options.out_dir), lambda: run(config, options), command="difftrack",
+                      user_errors=(SimError,))

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware_model.reference import Reference
+from link.runtime.report import RunReport
 from link.runtime.timing import TimingLog
 from link.runtime.trace import read_trace
 
@@ -64,9 +65,19 @@ def _timing_panel(ax: Any, timing: TimingLog, period_s: float) -> None:
     ax.grid(alpha=0.3, which="major")
 
 
+def _any_finite(values: list[float]) -> bool:
+    return any(math.isfinite(v) for v in values)
+
+
 def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: TimingLog | None,
-             *, title: str) -> None:
-    """Write a four-panel figure of one run to ``png_path``."""
+             *, title: str, wheel_limit_radps: float | None = None) -> None:
+    """Write a four-panel figure of one run to ``png_path``.
+
+    What the firmware estimated (odometry, its own errors, the speeds the
+    drives report) is always drawn, labelled "estimated"/"reported"; the
+    truth (true path, true errors, actual wheel speeds) where the trace has
+    it (bench runs), never as an empty legend entry on a robot's run.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,11 +88,19 @@ def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: Tim
     fig, axes = plt.subplots(2, 2, figsize=(13, 9))
     ax = axes[0][0]
     ax.plot(reference.x1d, reference.x2d, color="0.75", lw=4.0, label="reference path", zorder=1)
-    ax.plot(_col(rows, "x1_m"), _col(rows, "x2_m"), color="C0", lw=1.3, label="robot (true)", zorder=3)
-    ax.plot(_col(rows, "x1_est_m"), _col(rows, "x2_est_m"), color="C1", lw=0.9, ls="--",
-            label="robot (odometry)", zorder=4)
-    if rows:
-        ax.plot([float(rows[0]["x1_m"])], [float(rows[0]["x2_m"])], "o", color="C0", label="start")
+    x1d, x2d = _col(rows, "x1d_m"), _col(rows, "x2d_m")
+    tracked_x = [v for v in x1d if math.isfinite(v)]
+    if tracked_x and (min(tracked_x) < min(reference.x1d) - 1e-6 or max(tracked_x) > max(reference.x1d) + 1e-6):
+        ax.plot(x1d, x2d, color="0.5", lw=1.0, ls=(0, (4, 2)), label="reference tracked (mission)", zorder=2)
+    true_x, true_y = _col(rows, "x1_m"), _col(rows, "x2_m")
+    est_x, est_y = _col(rows, "x1_est_m"), _col(rows, "x2_est_m")
+    if _any_finite(true_x):
+        ax.plot(true_x, true_y, color="C0", lw=1.3, label="robot (true)", zorder=3)
+    ax.plot(est_x, est_y, color="C1", lw=0.9, ls="--", label="robot (estimated: odometry)", zorder=4)
+    start = next(((x, y) for x, y in zip(true_x, true_y, strict=True) if math.isfinite(x)),
+                 next(((x, y) for x, y in zip(est_x, est_y, strict=True) if math.isfinite(x)), None))
+    if start is not None:
+        ax.plot([start[0]], [start[1]], "o", color="C0", label="start")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x1 [m]")
     ax.set_ylabel("x2 [m]")
@@ -90,24 +109,45 @@ def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: Tim
     ax.grid(alpha=0.3)
 
     ax = axes[0][1]
-    pos = _col(rows, "position_error_m")
-    xte = _col(rows, "cross_track_error_m")
-    ax.plot(t, pos, label="position error (vs time-parametrised reference)")
-    ax.plot(t, xte, label="cross-track error (vs path)")
-    finite = [v for v in pos + xte if math.isfinite(v) and v > 0]
+    series = [("position_error_m", "position error (true, vs time-parametrised reference)", "C0", "-"),
+              ("cross_track_error_m", "cross-track error (true, vs path)", "C1", "-"),
+              ("position_error_est_m", "position error (estimated: odometry)", "C0", "--"),
+              ("cross_track_error_est_m", "cross-track error (estimated: odometry)", "C1", "--")]
+    finite: list[float] = []
+    tracked_t: list[float] = []
+    for column, label, color, style in series:
+        values = _col(rows, column)
+        if not _any_finite(values):
+            continue
+        ax.plot(t, values, color=color, ls=style, lw=1.0, label=label)
+        finite += [v for v in values if math.isfinite(v) and v > 0]
+        tracked_t += [ti for ti, v in zip(t, values, strict=True) if math.isfinite(v)]
     if finite and max(finite) / max(min(finite), 1e-300) > 1e3:
         ax.set_yscale("log")
+    if tracked_t:
+        ax.set_xlim(min(tracked_t), max(tracked_t))
+    else:
+        ax.text(0.5, 0.5, "nothing was tracked", ha="center", va="center", transform=ax.transAxes)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("error [m]")
     ax.set_title("tracking errors")
-    ax.legend(loc="best", fontsize=8)
+    if tracked_t:
+        ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3, which="both")
 
     ax = axes[1][0]
-    ax.plot(t, _col(rows, "wheel_left_cmd_radps"), color="C0", lw=1.0, label="left commanded")
-    ax.plot(t, _col(rows, "wheel_left_actual_radps"), color="C0", lw=0.8, ls=":", label="left actual")
-    ax.plot(t, _col(rows, "wheel_right_cmd_radps"), color="C3", lw=1.0, label="right commanded")
-    ax.plot(t, _col(rows, "wheel_right_actual_radps"), color="C3", lw=0.8, ls=":", label="right actual")
+    for side, color in (("left", "C0"), ("right", "C3")):
+        ax.plot(t, _col(rows, f"wheel_{side}_cmd_radps"), color=color, lw=1.0, label=f"{side} commanded")
+        actual = _col(rows, f"wheel_{side}_actual_radps")
+        if _any_finite(actual):
+            ax.plot(t, actual, color=color, lw=0.8, ls=":", label=f"{side} actual (true)")
+        reported = _col(rows, f"wheel_{side}_reported_radps")
+        if _any_finite(reported):
+            ax.plot(t, reported, color=color, lw=0.8, ls="-.", alpha=0.7, label=f"{side} reported by the drive")
+    if wheel_limit_radps is not None:
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * wheel_limit_radps, color="k", lw=0.8, ls="--",
+                       label="wheel speed limit" if sign > 0 else None)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("wheel speed [rad/s]")
     ax.set_title("wheel speeds")
@@ -128,6 +168,12 @@ def plot_run(trace_path: Path, png_path: Path, reference: Reference, timing: Tim
     fig.tight_layout()
     fig.savefig(png_path, dpi=90)
     plt.close(fig)
+
+
+def run_title(report: RunReport) -> str:
+    """The figure's title: what was tracked, the period, plant, clock and how the run ended."""
+    return (f"{report['reference']['label']}, T = {report['period_s']} s, {report['plant']} plant, "
+            f"{report['clock']} clock: {report['status']['outcome']}")
 
 
 def plot_run_dir(run_dir: Path, *, png_path: Path | None = None, timing: TimingLog | None = None,
@@ -154,7 +200,6 @@ def plot_run_dir(run_dir: Path, *, png_path: Path | None = None, timing: TimingL
         timing = read_timing_csv(run_dir / "timing.csv", period_s=t["period_s"], clock=t["clock"],
                                  overruns=t["overruns"], skipped_slots=t["skipped_slots"])
     png = Path(png_path) if png_path is not None else run_dir / "plot.png"
-    plot_run(run_dir / "trace.csv", png, reference, timing,
-             title=f"{report['scenario']}, T = {report['period_s']} s, {report['plant']} plant, "
-                   f"{report['clock']} clock")
+    plot_run(run_dir / "trace.csv", png, reference, timing, title=run_title(report),
+             wheel_limit_radps=report["limits"]["max_wheel_speed_radps"])
     return png

@@ -151,6 +151,29 @@ def _merge(base: dict[str, Any], extra: Mapping[str, Any], where: str, schema: t
         base.setdefault(name, {}).update(table)
 
 
+#: A configuration file larger than this is not one (``/dev/zero``, a log given by mistake).
+MAX_CONFIG_BYTES = 1 << 20
+
+
+def _read_config_text(path: Path) -> str:
+    """The text of a configuration file, or a :class:`ParameterError` naming the file and what is wrong."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_CONFIG_BYTES + 1)
+    except FileNotFoundError:
+        raise ParameterError([(str(path), "config file not found")]) from None
+    except IsADirectoryError:
+        raise ParameterError([(str(path), "is a directory, not a config file")]) from None
+    except OSError as exc:
+        raise ParameterError([(str(path), f"cannot be read: {exc.strerror or exc}")]) from exc
+    if len(data) > MAX_CONFIG_BYTES:
+        raise ParameterError([(str(path), f"larger than {MAX_CONFIG_BYTES} bytes: not a config file")])
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError([(str(path), f"not UTF-8 text (byte {exc.start})")]) from exc
+
+
 def load_sections(cls: type[C], defaults: Iterable[Mapping[str, Any]], path: Path | None = None,
                   overrides: Iterable[str] = ()) -> C:
     """Build a validated configuration of class ``cls`` from defaults, a file and overrides.
@@ -178,9 +201,7 @@ def load_sections(cls: type[C], defaults: Iterable[Mapping[str, Any]], path: Pat
         _merge(table, layer, "", cls)
     if path is not None:
         try:
-            user = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ParameterError([(str(path), "config file not found")]) from None
+            user = tomllib.loads(_read_config_text(Path(path)))
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError([(str(path), f"not valid TOML: {exc}")]) from exc
         _merge(table, user, str(path), cls)

@@ -7,3 +7,7 @@ from link.errors import LinkError
 
 class RunError(LinkError, RuntimeError):
     """A run cannot start or go on: no drives on the bus, a bad combination of parts."""
+
+
+class RunInterrupted(RunError):
+    """SIGINT or SIGTERM arrived before the loop started (while waiting for the drives)."""

@@ -13,13 +13,19 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import can
+
 from firmware_model.errors import ParameterError
 from link.errors import LinkError
-from link.runtime.runner import RunResult
+from link.runtime.errors import RunInterrupted
+from link.runtime.outputs import RunDirError, mark_failed, prepare_run_dir
+from link.runtime.report import summary_table
+from link.runtime.runner import EXIT_CODES, RunResult
 
 DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
 
@@ -81,8 +87,61 @@ def print_config_error(exc: ParameterError) -> None:
         print(f"  {key}: {msg}", file=sys.stderr)
 
 
+def run_in_dir(out_dir: Path, go: Callable[[], RunResult], *, command: str = "difftrack",
+               after: Callable[[RunResult], None] | None = None,
+               user_errors: tuple[type[BaseException], ...] = ()) -> int:
+    """Run ``go`` in ``out_dir`` as a command does: a clean directory, one line per failure, the exit code.
+
+    The directory is prepared first (stale outputs of an earlier run
+    removed). A failure the user can cause (a bus that cannot be opened, no
+    drives on it, a bad configuration, and ``user_errors``) prints one line
+    and exits 2; SIGINT/SIGTERM before the loop started exits 4; either way
+    the directory is removed if it is empty and this run created it, else
+    marked with ``incomplete.json``. Any other exception marks it too and
+    propagates (``difftrack`` prints it in one line, or whole with
+    ``--debug``). After a run, ``after`` (the bench's plot) runs, the summary
+    is printed and the exit code is the run's outcome's.
+    """
+    try:
+        created = prepare_run_dir(out_dir)
+    except RunDirError as exc:
+        print(f"{command}: {exc}", file=sys.stderr)
+        return 2
+    expected: tuple[type[BaseException], ...] = (LinkError, OSError, can.CanError, *user_errors)
+    try:
+        result = go()
+    except RunInterrupted as exc:
+        mark_failed(out_dir, str(exc), created=created)
+        print(f"{command}: {exc}", file=sys.stderr)
+        return EXIT_CODES["operator"]
+    except ParameterError as exc:
+        mark_failed(out_dir, str(exc), created=created)
+        print_config_error(exc)
+        return 2
+    except expected as exc:
+        mark_failed(out_dir, describe_error(exc), created=created)
+        print(f"{command}: {describe_error(exc)}", file=sys.stderr)
+        return 2
+    except BaseException as exc:
+        mark_failed(out_dir, describe_error(exc), created=created)
+        raise
+    if after is not None:
+        after(result)
+    print(summary_table(result.report))
+    print(f"  outputs: {result.out_dir}/ ({', '.join(result.report['outputs'])})")
+    return result.exit_code
+
+
+def describe_error(exc: BaseException) -> str:
+    """One line for an error: its message, with its type when the message alone says too little."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    if isinstance(exc, (LinkError, ParameterError)) and text:
+        return text
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], None] | None = None) -> int:
-    """Run ``difftrack controller`` with parsed ``args``; the exit code.
+    """Run ``difftrack controller`` with parsed ``args``; the exit code (see :func:`run_in_dir`).
 
     ``after`` is called with the result before the summary is printed (the
     bench's CLI draws the plot there when ``--plot`` is given).
@@ -92,7 +151,6 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     from link.runtime.gcs import GcsBridge
     from link.runtime.operator import START_REQUEST, ScriptedOperator
     from link.runtime.parts import build_loop, load_reference
-    from link.runtime.report import summary_table
     from link.runtime.runner import Runner, RunnerOptions
     from link.runtime.scheduler import FixedRateScheduler
 
@@ -107,10 +165,10 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
         print_config_error(exc)
         return 2
     out_dir = args.out or default_out_dir()
-    gcs = None
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
+
+    def go() -> RunResult:
         port = BusDrives(args.bus, config.drives, config.robot, out_dir / "can.log")
+        gcs = None
         try:
             if args.mavlink is not None:
                 gcs = GcsBridge.open(config, loop, url=args.mavlink, tlog_path=out_dir / "telemetry.tlog")
@@ -125,15 +183,14 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
                                               ready_timeout_s=args.ready_timeout,
                                               max_duration_s=args.duration,
                                               end_at_reference_end=args.mavlink is None and args.duration is None))
-        result = runner.run()
-    except (LinkError, OSError) as exc:
-        print(f"difftrack controller: {exc}", file=sys.stderr)
-        return 2
-    if after is not None:
-        after(result)
-    print(summary_table(result.report))
-    print(f"  outputs: {result.out_dir}/ ({', '.join(result.report['outputs'])})")
-    return 0 if result.report["completed"] else 1
+        return runner.run()
+
+    return run_in_dir(out_dir, go, command="difftrack controller", after=after)
+
+
+def setup_logging() -> None:
+    """The runtime's messages (waits, warnings) on stderr, one line each."""
+    logging.basicConfig(level=logging.INFO, format="difftrack: %(message)s", stream=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -141,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="difftrack controller",
                                      description="The firmware loop alone on a bus, as deployed on a robot.")
     add_controller_arguments(parser)
+    setup_logging()
     return run_controller(parser.parse_args(argv))
 
 

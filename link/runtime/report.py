@@ -93,6 +93,26 @@ class CanSection(TypedDict):
     log_write_errors: int
 
 
+class RunStatus(TypedDict):
+    """What happened (:func:`link.runtime.runner.run_status`): one outcome, its reason, its exit code."""
+
+    outcome: str
+    reason: str
+    exit_code: int
+    #: Fraction of the reference's steps reached (the re-timed step with time scaling).
+    progress: float
+    tracked_steps: int
+    reference_steps: int
+
+
+class ReferenceSection(TypedDict):
+    """What the loop followed: the scenario's reference, or an uploaded mission."""
+
+    label: str
+    steps: int
+    mission: bool
+
+
 class RunReport(TypedDict):
     """Everything ``report.json`` holds, in the order it is written."""
 
@@ -106,13 +126,16 @@ class RunReport(TypedDict):
     bus: str | None
     seed: int | None
     completed: bool
+    status: RunStatus
+    reference: ReferenceSection
     tracking: TrackingSection | None
-    estimated_tracking: TrackingSection | None
+    estimated_tracking: TrackingSection
     commutation: CommutationSection
     limits: LimitsSection
     auto_start_s: float | None
     events: list[EventRecord]
     trace_rows: int
+    trace_write_errors: int
     can: NotRequired[CanSection]
     emulator: NotRequired[dict[str, Any]]
     faulty_bus: NotRequired[dict[str, Any]]
@@ -154,29 +177,51 @@ def read_report(path: Path) -> RunReport:
     return doc
 
 
+def _tracking_rows(tr: TrackingSection, tag: str) -> list[tuple[str, str]]:
+    return [
+        ("position error rms / max / final" + tag,
+         f"{tr['rms_position_error_m']:.4g} / {tr['max_position_error_m']:.4g} / {tr['final_position_error_m']:.4g} m"),
+        ("cross-track rms / max / final" + tag,
+         f"{tr['rms_cross_track_error_m']:.4g} / {tr['max_cross_track_error_m']:.4g} / "
+         f"{tr['final_cross_track_error_m']:.4g} m"),
+        ("heading error rms" + tag, f"{tr['rms_heading_error_rad']:.4g} rad"),
+    ]
+
+
+_OUTCOME_WORDS = {"completed": "completed", "failsafe": "stopped by a failsafe",
+                  "operator": "stopped by the operator", "duration": "stopped at the duration cap",
+                  "time_cap": "stopped at the run's time cap"}
+
+
+def status_line(status: RunStatus) -> str:
+    """``completed: the reference's end was reached; 100.0 % of 400 steps (exit 0)``."""
+    reason = status["reason"].removeprefix("failsafe: ")
+    return (f"{_OUTCOME_WORDS.get(status['outcome'], status['outcome'])}: {reason}; "
+            f"{100.0 * status['progress']:.1f} % of {status['reference_steps']} steps (exit {status['exit_code']})")
+
+
 def summary_table(report: RunReport) -> str:
-    """A short human summary of a report (printed at the end of a run)."""
-    tr = report["tracking"] or report["estimated_tracking"]
-    est = "" if report["tracking"] else " (estimated: odometry)"
+    """A short human summary of a report (printed at the end of a run).
+
+    With the truth (bench runs) both the true errors and the firmware's own
+    estimate are shown; without (a robot), the estimate alone, labelled.
+    """
     improvements = report["controller_improvements"]
     rows = [
-        ("scenario / controller", f"{report['scenario']} / {report['controller']}"
-                                  + (f" + {', '.join(improvements)}" if improvements else "")
-                                  + f", T = {report['period_s']} s"),
+        ("status", status_line(report["status"])),
+        ("reference / controller", f"{report['reference']['label']} / {report['controller']}"
+                                   + (f" + {', '.join(improvements)}" if improvements else "")
+                                   + f", T = {report['period_s']} s"),
         ("plant / clock", f"{report['plant']} / {report['clock']}"
                           + (f" on {report['bus']}" if report.get("bus") else "")),
-        ("steps tracked", f"{report['steps']}" + ("" if report["completed"] else "  (NOT completed)")),
+        ("steps tracked", f"{report['steps']}"),
     ]
-    if tr is not None:
-        rows += [
-            ("position error rms / max / final" + est,
-             f"{tr['rms_position_error_m']:.4g} / {tr['max_position_error_m']:.4g} / "
-             f"{tr['final_position_error_m']:.4g} m"),
-            ("cross-track rms / max / final" + est,
-             f"{tr['rms_cross_track_error_m']:.4g} / {tr['max_cross_track_error_m']:.4g} / "
-             f"{tr['final_cross_track_error_m']:.4g} m"),
-            ("heading error rms" + est, f"{tr['rms_heading_error_rad']:.4g} rad"),
-        ]
+    if report["steps"] == 0:
+        rows.append(("tracking errors", "nothing was tracked"))
+    else:
+        if report["tracking"] is not None:
+            rows += _tracking_rows(report["tracking"], "")
+        rows += _tracking_rows(report["estimated_tracking"], " (estimated: odometry)")
     com, lim = report["commutation"], report["limits"]
     rows += [
         ("law switches (full / comp steps)",
@@ -197,5 +242,7 @@ def summary_table(report: RunReport) -> str:
         rows.append(("drive watchdog trips", str(t["watchdog_trips"])))
     failsafes = [e for e in report["events"] if e["to"] in ("FAILSAFE", "ESTOP")]
     rows.append(("events (failsafes)", f"{len(report['events'])} ({len(failsafes)})"))
+    if report["trace_write_errors"]:
+        rows.append(("trace rows not written", str(report["trace_write_errors"])))
     width = max(len(r[0]) for r in rows)
     return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)

@@ -13,6 +13,8 @@ import csv
 import dataclasses
 import io
 import operator
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
@@ -22,9 +24,13 @@ from typing import TextIO
 class TraceRow:
     """One control cycle as the trace keeps it (the contract columns, in order).
 
-    The true pose and wheel speeds and the errors measured against them are
-    NaN where no truth exists (a robot); ``ref_k`` is -1 when nothing was
-    tracked.
+    The true pose and wheel speeds (``x1_m`` ... ``wheel_*_actual_radps``)
+    and the errors measured against them (``position_error_m``,
+    ``cross_track_error_m``) are NaN where no truth exists (a robot). The
+    ``*_est_m`` errors are the firmware's own, from its odometry estimate, and
+    ``wheel_*_reported_radps`` what the drives report (their encoder
+    velocity estimates): what a robot has. Errors are NaN when nothing was
+    tracked (``ref_k`` -1).
     """
 
     k: int
@@ -53,6 +59,10 @@ class TraceRow:
     saturated: bool
     state: str
     ref_k: int
+    position_error_est_m: float
+    cross_track_error_est_m: float
+    wheel_left_reported_radps: float
+    wheel_right_reported_radps: float
 
 
 #: The contract columns, in order (the CSV header).
@@ -95,6 +105,47 @@ class TraceWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+_INT_COLUMNS = frozenset(("k", "ref_k"))
+_TEXT_COLUMNS = frozenset(("law", "state"))
+
+
+def parse_row(cells: list[str]) -> TraceRow:
+    """A :class:`TraceRow` back from its CSV cells (floats round-trip exactly through ``repr``)."""
+    values: dict[str, object] = {}
+    for name, cell in zip(TRACE_COLUMNS, cells, strict=True):
+        if name in _INT_COLUMNS:
+            values[name] = int(cell)
+        elif name in _TEXT_COLUMNS:
+            values[name] = cell
+        elif name == "saturated":
+            values[name] = cell == "1"
+        else:
+            values[name] = float(cell)
+    return TraceRow(**values)  # type: ignore[arg-type]
+
+
+def fill_trace(path: Path, fill: Callable[[TraceRow], TraceRow]) -> int:
+    """Rewrite a streamed trace row by row through ``fill``, atomically (temporary file, rename).
+
+    For what is known only after the run (the truth recorded by an emulator
+    in another process). Memory stays bounded: one row at a time. Returns
+    the rows written.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    n = 0
+    with open(path, encoding="utf-8", newline="") as src, TraceWriter(tmp) as dst:
+        header = src.readline().rstrip("\n").split(",")
+        if tuple(header) != TRACE_COLUMNS:
+            raise ValueError(f"{path}: not a trace of this version (columns {header[:3]} ...)")
+        for line in src:
+            if line.endswith("\n"):  # a last line cut short (a kill) is dropped, not guessed
+                dst.write(fill(parse_row(line.rstrip("\n").split(","))))
+                n += 1
+    os.replace(tmp, path)
+    return n
 
 
 def read_trace(path: Path) -> list[dict[str, str]]:

@@ -52,7 +52,8 @@ def test_quick_bench_has_every_cell_with_every_figure(quick: tuple[dict, Path]) 
         assert "error" not in c, c
         for k in KEYS:
             assert k in c
-        assert c["completed"] and c["steps"] == round(5.0 / c["period_s"])
+        # A re-timed reference (time scaling) is driven to its end: at least the nominal steps.
+        assert c["completed"] and c["steps"] >= round(5.0 / c["period_s"])
         # The firmware's limiter bounds what is commanded, whatever was demanded.
         assert c["peak_wheel_speed_radps"] <= c["max_wheel_speed_radps"] + 1e-9
         assert c["peak_demanded_wheel_speed_radps"] >= c["peak_wheel_speed_radps"] - 1e-9
@@ -75,7 +76,7 @@ def test_quick_bench_shows_the_line_offset_kept_by_the_paper_and_removed_by_the_
     assert improved["settling_time_s"] is not None
     # The position error is against the reference the controller was given:
     # without time scaling its clock is time itself.
-    assert paper["clock_lag_s"] == 0.0
+    assert paper["clock_lag_s"] == pytest.approx(0.0, abs=1e-9)  # t_s and k T differ by rounding only
 
 
 def test_quick_bench_markdown_has_targets_tables_and_every_cell(quick: tuple[dict, Path]) -> None:

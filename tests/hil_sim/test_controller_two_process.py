@@ -43,9 +43,10 @@ def test_controller_tracks_the_emulator_in_another_process_and_plots_later(tmp_p
     report = json.loads((out / "report.json").read_text())
     assert (report["plant"], report["clock"], report["bus"], report["completed"]) == ("robot", "wall", bus, True)
     assert report["tracking"] is None
-    # 4 s at T = 0.05 s; the firmware's own estimate of its errors (no offset at the start here:
-    # the default 0.1 m lateral offset, so the max is that offset and the rms well below).
-    assert report["steps"] == 80
+    # 4 s at T = 0.05 s is 80 steps of the reference, driven to its end: time scaling slows its
+    # clock while the robot joins from the default 0.1 m lateral offset, so more cycles track it.
+    assert report["status"]["outcome"] == "completed" and report["status"]["progress"] == 1.0
+    assert report["status"]["reference_steps"] == 80 and report["steps"] >= 80
     est = report["estimated_tracking"]
     assert est["max_position_error_m"] < 0.15 and est["rms_cross_track_error_m"] < 0.05
     assert report["can"]["frames_rejected"] == 0 and report["can"]["frames_tx"] > 0

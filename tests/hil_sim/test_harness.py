@@ -51,9 +51,14 @@ def test_run_cli_ideal_sim_writes_report_and_trace_with_contract_names(tmp_path:
         rows = list(csv.DictReader(fh))
     assert tuple(rows[0].keys())[:len(CONTRACT_COLUMNS)] == CONTRACT_COLUMNS
     assert tuple(rows[0].keys()) == TRACE_COLUMNS
-    # One row per cycle, k = 0, 1, 2, ... with no gap; 3 s at T = 0.05 s is 60 steps.
+    # One row per cycle, k = 0, 1, 2, ... with no gap; 3 s at T = 0.05 s is 60 steps of the
+    # reference, driven to their end (time scaling slows the clock while the robot joins from
+    # the 0.1 m offset: more cycles than steps), each tracked cycle a row with ref_k >= 0.
     assert [int(r["k"]) for r in rows] == list(range(len(rows)))
-    assert report["steps"] == 60
+    assert report["status"] == {"outcome": "completed", "reason": "the reference's end was reached",
+                                "exit_code": 0, "progress": 1.0, "tracked_steps": report["steps"],
+                                "reference_steps": 60}
+    assert report["steps"] == sum(int(r["ref_k"]) >= 0 for r in rows) >= 60
 
 
 @pytest.mark.parametrize("kind", ["circle", "figure8"])

@@ -1,10 +1,14 @@
 """Lockstep traces pinned by hash: a refactor that changes a bit of any row fails here.
 
 The hashes are of ``trace.csv`` as written by the main job in lockstep
-(realistic plant: the emulator on the virtual bus) before the runtime moved
-to ``link/runtime/``, for the default figure-eight and for the waypoint
-square; the same runs afterwards must write the same bytes. A deliberate
-change of behaviour updates them in the same commit, saying why.
+(realistic plant: the emulator on the virtual bus) for the default
+figure-eight and for the waypoint square; the same runs must keep writing the
+same bytes. A deliberate change of behaviour updates them in the same commit,
+saying why. History: pinned when the runtime moved to ``link/runtime/`` (the
+move changed no byte); updated once when every run began to show the
+firmware's own view (four more columns: the estimated errors and the drives'
+reported wheel speeds) and a re-timed reference was driven to its end instead
+of stopping on time (the first 402 rows' contract columns are unchanged).
 
 They hold for this platform's floating point (x86-64, CPython's ``math`` on
 glibc): a lockstep run is bit-for-bit repeatable on one machine, not across
@@ -22,9 +26,9 @@ from hil_sim.config import load_config
 from hil_sim.harness import RunOptions, run
 
 PINNED = {
-    "figure8 (defaults)": ([], "a9e66965b7894d921145df012f0071b78fb6cee1cc38e02fa0d8c9fc0d5eead1"),
+    "figure8 (defaults)": ([], "e9ec8ad33d8a92eac299e98016861b2ff8da6599b8c92c23574da23198e3ffdd"),
     "waypoints": (["scenario.kind=waypoints"],
-                  "2d9deb8ae48450f93f64b9a9d61290516d6e9bdf4776f8e64f941451cdd3dc4f"),
+                  "5667fe44a1710b1a472b4a430cbab789a473058ae91e5bed90c6d35bf7369114"),
 }
 
 
