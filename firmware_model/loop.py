@@ -451,26 +451,49 @@ class FirmwareLoop:
         """A mission was uploaded (and not cleared)."""
         return self.mission is not None
 
-    def set_mission(self, waypoints: tuple[tuple[float, float], ...]) -> str | None:
-        """Follow ``waypoints`` in AUTO from the robot's position; ``()`` clears.
+    def plan_mission(self, waypoints: tuple[tuple[float, float], ...]) -> Mission | str:
+        """The mission through ``waypoints`` from the robot's position now, or why it cannot be built.
 
-        Returns the reason when the mission cannot be built (the previous
-        reference is kept), else ``None``. In AUTO the new path starts at once.
+        Pure and possibly slow (its cost grows with the mission's length): a
+        caller with a deadline runs it off the cycle (see
+        :class:`link.runtime.planner.MissionPlanner`) and hands the result to
+        :meth:`install_mission` between two cycles.
         """
-        if not waypoints:
-            self.mission = None
-            return None
         x1, x2, _ = self.odometry.pose
         try:
-            mission = mission_reference((x1, x2), waypoints, speed_mps=self.cruise_speed_mps,
-                                        corner_radius_m=self.corner_radius_m, period_s=self.period_s)
+            return mission_reference((x1, x2), waypoints, speed_mps=self.cruise_speed_mps,
+                                     corner_radius_m=self.corner_radius_m, period_s=self.period_s)
         except FirmwareModelError as exc:
             return str(exc)
+
+    def install_mission(self, mission: Mission | None) -> None:
+        """Follow ``mission`` in AUTO (``None`` clears it); cheap, between two cycles.
+
+        In AUTO the new path starts at once, at its step 0 (from where the
+        robot is: a path planned a moment ago is joined like any other).
+        """
+        if mission is None:
+            self.mission = None
+            return
         self.mission = mission
         self.reference = mission.reference
         self.reference_done = False
         self._prev_state = State.DISARMED
         self._restart_path = True  # the next AUTO cycle starts the path at step 0
+
+    def set_mission(self, waypoints: tuple[tuple[float, float], ...]) -> str | None:
+        """Plan and install at once (:meth:`plan_mission`, :meth:`install_mission`); ``()`` clears.
+
+        Returns the reason when the mission cannot be built (the previous
+        reference is kept), else ``None``.
+        """
+        if not waypoints:
+            self.install_mission(None)
+            return None
+        mission = self.plan_mission(waypoints)
+        if isinstance(mission, str):
+            return mission
+        self.install_mission(mission)
         return None
 
     def restart_mission(self) -> str | None:

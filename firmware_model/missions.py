@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from firmware_model.errors import ParameterError
 from firmware_model.params import ScenarioConfig
-from firmware_model.reference import Reference, build_reference
+from firmware_model.reference import MAX_REFERENCE_STEPS, Reference, build_reference
 from firmware_model.reference_paths import waypoint_path
 
 #: Points closer than this to the previous one are dropped (m).
@@ -78,9 +78,12 @@ def mission_reference(start_xy: tuple[float, float], waypoints: Sequence[tuple[f
     if not (speed_mps > 0.0 and period_s > 0.0):
         raise ParameterError([("mission", "speed and period must be > 0")])
     pts: list[tuple[float, float]] = [(float(start_xy[0]), float(start_xy[1]))]
+    #: For each waypoint, the index of the point kept for it (0: the start).
+    kept: list[int] = []
     for p in wps:
         if math.hypot(p[0] - pts[-1][0], p[1] - pts[-1][1]) > MIN_SPACING_M:
             pts.append(p)
+        kept.append(len(pts) - 1)
     if len(pts) < 2:
         pts.append((pts[0][0] + MIN_SPACING_M * 10, pts[0][1]))  # already there: a stub to hold on
     radius = corner_radius_m
@@ -93,19 +96,39 @@ def mission_reference(start_xy: tuple[float, float], waypoints: Sequence[tuple[f
                 raise
             radius = max(0.01, radius / 2.0)
     duration = max(path.length_m / speed_mps, period_s)
+    steps = duration / period_s
+    if not steps <= MAX_REFERENCE_STEPS:
+        raise ParameterError([("mission", f"{path.length_m:.6g} m at {speed_mps:g} m/s is {steps:.3g} steps of "
+                                          f"{period_s:g} s, above the {MAX_REFERENCE_STEPS} a reference may have")])
     scenario = ScenarioConfig(kind="waypoints", duration_s=duration, speed_mps=speed_mps,
                               waypoints=tuple(pts), corner_radius_m=radius,
                               initial_offset_x1_m=0.0, initial_offset_x2_m=0.0)
     ref = build_reference(scenario, period_s)
-    closest: list[int] = []
+    near_s = [0.0, *path.waypoint_arclengths_m]  # arc length nearest each kept point
+    return Mission(ref, wps, tuple(_closest_steps(ref, [near_s[min(i, len(near_s) - 1)] for i in kept], wps,
+                                                  speed_mps * period_s, radius)))
+
+
+def _closest_steps(ref: Reference, near_s: Sequence[float], wps: Sequence[tuple[float, float]],
+                   step_m: float, radius_m: float) -> list[int]:
+    """For each waypoint, the reference step closest to it, in time linear in the waypoints.
+
+    The path's point nearest a waypoint is known from its geometry (the
+    middle of the corner's blend, :attr:`CurvaturePath.waypoint_arclengths_m`:
+    ``near_s``); only the steps within a blend's length of it are searched, so
+    the cost does not grow with the mission's length. Steps never go back.
+    """
+    window = int(math.ceil(2.0 * math.pi * radius_m / step_m)) + 2
+    out: list[int] = []
     k_lo = 0
-    for wx, wy in wps:
+    for (wx, wy), s in zip(wps, near_s, strict=True):
+        guess = round(s / step_m)
         best_k, best_d = k_lo, math.inf
-        for k in range(k_lo, ref.n_steps + 1):
+        for k in range(max(k_lo, guess - window), min(ref.n_steps, max(k_lo, guess + window)) + 1):
             x, y, _ = ref.pose(k)
             d = math.hypot(x - wx, y - wy)
             if d < best_d:
                 best_k, best_d = k, d
-        closest.append(best_k)
+        out.append(best_k)
         k_lo = best_k
-    return Mission(ref, wps, tuple(closest))
+    return out

@@ -56,6 +56,10 @@ K_AFTER_END = 4
 XTE_WINDOW = 200
 _TWO_PI = 2.0 * math.pi
 
+#: The most steps a reference may have: bounds a run's time and memory up front (at T = 0.05 s
+#: 2.8 hours; at 1 ms, 200 s). A longer scenario or mission is refused with a clear error.
+MAX_REFERENCE_STEPS = 200_000
+
 Pose = tuple[float, float, float]
 
 
@@ -353,7 +357,12 @@ def build_reference(scenario: ScenarioConfig, period_s: float, *,
     """
     if not (math.isfinite(period_s) and period_s > 0.0):
         raise ParameterError([("controller.period_s", f"must be > 0, got {period_s!r}")])
-    n_steps = max(1, round(scenario.duration_s / period_s))
+    steps = scenario.duration_s / period_s
+    if not steps <= MAX_REFERENCE_STEPS:
+        raise ParameterError([("scenario.duration_s", f"{scenario.duration_s:g} s at a period of {period_s:g} s is "
+                               f"{steps:.3g} steps, above the {MAX_REFERENCE_STEPS} a reference may have "
+                               "(a shorter duration or a longer period)")])
+    n_steps = max(1, round(steps))
     v = scenario.speed_mps
     natural: float | None = None
     unwrap = False

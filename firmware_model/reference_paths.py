@@ -71,6 +71,10 @@ class CurvaturePath:
         self._end: Pose = (x0, y0, th0)
         self._k_end = 0.0
         self.length_m = 0.0
+        #: Arc length of the point nearest each waypoint after the first (the middle of its
+        #: corner's blend, the vertex of a straight-through corner, the end for the last):
+        #: set by :func:`waypoint_path`.
+        self.waypoint_arclengths_m: list[float] = []
 
     def add(self, length_m: float, k_start: float, k_end: float) -> None:
         """Append a piece whose curvature goes linearly from ``k_start`` to ``k_end``."""
@@ -166,7 +170,11 @@ def waypoint_path(waypoints: Sequence[Sequence[float]], corner_radius_m: float,
                                    f"{tangents[i] + tangents[i + 1]:.6g} m)")])
         path.add(straight, 0.0, 0.0)
         if i + 1 < len(heads) and tangents[i + 1] > 0.0:
+            s0 = path.length_m
             _blend(path, alphas[i + 1], corner_radius_m)
+            path.waypoint_arclengths_m.append(0.5 * (s0 + path.length_m))  # the blend is symmetric
+        else:
+            path.waypoint_arclengths_m.append(path.length_m)
     return path
 
 

@@ -75,6 +75,7 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     emu.add_argument("--truth", type=Path, default=None, metavar="FILE", help="write the true pose (CSV)")
     emu.add_argument("--summary", type=Path, default=None, metavar="FILE", help="write counters (JSON)")
     emu.add_argument("--ready", type=Path, default=None, help=argparse.SUPPRESS)
+    emu.add_argument("--exit-with-parent", action="store_true", help=argparse.SUPPRESS)
     add_config_args(emu)
 
     ctl = sub.add_parser("controller", help="run the firmware loop alone on a bus, as deployed on a robot")
@@ -184,6 +185,7 @@ def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
         try:
             summary = run_emulator(config, args.bus, duration_s=args.duration, log_path=args.log,
                                    truth_path=args.truth, summary_path=args.summary, ready_path=args.ready,
+                                   exit_with_parent=args.exit_with_parent,
                                    on_ready=lambda text: print(f"difftrack emulator: {text}", file=sys.stderr,
                                                                flush=True))
         except Exception as exc:  # noqa: BLE001 - a bus that cannot be opened, said plainly

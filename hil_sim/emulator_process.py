@@ -20,6 +20,7 @@ handshake for harnesses).
 from __future__ import annotations
 
 import json
+import os
 import signal
 import threading
 import time
@@ -39,11 +40,15 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
                  log_path: Path | None = None, truth_path: Path | None = None,
                  summary_path: Path | None = None, ready_path: Path | None = None,
                  on_ready: Callable[[str], None] | None = None,
-                 stop_event: threading.Event | None = None) -> dict[str, object]:
+                 stop_event: threading.Event | None = None,
+                 exit_with_parent: bool = False) -> dict[str, object]:
     """Run the emulator on ``bus_spec`` in wall time; see the module docstring.
 
     The robot starts at the scenario's start pose (the reference's first pose
-    plus the configured offsets), as the in-process runs do.
+    plus the configured offsets), as the in-process runs do. With
+    ``exit_with_parent`` it stops (writing its outputs) when the process that
+    started it is gone, so a killed ``difftrack run --bus udp`` leaves no
+    emulator on the bus.
     """
     from hil_sim.config import RunConfig
     from link.runtime.parts import load_reference
@@ -51,6 +56,8 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
     assert isinstance(config, RunConfig)
     start = initial_pose(config.scenario, load_reference(config))
     stop = stop_event if stop_event is not None else threading.Event()
+    if exit_with_parent:
+        _stop_when_orphaned(stop)
     previous: dict[int, object] = {}
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -110,3 +117,17 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
     if summary_path is not None:
         Path(summary_path).write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
     return summary
+
+
+def _stop_when_orphaned(stop: threading.Event, poll_s: float = 0.2) -> threading.Thread:
+    """Set ``stop`` once this process's parent has gone (it is re-parented: the parent pid changes)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while not stop.wait(poll_s):
+            if os.getppid() != parent:
+                stop.set()
+
+    thread = threading.Thread(target=watch, name="parent-watch", daemon=True)
+    thread.start()
+    return thread

@@ -288,7 +288,7 @@ class ProcessEmulatedPlant:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "hil_sim.cli", "emulator", "--bus", bus_spec, "--config", str(cfg_path),
              "--log", str(out_dir / "emulator.log"), "--truth", str(self._truth_path),
-             "--summary", str(self._summary_path), "--ready", str(self._ready)],
+             "--summary", str(self._summary_path), "--ready", str(self._ready), "--exit-with-parent"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._stderr)
         self._faults = FaultInjection(config, clock, wrap_bus)
         try:
