@@ -451,15 +451,18 @@ class FirmwareLoop:
         """A mission was uploaded (and not cleared)."""
         return self.mission is not None
 
-    def plan_mission(self, waypoints: tuple[tuple[float, float], ...]) -> Mission | str:
-        """The mission through ``waypoints`` from the robot's position now, or why it cannot be built.
+    def plan_mission(self, waypoints: tuple[tuple[float, float], ...], *,
+                     start_xy: tuple[float, float] | None = None) -> Mission | str:
+        """The mission through ``waypoints`` from ``start_xy`` (default: the robot's position now),
+        or why it cannot be built.
 
-        Pure and possibly slow (its cost grows with the mission's length): a
-        caller with a deadline runs it off the cycle (see
+        Possibly slow (its cost grows with the mission's length) and reading
+        nothing that a cycle changes once ``start_xy`` is given: a caller with
+        a deadline takes the pose between two cycles, plans off the cycle (see
         :class:`link.runtime.planner.MissionPlanner`) and hands the result to
         :meth:`install_mission` between two cycles.
         """
-        x1, x2, _ = self.odometry.pose
+        x1, x2 = start_xy if start_xy is not None else self.odometry.pose[:2]
         try:
             return mission_reference((x1, x2), waypoints, speed_mps=self.cruise_speed_mps,
                                      corner_radius_m=self.corner_radius_m, period_s=self.period_s)

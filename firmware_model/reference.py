@@ -271,10 +271,11 @@ def parse_pose_csv(text: str, *, key: str = "scenario.csv_path") -> PoseTable:
                     raise ParameterError([(key, f"line {lineno}: header needs x, y, theta "
                                            f"(and optionally t), each once: {line!r}")]) from None
                 continue
-        width = len(cols) if cols is not None else len(fields)
+        # Without a header the first data row fixes the width for all (3: x,y,theta; 4: t,x,y,theta).
+        width = len(cols) if cols is not None else (len(rows[0]) if rows else len(fields))
         if len(fields) != width or width not in (3, 4):
-            raise ParameterError([(key, f"line {lineno}: expected {'3 or 4' if cols is None else width}"
-                                   f" fields, got {len(fields)}")])
+            expected = "3 or 4" if cols is None and not rows else str(width)
+            raise ParameterError([(key, f"line {lineno}: expected {expected} fields, got {len(fields)}")])
         try:
             vals = [float(f) for f in fields]
         except ValueError:

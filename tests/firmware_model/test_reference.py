@@ -173,7 +173,7 @@ def test_csv_parser_formats() -> None:
 
 
 @pytest.mark.parametrize("text, fragment", [
-    ("0,0,0\n1,1\n", "line 2: expected 3 or 4 fields"),
+    ("0,0,0\n1,1\n", "line 2: expected 3 fields, got 2"),
     ("t,x,y,theta\n0,0,0,0\n0,1,0,0\n", "increase strictly"),
     ("0,0,0\n", "at least two"),
     ("x,y,speed\n0,0,0\n1,0,0\n", "line 1: unknown column"),
@@ -257,3 +257,13 @@ def test_every_kind_builds_with_continuous_heading(kind: str) -> None:
     ref = build(kind, duration_s=30.0)
     assert max(abs(b - a) for a, b in zip(ref.thd, ref.thd[1:], strict=False)) < 0.1
     assert ref.kind == kind and ref.n_steps == 600
+
+
+@pytest.mark.parametrize("text, line", [("0,0,0,0\n1,1,0,0\n2,2,0\n", 3),   # 4 then 3 fields: once an IndexError
+                                        ("0,0,0\n1,0,0\n2,0,0,0\n", 3)])    # 3 then 4: once silently misread
+def test_csv_rows_without_header_must_all_have_the_first_rows_width(text: str, line: int) -> None:
+    from firmware_model.reference import parse_pose_csv
+
+    with pytest.raises(ParameterError) as info:
+        parse_pose_csv(text)
+    assert f"line {line}: expected" in info.value.violations[0][1]

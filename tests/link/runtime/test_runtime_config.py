@@ -52,3 +52,22 @@ def test_the_benchs_configuration_is_the_robots_plus_its_own_sections() -> None:
     # The robot's sections are the same values either way.
     robot = load_config()
     assert all(getattr(robot, name) == getattr(load_bench(), name) for name in RUNTIME_SECTIONS)
+
+
+@pytest.mark.parametrize("text", ["line\nbreak", 'a "quote"', "back\\slash", "tab\tand\x7fdel", "é€😀", ""])
+def test_a_dumped_string_reads_back_as_the_same_string(text: str) -> None:
+    # A newline in a value (a csv path, a url) once made invalid TOML.
+    import dataclasses
+
+    cfg = dataclasses.replace(RuntimeConfig(), scenario=dataclasses.replace(RuntimeConfig().scenario, csv_path=text))
+    assert tomllib.loads(dump_toml(cfg))["scenario"]["csv_path"] == text
+
+
+def test_a_csv_that_is_not_utf8_is_refused_naming_the_key(tmp_path: Path) -> None:
+    from link.runtime.parts import load_reference
+
+    path = tmp_path / "path.csv"
+    path.write_bytes(b"x,y,theta\n0,0,0\n1,0,\xff\n")
+    with pytest.raises(ParameterError) as info:
+        load_reference(load_config(None, ["scenario.kind=csv", f"scenario.csv_path={str(path)!r}".replace("'", '"')]))
+    assert info.value.violations[0][0] == "scenario.csv_path" and "not UTF-8" in info.value.violations[0][1]
