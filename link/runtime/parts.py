@@ -28,9 +28,11 @@ def load_reference(config: RuntimeConfig) -> Reference:
         try:
             text = Path(sc.csv_path).read_text(encoding="utf-8")
         except OSError as exc:
-            raise ParameterError([("scenario.csv_path", f"cannot read {sc.csv_path!r}: {exc.strerror or exc}")]) from exc
+            why = f"cannot read {sc.csv_path!r}: {exc.strerror or exc}"
+            raise ParameterError([("scenario.csv_path", why)]) from exc
         except UnicodeDecodeError as exc:
-            raise ParameterError([("scenario.csv_path", f"{sc.csv_path!r} is not UTF-8 text (byte {exc.start})")]) from exc
+            why = f"{sc.csv_path!r} is not UTF-8 text (byte {exc.start})"
+            raise ParameterError([("scenario.csv_path", why)]) from exc
     return build_reference(sc, config.controller.period_s, csv_text=text)
 
 
