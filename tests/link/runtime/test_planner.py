@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import random
 import sys
 import time
 
@@ -18,8 +17,8 @@ def _loop():  # type: ignore[no-untyped-def]
 
 
 def _long_mission() -> tuple[tuple[float, float], ...]:
-    rng = random.Random(1)
-    return tuple((rng.uniform(-12, 12), rng.uniform(-12, 12)) for _ in range(40))
+    # A zigzag of 40 legs of about 10 m: 400 m, over 100,000 steps at 0.3 m/s and T = 0.01 s.
+    return tuple((2.0 * i, 10.0 if i % 2 else -10.0) for i in range(1, 41))
 
 
 def test_a_long_mission_is_planned_in_the_background_and_handed_over_once() -> None:
