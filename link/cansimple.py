@@ -34,7 +34,10 @@ Typed encoders (struct-packed, checked against cantools in the tests)
     ``set_input_vel(node_id, vel_turns_per_s, torque_ff_nm=0.0)`` (the hot path),
     ``set_limits(node_id, vel_limit_turns_per_s, current_limit_a)``,
     ``clear_errors(node_id, *, identify=False)`` (0.6: 1-byte payload; 0.5.6: none),
-    ``estop(node_id)``, ``request(node_id, cmd)`` (RTR, DLC = reply length);
+    ``estop(node_id)``, ``request(node_id, cmd)`` (RTR, DLC = reply length),
+    ``set_input_pos(node_id, pos_turns, vel_ff_turns_per_s=0.0, torque_ff_nm=0.0)``,
+    ``reboot(node_id, action=0)`` (0.6: the action byte; 0.5.6: no payload, action 0 only);
+    RxSdo/TxSdo frames are built by :mod:`link.sdo`;
     drive->host: ``heartbeat(node_id, axis_error, axis_state, *, ...)``,
     ``encoder_estimates(node_id, pos_turns, vel_turns_per_s)`` (hot path),
     ``bus_voltage_current(node_id, bus_voltage_v, bus_current_a)``.
@@ -53,7 +56,19 @@ Field names per message (snake_case)
     controller_error_flag, trajectory_done_flag; Get_Encoder_Estimates:
     pos_estimate, vel_estimate; Get_Bus_Voltage_Current: bus_voltage,
     bus_current; Get_Error (0.6): active_errors, disarm_reason; Get_Motor_Error
-    (0.5.6): motor_error (64 bit); Get_Version (0.6): protocol_version,
+    (0.5.6): motor_error (64 bit); Get_Encoder_Error / Get_Controller_Error
+    (0.5.6): encoder_error / controller_error; Get_Iq: iq_setpoint,
+    iq_measured; Get_Temperature (0.6): fet_temperature, motor_temperature;
+    Get_Torques (0.6): torque_target, torque_estimate; Get_Powers (0.6):
+    electrical_power, mechanical_power; RxSdo (0.6): opcode, endpoint_id,
+    reserved, value (the endpoint's bytes as a u32); TxSdo (0.6): reserved0,
+    endpoint_id, reserved1, value; Set_Input_Pos: input_pos, vel_ff,
+    torque_ff (the feed-forwards in steps of 0.001); Set_Input_Torque:
+    input_torque; Set_Traj_Vel_Limit: traj_vel_limit; Set_Traj_Accel_Limits:
+    traj_accel_limit, traj_decel_limit; Set_Traj_Inertia: traj_inertia;
+    Set_Pos_Gain: pos_gain; Set_Vel_Gains: vel_gain, vel_integrator_gain;
+    Set_Absolute_Position (0.6): position (turns); Set_Linear_Count (0.5.6):
+    position (counts); Reboot (0.6): action; Get_Version (0.6): protocol_version,
     hw_version_major/_minor/_variant, fw_version_major/_minor/_revision,
     fw_version_unreleased; Set_Axis_State: axis_requested_state;
     Set_Controller_Mode: control_mode, input_mode; Set_Input_Vel: input_vel,
@@ -105,20 +120,50 @@ class Cmd(StrEnum):
     ESTOP = "Estop"                                # 0x02
     GET_ERROR = "Get_Error"                        # 0x03, 0.6
     GET_MOTOR_ERROR = "Get_Motor_Error"            # 0x03, 0.5.6
+    RX_SDO = "RxSdo"                               # 0x04, 0.6
+    GET_ENCODER_ERROR = "Get_Encoder_Error"        # 0x04, 0.5.6
+    TX_SDO = "TxSdo"                               # 0x05, 0.6
     SET_AXIS_STATE = "Set_Axis_State"              # 0x07
     GET_ENCODER_ESTIMATES = "Get_Encoder_Estimates"  # 0x09
     SET_CONTROLLER_MODE = "Set_Controller_Mode"    # 0x0B
+    SET_INPUT_POS = "Set_Input_Pos"                # 0x0C
     SET_INPUT_VEL = "Set_Input_Vel"                # 0x0D
+    SET_INPUT_TORQUE = "Set_Input_Torque"          # 0x0E
     SET_LIMITS = "Set_Limits"                      # 0x0F
+    SET_TRAJ_VEL_LIMIT = "Set_Traj_Vel_Limit"      # 0x11
+    SET_TRAJ_ACCEL_LIMITS = "Set_Traj_Accel_Limits"  # 0x12
+    SET_TRAJ_INERTIA = "Set_Traj_Inertia"          # 0x13
+    GET_IQ = "Get_Iq"                              # 0x14
+    GET_TEMPERATURE = "Get_Temperature"            # 0x15, 0.6
+    REBOOT = "Reboot"                              # 0x16 (0.6: action byte; 0.5.6: no payload)
     GET_BUS_VOLTAGE_CURRENT = "Get_Bus_Voltage_Current"  # 0x17
     CLEAR_ERRORS = "Clear_Errors"                  # 0x18
+    SET_ABSOLUTE_POSITION = "Set_Absolute_Position"  # 0x19, 0.6
+    SET_LINEAR_COUNT = "Set_Linear_Count"          # 0x19, 0.5.6
+    SET_POS_GAIN = "Set_Pos_Gain"                  # 0x1A
+    SET_VEL_GAINS = "Set_Vel_Gains"                # 0x1B
+    GET_TORQUES = "Get_Torques"                    # 0x1C, 0.6
+    GET_POWERS = "Get_Powers"                      # 0x1D, 0.6
+    GET_CONTROLLER_ERROR = "Get_Controller_Error"  # 0x1D, 0.5.6
 
 
 CMD_IDS: Final[Mapping[Cmd, int]] = MappingProxyType({
     Cmd.GET_VERSION: 0x00, Cmd.HEARTBEAT: 0x01, Cmd.ESTOP: 0x02, Cmd.GET_ERROR: 0x03,
-    Cmd.GET_MOTOR_ERROR: 0x03, Cmd.SET_AXIS_STATE: 0x07, Cmd.GET_ENCODER_ESTIMATES: 0x09,
-    Cmd.SET_CONTROLLER_MODE: 0x0B, Cmd.SET_INPUT_VEL: 0x0D, Cmd.SET_LIMITS: 0x0F,
-    Cmd.GET_BUS_VOLTAGE_CURRENT: 0x17, Cmd.CLEAR_ERRORS: 0x18,
+    Cmd.GET_MOTOR_ERROR: 0x03, Cmd.RX_SDO: 0x04, Cmd.GET_ENCODER_ERROR: 0x04, Cmd.TX_SDO: 0x05,
+    Cmd.SET_AXIS_STATE: 0x07, Cmd.GET_ENCODER_ESTIMATES: 0x09, Cmd.SET_CONTROLLER_MODE: 0x0B,
+    Cmd.SET_INPUT_POS: 0x0C, Cmd.SET_INPUT_VEL: 0x0D, Cmd.SET_INPUT_TORQUE: 0x0E, Cmd.SET_LIMITS: 0x0F,
+    Cmd.SET_TRAJ_VEL_LIMIT: 0x11, Cmd.SET_TRAJ_ACCEL_LIMITS: 0x12, Cmd.SET_TRAJ_INERTIA: 0x13,
+    Cmd.GET_IQ: 0x14, Cmd.GET_TEMPERATURE: 0x15, Cmd.REBOOT: 0x16, Cmd.GET_BUS_VOLTAGE_CURRENT: 0x17,
+    Cmd.CLEAR_ERRORS: 0x18, Cmd.SET_ABSOLUTE_POSITION: 0x19, Cmd.SET_LINEAR_COUNT: 0x19,
+    Cmd.SET_POS_GAIN: 0x1A, Cmd.SET_VEL_GAINS: 0x1B, Cmd.GET_TORQUES: 0x1C, Cmd.GET_POWERS: 0x1D,
+    Cmd.GET_CONTROLLER_ERROR: 0x1D,
+})
+
+#: Host commands that move a wheel or change how it is driven: received from another host
+#: on our node ids, they mean a second master on the bus (see :mod:`link.drives`).
+MOTION_COMMANDS: Final = frozenset({
+    Cmd.SET_AXIS_STATE, Cmd.SET_CONTROLLER_MODE, Cmd.SET_INPUT_POS, Cmd.SET_INPUT_VEL,
+    Cmd.SET_INPUT_TORQUE, Cmd.SET_LIMITS, Cmd.SET_ABSOLUTE_POSITION, Cmd.SET_LINEAR_COUNT,
 })
 
 
@@ -232,8 +277,9 @@ class ODriveError06(IntFlag):
     CALIBRATION_ERROR = 0x40000000
 
 
-#: Drive->host messages that do not answer a request (the heartbeat is cyclic only).
-_NOT_REQUESTABLE: Final = frozenset({Cmd.HEARTBEAT})
+#: Drive->host messages that do not answer an RTR request (the heartbeat is cyclic only;
+#: TxSdo answers an RxSdo).
+_NOT_REQUESTABLE: Final = frozenset({Cmd.HEARTBEAT, Cmd.TX_SDO})
 
 _EMPTY: Final[Mapping[str, int | float]] = MappingProxyType({})
 
@@ -283,7 +329,7 @@ class _Entry:
     requestable: bool
     message: DbcMessage
     names: tuple[tuple[str, str], ...]  # (dbc name, snake name)
-    floats: frozenset[str]  # snake names of float32 signals
+    floats: frozenset[str]  # snake names of real-valued signals (float32, scaled integers)
     choices: Mapping[str, frozenset[int]]  # enumerations: legal set
     ranges: Mapping[str, tuple[float, float]]  # enforced [min, max]
     fast: struct.Struct | None = None  # whole-payload layout when every signal is byte-aligned
@@ -298,7 +344,8 @@ def _build_entry(msg: DbcMessage) -> _Entry:
                         f"{node_id << 5 | CMD_IDS[cmd]:#x}")
     host_to_drive = list(msg.senders) == ["Master"]
     names = tuple((s.name, s.name.lower()) for s in msg.signals)
-    floats = frozenset(s.name.lower() for s in msg.signals if s.is_float)
+    # Real-valued fields: float32, and scaled integers (Set_Input_Pos's feed-forwards in 0.001).
+    floats = frozenset(s.name.lower() for s in msg.signals if s.is_float or s.scale != 1)
     choices: dict[str, frozenset[int]] = {}
     ranges: dict[str, tuple[float, float]] = {}
     for s in msg.signals:
@@ -569,6 +616,21 @@ class Codec:
         """Estop (0x02), no payload."""
         return can.Message(arbitration_id=self._node(node_id) | 0x02, data=b"",
                            is_extended_id=False)
+
+    def set_input_pos(self, node_id: int, pos_turns: float, vel_ff_turns_per_s: float = 0.0,
+                      torque_ff_nm: float = 0.0) -> can.Message:
+        """Set_Input_Pos (0x0C): position setpoint, feed-forwards in steps of 0.001."""
+        return self.encode(node_id, Cmd.SET_INPUT_POS, {
+            "input_pos": pos_turns, "vel_ff": vel_ff_turns_per_s, "torque_ff": torque_ff_nm})
+
+    def reboot(self, node_id: int, action: int = 0) -> can.Message:
+        """Reboot (0x16). 0.6: ``action`` 0 reboot, 1 save_configuration, 2
+        erase_configuration, 3 enter DFU; 0.5.6 has no payload (action 0 only)."""
+        if self.dlc(Cmd.REBOOT) == 0:
+            if action != 0:
+                raise EncodeError(f"Reboot has no action byte in {self.profile}")
+            return self.encode(node_id, Cmd.REBOOT, {})
+        return self.encode(node_id, Cmd.REBOOT, {"action": action})
 
     # ---------------------------------------------------- typed, drive -> host
     def encoder_estimates(self, node_id: int, pos_turns: float,

@@ -68,7 +68,8 @@ F32_MAX = "3.4028235E+38"
 
 @dataclass(frozen=True, slots=True)
 class SignalDef:
-    """One signal: little-endian, ``kind`` is ``"uint"`` or ``"float"`` (f32)."""
+    """One signal: little-endian, ``kind`` is ``"uint"``, ``"int"`` (signed) or ``"float"`` (f32);
+    the physical value is ``raw * scale``."""
 
     name: str
     start: int
@@ -78,6 +79,7 @@ class SignalDef:
     minimum: str = "0"
     maximum: str = "0"
     choices: dict[int, str] | None = None
+    scale: str = "1"
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,6 +115,21 @@ def _flag(name: str, start: int) -> SignalDef:
     return SignalDef(name, start, 1, minimum="0", maximum="1")
 
 
+def _u16(name: str, start: int) -> SignalDef:
+    return SignalDef(name, start, 16, minimum="0", maximum="65535")
+
+
+def _i16_milli(name: str, start: int, unit: str) -> SignalDef:
+    """A signed 16-bit field in thousandths (Set_Input_Pos feed-forwards: -32.768..32.767)."""
+    return SignalDef(name, start, 16, "int", unit, "-32.768", "32.767", scale="0.001")
+
+
+REBOOT_ACTIONS: dict[int, str] = {
+    0: "reboot", 1: "save_configuration", 2: "erase_configuration", 3: "enter_dfu_mode",
+}
+SDO_OPCODES: dict[int, str] = {0: "READ", 1: "WRITE"}
+
+
 def _common(axis_states: dict[int, str]) -> list[MessageDef]:
     """Messages with the same id and layout in both profiles."""
     return [
@@ -124,13 +141,28 @@ def _common(axis_states: dict[int, str]) -> list[MessageDef]:
                    cycle_time_ms=10),
         MessageDef(0x0B, "Set_Controller_Mode", 8, "host",
                    (_u32("Control_Mode", 0, CONTROL_MODES), _u32("Input_Mode", 32, INPUT_MODES))),
+        MessageDef(0x0C, "Set_Input_Pos", 8, "host",
+                   (_f32("Input_Pos", 0, "turns"), _i16_milli("Vel_FF", 32, "turns/s"),
+                    _i16_milli("Torque_FF", 48, "Nm"))),
         MessageDef(0x0D, "Set_Input_Vel", 8, "host",
                    (_f32("Input_Vel", 0, "turns/s"), _f32("Input_Torque_FF", 32, "Nm"))),
+        MessageDef(0x0E, "Set_Input_Torque", 8, "host", (_f32("Input_Torque", 0, "Nm"),)),
         MessageDef(0x0F, "Set_Limits", 8, "host",
                    (_f32("Velocity_Limit", 0, "turns/s", non_negative=True),
                     _f32("Current_Limit", 32, "A", non_negative=True))),
+        MessageDef(0x11, "Set_Traj_Vel_Limit", 8, "host",
+                   (_f32("Traj_Vel_Limit", 0, "turns/s", non_negative=True),)),
+        MessageDef(0x12, "Set_Traj_Accel_Limits", 8, "host",
+                   (_f32("Traj_Accel_Limit", 0, "turns/s^2", non_negative=True),
+                    _f32("Traj_Decel_Limit", 32, "turns/s^2", non_negative=True))),
+        MessageDef(0x13, "Set_Traj_Inertia", 8, "host", (_f32("Traj_Inertia", 0, "Nm/(turns/s^2)"),)),
+        MessageDef(0x14, "Get_Iq", 8, "drive",
+                   (_f32("Iq_Setpoint", 0, "A"), _f32("Iq_Measured", 32, "A"))),
         MessageDef(0x17, "Get_Bus_Voltage_Current", 8, "drive",
                    (_f32("Bus_Voltage", 0, "V"), _f32("Bus_Current", 32, "A"))),
+        MessageDef(0x1A, "Set_Pos_Gain", 8, "host", (_f32("Pos_Gain", 0, "(turns/s)/turn"),)),
+        MessageDef(0x1B, "Set_Vel_Gains", 8, "host",
+                   (_f32("Vel_Gain", 0, "Nm/(turns/s)"), _f32("Vel_Integrator_Gain", 32, "Nm/turn"))),
     ]
 
 
@@ -152,8 +184,23 @@ def messages(profile: str) -> list[MessageDef]:
             ), cycle_time_ms=100),
             MessageDef(0x03, "Get_Error", 8, "drive",
                        (_u32("Active_Errors", 0), _u32("Disarm_Reason", 32))),
+            # Generic parameter access: Value is the endpoint's bytes as a u32 (link.sdo types it).
+            MessageDef(0x04, "RxSdo", 8, "host",
+                       (_u8("Opcode", 0, SDO_OPCODES), _u16("Endpoint_ID", 8), _u8("Reserved", 24),
+                        _u32("Value", 32))),
+            MessageDef(0x05, "TxSdo", 8, "drive",
+                       (_u8("Reserved0", 0), _u16("Endpoint_ID", 8), _u8("Reserved1", 24),
+                        _u32("Value", 32))),
+            MessageDef(0x15, "Get_Temperature", 8, "drive",
+                       (_f32("FET_Temperature", 0, "degC"), _f32("Motor_Temperature", 32, "degC"))),
+            MessageDef(0x16, "Reboot", 1, "host", (_u8("Action", 0, REBOOT_ACTIONS),)),
             MessageDef(0x18, "Clear_Errors", 1, "host",
                        (SignalDef("Identify", 0, 8, minimum="0", maximum="1"),)),
+            MessageDef(0x19, "Set_Absolute_Position", 8, "host", (_f32("Position", 0, "turns"),)),
+            MessageDef(0x1C, "Get_Torques", 8, "drive",
+                       (_f32("Torque_Target", 0, "Nm"), _f32("Torque_Estimate", 32, "Nm"))),
+            MessageDef(0x1D, "Get_Powers", 8, "drive",
+                       (_f32("Electrical_Power", 0, "W"), _f32("Mechanical_Power", 32, "W"))),
         ]
     elif profile == "odrive-0.5.6":
         msgs = _common(AXIS_STATES_056) + [
@@ -167,7 +214,12 @@ def messages(profile: str) -> list[MessageDef]:
             ), cycle_time_ms=100),
             MessageDef(0x03, "Get_Motor_Error", 8, "drive",
                        (SignalDef("Motor_Error", 0, 64),)),
+            MessageDef(0x04, "Get_Encoder_Error", 8, "drive", (_u32("Encoder_Error", 0),)),
+            MessageDef(0x16, "Reboot", 0, "host"),
             MessageDef(0x18, "Clear_Errors", 0, "host"),
+            MessageDef(0x19, "Set_Linear_Count", 8, "host",
+                       (SignalDef("Position", 0, 32, "int", "counts", "-2147483648", "2147483647"),)),
+            MessageDef(0x1D, "Get_Controller_Error", 8, "drive", (_u32("Controller_Error", 0),)),
         ]
     else:
         raise ValueError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
@@ -197,8 +249,8 @@ def render(profile: str) -> str:
             sender, receiver = (HOST, drive[node]) if m.sender == "host" else (drive[node], HOST)
             out.append(f"BO_ {fid} Axis{node}_{m.name}: {m.dlc} {sender}")
             for s in m.signals:
-                sign = "-" if s.kind == "float" else "+"
-                out.append(f' SG_ {s.name} : {s.start}|{s.length}@1{sign} (1,0) '
+                sign = "+" if s.kind == "uint" else "-"
+                out.append(f' SG_ {s.name} : {s.start}|{s.length}@1{sign} ({s.scale},0) '
                            f'[{s.minimum}|{s.maximum}] "{s.unit}" {receiver}')
             out.append("")
     out.append("")

@@ -36,6 +36,8 @@ VENDOR_DBC = Path(__file__).resolve().parents[3] / "shared" / "external" / "odri
 #   0.25  = 0x3E800000 -> 00 00 80 3e      24.0 = 0x41C00000 -> 00 00 c0 41
 #   -1.5  = 0xBFC00000 -> 00 00 c0 bf      0.0  -> 00 00 00 00
 #   u32 8 -> 08 00 00 00; u32 0x800 -> 00 08 00 00; u32 0x02000000 -> 00 00 00 02.
+#   i16 in 0.001: 0.5 -> 500 = 0x01F4 -> f4 01; -0.25 -> -250 = 0xFF06 -> 06 ff.
+#   i32 -5 -> 0xFFFFFFFB -> fb ff ff ff; u16 232 = 0xE8 -> e8 00; u16 201 = 0xC9 -> c9 00.
 GOLDEN = [
     # Set_Input_Vel 1.5 turns/s to node 1: id 1<<5|0x0D = 0x02D (the issue's own example).
     (None, 1, Cmd.SET_INPUT_VEL, {"input_vel": 1.5, "input_torque_ff": 0.0},
@@ -86,6 +88,52 @@ GOLDEN = [
         "hw_version_variant": 58, "fw_version_major": 0, "fw_version_minor": 6,
         "fw_version_revision": 10, "fw_version_unreleased": 0},
      0x000, "0204043a00060a00"),
+    # Set_Input_Pos(1.5 turns, vel_ff 0.5 turns/s, torque_ff -0.25 Nm) to node 1: id 0x02C.
+    (None, 1, Cmd.SET_INPUT_POS, {"input_pos": 1.5, "vel_ff": 0.5, "torque_ff": -0.25},
+     0x02C, "0000c03ff40106ff"),
+    # Set_Input_Torque(0.25 Nm) to node 0: id 0x00E, f32 then 4 pad bytes.
+    (None, 0, Cmd.SET_INPUT_TORQUE, {"input_torque": 0.25}, 0x00E, "0000803e00000000"),
+    # Set_Traj_Vel_Limit(2.0 turns/s) to node 1: id 1<<5|0x11 = 0x031.
+    (None, 1, Cmd.SET_TRAJ_VEL_LIMIT, {"traj_vel_limit": 2.0}, 0x031, "0000004000000000"),
+    # Set_Traj_Accel_Limits(10.0, 2.0 turns/s^2) to node 0: id 0x012.
+    (None, 0, Cmd.SET_TRAJ_ACCEL_LIMITS, {"traj_accel_limit": 10.0, "traj_decel_limit": 2.0},
+     0x012, "0000204100000040"),
+    # Set_Traj_Inertia(0.25) to node 0: id 0x013.
+    (None, 0, Cmd.SET_TRAJ_INERTIA, {"traj_inertia": 0.25}, 0x013, "0000803e00000000"),
+    # Get_Iq(setpoint 1.5 A, measured -1.5 A) from node 1: id 1<<5|0x14 = 0x034.
+    (None, 1, Cmd.GET_IQ, {"iq_setpoint": 1.5, "iq_measured": -1.5}, 0x034, "0000c03f0000c0bf"),
+    # Set_Pos_Gain(24.0) to node 0: id 0x01A.
+    (None, 0, Cmd.SET_POS_GAIN, {"pos_gain": 24.0}, 0x01A, "0000c04100000000"),
+    # Set_Vel_Gains(0.25, 2.0) to node 1: id 1<<5|0x1B = 0x03B.
+    (None, 1, Cmd.SET_VEL_GAINS, {"vel_gain": 0.25, "vel_integrator_gain": 2.0},
+     0x03B, "0000803e00000040"),
+    # 0.6 RxSdo write endpoint 201 (u16 c9 00), value 1 to node 0: id 0x004.
+    ("odrive-0.6", 0, Cmd.RX_SDO, {"opcode": 1, "endpoint_id": 201, "reserved": 0, "value": 1},
+     0x004, "01c9000001000000"),
+    # 0.6 TxSdo endpoint 232 (e8 00), value 10 from node 1: id 1<<5|0x05 = 0x025.
+    ("odrive-0.6", 1, Cmd.TX_SDO, {"reserved0": 0, "endpoint_id": 232, "reserved1": 0, "value": 10},
+     0x025, "00e800000a000000"),
+    # 0.6 Get_Temperature(FET 24.0, motor 10.0 degC) from node 0: id 0x015.
+    ("odrive-0.6", 0, Cmd.GET_TEMPERATURE, {"fet_temperature": 24.0, "motor_temperature": 10.0},
+     0x015, "0000c04100002041"),
+    # 0.6 Reboot(action 1 = save_configuration) to node 1: id 1<<5|0x16 = 0x036, one byte.
+    ("odrive-0.6", 1, Cmd.REBOOT, {"action": 1}, 0x036, "01"),
+    # 0.5.6 Reboot to node 0: id 0x016, no payload.
+    ("odrive-0.5.6", 0, Cmd.REBOOT, {}, 0x016, ""),
+    # 0.6 Set_Absolute_Position(-2.5 turns) to node 0: id 0x019.
+    ("odrive-0.6", 0, Cmd.SET_ABSOLUTE_POSITION, {"position": -2.5}, 0x019, "000020c000000000"),
+    # 0.5.6 Set_Linear_Count(-5 counts) to node 1: id 0x039, i32.
+    ("odrive-0.5.6", 1, Cmd.SET_LINEAR_COUNT, {"position": -5}, 0x039, "fbffffff00000000"),
+    # 0.6 Get_Torques(target 0.25, estimate -1.5 Nm) from node 1: id 1<<5|0x1C = 0x03C.
+    ("odrive-0.6", 1, Cmd.GET_TORQUES, {"torque_target": 0.25, "torque_estimate": -1.5},
+     0x03C, "0000803e0000c0bf"),
+    # 0.6 Get_Powers(electrical 24.0 W, mechanical 2.0 W) from node 0: id 0x01D.
+    ("odrive-0.6", 0, Cmd.GET_POWERS, {"electrical_power": 24.0, "mechanical_power": 2.0},
+     0x01D, "0000c04100000040"),
+    # 0.5.6 Get_Encoder_Error(0x800) from node 1: id 1<<5|0x04 = 0x024.
+    ("odrive-0.5.6", 1, Cmd.GET_ENCODER_ERROR, {"encoder_error": 0x800}, 0x024, "0008000000000000"),
+    # 0.5.6 Get_Controller_Error(OVERSPEED 0x1) from node 0: id 0x01D.
+    ("odrive-0.5.6", 0, Cmd.GET_CONTROLLER_ERROR, {"controller_error": 1}, 0x01D, "0100000000000000"),
 ]
 
 
@@ -134,7 +182,9 @@ def _vendor_db() -> cantools.database.can.Database:
 # Messages the vendor 0.5.6 DBC describes with the same layout as ours.  For 0.6 only
 # the common subset applies, and the heartbeat only in bytes 0..4.
 _VENDOR_SAME = {Cmd.SET_INPUT_VEL, Cmd.SET_AXIS_STATE, Cmd.SET_CONTROLLER_MODE, Cmd.SET_LIMITS,
-                Cmd.GET_ENCODER_ESTIMATES, Cmd.GET_BUS_VOLTAGE_CURRENT}
+                Cmd.GET_ENCODER_ESTIMATES, Cmd.GET_BUS_VOLTAGE_CURRENT, Cmd.SET_INPUT_POS,
+                Cmd.SET_INPUT_TORQUE, Cmd.SET_TRAJ_VEL_LIMIT, Cmd.SET_TRAJ_ACCEL_LIMITS,
+                Cmd.SET_TRAJ_INERTIA, Cmd.GET_IQ, Cmd.SET_POS_GAIN, Cmd.SET_VEL_GAINS}
 
 
 _VENDOR_CASES = [c for c in _golden_cases()
@@ -226,11 +276,40 @@ def test_typed_encoders_equal_generic_cantools_encode(profile):
          c.encode(1, Cmd.GET_BUS_VOLTAGE_CURRENT, {"bus_voltage": 48.0, "bus_current": 2.0})),
         (c.clear_errors(3),
          c.encode(3, Cmd.CLEAR_ERRORS, {"identify": 0} if profile == "odrive-0.6" else {})),
+        (c.set_input_pos(4, 2.5, -0.125, 0.001),
+         c.encode(4, Cmd.SET_INPUT_POS, {"input_pos": 2.5, "vel_ff": -0.125, "torque_ff": 0.001})),
+        (c.reboot(6), c.encode(6, Cmd.REBOOT, {"action": 0} if profile == "odrive-0.6" else {})),
     ]
     for typed, generic in pairs:
         assert typed.arbitration_id == generic.arbitration_id
         assert bytes(typed.data) == bytes(generic.data)
         assert typed.dlc == generic.dlc
+
+
+def test_reboot_action_byte_only_in_0_6():
+    # 0.6: one byte, 2 = erase_configuration; 0.5.6 has no payload, so no action but 0
+    assert bytes(get_codec("odrive-0.6").reboot(0, 2).data) == b"\x02"
+    with pytest.raises(EncodeError):
+        get_codec("odrive-0.5.6").reboot(0, 1)
+    with pytest.raises(EncodeError):
+        get_codec("odrive-0.6").reboot(0, 4)  # not an action of the value table
+
+
+def test_set_input_pos_feed_forward_outside_i16_range_is_refused():
+    # the feed-forwards are i16 in steps of 0.001: 32.767 is the largest, 32.768 does not fit
+    c = get_codec("odrive-0.6")
+    assert c.decode(c.set_input_pos(0, 0.0, 32.767)).values["vel_ff"] == pytest.approx(32.767)
+    with pytest.raises(EncodeError):
+        c.set_input_pos(0, 0.0, 32.768)
+
+
+def test_tx_sdo_is_not_requestable_and_rtr_on_it_is_refused():
+    # TxSdo answers an RxSdo, never an RTR: a remote frame on its id is malformed
+    c = get_codec("odrive-0.6")
+    with pytest.raises(EncodeError):
+        c.request(0, Cmd.TX_SDO)
+    with pytest.raises(DecodeError):
+        c.decode(can.Message(arbitration_id=0x005, is_remote_frame=True, dlc=8, is_extended_id=False))
 
 
 def test_clear_errors_identify_only_in_0_6():
@@ -282,12 +361,14 @@ def test_request_of_heartbeat_or_command_is_refused(profile):
 def test_unknown_and_extended_ids_decode_to_none(profile):
     c = get_codec(profile)
     assert c.decode(frame(0x1E, bytes(8))) is None            # cmd 0x1E: unused in both lines
-    assert c.decode(frame(0x014, bytes(8))) is None           # Get_Iq: not in our DBCs
+    assert c.decode(frame(0x010, bytes(8))) is None           # Start_Anticogging: not in our DBCs
     assert c.decode(frame(0x02D, bytes(8), extended=True)) is None  # 29-bit: not CANSimple here
 
 
 def test_profile_specific_ids_are_unknown_in_the_other_profile():
     assert get_codec("odrive-0.5.6").decode(frame(0x000, bytes(8))) is None  # Get_Version
+    assert get_codec("odrive-0.5.6").decode(frame(0x015, bytes(8))) is None  # Get_Temperature
+    assert get_codec("odrive-0.5.6").decode(frame(0x005, bytes(8))) is None  # TxSdo
     d6 = get_codec("odrive-0.6").decode(frame(0x003, bytes(8)))
     d5 = get_codec("odrive-0.5.6").decode(frame(0x003, bytes(8)))
     assert d6 is not None and d6.cmd == Cmd.GET_ERROR
@@ -333,7 +414,7 @@ def test_encode_rejects_bad_node_command_keys_and_values(profile):
     c = get_codec(profile)
     bad = [
         (64, Cmd.ESTOP, {}), (-1, Cmd.ESTOP, {}), (True, Cmd.ESTOP, {}),
-        (0, "Set_Input_Torque", {"input_torque": 1.0}),
+        (0, "Start_Anticogging", {}),
         (0, Cmd.SET_INPUT_VEL, {"input_vel": 1.0}),
         (0, Cmd.SET_INPUT_VEL, {"input_vel": 1.0, "input_torque_ff": 0.0, "x": 1}),
         (0, Cmd.SET_INPUT_VEL, {"input_vel": math.nan, "input_torque_ff": 0.0}),

@@ -119,7 +119,7 @@ def test_wrong_dlc_raises_decode_error(profile, cmd):
     codec = get_codec(profile)
     good = _valid_frame(codec, cmd)
     dlc = codec.dlc(cmd)
-    requestable = cmd not in codec.host_commands and cmd != Cmd.HEARTBEAT
+    requestable = cmd not in codec.host_commands and cmd not in (Cmd.HEARTBEAT, Cmd.TX_SDO)
     for n in range(9):
         if n == dlc or (n == 0 and requestable):
             continue  # the right length; an empty Get_ frame is a request
@@ -135,8 +135,9 @@ FLOAT_MESSAGES = [(p, c) for p, c in MESSAGES if get_codec(p)._entry(0, c).float
 def test_nan_and_inf_in_every_float_field_raise_decode_error(profile, cmd):
     codec = get_codec(profile)
     entry = codec._entry(1, cmd)  # noqa: SLF001
+    # the float32 fields (a scaled integer field cannot hold a NaN pattern)
     floats = [(entry.message.get_signal_by_name(dbc).start, key)
-              for dbc, key in entry.names if key in entry.floats]
+              for dbc, key in entry.names if entry.message.get_signal_by_name(dbc).is_float]
     good = bytes(_valid_frame(codec, cmd).data)
     for start_bit, key in floats:
         for bad in (math.nan, math.inf, -math.inf):
@@ -151,7 +152,7 @@ def test_rtr_is_a_request_only_where_the_drive_answers_one(profile, cmd):
     codec = get_codec(profile)
     fid = codec.frame_id(1, cmd)
     for dlc in (0, codec.dlc(cmd), 8):
-        if cmd in codec.host_commands or cmd == Cmd.HEARTBEAT:
+        if cmd in codec.host_commands or cmd in (Cmd.HEARTBEAT, Cmd.TX_SDO):
             with pytest.raises(DecodeError, match="remote frame"):
                 codec.decode(frame(fid, rtr=True, dlc=dlc))
         else:
