@@ -40,6 +40,14 @@ class DriveFeedback:
         speed in rad/s.
     bus_time_s, bus_voltage_v, bus_current_a
         Newest Get_Bus_Voltage_Current.
+    foreign_command_time_s
+        Receive time of the newest command to this drive that this
+        controller did not send (a setpoint, state or mode request from
+        another master on the bus); ``None`` if none was ever seen.
+    duplicate_node_time_s
+        Receive time of the newest evidence that two drives answer with this
+        drive's node id (its heartbeats arriving at more than 1.5 times the
+        configured rate); ``None`` if none.
     """
 
     heartbeat_time_s: float | None = None
@@ -53,6 +61,8 @@ class DriveFeedback:
     bus_time_s: float | None = None
     bus_voltage_v: float | None = None
     bus_current_a: float | None = None
+    foreign_command_time_s: float | None = None
+    duplicate_node_time_s: float | None = None
 
     @property
     def in_closed_loop(self) -> bool:

@@ -331,6 +331,7 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
             if require_closed_loop and fb.axis_state != AXIS_STATE_CLOSED_LOOP_CONTROL:
                 out.append((f"drive_not_closed_loop_{side}",
                             f"{side} drive in axis state {fb.axis_state}, not CLOSED_LOOP_CONTROL"))
+    out.extend(bus_integrity_triggers(config, inp))
     limit = config.max_consecutive_overruns
     if limit is not None and inp.consecutive_overruns > limit:
         out.append(("overruns", f"{inp.consecutive_overruns} consecutive overruns (limit {limit})"))
@@ -344,6 +345,43 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
     if config.gcs_required and _stale(now, inp.gcs_heartbeat_time_s, config.gcs_timeout_s):
         out.append(("gcs_lost", f"GCS heartbeat {_age(now, inp.gcs_heartbeat_time_s)} "
                                 f"(limit {config.gcs_timeout_s} s)"))
+    return out
+
+
+def _ago(now_s: float, time_s: float | None) -> str:
+    return "never" if time_s is None else f"{now_s - time_s:.3f} s ago"
+
+
+def _recent(now_s: float, time_s: float | None, window_s: float) -> bool:
+    """Seen within ``window_s`` of ``now_s``; a NaN time (not comparable) reads as recent."""
+    return time_s is not None and not (now_s - time_s > window_s)
+
+
+def bus_integrity_triggers(config: FailsafeConfig, inp: SupervisorInput) -> list[Trigger]:
+    """``second_master_<side>`` then ``duplicate_node_<side>``, left first, when enabled.
+
+    Another controller's motion commands to our drives, and two drives on one
+    node id, each make the wheels obey more than one source: recent evidence
+    of either (within its window) is a trigger.
+    """
+    out: list[Trigger] = []
+    now = inp.now_s
+    window = config.second_master_window_s
+    if window is not None:
+        for side, fb in zip(SIDES, inp.drives, strict=False):
+            if _recent(now, fb.foreign_command_time_s, window):
+                out.append((f"second_master_{side}",
+                            f"{side} drive received a command this controller did not send "
+                            f"{_ago(now, fb.foreign_command_time_s)} (window {window} s): another master "
+                            "on the bus"))
+    window = config.duplicate_node_window_s
+    if window is not None:
+        for side, fb in zip(SIDES, inp.drives, strict=False):
+            if _recent(now, fb.duplicate_node_time_s, window):
+                out.append((f"duplicate_node_{side}",
+                            f"{side} drive's node id answered at more than 1.5x its heartbeat rate "
+                            f"{_ago(now, fb.duplicate_node_time_s)} (window {window} s): two drives on "
+                            "one node id"))
     return out
 
 

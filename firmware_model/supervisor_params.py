@@ -96,6 +96,18 @@ class FailsafeConfig:
         While DISARMED or in ESTOP, a drive whose heartbeat still shows
         CLOSED_LOOP_CONTROL gets the IDLE (or Estop) request again, at most
         this often. Default 0.2 s = 2 heartbeat periods.
+    second_master_window_s
+        A motion command (setpoint, state, mode or limits) to one of our
+        drives that this controller did not send, received within this
+        window, triggers ``second_master_<side>``: another controller drives
+        the same wheels (``DriveFeedback.foreign_command_time_s``). Default
+        1.0 s, so the trigger holds for 1 s after the last such frame; ``None``
+        disables it.
+    duplicate_node_window_s
+        Evidence of two drives answering with one node id (heartbeats at more
+        than 1.5 times ``[drives] heartbeat_period_s``,
+        ``DriveFeedback.duplicate_node_time_s``) within this window triggers
+        ``duplicate_node_<side>``. Default 1.0 s; ``None`` disables it.
     """
 
     encoder_timeout_s: float | None = 0.1
@@ -112,11 +124,14 @@ class FailsafeConfig:
     stop_decel_radps2: float | None = 150.0
     encoder_frozen_timeout_s: float | None = 0.2
     encoder_frozen_min_cmd_radps: float = 1.0
+    second_master_window_s: float | None = 1.0
+    duplicate_node_window_s: float | None = 1.0
 
     def __post_init__(self) -> None:
         v: Violations = []
         for name in ("encoder_timeout_s", "heartbeat_timeout_s", "battery_low_v", "guided_timeout_s",
-                     "stop_decel_radps2", "encoder_frozen_timeout_s"):
+                     "stop_decel_radps2", "encoder_frozen_timeout_s", "second_master_window_s",
+                     "duplicate_node_window_s"):
             check(v, name, _optional_positive(getattr(self, name)),
                   f"must be > 0 or absent (disabled), got {getattr(self, name)!r}")
         for name in ("gcs_timeout_s", "arming_timeout_s", "command_retry_s", "encoder_frozen_min_cmd_radps"):

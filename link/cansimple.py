@@ -17,8 +17,10 @@ API summary
     DLC, NaN/inf float, value outside the protocol's range (enumerations,
     limits >= 0), RTR where a data frame is expected, error or CAN FD frame.
     An RTR frame (any DLC) or an empty data frame on a requestable drive->host
-    id (the Get_ messages, not Heartbeat) decodes as a request:
-    ``Decoded(is_request=True, values={})``.
+    id (the Get_ messages, not Heartbeat nor TxSdo) decodes as a request:
+    ``Decoded(is_request=True, values={})``. RxSdo and TxSdo may be 4 to 8
+    bytes long (the unused tail of the value field left out, as ODrive's own
+    examples send them): they are zero-padded.
 ``Decoded(node_id, cmd, values, is_request)``
     Frozen. ``cmd`` is a :class:`Cmd` (a ``str``: ``"Set_Input_Vel"``...),
     ``values`` a read-only mapping of snake_case signal names to numbers:
@@ -281,6 +283,11 @@ class ODriveError06(IntFlag):
 #: TxSdo answers an RxSdo).
 _NOT_REQUESTABLE: Final = frozenset({Cmd.HEARTBEAT, Cmd.TX_SDO})
 
+#: Messages whose senders may omit the unused tail of the value field: ODrive's own SDO
+#: examples send a read as 4 bytes and a bool write as 5. Such a frame is zero-padded.
+_SHORT_OK: Final = frozenset({Cmd.RX_SDO, Cmd.TX_SDO})
+_SHORT_MIN_DLC: Final = 4
+
 _EMPTY: Final[Mapping[str, int | float]] = MappingProxyType({})
 
 _F32X2 = struct.Struct("<ff")
@@ -486,8 +493,15 @@ class Codec:
         if len(data) != entry.dlc:
             if not data and entry.requestable:
                 return Decoded(entry.node_id, entry.cmd, _EMPTY, True)
+            if entry.cmd in _SHORT_OK and _SHORT_MIN_DLC <= len(data) < entry.dlc:
+                return self._decode_data(entry, data.ljust(entry.dlc, b"\0"))
             raise DecodeError(f"{entry.cmd} (id {msg.arbitration_id:#05x}): DLC {len(data)}, "
                               f"expected {entry.dlc}")
+        return self._decode_data(entry, data)
+
+    @staticmethod
+    def _decode_data(entry: _Entry, data: bytes) -> Decoded:
+        """Decode a data frame of the right length (the rules of :meth:`decode`)."""
         if not entry.names:
             return Decoded(entry.node_id, entry.cmd, _EMPTY, False)
         fast = entry.fast

@@ -57,6 +57,7 @@ from firmware_model.feedback import AXIS_STATE_CLOSED_LOOP_CONTROL, DriveFeedbac
 from firmware_model.params import RobotConfig
 from link.canlog import CanLogger
 from link.cansimple import (
+    MOTION_COMMANDS,
     AxisState,
     Cmd,
     Codec,
@@ -71,6 +72,18 @@ from link.params import DrivesConfig
 
 TWO_PI = 2.0 * math.pi
 _ECHO_MEMORY = 128  # frames remembered for echo recognition (a few cycles' worth)
+#: Receive times kept per drive and stream, for the stream periods the pre-flight measures.
+STREAM_MEMORY = 64
+#: Duplicate node ids: heartbeats of one node counted over this many heartbeat periods; more
+#: than DUPLICATE_RATE_FACTOR times the expected number mean a second drive with that id.
+DUPLICATE_WINDOW_PERIODS = 10
+DUPLICATE_RATE_FACTOR = 1.5
+#: Two bit-identical heartbeats closer than this are one frame the bus delivered twice,
+#: not two drives (a bus that duplicates frames is tolerated).
+SAME_FRAME_S = 1e-3
+#: A drain gives up after this many ``recv`` errors in a row (a bus that fails every call,
+#: not a flood of error frames between good ones); what waits is read in the next poll.
+MAX_CONSECUTIVE_RX_ERRORS = 32
 
 
 class DriveFault(IntFlag):
@@ -111,10 +124,14 @@ class DriveClient:
         +1 or -1 (wheel forward -> motor sign).
     arm_timeout_s
         Time allowed for the confirming heartbeat.
+    heartbeat_period_s
+        The drive's heartbeat period: heartbeats at more than
+        :data:`DUPLICATE_RATE_FACTOR` times its rate are evidence of a second
+        drive with this node id (``None``: not checked).
     """
 
     def __init__(self, codec: Codec, node_id: int, *, gear_ratio: float, direction: int,
-                 arm_timeout_s: float) -> None:
+                 arm_timeout_s: float, heartbeat_period_s: float | None = None) -> None:
         self.codec = codec
         self.node_id = node_id
         self.gear_ratio = gear_ratio
@@ -133,6 +150,17 @@ class DriveClient:
         self._bus_v: float | None = None
         self._bus_a: float | None = None
         self._latest: dict[Cmd, Decoded] = {}
+        # -- second master / duplicate node evidence, stream times, SDO replies (see the methods)
+        self._foreign_time_s: float | None = None
+        self._duplicate_time_s: float | None = None
+        self.foreign_commands = 0
+        self.duplicate_heartbeats = 0
+        self.heartbeat_period_s = heartbeat_period_s
+        self._hb_window: deque[float] = deque()
+        self._hb_last: tuple[float, bytes] | None = None
+        self.stream_times: dict[Cmd, deque[float]] = {
+            Cmd.HEARTBEAT: deque(maxlen=STREAM_MEMORY), Cmd.GET_ENCODER_ESTIMATES: deque(maxlen=STREAM_MEMORY)}
+        self._sdo_replies: deque[Decoded] = deque(maxlen=32)
 
     # ---------------------------------------------------------------- frames
     def arming_frames(self, *, input_mode: InputMode, vel_limit_turns_per_s: float | None,
@@ -178,11 +206,18 @@ class DriveClient:
         """A heartbeat after the newest arming request showed CLOSED_LOOP_CONTROL."""
         return self._confirmed
 
-    def handle(self, decoded: Decoded, now_s: float) -> None:
-        """Take one decoded drive->host frame of this node, received at ``now_s``."""
+    def handle(self, decoded: Decoded, now_s: float, raw: bytes = b"") -> None:
+        """Take one decoded drive->host frame of this node, received at ``now_s``
+        (``raw``: its payload, to tell a frame delivered twice from two drives)."""
         self._latest[decoded.cmd] = decoded
+        times = self.stream_times.get(decoded.cmd)
+        if times is not None:
+            times.append(now_s)
         v = decoded.values
-        if decoded.cmd == Cmd.HEARTBEAT:
+        if decoded.cmd == Cmd.TX_SDO:
+            self._sdo_replies.append(decoded)
+        elif decoded.cmd == Cmd.HEARTBEAT:
+            self._count_heartbeat(now_s, raw)
             self._hb_time_s = now_s
             self._axis_state = int(v["axis_state"])
             self._axis_error = int(v["axis_error"])
@@ -212,7 +247,8 @@ class DriveClient:
             axis_error=self._axis_error, closed_loop_confirmed=self._confirmed,
             arm_request_time_s=self._arm_time_s, encoder_time_s=self._enc_time_s,
             wheel_angle_rad=self._angle_rad, wheel_speed_radps=self._speed_radps,
-            bus_time_s=self._bus_time_s, bus_voltage_v=self._bus_v, bus_current_a=self._bus_a)
+            bus_time_s=self._bus_time_s, bus_voltage_v=self._bus_v, bus_current_a=self._bus_a,
+            foreign_command_time_s=self._foreign_time_s, duplicate_node_time_s=self._duplicate_time_s)
 
     def fault(self, now_s: float) -> DriveFault:
         """Faults at ``now_s`` (staleness is left to the caller, who has the times)."""
@@ -226,6 +262,52 @@ class DriveClient:
             elif self._arm_time_s is not None and now_s - self._arm_time_s > self.arm_timeout_s:
                 f |= DriveFault.ARM_TIMEOUT
         return f
+
+    # ------------------------------------------- second master, duplicate node id, streams
+    def foreign_command(self, decoded: Decoded, now_s: float) -> None:
+        """A motion command to this node that this controller did not send arrived at ``now_s``."""
+        del decoded
+        self.foreign_commands += 1
+        self._foreign_time_s = now_s
+
+    def _count_heartbeat(self, now_s: float, raw: bytes) -> None:
+        """Heartbeat rate check: more than the factor times the expected count in the window
+        is a second drive answering with this node id (evidence stamped ``now_s``)."""
+        period = self.heartbeat_period_s
+        last = self._hb_last
+        self._hb_last = (now_s, raw)
+        if period is None:
+            return
+        if last is not None and raw and raw == last[1] and abs(now_s - last[0]) < SAME_FRAME_S:
+            return  # one frame delivered twice by the bus
+        window_s = DUPLICATE_WINDOW_PERIODS * period
+        hb = self._hb_window
+        hb.append(now_s)
+        while hb and hb[0] < now_s - window_s:
+            hb.popleft()
+        if len(hb) > DUPLICATE_RATE_FACTOR * DUPLICATE_WINDOW_PERIODS:
+            self.duplicate_heartbeats += 1
+            self._duplicate_time_s = now_s
+
+    def take_sdo_replies(self) -> list[Decoded]:
+        """TxSdo frames received since the last call, oldest first."""
+        out = list(self._sdo_replies)
+        self._sdo_replies.clear()
+        return out
+
+    def stream_period_s(self, cmd: Cmd) -> float | None:
+        """Median interval of the newest received frames of ``cmd`` (Heartbeat or
+        Get_Encoder_Estimates); ``None`` with fewer than three."""
+        times = self.stream_times.get(cmd)
+        if times is None or len(times) < 3:
+            return None
+        gaps = sorted(b - a for a, b in zip(times, list(times)[1:], strict=False))
+        return gaps[len(gaps) // 2]
+
+    def clear_streams(self) -> None:
+        """Forget the stream times (a measurement starts afresh)."""
+        for times in self.stream_times.values():
+            times.clear()
 
 
 class DrivePair:
@@ -285,10 +367,12 @@ class DrivePair:
         self.max_frames_per_poll = max_frames_per_poll
         self.left = DriveClient(self.codec, drives.node_id_left, gear_ratio=drives.gear_ratio,
                                 direction=drives.direction_left,
-                                arm_timeout_s=drives.arm_timeout_s)
+                                arm_timeout_s=drives.arm_timeout_s,
+                                heartbeat_period_s=drives.heartbeat_period_s)
         self.right = DriveClient(self.codec, drives.node_id_right, gear_ratio=drives.gear_ratio,
                                  direction=drives.direction_right,
-                                 arm_timeout_s=drives.arm_timeout_s)
+                                 arm_timeout_s=drives.arm_timeout_s,
+                                 heartbeat_period_s=drives.heartbeat_period_s)
         self._by_node = {self.left.node_id: self.left, self.right.node_id: self.right}
         self._input_mode = (InputMode.VEL_RAMP if drives.input_mode == "vel_ramp"
                             else InputMode.PASSTHROUGH)
@@ -306,6 +390,12 @@ class DrivePair:
         self.setpoints_invalid = 0
         #: Frames stamped ``now_s`` because their timestamp was implausible (see ``max_rx_age_s``).
         self.rx_time_suspect = 0
+        #: ``recv`` raised (an error frame or datagram the interface could not unpack): skipped.
+        self.rx_errors = 0
+        #: Error frames received as such (``is_error_frame``): logged, skipped.
+        self.error_frames = 0
+        #: Frames older than ``max_rx_age_s`` when taken: logged, not used as feedback.
+        self.frames_stale = 0
 
     @property
     def clients(self) -> tuple[DriveClient, DriveClient]:
@@ -317,40 +407,65 @@ class DrivePair:
         """Drain up to ``max_frames_per_poll`` received frames without blocking.
 
         Returns the number of frames taken from the bus. Never raises for bad
-        frames or receive errors (they are counted).
+        frames or receive errors: a ``recv`` that raises (python-can's
+        udp_multicast does on an error frame or a datagram it cannot unpack)
+        is counted in ``rx_errors``, uses one frame of the budget, and the
+        drain goes on, so a flood of them cannot keep the feedback behind it
+        from being read; only :data:`MAX_CONSECUTIVE_RX_ERRORS` errors in a
+        row (a failing bus) end the drain early.
 
         Each frame's feedback is stamped with its receive time on the loop's
         time base: ``now_s`` without ``rx_clock``; with it,
         ``now_s - (rx_clock() - msg.timestamp)``, never later than ``now_s``
         (an age a little below zero, a frame that arrived after the clock was
-        read, counts as 0; see ``max_rx_age_s`` for implausible stamps). Log
-        records keep ``now_s`` (the cycle that took the frame).
+        read, counts as 0). A frame older than ``max_rx_age_s`` is logged but
+        not used (``frames_stale``): its data is old, and re-stamping it as
+        fresh would hide that. Log records keep ``now_s`` (the cycle that
+        took the frame).
         """
-        taken = 0
+        taken = budget = errors_in_row = 0
         wall = self.rx_clock() if self.rx_clock is not None else None
-        while taken < self.max_frames_per_poll:
+        while budget < self.max_frames_per_poll:
+            budget += 1
             try:
                 msg = self.bus.recv(timeout=0.0)
             except (can.CanError, OSError):
-                self.frames_rejected += 1  # e.g. an undecodable udp datagram; retry next poll
-                break
+                self.rx_errors += 1
+                errors_in_row += 1
+                if errors_in_row >= MAX_CONSECUTIVE_RX_ERRORS:
+                    break
+                continue
             if msg is None:
                 break
+            errors_in_row = 0
             taken += 1
             self._receive(msg, now_s, wall)
         return taken
 
-    def _rx_time(self, msg: can.Message, now_s: float, wall_s: float | None) -> float:
-        """``msg``'s receive time on the loop's time base (see :meth:`poll`)."""
+    def _rx_time(self, msg: can.Message, now_s: float, wall_s: float | None) -> float | None:
+        """``msg``'s receive time on the loop's time base (see :meth:`poll`); ``None``: too old to use.
+
+        A timestamp in the future (beyond 1 ms) is taken for a step of the
+        wall clock between the kernel's stamp and our read, not for old data:
+        stamped ``now_s`` and counted in ``rx_time_suspect``. One that is not
+        a finite number cannot be aged: the frame is not used (counted in
+        both ``rx_time_suspect`` and ``frames_stale``).
+        """
         if wall_s is None:
             return now_s
         ts = msg.timestamp
         age = wall_s - ts if isinstance(ts, (int, float)) else math.nan
         if 0.0 <= age <= self.max_rx_age_s:
             return now_s - age
-        if not -1e-3 <= age < 0.0:  # (else: it arrived after the clock was read for this poll)
+        if -1e-3 <= age < 0.0:  # it arrived after the clock was read for this poll
+            return now_s
+        if not math.isfinite(age):
             self.rx_time_suspect += 1
-        return now_s
+        elif age < 0.0:
+            self.rx_time_suspect += 1
+            return now_s
+        self.frames_stale += 1
+        return None
 
     @staticmethod
     def _key(msg: can.Message) -> tuple[int, bool, int, bytes]:
@@ -379,17 +494,31 @@ class DrivePair:
         self.frames_rx += 1
         if self.logger is not None:
             self.logger.write(msg, now_s, is_rx=True)
+        if msg.is_error_frame:
+            self.error_frames += 1
+            return
         if rejected:
             self.frames_rejected += 1
             return
         if decoded is None:
             self.frames_unknown += 1
             return
+        client = self._client_for(decoded)
         if from_host:
-            return  # another host's command or request: not feedback
-        client = self._by_node.get(decoded.node_id)
+            # Another host's command or request: not feedback. A motion command to one of
+            # our drives means a second master on the bus.
+            if client is not None and decoded.cmd in MOTION_COMMANDS:
+                t = self._rx_time(msg, now_s, wall_s)
+                client.foreign_command(decoded, now_s if t is None else t)
+            return
         if client is not None:
-            client.handle(decoded, self._rx_time(msg, now_s, wall_s))
+            t = self._rx_time(msg, now_s, wall_s)
+            if t is not None:
+                client.handle(decoded, t, bytes(msg.data))
+
+    def _client_for(self, decoded: Decoded) -> DriveClient | None:
+        """The client of the node ``decoded`` concerns (ours only; a monitor may add nodes)."""
+        return self._by_node.get(decoded.node_id)
 
     # ------------------------------------------------------------------- tx
     def _send(self, msg: can.Message, now_s: float) -> bool:
@@ -498,4 +627,23 @@ class DrivePair:
             "frames_echo": self.frames_echo,
             "send_errors": self.send_errors,
             "setpoints_invalid": self.setpoints_invalid,
+            "rx_errors": self.rx_errors,
+            "error_frames": self.error_frames,
+            "frames_stale": self.frames_stale,
+            "foreign_commands": self.left.foreign_commands + self.right.foreign_commands,
+            "duplicate_heartbeats": self.left.duplicate_heartbeats + self.right.duplicate_heartbeats,
         }
+
+    # ------------------------------------------------- tools and pre-flight (not the loop)
+    def client(self, node_id: int) -> DriveClient | None:
+        """The client of ``node_id``, if it is one of this pair's."""
+        return self._by_node.get(node_id)
+
+    def send_frame(self, msg: can.Message, now_s: float) -> bool:
+        """Send any frame (a request, an RxSdo), logged and echo-tracked like the pair's own."""
+        return self._send(msg, now_s)
+
+    def take_sdo_replies(self, node_id: int) -> list[Decoded]:
+        """TxSdo frames from ``node_id`` since the last call (see :class:`link.sdo.SdoClient`)."""
+        c = self.client(node_id)
+        return [] if c is None else c.take_sdo_replies()

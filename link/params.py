@@ -51,11 +51,31 @@ class DrivesConfig:
         How long arming may wait for a heartbeat showing CLOSED_LOOP_CONTROL
         before the drive reports ARM_TIMEOUT.
     watchdog_timeout_s
-        The drive's comms watchdog timeout, ``None`` = watchdog off. Not sent
-        over CANSimple (0.5.6 has no setter): the emulator uses it and the real
-        drive must be configured to it. Keep it above the control period and
-        at least twice the heartbeat period (100 ms by default) so arming can
-        be confirmed before it fires.
+        The comms watchdog timeout the drives must run with: the largest one
+        the pre-flight accepts (the drive's watchdog enabled, its timeout above
+        two control periods and at most this), and what ``difftrack drives
+        configure --watchdog`` writes. The drive keeps its own setting (a
+        factory drive ships with the watchdog off); on 0.5.6 it cannot be read
+        over CAN and the pre-flight only warns. ``None``: no watchdog required
+        (the pre-flight warns instead). Keep it above the control period and
+        at least twice the heartbeat period so arming can be confirmed before
+        it fires.
+    heartbeat_period_s
+        The drives' heartbeat period (``heartbeat_msg_rate_ms``; 100 ms is
+        ODrive's default). Heartbeats of one node id at more than 1.5 times
+        this rate mean two drives answer with that id (a failsafe trigger,
+        ``[failsafe] duplicate_node_window_s``).
+    preflight
+        Before arming, ``difftrack controller`` checks each drive and refuses
+        to run, naming the check: firmware matches ``profile``, encoder stream
+        at least once per control period, watchdog (above), bus voltage within
+        the two limits below, no latched errors, one drive per node id.
+    preflight_min_bus_voltage_v, preflight_max_bus_voltage_v
+        The bus voltage range the pre-flight accepts.
+    endpoints_path
+        A ``flat_endpoints.json`` from ODrive for the drives' firmware and
+        hardware, for SDO (0.6); ``""``: the tables shipped in
+        ``link/endpoints/``.
     """
 
     profile: str = "odrive-0.6"
@@ -69,6 +89,11 @@ class DrivesConfig:
     current_limit_a: float = 10.0
     arm_timeout_s: float = 1.0
     watchdog_timeout_s: float | None = 0.25
+    heartbeat_period_s: float = 0.1
+    preflight: bool = True
+    preflight_min_bus_voltage_v: float = 12.0
+    preflight_max_bus_voltage_v: float = 56.0
+    endpoints_path: str = ""
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -94,7 +119,18 @@ class DrivesConfig:
         check(v, "arm_timeout_s", finite_positive(self.arm_timeout_s), "must be > 0")
         check(v, "watchdog_timeout_s",
               self.watchdog_timeout_s is None or finite_positive(self.watchdog_timeout_s),
-              "must be > 0 or absent (watchdog off)")
+              "must be > 0 or absent (no watchdog required)")
+        check(v, "heartbeat_period_s", finite_positive(self.heartbeat_period_s) and self.heartbeat_period_s <= 60.0,
+              "must be in (0, 60] s")
+        check(v, "preflight", isinstance(self.preflight, bool), "must be true or false")
+        for name in ("preflight_min_bus_voltage_v", "preflight_max_bus_voltage_v"):
+            check(v, name, finite_positive(getattr(self, name)), "must be > 0")
+        check(v, "preflight_max_bus_voltage_v",
+              not (finite_positive(self.preflight_min_bus_voltage_v)
+                   and finite_positive(self.preflight_max_bus_voltage_v))
+              or self.preflight_max_bus_voltage_v > self.preflight_min_bus_voltage_v,
+              "must be above preflight_min_bus_voltage_v")
+        check(v, "endpoints_path", isinstance(self.endpoints_path, str), "must be a path (a string)")
         raise_if(v)
 
     @property

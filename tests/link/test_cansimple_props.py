@@ -120,9 +120,10 @@ def test_wrong_dlc_raises_decode_error(profile, cmd):
     good = _valid_frame(codec, cmd)
     dlc = codec.dlc(cmd)
     requestable = cmd not in codec.host_commands and cmd not in (Cmd.HEARTBEAT, Cmd.TX_SDO)
+    short_ok = range(4, dlc) if cmd in (Cmd.RX_SDO, Cmd.TX_SDO) else range(0)
     for n in range(9):
-        if n == dlc or (n == 0 and requestable):
-            continue  # the right length; an empty Get_ frame is a request
+        if n == dlc or (n == 0 and requestable) or n in short_ok:
+            continue  # the right length; an empty Get_ frame is a request; SDO may be cut short
         with pytest.raises(DecodeError, match="DLC"):
             codec.decode(frame(good.arbitration_id, bytes(good.data[:n]).ljust(n, b"\0")))
 

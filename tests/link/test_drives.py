@@ -16,7 +16,13 @@ from firmware_model.feedback import DriveFeedback
 from firmware_model.params import RobotConfig
 from link.bus import open_bus
 from link.cansimple import PROFILES, AxisState, Cmd, get_codec
-from link.drives import DriveFault, DrivePair, motor_to_wheel_radps, wheel_to_motor_turns_per_s
+from link.drives import (
+    MAX_CONSECUTIVE_RX_ERRORS,
+    DriveFault,
+    DrivePair,
+    motor_to_wheel_radps,
+    wheel_to_motor_turns_per_s,
+)
 from link.params import DrivesConfig
 
 
@@ -274,7 +280,8 @@ def test_bad_frames_are_counted_never_raised_and_leave_feedback_alone(rig):
         rig.drive.bus.send(m)
     assert rig.pair.poll(0.0) == len(bad) + len(unknown)
     c = rig.pair.counters()
-    assert (c["frames_rejected"], c["frames_unknown"], c["frames_rx"]) == (5, 2, 7)
+    # four malformed data frames rejected, the error frame counted as such, two unknown
+    assert (c["frames_rejected"], c["error_frames"], c["frames_unknown"], c["frames_rx"]) == (4, 1, 2, 7)
     assert rig.pair.snapshot() == (DriveFeedback(), DriveFeedback())
 
 
@@ -310,7 +317,9 @@ def test_bus_errors_are_counted_never_raised():
         c = pair.counters()
         # arm: 4 frames per wheel; command: 2; estop: 2
         assert (c["send_errors"], c["frames_tx"]) == (12, 0)
-        assert c["frames_rejected"] >= 1  # the recv errors
+        # each drain (arm's own first, then the poll) gives up after
+        # MAX_CONSECUTIVE_RX_ERRORS failing recvs in a row
+        assert c["rx_errors"] == 2 * MAX_CONSECUTIVE_RX_ERRORS
     finally:
         bus.shutdown()
 
@@ -355,4 +364,5 @@ def test_own_frames_looped_back_are_recognised_not_rejected_or_dispatched():
 def test_counters_have_the_report_keys(rig):
     assert set(rig.pair.counters()) == {"frames_tx", "frames_rx", "frames_rejected",
                                         "frames_unknown", "frames_echo", "send_errors",
-                                        "setpoints_invalid"}
+                                        "setpoints_invalid", "rx_errors", "error_frames",
+                                        "frames_stale", "foreign_commands", "duplicate_heartbeats"}

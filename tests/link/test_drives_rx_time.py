@@ -111,15 +111,43 @@ def test_frame_stamped_just_after_the_clock_read_counts_as_age_zero_not_suspect(
         assert r.pair.rx_time_suspect == 0
 
 
-@pytest.mark.parametrize("stamp_s", [998.5, 1001.0, math.nan, math.inf])
-def test_implausible_timestamp_falls_back_to_now_s_and_is_counted(stamp_s):
-    # max age 1 s: 1.5 s old, 1 s in the future, NaN and infinity are a clock step or a
-    # foreign time base, not a frame that old; the frame is stamped now_s as without rx_clock
+def test_timestamp_in_the_future_is_a_clock_step_stamped_now_s_and_counted():
+    # 1 s ahead of the poll's clock read: the wall clock stepped back between the kernel's
+    # stamp and the read; the frame is recent (it arrived since the last poll)
     with _rig() as r:
-        _send(r.drive_bus, _encoder(0), stamp_s)
+        _send(r.drive_bus, _encoder(0), 1001.0)
         r.pair.poll(3.0)
         assert r.pair.snapshot()[0].encoder_time_s == 3.0
-        assert r.pair.rx_time_suspect == 1
+        assert (r.pair.rx_time_suspect, r.pair.frames_stale) == (1, 0)
+
+
+@pytest.mark.parametrize(("stamp_s", "suspect"), [(998.5, 0), (math.nan, 1), (math.inf, 1)])
+def test_frame_older_than_max_rx_age_or_unageable_is_not_used_as_feedback(stamp_s, suspect):
+    # max age 1 s: a frame 1.5 s old carries old data; NaN / inf cannot be aged. Neither
+    # may stamp the feedback (the wall clock reads 1000.0, the poll is at loop time 3.0).
+    with _rig() as r:
+        _send(r.drive_bus, _encoder(0), stamp_s)
+        assert r.pair.poll(3.0) == 1
+        assert r.pair.snapshot()[0].encoder_time_s is None
+        assert (r.pair.frames_stale, r.pair.rx_time_suspect) == (1, suspect)
+        assert r.pair.counters()["frames_stale"] == 1
+
+
+def test_old_heartbeat_never_refreshes_the_heartbeat_time():
+    # Regression (a drain stalled by error frames, then caught up): a fresh heartbeat
+    # at wall 1000.0 is stamped loop 5.0; two seconds later (wall 1002.0 = loop 7.0) a
+    # heartbeat stamped wall 1000.5 is drained, 1.5 s old. It must not make the drive look
+    # heard at 7.0 (the old code re-stamped it now_s): the heartbeat time stays 5.0, so the
+    # supervisor sees a 2 s silence.
+    with _rig() as r:
+        _send(r.drive_bus, CODEC.heartbeat(0, 0, int(AxisState.IDLE)), 1000.0)
+        r.pair.poll(5.0)
+        assert r.pair.snapshot()[0].heartbeat_time_s == 5.0
+        _send(r.drive_bus, CODEC.heartbeat(0, 0, int(AxisState.IDLE)), 1000.5)
+        r.wall.t = 1002.0
+        r.pair.poll(7.0)
+        assert r.pair.snapshot()[0].heartbeat_time_s == 5.0
+        assert r.pair.frames_stale == 1
 
 
 def test_age_up_to_max_rx_age_is_kept():

@@ -64,8 +64,11 @@ def test_frame_of_the_wrong_length_on_a_data_message_is_rejected(profile: str, n
     codec = get_codec(profile)
     for cmd in sorted(codec.commands):
         want = codec.dlc(cmd)
-        if length == want or (length == 0 and cmd is not Cmd.HEARTBEAT and not codec.is_host_to_drive(cmd)):
+        if length == want or (length == 0 and cmd not in (Cmd.HEARTBEAT, Cmd.TX_SDO)
+                              and not codec.is_host_to_drive(cmd)):
             continue  # the right length, or an empty frame on a requestable id (a request)
+        if cmd in (Cmd.RX_SDO, Cmd.TX_SDO) and 4 <= length < want:
+            continue  # SDO frames may leave out the unused tail of the value field
         msg = can.Message(arbitration_id=codec.frame_id(node, cmd), is_extended_id=False, data=data[:length])
         assert _decode(profile, msg) is DecodeError, (cmd, length)
 

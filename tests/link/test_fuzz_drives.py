@@ -73,6 +73,8 @@ def _rejected_by_decoder(frames: list[can.Message]) -> int:
     codec = get_codec("odrive-0.6")
     n = 0
     for f in frames:
+        if f.is_error_frame:
+            continue  # counted as error_frames
         try:
             codec.decode(f)
         except DecodeError:
@@ -102,6 +104,7 @@ def test_hostile_frames_never_raise_are_each_counted_logged_and_leave_feedback_f
         logged, _ = read_log(rig.log_path)
     assert counters["frames_rx"] + counters["frames_echo"] == len(frames)
     assert counters["frames_rejected"] == _rejected_by_decoder(frames)
+    assert counters["error_frames"] == sum(1 for f in frames if f.is_error_frame)
     assert sum(1 for k in logged if k[0]) == counters["frames_rx"]
     assert sum(1 for k in logged if not k[0]) == counters["frames_tx"]
     for fb in feedback:
