@@ -159,7 +159,7 @@ def sim_cases(*, quick: bool = False) -> list[Case]:
         Case("burst_0.5s", "burst loss 0.5 s",
              (f"faults.drop_window_start_s={tf:g}", "faults.drop_window_duration_s=0.5"),
              start_s=tf, duration_s=0.5, response="stop", triggers=("encoder_stale_",),
-             detect="failsafe.encoder_timeout_s", stop_by="drives.watchdog_timeout_s",
+             detect="failsafe.encoder_timeout_s", stop_by="emulator.watchdog_timeout_s",
              counted=("dropped_window", 1),
              note="the stop ramp cannot reach the drives: their watchdog stops the wheels"),
         Case("delay_2T", "delays up to 2T", ("faults.delay_rate=1.0", f"faults.delay_max_s={2 * period}"),
@@ -179,7 +179,7 @@ def sim_cases(*, quick: bool = False) -> list[Case]:
              note="random ids, lengths, payloads; not on the drives' node ids"),
         Case("bus_off_1s", "bus-off 1 s", (f"faults.bus_off_start_s={tf:g}", "faults.bus_off_duration_s=1.0"),
              start_s=tf, duration_s=1.0, response="stop", triggers=("encoder_stale_",),
-             detect="failsafe.encoder_timeout_s", stop_by="drives.watchdog_timeout_s",
+             detect="failsafe.encoder_timeout_s", stop_by="emulator.watchdog_timeout_s",
              counted=("bus_off_refused", 1),
              note="sends refused, nothing received; the drives' watchdog stops the wheels"),
         Case("frozen_encoder_1s", "frozen encoder estimates 1 s (left)",
@@ -227,7 +227,7 @@ def process_cases(*, quick: bool = False) -> list[Case]:
              triggers=("encoder_stale_", "heartbeat_lost_"), detect="failsafe.encoder_timeout_s", process=True,
              note="SIGKILL mid-path, a new emulator 1 s later on the same bus"),
         Case("controller_restart", "controller process killed and restarted mid-path", response="stop",
-             triggers=(), detect=None, stop_by="drives.watchdog_timeout_s", process=True,
+             triggers=(), detect=None, stop_by="emulator.watchdog_timeout_s", process=True,
              note="SIGKILL mid-path; the drives' watchdog stops the wheels; a new controller 1.5 s later"),
     ]
 

@@ -373,7 +373,7 @@ def _controller_restart_findings(run: RestartRun, c1_dir: Path) -> RestartFindin
     motions = motion_requests(ctl.actions, t_kill)
     arming = [e["time_s"] for e in ctl.events if e["to"] == "ARMING"]
     t_arm = arming[0] if arming else math.inf
-    watchdog = resolve_timeout("drives.watchdog_timeout_s", config, run.case) or 0.0
+    watchdog = resolve_timeout("emulator.watchdog_timeout_s", config, run.case) or 0.0
     stop = _stop_row(run.truth, t_kill, min([t_arm, *motions]), watchdog, config)
     t_auto = first_auto_entry(ctl.events)
     restart, start_checks = _new_controller_start(run, e_frames, stop["t_zero_s"], t_arm, t_auto)

@@ -35,8 +35,18 @@ CALIBRATION_STATES = frozenset((AXIS_STATE_FULL_CALIBRATION_SEQUENCE, AXIS_STATE
                                 AXIS_STATE_ENCODER_INDEX_SEARCH, AXIS_STATE_ENCODER_OFFSET_CALIBRATION))
 
 CONTROL_MODE_VELOCITY = 2
+CONTROL_MODE_POSITION = 3
 INPUT_MODE_PASSTHROUGH = 1
 INPUT_MODE_VEL_RAMP = 2
+INPUT_MODE_POS_FILTER = 3
+INPUT_MODE_TRAP_TRAJ = 5
+#: (control mode, input mode) pairs the emulator models; others hold the wheel at zero speed.
+SUPPORTED_MODES = frozenset({
+    (CONTROL_MODE_VELOCITY, INPUT_MODE_PASSTHROUGH), (CONTROL_MODE_VELOCITY, INPUT_MODE_VEL_RAMP),
+    (CONTROL_MODE_POSITION, INPUT_MODE_PASSTHROUGH), (CONTROL_MODE_POSITION, INPUT_MODE_POS_FILTER),
+    (CONTROL_MODE_POSITION, INPUT_MODE_TRAP_TRAJ)})
+#: Position reached (heartbeat trajectory_done) within this many turns of the target.
+TRAJECTORY_DONE_TURNS = 0.01
 
 PROCEDURE_SUCCESS = 0
 PROCEDURE_BUSY = 1
@@ -80,7 +90,8 @@ class DriveAxis:
     rng
         The axis's own random generator (encoder noise); seeded by the caller.
     watchdog_timeout_s
-        Comms watchdog timeout, ``None`` = watchdog off.
+        Comms watchdog timeout, ``None`` = watchdog off (changed later by
+        :meth:`set_watchdog`, as SDO does).
     vel_ramp_rate_turns_per_s2
         VEL_RAMP slew rate; ``None`` = ``cfg.vel_ramp_rate_turns_per_s2``.
 
@@ -97,6 +108,18 @@ class DriveAxis:
     pos_turns, vel_turns_per_s, accel_turns_per_s2
         True motor shaft position, velocity and acceleration of the newest
         sub-step.
+    pos_offset_turns
+        ``pos_turns`` minus the reported position estimate (moved by
+        Set_Absolute_Position and by a reboot, which restarts the estimate
+        at 0).
+    input_pos_turns, input_vel_ff_turns_per_s, pos_gain
+        POSITION_CONTROL: the Set_Input_Pos target (in the reported frame),
+        its velocity feed-forward, and the position gain ((turns/s)/turn).
+    traj_vel_limit_turns_per_s, traj_accel_limit_turns_per_s2, traj_decel_limit_turns_per_s2
+        TRAP_TRAJ limits (Set_Traj_Vel_Limit, Set_Traj_Accel_Limits).
+    vel_gain, vel_integrator_gain, traj_inertia
+        Stored as sent (Set_Vel_Gains, Set_Traj_Inertia); the velocity loop
+        is the first-order lag of the configuration.
     watchdog_trips, refused_requests, rejected_inputs, unsupported_mode_steps
         Counters.
     """
@@ -110,6 +133,9 @@ class DriveAxis:
         "unsupported_mode_steps", "_h", "_half_h", "_alpha", "_accel_step", "_decel_step", "_ramp_step",
         "_target", "_supported", "_pending_state", "_pending_tick", "_watchdog_ticks", "_watchdog_deadline",
         "_entry_ticks", "_calibration_ticks", "_feed_any", "_watchdog_on",
+        "pos_offset_turns", "input_pos_turns", "input_vel_ff_turns_per_s", "pos_gain", "vel_gain",
+        "vel_integrator_gain", "traj_vel_limit_turns_per_s", "traj_accel_limit_turns_per_s2",
+        "traj_decel_limit_turns_per_s2", "traj_inertia", "_pos_mode", "watchdog_timeout_s",
     )
 
     def __init__(self, cfg: EmulatorConfig, profile: str, rng: random.Random, *,
@@ -129,8 +155,10 @@ class DriveAxis:
         self._decel_step = math.inf if cfg.idle_decel_turns_per_s2 is None else cfg.idle_decel_turns_per_s2 * h
         ramp = cfg.vel_ramp_rate_turns_per_s2 if vel_ramp_rate_turns_per_s2 is None else vel_ramp_rate_turns_per_s2
         self._ramp_step = ramp * h
-        self._watchdog_on = watchdog_timeout_s is not None
-        self._watchdog_ticks = 0 if watchdog_timeout_s is None else max(1, math.ceil(watchdog_timeout_s / h - 1e-9))
+        self._watchdog_on = False
+        self._watchdog_ticks = 0
+        self.watchdog_timeout_s: float | None = None
+        self.set_watchdog(watchdog_timeout_s, 0)
         self._entry_ticks = max(0, math.ceil(cfg.closed_loop_entry_delay_s / h - 1e-9))
         self._calibration_ticks = max(1, math.ceil(cfg.calibration_duration_s / h - 1e-9))
         self._feed_any = cfg.watchdog_feed_policy == "any_frame_to_node"
@@ -162,6 +190,17 @@ class DriveAxis:
         self.refused_requests = 0
         self.rejected_inputs = 0
         self.unsupported_mode_steps = 0
+        self.pos_offset_turns = 0.0
+        self.input_pos_turns = 0.0
+        self.input_vel_ff_turns_per_s = 0.0
+        self._pos_mode = False
+        self.pos_gain = 20.0  # ODrive's default controller.config.pos_gain
+        self.vel_gain = 0.0
+        self.vel_integrator_gain = 0.0
+        self.traj_vel_limit_turns_per_s = cfg.vel_limit_turns_per_s
+        self.traj_accel_limit_turns_per_s2 = cfg.accel_limit_turns_per_s2 or 10.0
+        self.traj_decel_limit_turns_per_s2 = cfg.accel_limit_turns_per_s2 or 10.0
+        self.traj_inertia = 0.0
 
     # ------------------------------------------------------------------ state machine
 
@@ -298,12 +337,13 @@ class DriveAxis:
             self._watchdog_deadline = tick + self._watchdog_ticks
 
     def set_controller_mode(self, control_mode: int, input_mode: int) -> None:
-        """Set_Controller_Mode: VELOCITY with PASSTHROUGH or VEL_RAMP is modelled; other
+        """Set_Controller_Mode: VELOCITY with PASSTHROUGH or VEL_RAMP and POSITION with
+        PASSTHROUGH, POS_FILTER or TRAP_TRAJ are modelled (:data:`SUPPORTED_MODES`); other
         modes are accepted, flagged unsupported, and hold the wheel at zero speed."""
         self.control_mode = control_mode
         self.input_mode = input_mode
-        self._supported = control_mode == CONTROL_MODE_VELOCITY and input_mode in (
-            INPUT_MODE_PASSTHROUGH, INPUT_MODE_VEL_RAMP)
+        self._supported = (control_mode, input_mode) in SUPPORTED_MODES
+        self._pos_mode = self._supported and control_mode == CONTROL_MODE_POSITION
         self._update_target()
 
     @property
@@ -337,6 +377,99 @@ class DriveAxis:
         u = self.input_vel_turns_per_s if self._supported else 0.0
         self._target = lim if u > lim else (-lim if u < -lim else u)
 
+    # ------------------------------------------------------------------ position control, settings
+
+    def set_watchdog(self, timeout_s: float | None, tick: int) -> None:
+        """The drive's own watchdog setting (``enable_watchdog`` / ``watchdog_timeout``):
+        ``None`` = off. Turning it on reloads it from ``tick``."""
+        self.watchdog_timeout_s = timeout_s
+        self._watchdog_on = timeout_s is not None
+        self._watchdog_ticks = 0 if timeout_s is None else max(1, math.ceil(timeout_s / self._h - 1e-9))
+        self._watchdog_deadline = tick + self._watchdog_ticks
+
+    def set_input_pos(self, pos_turns: float, vel_ff_turns_per_s: float) -> bool:
+        """Set_Input_Pos (reported frame); a non-finite value is refused (counted)."""
+        if not (math.isfinite(pos_turns) and math.isfinite(vel_ff_turns_per_s)):
+            self.rejected_inputs += 1
+            return False
+        self.input_pos_turns = pos_turns
+        self.input_vel_ff_turns_per_s = vel_ff_turns_per_s
+        return True
+
+    def set_absolute_position(self, pos_turns: float) -> bool:
+        """Set_Absolute_Position: the position estimate becomes ``pos_turns`` here."""
+        if not math.isfinite(pos_turns):
+            self.rejected_inputs += 1
+            return False
+        self.pos_offset_turns = self.pos_turns - pos_turns
+        return True
+
+    def set_gains(self, *, pos_gain: float | None = None, vel_gain: float | None = None,
+                  vel_integrator_gain: float | None = None) -> bool:
+        """Set_Pos_Gain / Set_Vel_Gains; non-finite or negative gains are refused (counted)."""
+        given = [g for g in (pos_gain, vel_gain, vel_integrator_gain) if g is not None]
+        if not all(math.isfinite(g) and g >= 0.0 for g in given):
+            self.rejected_inputs += 1
+            return False
+        if pos_gain is not None:
+            self.pos_gain = pos_gain
+        if vel_gain is not None:
+            self.vel_gain = vel_gain
+        if vel_integrator_gain is not None:
+            self.vel_integrator_gain = vel_integrator_gain
+        return True
+
+    def set_trajectory(self, *, vel_limit: float | None = None, accel_limit: float | None = None,
+                       decel_limit: float | None = None, inertia: float | None = None) -> bool:
+        """Set_Traj_Vel_Limit / Set_Traj_Accel_Limits / Set_Traj_Inertia (TRAP_TRAJ limits)."""
+        limits = [x for x in (vel_limit, accel_limit, decel_limit) if x is not None]
+        if not all(math.isfinite(x) and x > 0.0 for x in limits) or (
+                inertia is not None and not math.isfinite(inertia)):
+            self.rejected_inputs += 1
+            return False
+        if vel_limit is not None:
+            self.traj_vel_limit_turns_per_s = vel_limit
+        if accel_limit is not None:
+            self.traj_accel_limit_turns_per_s2 = accel_limit
+        if decel_limit is not None:
+            self.traj_decel_limit_turns_per_s2 = decel_limit
+        if inertia is not None:
+            self.traj_inertia = inertia
+        return True
+
+    @property
+    def position_control(self) -> bool:
+        """POSITION_CONTROL with a modelled input mode."""
+        return self._pos_mode
+
+    @property
+    def trajectory_done(self) -> bool:
+        """The heartbeat's flag: always in velocity control; in position control once the
+        wheel is within :data:`TRAJECTORY_DONE_TURNS` of the target and nearly still."""
+        if not self._pos_mode:
+            return True
+        err = self.input_pos_turns + self.pos_offset_turns - self.pos_turns
+        return abs(err) < TRAJECTORY_DONE_TURNS and abs(self.vel_turns_per_s) < 10 * TRAJECTORY_DONE_TURNS
+
+    def reboot(self) -> None:
+        """What a restart does to the axis: IDLE, every error and procedure result cleared,
+        setpoints zero, modes and limits back to their start values, the position estimate
+        restarting at 0. The wheel coasts (it is not driven); the physics goes on."""
+        cfg = self.cfg
+        self.state = AXIS_STATE_IDLE
+        self._pending_state = None
+        self.axis_error = self.disarm_reason = 0
+        self.motor_error = self.encoder_error = self.controller_error = 0
+        self.persistent_errors = 0
+        self.procedure_result = PROCEDURE_SUCCESS
+        self.input_vel_turns_per_s = self.input_torque_nm = 0.0
+        self.input_pos_turns = self.input_vel_ff_turns_per_s = 0.0
+        self.vel_limit_turns_per_s = cfg.vel_limit_turns_per_s
+        self.current_limit_a = cfg.current_limit_a
+        self.calibrated = cfg.calibrated
+        self.pos_offset_turns = self.pos_turns
+        self.set_controller_mode(CONTROL_MODE_VELOCITY, INPUT_MODE_PASSTHROUGH)
+
     # ------------------------------------------------------------------ physics
 
     def step(self) -> float:
@@ -360,6 +493,8 @@ class DriveAxis:
         The loop works on locals (no attribute access per sub-step): this is
         the emulator's hot path (issue 7's throughput target).
         """
+        if self._pos_mode and self.state == AXIS_STATE_CLOSED_LOOP_CONTROL:
+            return self._run_position(n)
         out = [0.0] * n
         v = self.vel_turns_per_s
         p = self.pos_turns
@@ -417,6 +552,86 @@ class DriveAxis:
         self.accel_turns_per_s2 = dv / self._h
         return out
 
+    def _run_position(self, n: int) -> list[float]:
+        """:meth:`run` in POSITION_CONTROL: the velocity setpoint is ``pos_gain * (target -
+        pos) + vel_ff`` within ``vel_limit`` (TRAP_TRAJ: also within the trajectory's speed
+        limit and slewed at its acceleration limits; POS_FILTER is taken as PASSTHROUGH),
+        then the same velocity loop, acceleration limit and overspeed check as velocity control."""
+        out = [0.0] * n
+        v = self.vel_turns_per_s
+        p = self.pos_turns
+        h = self._h
+        dv = 0.0
+        target = self.input_pos_turns + self.pos_offset_turns
+        ff = self.input_vel_ff_turns_per_s
+        kp = self.pos_gain
+        vlim = self.vel_limit_turns_per_s
+        traj = self.input_mode == INPUT_MODE_TRAP_TRAJ
+        if traj:
+            vlim = min(vlim, self.traj_vel_limit_turns_per_s)
+        up = self.traj_accel_limit_turns_per_s2 * h
+        down = self.traj_decel_limit_turns_per_s2 * h
+        sp = self.vel_setpoint_turns_per_s
+        alpha = self._alpha
+        a = self._accel_step
+        tol = self.cfg.overspeed_tolerance
+        lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
+        i = 0
+        while i < n:
+            if v > lim or v < -lim:
+                break
+            want = kp * (target - p) + ff
+            want = vlim if want > vlim else (-vlim if want < -vlim else want)
+            if traj:
+                step = up if abs(want) > abs(sp) else down
+                sp = sp + step if want > sp + step else (sp - step if want < sp - step else want)
+            else:
+                sp = want
+            dv = (sp - v) * alpha
+            dv = a if dv > a else (-a if dv < -a else dv)
+            nv = v + dv
+            m = 0.5 * (v + nv)
+            out[i] = m
+            p += m * h
+            v = nv
+            i += 1
+        self.vel_setpoint_turns_per_s = sp
+        self.pos_turns = p
+        self.vel_turns_per_s = v
+        self.accel_turns_per_s2 = dv / h
+        if i < n:  # overspeed: fault, then coast the rest of the sub-steps
+            if self.profile == PROFILE_056:
+                self.controller_error |= CONTROLLER_ERROR_OVERSPEED
+            self.fault(self.errors.overspeed)
+            out[i:] = self.run(n - i)
+        return out
+
+    # ------------------------------------------------------------------ motor model (telemetry)
+
+    def torque_estimate_nm(self) -> float:
+        """Shaft torque now: inertia times acceleration plus viscous friction; 0 when not driven."""
+        if self.state != AXIS_STATE_CLOSED_LOOP_CONTROL:
+            return 0.0
+        cfg = self.cfg
+        return (cfg.inertia_nm_per_turn_per_s2 * self.accel_turns_per_s2
+                + cfg.friction_nm_per_turn_per_s * self.vel_turns_per_s)
+
+    def torque_target_nm(self) -> float:
+        """The torque the velocity loop asks for: the acceleration its lag demands, plus friction
+        at the setpoint, within the current limit; 0 when not driven."""
+        if self.state != AXIS_STATE_CLOSED_LOOP_CONTROL:
+            return 0.0
+        cfg = self.cfg
+        demand = (self.vel_setpoint_turns_per_s - self.vel_turns_per_s) * self._alpha / self._h
+        t = cfg.inertia_nm_per_turn_per_s2 * demand + cfg.friction_nm_per_turn_per_s * self.vel_setpoint_turns_per_s
+        t_max = cfg.torque_constant_nm_per_a * self.current_limit_a
+        return t_max if t > t_max else (-t_max if t < -t_max else t)
+
+    def iq_a(self) -> tuple[float, float]:
+        """(iq_setpoint, iq_measured) in A: the torques over the torque constant."""
+        kt = self.cfg.torque_constant_nm_per_a
+        return self.torque_target_nm() / kt, self.torque_estimate_nm() / kt
+
     @property
     def at_rest(self) -> bool:
         """Disarmed and stopped: :meth:`step` would change nothing."""
@@ -428,7 +643,7 @@ class DriveAxis:
         """(pos_estimate turns, vel_estimate turns/s) as the drive reports them: with the
         configured noise, the position quantised to whole encoder counts."""
         cfg = self.cfg
-        pos = self.pos_turns
+        pos = self.pos_turns - self.pos_offset_turns
         vel = self.vel_turns_per_s
         cpr = cfg.counts_per_turn
         if cfg.encoder_pos_noise_counts:

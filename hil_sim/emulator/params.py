@@ -52,12 +52,20 @@ class EmulatorConfig:
     calibrated
         ``False`` simulates a drive that refuses closed loop until a
         calibration state has been run (``calibration_duration_s``).
+    watchdog_enabled, watchdog_timeout_s
+        The drives' own comms watchdog (``enable_watchdog``,
+        ``watchdog_timeout``), as each drive starts; SDO changes it per drive
+        at run time. On by default (0.25 s) because the bench's runs rely on
+        it; ``watchdog_enabled = false`` is a factory drive.
     watchdog_feed_policy
         Which frames feed the drive's comms watchdog: ``setpoints_only``
-        (valid Set_Input_Vel frames) or ``any_frame_to_node`` (the 0.5.x
-        firmware: every frame to the node, requests included). Whether the
-        watchdog is on, and its timeout, is ``[drives] watchdog_timeout_s``
-        (the same setting the real drive must be given).
+        (valid Set_Input_Vel / Set_Input_Pos / Set_Input_Torque frames) or
+        ``any_frame_to_node`` (the 0.5.x firmware: every frame to the node,
+        requests included).
+    reboot_duration_s
+        A Reboot (or ``save_configuration``) takes the drive off the bus this
+        long: no frame is answered or sent, then it comes back as after a
+        power cycle.
     vel_limit_turns_per_s, current_limit_a
         Start values of the limits Set_Limits changes.
     overspeed_tolerance
@@ -95,9 +103,20 @@ class EmulatorConfig:
     bus_current_idle_a, bus_current_per_turn_per_s_a, bus_current_per_turn_per_s2_a
         Per-drive bus current model: a constant draw, plus a term in
         ``|vel|`` (running load) and one in ``|accel|`` while armed.
+    torque_constant_nm_per_a, inertia_nm_per_turn_per_s2, friction_nm_per_turn_per_s
+        Motor model behind Get_Iq, Get_Torques and Get_Powers: shaft torque =
+        inertia x acceleration + friction x velocity (at the motor), current
+        = torque / torque constant (8.27 / KV; 0.083 is a 100 KV motor).
+    phase_resistance_ohm, ambient_temperature_c, motor_thermal_resistance_c_per_w,
+    fet_thermal_resistance_c_per_w, thermal_time_constant_s
+        Thermal model behind Get_Temperature: copper loss iq^2 R heats the
+        motor (and half of it the FETs) towards ambient + resistance x loss,
+        with this time constant.
     hw_version, fw_version
         What Get_Version (0.6 profile) reports: (major, minor, variant) and
-        (major, minor, revision).
+        (major, minor, revision). The defaults, 6.2.0 (ODrive Micro X4) with
+        firmware 0.6.10, are the pair whose endpoint ids ship in
+        ``link/endpoints/`` (SDO is answered only for a shipped table).
     """
 
     substep_s: float = 0.001
@@ -108,7 +127,10 @@ class EmulatorConfig:
     closed_loop_entry_delay_s: float = 0.02
     calibrated: bool = True
     calibration_duration_s: float = 1.0
+    watchdog_enabled: bool = True
+    watchdog_timeout_s: float = 0.25
     watchdog_feed_policy: str = "setpoints_only"
+    reboot_duration_s: float = 0.5
     vel_limit_turns_per_s: float = 2.0
     current_limit_a: float = 10.0
     overspeed_tolerance: float | None = 1.2
@@ -128,7 +150,15 @@ class EmulatorConfig:
     bus_current_idle_a: float = 0.05
     bus_current_per_turn_per_s_a: float = 0.3
     bus_current_per_turn_per_s2_a: float = 0.02
-    hw_version: tuple[int, int, int] = (4, 4, 58)
+    torque_constant_nm_per_a: float = 0.083
+    inertia_nm_per_turn_per_s2: float = 0.03
+    friction_nm_per_turn_per_s: float = 0.02
+    phase_resistance_ohm: float = 0.1
+    ambient_temperature_c: float = 25.0
+    motor_thermal_resistance_c_per_w: float = 5.0
+    fet_thermal_resistance_c_per_w: float = 2.0
+    thermal_time_constant_s: float = 60.0
+    hw_version: tuple[int, int, int] = (6, 2, 0)
     fw_version: tuple[int, int, int] = (0, 6, 10)
 
     def __post_init__(self) -> None:
@@ -144,11 +174,19 @@ class EmulatorConfig:
                   "must be at least substep_s")
         for name in ("closed_loop_entry_delay_s", "calibration_duration_s", "encoder_pos_noise_counts",
                      "encoder_vel_noise_turns_per_s", "slip_noise", "battery_resistance_ohm",
-                     "bus_current_idle_a", "bus_current_per_turn_per_s_a", "bus_current_per_turn_per_s2_a"):
+                     "bus_current_idle_a", "bus_current_per_turn_per_s_a", "bus_current_per_turn_per_s2_a",
+                     "reboot_duration_s", "inertia_nm_per_turn_per_s2", "friction_nm_per_turn_per_s",
+                     "phase_resistance_ohm", "motor_thermal_resistance_c_per_w", "fet_thermal_resistance_c_per_w"):
             check(v, name, _nonneg(getattr(self, name)), "must be >= 0")
-        for name in ("vel_limit_turns_per_s", "current_limit_a",
-                     "vel_ramp_rate_turns_per_s2", "track_width_scale", "battery_voltage_v"):
+        for name in ("vel_limit_turns_per_s", "current_limit_a", "watchdog_timeout_s", "torque_constant_nm_per_a",
+                     "thermal_time_constant_s", "vel_ramp_rate_turns_per_s2", "track_width_scale",
+                     "battery_voltage_v"):
             check(v, name, finite_positive(getattr(self, name)), "must be > 0")
+        check(v, "watchdog_enabled", isinstance(self.watchdog_enabled, bool), "must be true or false")
+        check(v, "ambient_temperature_c", _finite(self.ambient_temperature_c) and -60.0 <= self.ambient_temperature_c
+              <= 150.0, "must be in [-60, 150] degC")
+        check(v, "reboot_duration_s", not _nonneg(self.reboot_duration_s) or self.reboot_duration_s <= 60.0,
+              "must be at most 60 s")
         check(v, "watchdog_feed_policy", self.watchdog_feed_policy in WATCHDOG_FEED_POLICIES,
               f"must be one of {WATCHDOG_FEED_POLICIES}, got {self.watchdog_feed_policy!r}")
         check(v, "overspeed_tolerance", self.overspeed_tolerance is None

@@ -230,7 +230,7 @@ def test_vel_ramp_mode_ramps_the_setpoint_at_the_ramp_rate() -> None:
 
 def test_unsupported_mode_holds_zero_speed_and_is_counted() -> None:
     d = armed(vel_lag_tau_s=None, accel_limit_turns_per_s2=None)
-    d.set_controller_mode(3, 5)  # POSITION + TRAP_TRAJ
+    d.set_controller_mode(1, 1)  # TORQUE_CONTROL + PASSTHROUGH: not modelled
     d.set_input_vel(1.0, 0.0)
     d.run(10)
     assert d.vel_turns_per_s == 0.0 and not d.mode_supported and d.unsupported_mode_steps == 10

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import uuid
 from collections.abc import Iterator
 
@@ -28,8 +30,10 @@ class Bench:
         channel = f"emufaults-{uuid.uuid4().hex}"
         self.emu_bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
         host: can.BusABC = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
-        self.node = EmulatorNode(self.emu_bus, emu, DrivesConfig(watchdog_timeout_s=watchdog_timeout_s), ROBOT, 1,
-                                 fault_cfg=faults)
+        # The drives' own watchdog: off unless the test gives a timeout.
+        emu = dataclasses.replace(emu, watchdog_enabled=watchdog_timeout_s is not None,
+                                  watchdog_timeout_s=watchdog_timeout_s or 0.25)
+        self.node = EmulatorNode(self.emu_bus, emu, DrivesConfig(), ROBOT, 1, fault_cfg=faults)
         self.host = FaultyBus(host, faults, lambda: self.node.time_s, 1) if host_faults else host
         self.received: list[can.Message] = []
 

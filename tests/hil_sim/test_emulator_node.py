@@ -27,14 +27,19 @@ class Rig:
 
     def __init__(self, *, profile: str = "odrive-0.6", emu: EmulatorConfig | None = None,
                  drives: DrivesConfig | None = None, faults: FaultConfig | None = None, seed: int = 1,
-                 hook: Callable[[float, can.Message, bool], None] | None = None) -> None:
+                 hook: Callable[[float, can.Message, bool], None] | None = None,
+                 watchdog_s: float | None = None) -> None:
         channel = f"emu-{uuid.uuid4().hex}"
         self.emu_bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
         self.host = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
         self.codec = get_codec(profile)
-        self.drives_cfg = drives if drives is not None else DrivesConfig(profile=profile, watchdog_timeout_s=None)
-        self.node = EmulatorNode(self.emu_bus, emu if emu is not None else EmulatorConfig(), self.drives_cfg,
-                                 ROBOT, seed, fault_cfg=faults, frame_hook=hook)
+        self.drives_cfg = drives if drives is not None else DrivesConfig(profile=profile)
+        # The drives' own watchdog: off unless the test asks for one (watchdog_s).
+        emu = dataclasses.replace(emu if emu is not None else EmulatorConfig(),
+                                  watchdog_enabled=watchdog_s is not None,
+                                  watchdog_timeout_s=0.25 if watchdog_s is None else watchdog_s)
+        self.node = EmulatorNode(self.emu_bus, emu, self.drives_cfg, ROBOT, seed, fault_cfg=faults,
+                                 frame_hook=hook)
         self.received: list[can.Message] = []
 
     def send(self, *msgs: can.Message) -> None:
@@ -248,7 +253,7 @@ def test_overspeed_after_lowering_the_limit_disarms_with_the_profile_error(rig: 
 @pytest.mark.parametrize("profile, bit", [("odrive-0.6", 0x01000000), ("odrive-0.5.6", 0x800)])
 def test_watchdog_stops_the_wheels_when_setpoints_stop(rig: Callable[..., Rig], profile: str, bit: int) -> None:
     emu = EmulatorConfig(closed_loop_entry_delay_s=0.0, idle_decel_turns_per_s2=10.0)
-    r = rig(profile=profile, emu=emu, drives=DrivesConfig(profile=profile, watchdog_timeout_s=0.25))
+    r = rig(profile=profile, emu=emu, drives=DrivesConfig(profile=profile), watchdog_s=0.25)
     r.advance(0.0)
     r.arm()
     stream(r, 0.0, 1.0, 0.01, (1.0, 1.0))  # last setpoint handled at t = 0.99
@@ -267,8 +272,7 @@ def test_watchdog_stops_the_wheels_when_setpoints_stop(rig: Callable[..., Rig], 
 
 
 def test_watchdog_setpoints_only_is_not_kept_alive_by_polling(rig: Callable[..., Rig]) -> None:
-    r = rig(emu=EmulatorConfig(closed_loop_entry_delay_s=0.0),
-            drives=DrivesConfig(watchdog_timeout_s=0.1))
+    r = rig(emu=EmulatorConfig(closed_loop_entry_delay_s=0.0), watchdog_s=0.1)
     r.advance(0.0)
     r.arm(LEFT)
     for k in range(1, 50):  # poll every 10 ms for 0.5 s, no setpoints
@@ -279,7 +283,7 @@ def test_watchdog_setpoints_only_is_not_kept_alive_by_polling(rig: Callable[...,
 
 def test_watchdog_any_frame_policy_is_kept_alive_by_polling(rig: Callable[..., Rig]) -> None:
     r = rig(emu=EmulatorConfig(closed_loop_entry_delay_s=0.0, watchdog_feed_policy="any_frame_to_node"),
-            drives=DrivesConfig(watchdog_timeout_s=0.1))
+            watchdog_s=0.1)
     r.advance(0.0)
     r.arm(LEFT)
     for k in range(1, 50):
@@ -304,7 +308,7 @@ def test_encoder_frames_carry_quantised_float32_turns(rig: Callable[..., Rig]) -
 
 
 def test_direction_sign_and_gear_ratio_map_motor_to_wheel(rig: Callable[..., Rig]) -> None:
-    drives = DrivesConfig(direction_left=-1, gear_ratio=2.0, watchdog_timeout_s=None)
+    drives = DrivesConfig(direction_left=-1, gear_ratio=2.0)
     r = rig(emu=EmulatorConfig(closed_loop_entry_delay_s=0.0, vel_lag_tau_s=None, accel_limit_turns_per_s2=None),
             drives=drives)
     r.advance(0.0)
