@@ -130,7 +130,7 @@ class EmulatorConfig:
     watchdog_enabled: bool = True
     watchdog_timeout_s: float = 0.25
     watchdog_feed_policy: str = "setpoints_only"
-    reboot_duration_s: float = 0.5
+    reboot_duration_s: float = 1.0
     vel_limit_turns_per_s: float = 2.0
     current_limit_a: float = 10.0
     overspeed_tolerance: float | None = 1.2
