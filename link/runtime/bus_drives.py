@@ -24,6 +24,7 @@ from link.bus import open_bus, parse_spec
 from link.canlog import CanLogger
 from link.drives import DrivePair
 from link.params import DrivesConfig
+from link.preflight import PreflightError, PreflightResult, run_preflight
 from link.runtime.ports import Feedback
 
 BusWrapper = Callable[[can.BusABC], can.BusABC]
@@ -71,6 +72,15 @@ class BusDrives:
     wrap_bus
         The bench's wrapper of the opened bus (fault injection, a witness);
         ``None`` on a robot.
+    bitrate
+        Bit rate for interfaces that set it (slcan, gs_usb, pcan ...); see
+        :func:`link.bus.open_bus`.
+    preflight_period_s
+        Run the pre-flight (:mod:`link.preflight`) in :meth:`wait_ready` for a
+        loop of this period; ``None``: no pre-flight (the bench, whose
+        emulated drives it configures itself).
+    notify
+        Called with each pre-flight check's line (the controller prints them).
 
     Raises
     ------
@@ -81,9 +91,15 @@ class BusDrives:
     outputs: tuple[str, ...] = ("can.log",)
 
     def __init__(self, bus_spec: str, drives: DrivesConfig, robot: RobotConfig, log_path: Path, *,
-                 lockstep: bool = False, wrap_bus: BusWrapper | None = None) -> None:
+                 lockstep: bool = False, wrap_bus: BusWrapper | None = None, bitrate: int | None = None,
+                 preflight_period_s: float | None = None, notify: Callable[[str], None] | None = None) -> None:
         interface = parse_spec(bus_spec)[0]
-        self.raw_bus = open_bus(bus_spec)
+        self._drives_cfg = drives
+        self._preflight_period_s = preflight_period_s
+        self._notify = notify
+        #: The pre-flight's result once it ran (in :meth:`wait_ready`).
+        self.preflight: PreflightResult | None = None
+        self.raw_bus = open_bus(bus_spec, bitrate=bitrate)
         bus = self.raw_bus
         try:
             if wrap_bus is not None:
@@ -102,8 +118,23 @@ class BusDrives:
         """Nothing to start: the drives are already on the bus."""
 
     def wait_ready(self, timeout_s: float) -> bool:
-        """Poll until both drives have sent a heartbeat."""
-        return wait_for_heartbeats(self.drives, timeout_s)
+        """Poll until both drives have sent a heartbeat; then the pre-flight, when asked for.
+
+        Raises
+        ------
+        PreflightError
+            The pre-flight refused arming (every failed check named).
+        """
+        if not wait_for_heartbeats(self.drives, timeout_s):
+            return False
+        if self._preflight_period_s is not None:
+            self.preflight = run_preflight(self.drives, self._drives_cfg, period_s=self._preflight_period_s)
+            if self._notify is not None:
+                for check in self.preflight.checks:
+                    self._notify(check.line())
+            if not self.preflight.ok:
+                raise PreflightError(self.preflight)
+        return True
 
     def sense(self, now_s: float) -> Feedback:
         """Drain the bus (bounded, never blocking); the newest feedback of both drives."""
@@ -126,8 +157,11 @@ class BusDrives:
 
     def report(self) -> dict[str, object]:
         """The ``can`` counters (the drive client's and the log's)."""
-        return {"can": {**self.drives.counters(), "log_records": self.logger.records_written,
-                        "log_write_errors": self.logger.write_errors}}
+        out: dict[str, object] = {"can": {**self.drives.counters(), "log_records": self.logger.records_written,
+                                          "log_write_errors": self.logger.write_errors}}
+        if self.preflight is not None:
+            out["preflight"] = self.preflight.as_dict()
+        return out
 
     def command_intervals_s(self) -> list[float] | None:
         """Not measured here: only the drives see when setpoints arrive."""

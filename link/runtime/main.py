@@ -44,10 +44,20 @@ def add_gcs_args(p: argparse.ArgumentParser) -> None:
                         "--mavlink at Ctrl-C)")
 
 
+def add_bus_args(p: argparse.ArgumentParser) -> None:
+    """``--bus SPEC`` (default: python-can's own configuration, else udp) and ``--bitrate``."""
+    p.add_argument("--bus", default=None,
+                   help="bus spec: socketcan:can0 on a robot, INTERFACE:CHANNEL for any python-can interface, "
+                        "udp against 'difftrack emulator'. Default: python-can's own configuration "
+                        "(~/.canrc, CAN_INTERFACE / CAN_CHANNEL / CAN_BITRATE), else udp")
+    p.add_argument("--bitrate", type=int, default=None, metavar="BIT/S",
+                   help="bit rate for interfaces that set it (slcan, gs_usb, pcan ...); SocketCAN's is set with "
+                        "ip link")
+
+
 def add_controller_arguments(p: argparse.ArgumentParser) -> None:
     """The arguments of ``difftrack controller``."""
-    p.add_argument("--bus", default="udp",
-                   help="bus spec: socketcan:can0 on a robot; udp (default) against 'difftrack emulator'")
+    add_bus_args(p)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run directory (default: ./runs/<timestamp>/)")
     p.add_argument("--arm-auto", action="store_true",
@@ -87,6 +97,7 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     ``after`` is called with the result before the summary is printed (the
     bench's CLI draws the plot there when ``--plot`` is given).
     """
+    from link.bus import resolve_bus
     from link.runtime.bus_drives import BusDrives
     from link.runtime.config import load_config
     from link.runtime.gcs import GcsBridge
@@ -106,11 +117,18 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     except ParameterError as exc:
         print_config_error(exc)
         return 2
+    try:
+        bus_spec, bitrate = resolve_bus(args.bus, fallback="udp", bitrate=args.bitrate)
+    except LinkError as exc:
+        print(f"difftrack controller: {exc}", file=sys.stderr)
+        return 2
     out_dir = args.out or default_out_dir()
     gcs = None
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        port = BusDrives(args.bus, config.drives, config.robot, out_dir / "can.log")
+        port = BusDrives(bus_spec, config.drives, config.robot, out_dir / "can.log", bitrate=bitrate,
+                         preflight_period_s=config.controller.period_s if config.drives.preflight else None,
+                         notify=lambda line: print(f"pre-flight: {line}", file=sys.stderr))
         try:
             if args.mavlink is not None:
                 gcs = GcsBridge.open(config, loop, url=args.mavlink, tlog_path=out_dir / "telemetry.tlog")
@@ -120,7 +138,7 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
         runner = Runner(config, port, loop=loop, gcs=gcs,
                         scheduler=FixedRateScheduler(config.controller.period_s, config.loop),
                         operator=ScriptedOperator([(0.0, START_REQUEST)] if args.arm_auto else []),
-                        options=RunnerOptions(out_dir=out_dir, plant="robot", bus=args.bus,
+                        options=RunnerOptions(out_dir=out_dir, plant="robot", bus=bus_spec,
                                               progress=not args.no_progress, stop_on_disarm=args.mavlink is None,
                                               ready_timeout_s=args.ready_timeout,
                                               max_duration_s=args.duration,
