@@ -4,7 +4,8 @@
 robot (or the exact plant), with a report, a trace, a CAN log and a plot in
 the run directory. ``difftrack controller`` is the loop alone on a bus, as a
 robot runs it (:mod:`link.runtime.main`: nothing of the bench is imported
-for it); ``difftrack emulator`` the emulated drives alone; ``difftrack
+for it); ``difftrack emulator`` the emulated drives alone; ``difftrack drives``
+the tool for a robot's bus (:mod:`link.tools.drives_cli`, bench-free too); ``difftrack
 plot`` draws a finished run; ``difftrack config`` prints the effective
 configuration; ``difftrack bench`` runs the benchmarks (imported only when
 asked for).
@@ -77,6 +78,11 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     ctl = sub.add_parser("controller", help="run the firmware loop alone on a bus, as deployed on a robot")
     add_controller_arguments(ctl)
 
+    from link.tools.drives_cli import add_drives_arguments  # the robot's tool: nothing of the bench
+
+    drv = sub.add_parser("drives", help="the drives on a robot's bus: scan, status, configure, clear-errors")
+    add_drives_arguments(drv)
+
     plot = sub.add_parser("plot", help="draw plot.png of a finished run directory")
     plot.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (with report.json, trace.csv)")
     plot.add_argument("--out", type=Path, default=None, metavar="PNG", help="where to write (default RUN_DIR/plot.png)")
@@ -119,6 +125,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.bench_run(args))
     if args.command == "controller":
         return run_controller(args, after=_plot_after if args.plot else None)
+    if args.command == "drives":
+        from link.tools.drives_cli import run_drives
+
+        return run_drives(args)
     if args.command == "plot":
         from hil_sim.plot import plot_run_dir
 

@@ -503,7 +503,7 @@ class DrivePair:
         if decoded is None:
             self.frames_unknown += 1
             return
-        client = self._client_for(decoded)
+        client = self._client_for(decoded, create=not from_host)
         if from_host:
             # Another host's command or request: not feedback. A motion command to one of
             # our drives means a second master on the bus.
@@ -516,8 +516,10 @@ class DrivePair:
             if t is not None:
                 client.handle(decoded, t, bytes(msg.data))
 
-    def _client_for(self, decoded: Decoded) -> DriveClient | None:
-        """The client of the node ``decoded`` concerns (ours only; a monitor may add nodes)."""
+    def _client_for(self, decoded: Decoded, *, create: bool) -> DriveClient | None:
+        """The client of the node ``decoded`` concerns: ours only here (a bus monitor
+        overrides this to follow every node, ``create``: for a frame a drive sent)."""
+        del create
         return self._by_node.get(decoded.node_id)
 
     # ------------------------------------------------------------------- tx
