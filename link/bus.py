@@ -151,6 +151,9 @@ def python_can_config() -> tuple[str, int | None] | None:
         group, or a bit rate that is not an integer.
     """
     try:
+        sources = [can.rc, can.util.load_environment_config(), can.util.load_file_config()]
+        if not any(src.get("interface") or src.get("bustype") for src in sources):
+            return None  # load_config would refuse "interface None": nothing is configured
         cfg = can.util.load_config()
     except (can.CanInterfaceNotImplementedError, ValueError, json.JSONDecodeError) as exc:
         raise BusSpecError(f"python-can's configuration: {type(exc).__name__}: {exc}") from exc
