@@ -1,5 +1,6 @@
 """Fault injection on the wire: a python-can bus that loses, delays, duplicates,
-reorders and corrupts frames, goes bus-off, and mixes in garbage.
+reorders and corrupts frames, goes bus-off, mixes in garbage and error frames,
+and carries a second master's setpoints or a second drive's frames.
 
 :class:`FaultyBus` wraps any ``can.BusABC`` and is one itself (python-can's
 pattern: it implements ``send`` and ``_recv_internal``), so the code above it
@@ -27,6 +28,10 @@ from dataclasses import asdict, dataclass
 import can
 
 from hil_sim.emulator.params import FaultConfig, in_window
+from link.cansimple import get_codec
+
+#: Set_Input_Vel is the same frame in both profiles.
+_FOREIGN_CODEC = get_codec("odrive-0.6")
 
 
 @dataclass(slots=True)
@@ -45,6 +50,10 @@ class FaultCounts:
     bus_off_refused: int = 0
     bus_off_lost: int = 0
     release_errors: int = 0
+    error_frames: int = 0
+    error_frames_lost: int = 0
+    foreign_setpoints: int = 0
+    ghost_frames: int = 0
 
 
 def copy_message(msg: can.Message, data: bytes | bytearray | None = None) -> can.Message:
@@ -60,7 +69,8 @@ class _Direction:
     """State of one direction (tx or rx): random streams, held frames, counters."""
 
     __slots__ = ("name", "counts", "burst_left", "held", "held_at", "heap", "ready", "next_garbage_s",
-                 "r_drop", "r_burst", "r_delay", "r_dup", "r_reorder", "r_corrupt", "r_garbage")
+                 "r_drop", "r_burst", "r_delay", "r_dup", "r_reorder", "r_corrupt", "r_garbage", "r_error",
+                 "next_error_s", "pending_errors", "last_was_error")
 
     def __init__(self, name: str, seed: int, now_s: float, garbage_rate: float) -> None:
         self.name = name
@@ -79,6 +89,16 @@ class _Direction:
         self.r_corrupt = random.Random(f"{seed}:{name}:corrupt")
         self.r_garbage = random.Random(f"{seed}:{name}:garbage")
         self.next_garbage_s = now_s + self.r_garbage.expovariate(garbage_rate) if garbage_rate > 0 else None
+        self.r_error = random.Random(f"{seed}:{name}:error_frames")
+        self.next_error_s: float | None = None
+        self.pending_errors = 0
+        self.last_was_error = False
+
+
+#: Error frames that can wait to be received (a socket's buffer of about 256 frames).
+MAX_PENDING_ERRORS = 256
+#: Heartbeat and Get_Encoder_Estimates command ids: what a second drive on the same ids sends.
+_GHOSTED_CMDS = frozenset({0x01, 0x09})
 
 
 class FaultyBus(can.BusABC):
@@ -117,6 +137,9 @@ class FaultyBus(can.BusABC):
         self._tx_on = cfg.bus_directions in ("both", "tx")
         self._rx_on = cfg.bus_directions in ("both", "rx")
         self._excluded = frozenset(cfg.garbage_exclude_nodes)
+        if cfg.error_frames_per_s > 0 and self._rx_on:
+            self._rx.next_error_s = now + self._rx.r_error.expovariate(cfg.error_frames_per_s)
+        self._next_foreign_s = cfg.foreign_setpoints_start_s
         self.channel_info = f"FaultyBus({bus.channel_info})"
         super().__init__(channel="faulty")
 
@@ -189,6 +212,24 @@ class FaultyBus(can.BusABC):
         if self.bus_off(now):
             self._lose_arrivals(timeout)
             return None, False
+        if rx.pending_errors and not rx.last_was_error:
+            self._error_frame()  # interleaved: at most one error frame before each frame
+        rx.last_was_error = False
+        msg, filtered = self._recv_frames(timeout, now)
+        if msg is None and rx.pending_errors:
+            self._error_frame()
+        return msg, filtered
+
+    def _error_frame(self) -> None:
+        """Receive one pending error frame: raise as python-can's udp_multicast does."""
+        rx = self._rx
+        rx.pending_errors -= 1
+        rx.last_was_error = True
+        rx.counts.error_frames += 1
+        raise can.CanOperationError("could not unpack received message (injected error frame)")
+
+    def _recv_frames(self, timeout: float | None, now: float) -> tuple[can.Message | None, bool]:
+        rx = self._rx
         if rx.ready:
             return rx.ready.popleft(), False
         if rx.heap and rx.heap[0][0] <= now:
@@ -278,10 +319,20 @@ class FaultyBus(can.BusABC):
         if d.held is not None:
             frames.append(d.held)
             d.held = None
+        if d is self._rx and self._ghost_active(now):
+            for m in frames:
+                if not (m.is_extended_id or m.is_remote_frame) and (m.arbitration_id & 0x1F) in _GHOSTED_CMDS:
+                    heapq.heappush(d.heap, (now + cfg.ghost_drive_delay_s, next(self._seq), copy_message(m)))
+                    c.ghost_frames += 1
         return frames
+
+    def _ghost_active(self, now: float) -> bool:
+        return in_window(now, self._cfg.ghost_drive_start_s, self._cfg.ghost_drive_duration_s)
 
     def _poll(self, now: float) -> None:
         off = self.bus_off(now)
+        self._poll_error_frames(now, off)
+        self._poll_foreign_setpoints(now, off)
         for d in (self._tx, self._rx):
             if d.held is not None and now - d.held_at >= self._cfg.reorder_hold_s:
                 self._release(d, d.held, off)
@@ -299,6 +350,36 @@ class FaultyBus(can.BusABC):
                         d.counts.garbage += 1
                         self._release(d, self._garbage(d, d.next_garbage_s), off)
                     d.next_garbage_s += d.r_garbage.expovariate(self._cfg.garbage_frames_per_s)
+
+    def _poll_error_frames(self, now: float, off: bool) -> None:
+        """Error frames now due wait to be received (lost during bus-off or when too many wait)."""
+        rx = self._rx
+        rate = self._cfg.error_frames_per_s
+        while rx.next_error_s is not None and rx.next_error_s <= now:
+            if off or rx.pending_errors >= MAX_PENDING_ERRORS:
+                rx.counts.error_frames_lost += 1
+            else:
+                rx.pending_errors += 1
+            rx.next_error_s += rx.r_error.expovariate(rate)
+
+    def _poll_foreign_setpoints(self, now: float, off: bool) -> None:
+        """The second master's Set_Input_Vel now due: to the drives (sent) and to us (received)."""
+        cfg = self._cfg
+        while (self._next_foreign_s is not None and self._next_foreign_s <= now
+               and in_window(self._next_foreign_s, cfg.foreign_setpoints_start_s, cfg.foreign_setpoints_duration_s)):
+            t = self._next_foreign_s
+            self._next_foreign_s = t + 1.0 / cfg.foreign_setpoints_per_s
+            if off:
+                continue
+            for node in cfg.foreign_setpoint_nodes:
+                msg = _FOREIGN_CODEC.set_input_vel(node, cfg.foreign_setpoint_turns_per_s)
+                msg.timestamp = t
+                self._rx.counts.foreign_setpoints += 1
+                self._rx.ready.append(copy_message(msg))
+                try:
+                    self._inner.send(msg)
+                except can.CanError:
+                    self._tx.counts.release_errors += 1
 
     def _release(self, d: _Direction, msg: can.Message, off: bool) -> None:
         """Pass a held or generated frame on: tx to the wrapped bus, rx to the ready queue."""

@@ -212,10 +212,23 @@ def sim_cases(*, quick: bool = False) -> list[Case]:
         Case("overruns", "stream of loop overruns (injected)", start_s=tf, duration_s=0.5, response="stop",
              triggers=("overruns",), detect="overruns", overruns=(tf, 0.5, 1), counted=("injected_overruns", 4),
              note="injected: one slot skipped after every cycle for 0.5 s (see hooks.OverrunScheduler)"),
+        Case("error_frames_1000", "error-frame flood 1000/s", ("faults.error_frames_per_s=1000.0",),
+             identical=True, counted=("error_frames", 5_000),
+             note="each error frame makes recv raise, as python-can's udp_multicast does; skipped, counted"),
+        Case("second_master", "second master streams setpoints 1 s",
+             (f"faults.foreign_setpoints_start_s={tf:g}", "faults.foreign_setpoints_duration_s=1.0"),
+             start_s=tf, duration_s=1.0, response="stop", triggers=("second_master_",),
+             detect="controller.period_s", counted=("foreign_setpoints", 1),
+             note="another host's Set_Input_Vel (0 turns/s, 20/s) to both drives; FAILSAFE holds the robot"),
+        Case("duplicate_node", "second drive on the same node ids 1.5 s",
+             (f"faults.ghost_drive_start_s={tf:g}", "faults.ghost_drive_duration_s=1.5"),
+             start_s=tf, duration_s=1.5, response="stop", triggers=("duplicate_node_",),
+             detect="failsafe.duplicate_node_window_s", counted=("ghost_frames", 1),
+             note="each heartbeat and encoder frame also arrives 37 ms later, as from a second drive"),
     ]
     if quick:
         keep = {"loss_5pct", "burst_0.5s", "duplicate_10pct", "heartbeat_stop_1s", "silent_idle", "gcs_lost",
-                "overruns"}
+                "overruns", "error_frames_1000", "second_master", "duplicate_node"}
         cases = [c for c in cases if c.name in keep]
     return cases
 

@@ -51,6 +51,9 @@ __all__ = ["EmulatorNode", "EmulatorStats", "FrameHook"]
 _TWO_PI = 2.0 * math.pi
 _WHEELS = ("left", "right")
 
+#: A drain ends after this many failing ``recv`` in a row (a failing bus, not error frames between frames).
+MAX_RX_ERRORS_IN_ROW = 32
+
 
 class EmulatorNode(NodeFrames):
     """Two ODrive-like drives (left, right) and the robot they move, on one bus.
@@ -313,13 +316,20 @@ class EmulatorNode(NodeFrames):
     # ------------------------------------------------------------------ receiving
 
     def _drain(self) -> None:
+        """Handle what waits; a ``recv`` that raises (an error frame) is counted and skipped,
+        and only :data:`MAX_RX_ERRORS_IN_ROW` of them in a row end the drain."""
         recv = self.bus.recv
+        errors_in_row = 0
         for _ in range(MAX_FRAMES_PER_DRAIN):
             try:
                 msg = recv(timeout=0.0)
             except can.CanError:
                 self.stats.rx_errors += 1
-                return
+                errors_in_row += 1
+                if errors_in_row >= MAX_RX_ERRORS_IN_ROW:
+                    return
+                continue
             if msg is None:
                 return
+            errors_in_row = 0
             self._handle(msg)

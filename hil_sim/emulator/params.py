@@ -266,6 +266,22 @@ class FaultConfig:
         The drive falls to IDLE with error 0 at this time (ODrive #700).
     voltage_sag_*, voltage_sag_v
         The battery's voltage is ``voltage_sag_v`` lower during the window.
+    error_frames_per_s
+        CAN error frames at this mean rate (Poisson) in the receive direction,
+        as python-can's udp_multicast reports them: the ``recv`` that would
+        take one raises :class:`can.CanOperationError`. Due error frames are
+        interleaved one by one with the frames waiting (at most 256 wait,
+        as in a socket's buffer).
+    foreign_setpoints_*, foreign_setpoints_per_s, foreign_setpoint_turns_per_s, foreign_setpoint_nodes
+        A second master on the bus: during the window, Set_Input_Vel at this
+        value (motor turns/s) to each of these node ids at this rate; the
+        drives receive them (sent on the wrapped bus) and so does the wrapped
+        bus's owner (queued on the receive side), as on a shared bus.
+    ghost_drive_*, ghost_drive_delay_s
+        A second drive answering on the same node ids: during the window every
+        Heartbeat and Get_Encoder_Estimates received is received again
+        ``ghost_drive_delay_s`` later (a drive running out of phase with the
+        first, one step behind it).
     """
 
     bus_directions: str = "both"
@@ -299,6 +315,15 @@ class FaultConfig:
     voltage_sag_start_s: float | None = None
     voltage_sag_duration_s: float | None = None
     voltage_sag_v: float = 6.0
+    error_frames_per_s: float = 0.0
+    foreign_setpoints_start_s: float | None = None
+    foreign_setpoints_duration_s: float | None = None
+    foreign_setpoints_per_s: float = 20.0
+    foreign_setpoint_turns_per_s: float = 0.0
+    foreign_setpoint_nodes: tuple[int, ...] = (0, 1)
+    ghost_drive_start_s: float | None = None
+    ghost_drive_duration_s: float | None = None
+    ghost_drive_delay_s: float = 0.037
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -311,13 +336,23 @@ class FaultConfig:
               "must be an integer >= 1")
         for name in ("delay_max_s", "reorder_hold_s", "garbage_frames_per_s", "voltage_sag_v"):
             check(v, name, _nonneg(getattr(self, name)), "must be >= 0")
+        check(v, "error_frames_per_s", _nonneg(self.error_frames_per_s) and self.error_frames_per_s <= 1e5,
+              "must be in [0, 1e5] per s")
+        check(v, "foreign_setpoints_per_s", finite_positive(self.foreign_setpoints_per_s)
+              and self.foreign_setpoints_per_s <= 1e4, "must be in (0, 1e4] per s")
+        check(v, "foreign_setpoint_turns_per_s", _finite(self.foreign_setpoint_turns_per_s)
+              and abs(self.foreign_setpoint_turns_per_s) <= 1e3, "must be finite, at most 1000 in magnitude")
+        check(v, "foreign_setpoint_nodes", all(isinstance(n, int) and not isinstance(n, bool) and 0 <= n < 64
+                                               for n in self.foreign_setpoint_nodes), "node ids in 0..63")
+        check(v, "ghost_drive_delay_s", finite_positive(self.ghost_drive_delay_s) and self.ghost_drive_delay_s <= 1.0,
+              "must be in (0, 1] s")
         check(v, "delay_max_s", self.delay_rate == 0.0 or finite_positive(self.delay_max_s),
               "must be > 0 when delay_rate > 0")
         check(v, "garbage_exclude_nodes", all(isinstance(n, int) and 0 <= n < 64
                                               for n in self.garbage_exclude_nodes)
               and len(set(self.garbage_exclude_nodes)) < 64, "node ids in 0..63, not all of them")
         for prefix in ("drop_window", "bus_off", "frozen_encoder", "heartbeat_stop", "error_raise",
-                       "voltage_sag"):
+                       "voltage_sag", "foreign_setpoints", "ghost_drive"):
             _window(v, prefix, getattr(self, f"{prefix}_start_s"), getattr(self, f"{prefix}_duration_s"))
         check(v, "silent_idle_at_s", self.silent_idle_at_s is None or _nonneg(self.silent_idle_at_s),
               "must be >= 0 or absent (off)")
@@ -332,7 +367,9 @@ class FaultConfig:
         """True when any bus fault is configured (a FaultyBus is needed)."""
         return bool(self.drop_rate or self.drop_burst_rate or self.drop_window_start_s is not None
                     or self.delay_rate or self.duplicate_rate or self.reorder_rate or self.corrupt_rate
-                    or self.bus_off_start_s is not None or self.garbage_frames_per_s)
+                    or self.bus_off_start_s is not None or self.garbage_frames_per_s
+                    or self.error_frames_per_s or self.foreign_setpoints_start_s is not None
+                    or self.ghost_drive_start_s is not None)
 
 
 def in_window(t_s: float, start_s: float | None, duration_s: float | None) -> bool:
