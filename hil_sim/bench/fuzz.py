@@ -172,17 +172,20 @@ def fuzz_drive_client(n: int, seed: int) -> dict[str, Any]:
         try:
             pair = DrivePair(bus, DrivesConfig(), RobotConfig(), logger=logger)
             codec = pair.codec
-            expected_rejects = 0
+            expected_rejects = expected_error_frames = 0
             now = 0.0
             sent = 0
             while sent < n:
                 batch = min(128, n - sent)
                 for _ in range(batch):
                     msg = random_frame(rng, templates)
-                    try:
-                        codec.decode(msg)
-                    except DecodeError:
-                        expected_rejects += 1
+                    if msg.is_error_frame:  # counted apart (error_frames), not as a rejected frame
+                        expected_error_frames += 1
+                    else:
+                        try:
+                            codec.decode(msg)
+                        except DecodeError:
+                            expected_rejects += 1
                     feeder.send(msg)
                 sent += batch
                 now += 0.01
@@ -215,10 +218,10 @@ def fuzz_drive_client(n: int, seed: int) -> dict[str, Any]:
         logged, _ = read_log(log_path)
     rx_logged = sum(1 for k in logged if k[0])
     res["counters"] = {**counters, "log_records": logger.records_written, "log_rx_records": rx_logged,
-                       "expected_rejects": expected_rejects}
-    res["rejected"] = counters["frames_rejected"]
+                       "expected_rejects": expected_rejects, "expected_error_frames": expected_error_frames}
+    res["rejected"] = counters["frames_rejected"] + counters["error_frames"]
     res["unknown"] = counters["frames_unknown"]
-    res["accepted"] = counters["frames_rx"] - counters["frames_rejected"] - counters["frames_unknown"]
+    res["accepted"] = counters["frames_rx"] - res["rejected"] - counters["frames_unknown"]
     if counters["frames_rx"] + counters["frames_echo"] != n:
         res["failures"].append(f"frames_rx {counters['frames_rx']} + frames_echo {counters['frames_echo']} "
                                f"!= {n} fed")
@@ -230,6 +233,8 @@ def fuzz_drive_client(n: int, seed: int) -> dict[str, Any]:
     if counters["frames_rejected"] != expected_rejects:
         res["failures"].append(f"frames_rejected {counters['frames_rejected']} != {expected_rejects} "
                                "the decoder rejects")
+    if counters["error_frames"] != expected_error_frames:
+        res["failures"].append(f"error_frames {counters['error_frames']} != {expected_error_frames} fed")
     if rx_logged != counters["frames_rx"] or len(logged) != counters["frames_rx"] + counters["frames_tx"]:
         res["failures"].append(f"can.log has {rx_logged} rx / {len(logged)} records for {counters['frames_rx']} rx + "
                                f"{counters['frames_tx']} tx frames")

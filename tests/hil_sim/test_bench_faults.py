@@ -66,7 +66,8 @@ def test_no_crash_and_no_exception_escaped_anywhere(campaign: tuple[int, dict[st
 
 def test_every_stop_case_has_its_latency_and_both_bounds(campaign: tuple[int, dict[str, Any], Path]) -> None:
     stops = [r for r in campaign[1]["cases"] if r["response"] == "stop"]
-    assert {r["name"] for r in stops} == {"burst_0.5s", "heartbeat_stop_1s", "silent_idle", "gcs_lost", "overruns"}
+    assert {r["name"] for r in stops} == {"burst_0.5s", "heartbeat_stop_1s", "silent_idle", "gcs_lost", "overruns",
+                                          "second_master", "duplicate_node"}
     for r in stops:
         st = r["stop"]
         assert st["latency_s"] is not None and st["latency_s"] > 0.0
@@ -77,6 +78,14 @@ def test_every_stop_case_has_its_latency_and_both_bounds(campaign: tuple[int, di
 def test_duplicates_change_nothing_the_trace_equals_the_baseline(campaign: tuple[int, dict[str, Any], Path]) -> None:
     row = _row(campaign[1], "duplicate_10pct")
     assert row["identical"] and row["fault_count"] > 0
+
+
+def test_error_frame_flood_changes_nothing_the_trace_equals_the_baseline(
+        campaign: tuple[int, dict[str, Any], Path]) -> None:
+    # every error frame makes a recv raise; the drive client skips it within its budget, so
+    # the feedback and everything after it are the baseline's
+    row = _row(campaign[1], "error_frames_1000")
+    assert row["identical"] and row["fault_count"] >= 5_000
 
 
 def test_a_case_is_bit_for_bit_repeatable(tmp_path: Path) -> None:
