@@ -39,9 +39,22 @@ Notes
   copies of frames this pair sent are recognised, counted as
   ``frames_echo`` and neither logged nor dispatched.
 * Nothing here raises into the loop: bad frames are counted
-  (``frames_rejected``, ``frames_unknown``), bus send errors are counted
+  (``frames_rejected``, ``frames_unknown``, ``error_frames``), a ``recv``
+  that raises is counted and skipped (``rx_errors``), frames too old to use
+  are logged and counted (``frames_stale``), bus send errors are counted
   (``send_errors``), non-finite setpoints are replaced by zero and counted
   (``setpoints_invalid``).
+* A motion command to one of our node ids that this pair did not send (not
+  its own echo) is another master's: counted (``foreign_commands``) and
+  stamped in ``DriveFeedback.foreign_command_time_s``. Heartbeats of one
+  node id at more than :data:`DUPLICATE_RATE_FACTOR` times the rate of
+  ``heartbeat_period_s`` are two drives on that id: counted
+  (``duplicate_heartbeats``) and stamped in
+  ``DriveFeedback.duplicate_node_time_s``. The supervisor turns both into
+  failsafe triggers.
+* For tools and the pre-flight (never the loop): :meth:`DrivePair.send_frame`,
+  :meth:`DrivePair.client`, :meth:`DrivePair.take_sdo_replies` (an
+  :class:`link.sdo.SdoBus`), and each client's measured stream periods.
 """
 
 from __future__ import annotations
@@ -264,9 +277,8 @@ class DriveClient:
         return f
 
     # ------------------------------------------- second master, duplicate node id, streams
-    def foreign_command(self, decoded: Decoded, now_s: float) -> None:
+    def foreign_command(self, now_s: float) -> None:
         """A motion command to this node that this controller did not send arrived at ``now_s``."""
-        del decoded
         self.foreign_commands += 1
         self._foreign_time_s = now_s
 
@@ -509,7 +521,7 @@ class DrivePair:
             # our drives means a second master on the bus.
             if client is not None and decoded.cmd in MOTION_COMMANDS:
                 t = self._rx_time(msg, now_s, wall_s)
-                client.foreign_command(decoded, now_s if t is None else t)
+                client.foreign_command(now_s if t is None else t)
             return
         if client is not None:
             t = self._rx_time(msg, now_s, wall_s)

@@ -46,7 +46,10 @@ class EmulatorConfig:
     heartbeat_period_s, encoder_period_s, bus_voltage_period_s, error_period_s
         Cyclic Heartbeat, Get_Encoder_Estimates, Get_Bus_Voltage_Current and
         error message (Get_Error in 0.6, Get_Motor_Error in 0.5.6) periods;
-        ``None`` = not sent cyclically (still answered on request).
+        ``None`` = not sent cyclically (still answered on request). Keep
+        ``[drives] heartbeat_period_s`` at the heartbeat period: heartbeats
+        more than 1.5 times faster than the robot expects read as two drives
+        on one node id (``duplicate_node_<side>``).
     closed_loop_entry_delay_s
         Time from Set_Axis_State(CLOSED_LOOP_CONTROL) to the axis being in it.
     calibrated
