@@ -46,18 +46,29 @@ class EmulatorConfig:
     heartbeat_period_s, encoder_period_s, bus_voltage_period_s, error_period_s
         Cyclic Heartbeat, Get_Encoder_Estimates, Get_Bus_Voltage_Current and
         error message (Get_Error in 0.6, Get_Motor_Error in 0.5.6) periods;
-        ``None`` = not sent cyclically (still answered on request).
+        ``None`` = not sent cyclically (still answered on request). Keep
+        ``[drives] heartbeat_period_s`` at the heartbeat period: heartbeats
+        more than 1.5 times faster than the robot expects read as two drives
+        on one node id (``duplicate_node_<side>``).
     closed_loop_entry_delay_s
         Time from Set_Axis_State(CLOSED_LOOP_CONTROL) to the axis being in it.
     calibrated
         ``False`` simulates a drive that refuses closed loop until a
         calibration state has been run (``calibration_duration_s``).
+    watchdog_enabled, watchdog_timeout_s
+        The drives' own comms watchdog (``enable_watchdog``,
+        ``watchdog_timeout``), as each drive starts; SDO changes it per drive
+        at run time. On by default (0.25 s) because the bench's runs rely on
+        it; ``watchdog_enabled = false`` is a factory drive.
     watchdog_feed_policy
         Which frames feed the drive's comms watchdog: ``setpoints_only``
-        (valid Set_Input_Vel frames) or ``any_frame_to_node`` (the 0.5.x
-        firmware: every frame to the node, requests included). Whether the
-        watchdog is on, and its timeout, is ``[drives] watchdog_timeout_s``
-        (the same setting the real drive must be given).
+        (valid Set_Input_Vel / Set_Input_Pos / Set_Input_Torque frames) or
+        ``any_frame_to_node`` (the 0.5.x firmware: every frame to the node,
+        requests included).
+    reboot_duration_s
+        A Reboot (or ``save_configuration``) takes the drive off the bus this
+        long: no frame is answered or sent, then it comes back as after a
+        power cycle.
     vel_limit_turns_per_s, current_limit_a
         Start values of the limits Set_Limits changes.
     overspeed_tolerance
@@ -95,9 +106,20 @@ class EmulatorConfig:
     bus_current_idle_a, bus_current_per_turn_per_s_a, bus_current_per_turn_per_s2_a
         Per-drive bus current model: a constant draw, plus a term in
         ``|vel|`` (running load) and one in ``|accel|`` while armed.
+    torque_constant_nm_per_a, inertia_nm_per_turn_per_s2, friction_nm_per_turn_per_s
+        Motor model behind Get_Iq, Get_Torques and Get_Powers: shaft torque =
+        inertia x acceleration + friction x velocity (at the motor), current
+        = torque / torque constant (8.27 / KV; 0.083 is a 100 KV motor).
+    phase_resistance_ohm, ambient_temperature_c, motor_thermal_resistance_c_per_w,
+    fet_thermal_resistance_c_per_w, thermal_time_constant_s
+        Thermal model behind Get_Temperature: copper loss iq^2 R heats the
+        motor (and half of it the FETs) towards ambient + resistance x loss,
+        with this time constant.
     hw_version, fw_version
         What Get_Version (0.6 profile) reports: (major, minor, variant) and
-        (major, minor, revision).
+        (major, minor, revision). The defaults, 6.2.0 (ODrive Micro X4) with
+        firmware 0.6.10, are the pair whose endpoint ids ship in
+        ``link/endpoints/`` (SDO is answered only for a shipped table).
     """
 
     substep_s: float = 0.001
@@ -108,7 +130,10 @@ class EmulatorConfig:
     closed_loop_entry_delay_s: float = 0.02
     calibrated: bool = True
     calibration_duration_s: float = 1.0
+    watchdog_enabled: bool = True
+    watchdog_timeout_s: float = 0.25
     watchdog_feed_policy: str = "setpoints_only"
+    reboot_duration_s: float = 1.0
     vel_limit_turns_per_s: float = 2.0
     current_limit_a: float = 10.0
     overspeed_tolerance: float | None = 1.2
@@ -128,7 +153,15 @@ class EmulatorConfig:
     bus_current_idle_a: float = 0.05
     bus_current_per_turn_per_s_a: float = 0.3
     bus_current_per_turn_per_s2_a: float = 0.02
-    hw_version: tuple[int, int, int] = (4, 4, 58)
+    torque_constant_nm_per_a: float = 0.083
+    inertia_nm_per_turn_per_s2: float = 0.03
+    friction_nm_per_turn_per_s: float = 0.02
+    phase_resistance_ohm: float = 0.1
+    ambient_temperature_c: float = 25.0
+    motor_thermal_resistance_c_per_w: float = 5.0
+    fet_thermal_resistance_c_per_w: float = 2.0
+    thermal_time_constant_s: float = 60.0
+    hw_version: tuple[int, int, int] = (6, 2, 0)
     fw_version: tuple[int, int, int] = (0, 6, 10)
 
     def __post_init__(self) -> None:
@@ -144,11 +177,19 @@ class EmulatorConfig:
                   "must be at least substep_s")
         for name in ("closed_loop_entry_delay_s", "calibration_duration_s", "encoder_pos_noise_counts",
                      "encoder_vel_noise_turns_per_s", "slip_noise", "battery_resistance_ohm",
-                     "bus_current_idle_a", "bus_current_per_turn_per_s_a", "bus_current_per_turn_per_s2_a"):
+                     "bus_current_idle_a", "bus_current_per_turn_per_s_a", "bus_current_per_turn_per_s2_a",
+                     "reboot_duration_s", "inertia_nm_per_turn_per_s2", "friction_nm_per_turn_per_s",
+                     "phase_resistance_ohm", "motor_thermal_resistance_c_per_w", "fet_thermal_resistance_c_per_w"):
             check(v, name, _nonneg(getattr(self, name)), "must be >= 0")
-        for name in ("vel_limit_turns_per_s", "current_limit_a",
-                     "vel_ramp_rate_turns_per_s2", "track_width_scale", "battery_voltage_v"):
+        for name in ("vel_limit_turns_per_s", "current_limit_a", "watchdog_timeout_s", "torque_constant_nm_per_a",
+                     "thermal_time_constant_s", "vel_ramp_rate_turns_per_s2", "track_width_scale",
+                     "battery_voltage_v"):
             check(v, name, finite_positive(getattr(self, name)), "must be > 0")
+        check(v, "watchdog_enabled", isinstance(self.watchdog_enabled, bool), "must be true or false")
+        check(v, "ambient_temperature_c", _finite(self.ambient_temperature_c) and -60.0 <= self.ambient_temperature_c
+              <= 150.0, "must be in [-60, 150] degC")
+        check(v, "reboot_duration_s", not _nonneg(self.reboot_duration_s) or self.reboot_duration_s <= 60.0,
+              "must be at most 60 s")
         check(v, "watchdog_feed_policy", self.watchdog_feed_policy in WATCHDOG_FEED_POLICIES,
               f"must be one of {WATCHDOG_FEED_POLICIES}, got {self.watchdog_feed_policy!r}")
         check(v, "overspeed_tolerance", self.overspeed_tolerance is None
@@ -228,6 +269,22 @@ class FaultConfig:
         The drive falls to IDLE with error 0 at this time (ODrive #700).
     voltage_sag_*, voltage_sag_v
         The battery's voltage is ``voltage_sag_v`` lower during the window.
+    error_frames_per_s
+        CAN error frames at this mean rate (Poisson) in the receive direction,
+        as python-can's udp_multicast reports them: the ``recv`` that would
+        take one raises :class:`can.CanOperationError`. Due error frames are
+        interleaved one by one with the frames waiting (at most 256 wait,
+        as in a socket's buffer).
+    foreign_setpoints_*, foreign_setpoints_per_s, foreign_setpoint_turns_per_s, foreign_setpoint_nodes
+        A second master on the bus: during the window, Set_Input_Vel at this
+        value (motor turns/s) to each of these node ids at this rate; the
+        drives receive them (sent on the wrapped bus) and so does the wrapped
+        bus's owner (queued on the receive side), as on a shared bus.
+    ghost_drive_*, ghost_drive_delay_s
+        A second drive answering on the same node ids: during the window every
+        Heartbeat and Get_Encoder_Estimates received is received again
+        ``ghost_drive_delay_s`` later (a drive running out of phase with the
+        first, one step behind it).
     """
 
     bus_directions: str = "both"
@@ -261,6 +318,15 @@ class FaultConfig:
     voltage_sag_start_s: float | None = None
     voltage_sag_duration_s: float | None = None
     voltage_sag_v: float = 6.0
+    error_frames_per_s: float = 0.0
+    foreign_setpoints_start_s: float | None = None
+    foreign_setpoints_duration_s: float | None = None
+    foreign_setpoints_per_s: float = 20.0
+    foreign_setpoint_turns_per_s: float = 0.0
+    foreign_setpoint_nodes: tuple[int, ...] = (0, 1)
+    ghost_drive_start_s: float | None = None
+    ghost_drive_duration_s: float | None = None
+    ghost_drive_delay_s: float = 0.037
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -273,13 +339,23 @@ class FaultConfig:
               "must be an integer >= 1")
         for name in ("delay_max_s", "reorder_hold_s", "garbage_frames_per_s", "voltage_sag_v"):
             check(v, name, _nonneg(getattr(self, name)), "must be >= 0")
+        check(v, "error_frames_per_s", _nonneg(self.error_frames_per_s) and self.error_frames_per_s <= 1e5,
+              "must be in [0, 1e5] per s")
+        check(v, "foreign_setpoints_per_s", finite_positive(self.foreign_setpoints_per_s)
+              and self.foreign_setpoints_per_s <= 1e4, "must be in (0, 1e4] per s")
+        check(v, "foreign_setpoint_turns_per_s", _finite(self.foreign_setpoint_turns_per_s)
+              and abs(self.foreign_setpoint_turns_per_s) <= 1e3, "must be finite, at most 1000 in magnitude")
+        check(v, "foreign_setpoint_nodes", all(isinstance(n, int) and not isinstance(n, bool) and 0 <= n < 64
+                                               for n in self.foreign_setpoint_nodes), "node ids in 0..63")
+        check(v, "ghost_drive_delay_s", finite_positive(self.ghost_drive_delay_s) and self.ghost_drive_delay_s <= 1.0,
+              "must be in (0, 1] s")
         check(v, "delay_max_s", self.delay_rate == 0.0 or finite_positive(self.delay_max_s),
               "must be > 0 when delay_rate > 0")
         check(v, "garbage_exclude_nodes", all(isinstance(n, int) and 0 <= n < 64
                                               for n in self.garbage_exclude_nodes)
               and len(set(self.garbage_exclude_nodes)) < 64, "node ids in 0..63, not all of them")
         for prefix in ("drop_window", "bus_off", "frozen_encoder", "heartbeat_stop", "error_raise",
-                       "voltage_sag"):
+                       "voltage_sag", "foreign_setpoints", "ghost_drive"):
             _window(v, prefix, getattr(self, f"{prefix}_start_s"), getattr(self, f"{prefix}_duration_s"))
         check(v, "silent_idle_at_s", self.silent_idle_at_s is None or _nonneg(self.silent_idle_at_s),
               "must be >= 0 or absent (off)")
@@ -294,7 +370,9 @@ class FaultConfig:
         """True when any bus fault is configured (a FaultyBus is needed)."""
         return bool(self.drop_rate or self.drop_burst_rate or self.drop_window_start_s is not None
                     or self.delay_rate or self.duplicate_rate or self.reorder_rate or self.corrupt_rate
-                    or self.bus_off_start_s is not None or self.garbage_frames_per_s)
+                    or self.bus_off_start_s is not None or self.garbage_frames_per_s
+                    or self.error_frames_per_s or self.foreign_setpoints_start_s is not None
+                    or self.ghost_drive_start_s is not None)
 
 
 def in_window(t_s: float, start_s: float | None, duration_s: float | None) -> bool:

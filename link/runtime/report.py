@@ -89,6 +89,14 @@ class CanSection(TypedDict):
     frames_echo: int
     send_errors: int
     setpoints_invalid: int
+    #: Receive calls that raised, error frames skipped, frames too old to refresh feedback.
+    rx_errors: int
+    error_frames: int
+    frames_stale: int
+    #: Setpoints for our drives that we did not send (another master), heartbeats of a second drive
+    #: on one of our node ids.
+    foreign_commands: int
+    duplicate_heartbeats: int
     log_records: int
     log_write_errors: int
 
@@ -137,6 +145,7 @@ class RunReport(TypedDict):
     trace_rows: int
     trace_write_errors: int
     can: NotRequired[CanSection]
+    preflight: NotRequired[dict[str, Any]]
     emulator: NotRequired[dict[str, Any]]
     faulty_bus: NotRequired[dict[str, Any]]
     emulator_exit_code: NotRequired[int | None]
