@@ -513,12 +513,15 @@ def run_status(loop: FirmwareLoop, events: list[EventRecord], *, stopped_by: str
     """
     n = loop.reference.n_steps
     progress = min(1.0, max(best_step, 0) / n) if n > 0 else 0.0
-    stops = [e for e in events if e["to"] != e["from"] and e["to"] in (s.value for s in _STOPPED_STATES)]
+    stopped = tuple(s.value for s in _STOPPED_STATES)
+    # What left the robot stopped: a transition into a stopped state, or a refusal to arm it.
+    stops = [e for e in events if (e["to"] != e["from"] and e["to"] in stopped)
+             or e["reason"].startswith(("arming refused", "arm refused"))]
     last = stops[-1] if stops else None
     state = loop.supervisor.state
     if loop.reference_done:
         outcome, reason = "completed", "the reference's end was reached"
-    elif last is not None and state in _STOPPED_STATES and last["reason"].startswith(("failsafe", "arming")):
+    elif last is not None and state in _STOPPED_STATES and last["reason"].startswith(("failsafe", "arm")):
         outcome, reason = "failsafe", last["reason"]
     elif state in (State.FAILSAFE, State.ESTOP):
         outcome, reason = "failsafe", last["reason"] if last is not None else f"in {state.value}"

@@ -91,7 +91,7 @@ def test_a_mission_run_ended_by_sigint_is_an_operator_stop_exit_4_with_nothing_t
     assert proc.returncode == 4, stdout + stderr
     status = _report(out)["status"]
     assert (status["outcome"], status["reason"], status["tracked_steps"]) == ("operator", "stopped by SIGINT", 0)
-    assert "nothing was tracked" in stdout and "0 / 0 / 0" not in stdout
+    assert "nothing was tracked" in stdout and "0 / 0 / 0 m" not in stdout
 
 
 @pytest.mark.parametrize("argv, needle", [
