@@ -13,6 +13,7 @@ input.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -47,6 +48,9 @@ _TWO_PI = 2.0 * math.pi
 _WHEELS = ("left", "right")
 
 
+#: Set_Input_Vel intervals kept per drive (the newest; about 17 minutes at 100 Hz).
+COMMAND_INTERVALS_KEPT = 100_000
+
 @dataclass(slots=True)
 class EmulatorStats:
     """What the emulator saw and did, measured on its side of the bus.
@@ -71,7 +75,11 @@ class EmulatorStats:
         RTR (or empty data frame) requests answered.
     command_intervals_s
         (left, right): time between consecutive Set_Input_Vel frames of each
-        drive, one sample per frame after the first.
+        drive, one sample per frame after the first; the newest
+        :data:`COMMAND_INTERVALS_KEPT` of each (memory stays bounded on a
+        long run).
+    set_input_vel_frames
+        (left, right): Set_Input_Vel frames accepted, the whole run.
     faults_injected
         Emulator faults applied: ``frozen_encoder_frames``,
         ``heartbeats_suppressed``, ``errors_raised``, ``silent_idles``,
@@ -91,7 +99,9 @@ class EmulatorStats:
     tx_errors: int = 0
     rx_errors: int = 0
     requests_answered: int = 0
-    command_intervals_s: tuple[list[float], list[float]] = field(default_factory=lambda: ([], []))
+    command_intervals_s: tuple[deque[float], deque[float]] = field(
+        default_factory=lambda: (deque(maxlen=COMMAND_INTERVALS_KEPT), deque(maxlen=COMMAND_INTERVALS_KEPT)))
+    set_input_vel_frames: list[int] = field(default_factory=lambda: [0, 0])
     faults_injected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("frozen_encoder_frames", "heartbeats_suppressed", "errors_raised", "silent_idles",
          "voltage_sag_frames"), 0))
@@ -279,6 +289,7 @@ class NodeFrames:
             if not drive.set_input_vel(v["input_vel"], v["input_torque_ff"]):
                 return False
             last = self._last_cmd_tick[i]
+            self.stats.set_input_vel_frames[i] += 1
             if last is not None:
                 self.stats.command_intervals_s[i].append((self._tick - last) * self._h)
             self._last_cmd_tick[i] = self._tick

@@ -163,8 +163,7 @@ class EmulatorNode(NodeFrames):
             "watchdog_trips": [d.watchdog_trips for d in self.drives],
             "refused_state_requests": [d.refused_requests for d in self.drives],
             "rejected_inputs": [d.rejected_inputs for d in self.drives],
-            "set_input_vel_frames": [len(c) + (t is not None) for c, t in
-                                     zip(s.command_intervals_s, self._last_cmd_tick, strict=True)],
+            "set_input_vel_frames": list(s.set_input_vel_frames),
             "faults_injected": dict(s.faults_injected),
             "reboots": list(s.reboots),
             "sdo": {"reads": s.sdo_reads, "writes": s.sdo_writes, "unknown": s.sdo_unknown},
