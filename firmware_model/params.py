@@ -12,12 +12,26 @@ from firmware_model.config import Violations, check, finite_positive, raise_if
 from firmware_model.controllers import LAWS
 from firmware_model.gains import pole_violations
 
-SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv", "scurve")
+SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv", "scurve", "mission_file")
 
 
 @dataclass(frozen=True, slots=True)
 class RobotConfig:
-    """Geometry and wheel limits of the differential-drive robot."""
+    """Geometry and wheel limits of the differential-drive robot.
+
+    Attributes
+    ----------
+    wheel_radius_m
+        Radius of each drive wheel (the nominal one the firmware computes with).
+    track_width_m
+        Distance between the two wheels' contact points (the axle length ``b``).
+    max_wheel_speed_radps
+        Largest wheel speed the firmware commands, and the drives' velocity
+        limit sent at arming; ``"none"``: no limit.
+    max_wheel_accel_radps2
+        Largest change of wheel speed the firmware commands per second;
+        ``"none"``: no limit.
+    """
 
     wheel_radius_m: float = 0.05
     track_width_m: float = 0.30
@@ -40,6 +54,53 @@ class ControllerConfig:
 
     ``law`` is one of the names in the registry
     :data:`firmware_model.controllers.CONTROLLERS` (:data:`LAWS`).
+
+    Attributes
+    ----------
+    period_s
+        Control period T: the loop runs, and the reference is sampled, every ``period_s``.
+    law
+        The tracking law: ``paper`` (the seed paper's, Eqs. (11), (15), (17)),
+        ``kanayama``, ``pure_pursuit`` or ``dfl`` (the peers of
+        ``docs/controllers.md``).
+    poles_full_1, poles_full_2
+        Closed-loop poles of the full linearising law (12): two for the
+        first output, three for the second.
+    pole_comp_1, poles_comp_2
+        Closed-loop poles of the complementary law (16): one for the first
+        output, three for the second.
+    switch_epsilon
+        Threshold ``eps`` of the commutation (17): the full law runs where
+        about ``T |w| > eps`` (``w`` the turn rate), the complementary law elsewhere.
+    local_origin
+        Measure the law's outputs from the tracked reference point instead of
+        the world origin (far from the origin heading noise is amplified).
+    rejoin
+        Off the path, hand the laws a smooth re-join trajectory onto it
+        instead of the path (from an offset the full law alone demands 10-30
+        x the reference speed).
+    rejoin_threshold_m
+        Distance off the path above which a re-join is planned.
+    rejoin_lateral_accel_mps2
+        Acceleration that sets a re-join plan's length.
+    rejoin_min_time_s
+        Shortest re-join plan.
+    time_scaling
+        Read the reference on a clock that slows down to keep the wheels within their limits.
+    time_scaling_margin
+        Fraction of the wheel speed and acceleration limits time scaling plans up to.
+    kanayama_gains
+        Kanayama's ``(kx, ky, ktheta)`` (``law = "kanayama"``).
+    pure_pursuit_lookahead_m, pure_pursuit_lookahead_time_s
+        Pure pursuit's look-ahead distance: this constant plus the speed
+        times the look-ahead time (``law = "pure_pursuit"``).
+    pure_pursuit_speed_gain
+        Pure pursuit's gain on the along-track error.
+    dfl_bandwidth_radps, dfl_damping
+        Natural frequency and damping of the sampled continuous-time
+        dynamic feedback linearisation (``law = "dfl"``).
+    dfl_min_speed_mps
+        Speed below which the DFL's singular ``1 / v`` is held off.
 
     Notes
     -----
@@ -111,6 +172,37 @@ class ScenarioConfig:
 
     The shapes of ``kind`` and the sizes each uses are described in
     :mod:`firmware_model.reference` (``scurve`` uses ``radius_m``).
+
+    Attributes
+    ----------
+    kind
+        The reference's shape: ``line``, ``circle``, ``figure8``,
+        ``waypoints``, ``scurve``, ``csv`` (poses or a path from a CSV file)
+        or ``mission_file`` (waypoints from a QGroundControl ``.waypoints`` file).
+    duration_s
+        Length of the reference in time (a path that ends, waypoints, scurve,
+        a CSV path or a mission, goes on straight past its end; timed CSV
+        poses hold the last one).
+    speed_mps
+        Speed along the reference (a CSV with times keeps its own).
+    radius_m
+        Radius of the circle, and of the S-curve's turns and straight.
+    figure8_size_m
+        Half-width of the figure-eight (and the radius at its lobes' tips).
+    line_heading_rad
+        Heading of the line, from +x1.
+    waypoints
+        The ``[x1, x2]`` points (m) of ``kind = "waypoints"``, at least two.
+    corner_radius_m
+        Radius of the blended corners of ``waypoints`` and ``mission_file`` paths.
+    csv_path
+        The CSV file of ``kind = "csv"`` (needed then; format in ``docs/paths.md``).
+    mission_path
+        The mission file of ``kind = "mission_file"`` (needed then;
+        QGroundControl / MAVProxy ``QGC WPL 110`` text, converted with the
+        ``[mavlink]`` origin).
+    initial_offset_x1_m, initial_offset_x2_m, initial_offset_theta_rad
+        Where the robot starts, from the reference's start pose (world frame).
     """
 
     kind: str = "figure8"
@@ -123,6 +215,7 @@ class ScenarioConfig:
         default=((0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)))
     corner_radius_m: float = 0.3
     csv_path: str = ""
+    mission_path: str = ""
     initial_offset_x1_m: float = 0.0
     initial_offset_x2_m: float = 0.1
     initial_offset_theta_rad: float = 0.0
@@ -139,4 +232,6 @@ class ScenarioConfig:
             check(v, "waypoints", len(self.waypoints) >= 2, "needs at least two [x, y] points")
         if self.kind == "csv":
             check(v, "csv_path", bool(self.csv_path), "needed when kind = \"csv\"")
+        if self.kind == "mission_file":
+            check(v, "mission_path", bool(self.mission_path), "needed when kind = \"mission_file\"")
         raise_if(v)

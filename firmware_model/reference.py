@@ -27,16 +27,25 @@ Shapes (``ScenarioConfig.kind``), all starting at ``t = 0``:
     turn (each blended like a waypoint corner, radius ``radius_m``), then
     straight on; from the origin heading +X1.
 ``csv``
-    Poses from text (see :func:`parse_pose_csv`); the caller reads the file
-    (this package does no I/O) and passes its text to :func:`build_reference`.
-    Interpolated linearly at ``k T``, the end poses held outside the file's
-    time span.
+    Poses or a path from text (see :func:`parse_pose_csv`); the caller reads
+    the file (this package does no I/O) and passes its text to
+    :func:`build_reference`. With times, the poses are interpolated linearly
+    at ``k T``, the end poses held outside the file's time span. Without
+    times the rows are a *path*: the points are joined by a curvature-
+    continuous spline (:class:`~firmware_model.spline_path.SplinePath`),
+    driven at ``speed_mps``, heading along the path (a ``theta`` column is
+    not used), straight on past its ends.
+``mission_file``
+    The waypoints of a mission file, in the local frame (the caller parses
+    the file and converts them: :mod:`link.runtime.mission_file`), blended
+    like ``waypoints``.
 
-The generated smooth shapes (figure8, waypoints, scurve) are made exact
-trajectories of the model (6) by :func:`plant_consistent`; lines and circles
-are exactly so already. CSV poses are used as given: if they are not a
-trajectory of (6) at period T (a pose sequence a differential drive cannot
-follow, or coarse samples interpolated), no law can null every error.
+The generated smooth shapes (figure8, waypoints, scurve, mission_file and a
+CSV path without times) are made exact trajectories of the model (6) by
+:func:`plant_consistent`; lines and circles are exactly so already. CSV poses
+with times are used as given: if they are not a trajectory of (6) at period
+T (a pose sequence a differential drive cannot follow, or coarse samples
+interpolated), no law can null every error.
 """
 
 from __future__ import annotations
@@ -50,6 +59,7 @@ from firmware_model.errors import ParameterError
 from firmware_model.params import ScenarioConfig
 from firmware_model.plant import psi
 from firmware_model.reference_paths import CurvaturePath, Gerono, scurve_path, waypoint_path
+from firmware_model.spline_path import SplinePath
 
 K_MIN = -2
 K_AFTER_END = 4
@@ -231,24 +241,27 @@ _ALIASES = {
 
 @dataclass(frozen=True, slots=True)
 class PoseTable:
-    """Poses parsed from CSV text; ``t_s`` is ``None`` when the text had no times."""
+    """Poses parsed from CSV text; ``t_s`` is ``None`` when the text had no times.
+
+    ``theta_rad`` is ``None`` when the text had no headings (a path of points).
+    """
 
     t_s: tuple[float, ...] | None
     x_m: tuple[float, ...]
     y_m: tuple[float, ...]
-    theta_rad: tuple[float, ...]
+    theta_rad: tuple[float, ...] | None
 
 
 def parse_pose_csv(text: str, *, key: str = "scenario.csv_path") -> PoseTable:
     """Parse poses from CSV text.
 
-    Format: comma-separated rows ``t,x,y,theta`` (s, m, m, rad) or
-    ``x,y,theta``; blank lines and lines starting with ``#`` are skipped; an
+    Format: comma-separated rows ``t,x,y,theta`` (s, m, m, rad), ``x,y,theta``
+    or ``x,y``; blank lines and lines starting with ``#`` are skipped; an
     optional header names the columns in any order (``t``/``t_s``/``time``,
     ``x``/``x1``/``x1_m``, ``y``/``x2``/``x2_m``, ``theta``/``th``/
-    ``theta_rad``/``heading``/``yaw``). Without times, row i is the pose at
-    step i (``t = i T``). Times must increase strictly; headings may be
-    wrapped (they are unwrapped afterwards).
+    ``theta_rad``/``heading``/``yaw``; ``t`` needs ``theta``). Without times
+    the rows are points of a path (see :func:`build_reference`). Times must
+    increase strictly; headings may be wrapped (they are unwrapped afterwards).
 
     Raises
     ------
@@ -267,14 +280,15 @@ def parse_pose_csv(text: str, *, key: str = "scenario.csv_path") -> PoseTable:
                 [float(f) for f in fields]
             except ValueError:
                 cols = [_column_name(f, key, lineno) for f in fields]
-                if len(set(cols)) != len(cols) or not {"x", "y", "theta"} <= set(cols):
-                    raise ParameterError([(key, f"line {lineno}: header needs x, y, theta "
-                                           f"(and optionally t), each once: {line!r}")]) from None
+                if (len(set(cols)) != len(cols) or not {"x", "y"} <= set(cols)
+                        or ("t" in cols and "theta" not in cols)):
+                    raise ParameterError([(key, f"line {lineno}: header needs x, y (and optionally theta, "
+                                           f"or t and theta), each once: {line!r}")]) from None
                 continue
-        # Without a header the first data row fixes the width for all (3: x,y,theta; 4: t,x,y,theta).
+        # Without a header the first data row fixes the width for all (2: x,y; 3: x,y,theta; 4: t,x,y,theta).
         width = len(cols) if cols is not None else (len(rows[0]) if rows else len(fields))
-        if len(fields) != width or width not in (3, 4):
-            expected = "3 or 4" if cols is None and not rows else str(width)
+        if len(fields) != width or width not in (2, 3, 4):
+            expected = "2, 3 or 4" if cols is None and not rows else str(width)
             raise ParameterError([(key, f"line {lineno}: expected {expected} fields, got {len(fields)}")])
         try:
             vals = [float(f) for f in fields]
@@ -284,15 +298,16 @@ def parse_pose_csv(text: str, *, key: str = "scenario.csv_path") -> PoseTable:
             raise ParameterError([(key, f"line {lineno}: values must be finite")])
         rows.append(vals)
     if cols is None:
-        cols = ["x", "y", "theta"] if (rows and len(rows[0]) == 3) else ["t", "x", "y", "theta"]
+        cols = {2: ["x", "y"], 3: ["x", "y", "theta"]}.get(len(rows[0]) if rows else 4, ["t", "x", "y", "theta"])
     if len(rows) < 2:
         raise ParameterError([(key, "needs at least two poses")])
     col = {name: [r[j] for r in rows] for j, name in enumerate(cols)}
     t = col.get("t")
     if t is not None and any(b <= a for a, b in zip(t, t[1:], strict=False)):
         raise ParameterError([(key, "times must increase strictly")])
+    theta = col.get("theta")
     return PoseTable(tuple(t) if t is not None else None, tuple(col["x"]), tuple(col["y"]),
-                     tuple(_unwrap(col["theta"])))
+                     tuple(_unwrap(theta)) if theta is not None else None)
 
 
 def _column_name(field: str, key: str, lineno: int) -> str:
@@ -314,12 +329,20 @@ def _unwrap(angles: Sequence[float]) -> list[float]:
     return out
 
 
-def _csv_sampler(table: PoseTable, period_s: float) -> tuple[Callable[[float], Pose], float]:
-    """Pose at time t by linear interpolation, held before start and after end."""
+def _csv_sampler(table: PoseTable, speed_mps: float) -> tuple[Callable[[float], Pose], float]:
+    """Pose at time t: a path at ``speed_mps`` (no times), else linear interpolation of the poses.
+
+    Timed poses are held before their start and after their end.
+    """
     if table.t_s is None:
-        times = [i * period_s for i in range(len(table.x_m))]
-    else:
-        times = [t - table.t_s[0] for t in table.t_s]
+        path = SplinePath(list(zip(table.x_m, table.y_m, strict=True)))
+
+        def along(t: float) -> Pose:
+            return path.at_arclength(speed_mps * t)
+
+        return along, path.length_m / speed_mps
+    assert table.theta_rad is not None  # the parser requires theta with t
+    times = [t - table.t_s[0] for t in table.t_s]
     xs, ys, ths = table.x_m, table.y_m, table.theta_rad
 
     def at(t: float) -> Pose:
@@ -338,7 +361,8 @@ def _csv_sampler(table: PoseTable, period_s: float) -> tuple[Callable[[float], P
 # ---------------------------------------------------------------- builder
 
 def build_reference(scenario: ScenarioConfig, period_s: float, *,
-                    csv_text: str | None = None) -> Reference:
+                    csv_text: str | None = None,
+                    mission_points: Sequence[tuple[float, float]] | None = None) -> Reference:
     """Sample the scenario's reference at ``period_s``.
 
     Parameters
@@ -349,6 +373,9 @@ def build_reference(scenario: ScenarioConfig, period_s: float, *,
         Control period T (s).
     csv_text
         For ``kind = "csv"``: the text of the file ``scenario.csv_path``.
+    mission_points
+        For ``kind = "mission_file"``: the waypoints of ``scenario.mission_path``
+        in the local frame ``(x1_m, x2_m)``.
 
     Raises
     ------
@@ -367,6 +394,8 @@ def build_reference(scenario: ScenarioConfig, period_s: float, *,
     v = scenario.speed_mps
     natural: float | None = None
     unwrap = False
+    # Lines and arcs are exact chords already; timed CSV poses are used as given.
+    consistent = scenario.kind not in ("line", "circle", "csv")
     at: Callable[[float], Pose]
     if scenario.kind == "line":
         h = scenario.line_heading_rad
@@ -386,9 +415,14 @@ def build_reference(scenario: ScenarioConfig, period_s: float, *,
 
         def at(t: float) -> Pose:
             return curve.at_arclength(v * t)
-    elif scenario.kind in ("waypoints", "scurve"):
-        path: CurvaturePath = (waypoint_path(scenario.waypoints, scenario.corner_radius_m)
-                               if scenario.kind == "waypoints" else scurve_path(scenario.radius_m))
+    elif scenario.kind in ("waypoints", "scurve", "mission_file"):
+        path: CurvaturePath
+        if scenario.kind == "waypoints":
+            path = waypoint_path(scenario.waypoints, scenario.corner_radius_m)
+        elif scenario.kind == "scurve":
+            path = scurve_path(scenario.radius_m)
+        else:
+            path = _mission_path(mission_points, scenario.corner_radius_m)
         natural = path.length_m / v
 
         def at(t: float) -> Pose:
@@ -397,7 +431,9 @@ def build_reference(scenario: ScenarioConfig, period_s: float, *,
         if csv_text is None:
             raise ParameterError([("scenario.csv_path", "kind = \"csv\" needs the file's text "
                                    "(csv_text); firmware_model does no file I/O")])
-        at, natural = _csv_sampler(parse_pose_csv(csv_text), period_s)
+        table = parse_pose_csv(csv_text)
+        at, natural = _csv_sampler(table, v)
+        unwrap = consistent = table.t_s is None
     else:  # ScenarioConfig validates kind; a new kind without a builder is a bug here
         raise ParameterError([("scenario.kind", f"no reference builder for {scenario.kind!r}")])
     ks = range(K_MIN, n_steps + K_AFTER_END + 1)
@@ -405,9 +441,33 @@ def build_reference(scenario: ScenarioConfig, period_s: float, *,
     xs, ys, ths = [p[0] for p in poses], [p[1] for p in poses], [p[2] for p in poses]
     if unwrap:
         ths = _unwrap(ths)
-    if scenario.kind not in ("line", "circle", "csv"):  # lines, arcs: exact chords already
+    if consistent:
         xs, ys = plant_consistent(xs, ys, ths, anchor=-K_MIN)
     return Reference.from_samples(scenario.kind, period_s, n_steps, K_MIN, xs, ys, ths, natural)
+
+
+def _mission_path(points: Sequence[tuple[float, float]] | None, corner_radius_m: float) -> CurvaturePath:
+    """The blended path through a mission file's waypoints (items 1..n; item 0 is home).
+
+    A bad waypoint is reported under ``scenario.mission_path`` with its item
+    number in the file; a corner radius too large, under ``scenario.corner_radius_m``.
+    """
+    key = "scenario.mission_path"
+    if points is None:
+        raise ParameterError([(key, "kind = \"mission_file\" needs the file's waypoints "
+                               "(mission_points); firmware_model does no file I/O")])
+    if len(points) < 2:
+        raise ParameterError([(key, f"a path needs at least two waypoints after home, the file has {len(points)}")])
+    try:
+        return waypoint_path(points, corner_radius_m)
+    except ParameterError as exc:
+        renamed: list[tuple[str, str]] = []
+        for k, message in exc.violations:
+            if k.startswith("scenario.waypoints["):
+                index = int(k.removeprefix("scenario.waypoints[").rstrip("]"))
+                k, message = key, f"mission item {index + 1} {message}"
+            renamed.append((k, message))
+        raise ParameterError(renamed) from None
 
 
 def plant_consistent(xs: Sequence[float], ys: Sequence[float], ths: Sequence[float],

@@ -1,4 +1,4 @@
-"""The parts every run is built from: the reference, the firmware loop.
+"""The parts every run is built from: the reference (and the file it is read from), the firmware loop.
 
 ``difftrack controller`` and the bench's harness build their loop here, so
 both run the same firmware with the same configuration.
@@ -12,28 +12,35 @@ from firmware_model.errors import ParameterError
 from firmware_model.loop import FirmwareLoop
 from firmware_model.reference import Pose, Reference, build_reference, initial_pose
 from link.runtime.config import RuntimeConfig
+from link.runtime.mission_file import parse_mission_file
+
+
+def _read_text(path: str, key: str) -> str:
+    """The text of a scenario's file, or a :class:`ParameterError` under ``key``."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError([(key, f"cannot read {path!r}: {exc.strerror or exc}")]) from exc
+    except UnicodeDecodeError as exc:
+        raise ParameterError([(key, f"{path!r} is not UTF-8 text (byte {exc.start})")]) from exc
 
 
 def load_reference(config: RuntimeConfig) -> Reference:
-    """The scenario's reference sampled at the controller period (reads a CSV file if asked).
+    """The scenario's reference sampled at the controller period (reads its CSV or mission file if asked).
 
     Raises
     ------
     ParameterError
-        The reference cannot be built, or its CSV file cannot be read.
+        The reference cannot be built, or its file cannot be read or parsed.
     """
     sc = config.scenario
     text = None
+    points = None
     if sc.kind == "csv":
-        try:
-            text = Path(sc.csv_path).read_text(encoding="utf-8")
-        except OSError as exc:
-            why = f"cannot read {sc.csv_path!r}: {exc.strerror or exc}"
-            raise ParameterError([("scenario.csv_path", why)]) from exc
-        except UnicodeDecodeError as exc:
-            why = f"{sc.csv_path!r} is not UTF-8 text (byte {exc.start})"
-            raise ParameterError([("scenario.csv_path", why)]) from exc
-    return build_reference(sc, config.controller.period_s, csv_text=text)
+        text = _read_text(sc.csv_path, "scenario.csv_path")
+    elif sc.kind == "mission_file":
+        points = parse_mission_file(_read_text(sc.mission_path, "scenario.mission_path"), config.mavlink)
+    return build_reference(sc, config.controller.period_s, csv_text=text, mission_points=points)
 
 
 def start_pose(config: RuntimeConfig, reference: Reference) -> Pose:

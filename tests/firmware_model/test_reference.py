@@ -19,12 +19,15 @@ from firmware_model.reference_paths import Gerono
 
 T = 0.05
 CSV_TEXT = "# a hand-made csv\nt,x,y,theta\n0,0,0,0\n1,1,0,0\n2,1,1,1.5707963267948966\n"
-ALL_KINDS = ["line", "circle", "figure8", "waypoints", "scurve", "csv"]
+MISSION_POINTS = [(0.0, 0.0), (3.0, 0.0), (3.0, 3.0)]
+ALL_KINDS = ["line", "circle", "figure8", "waypoints", "scurve", "csv", "mission_file"]
 
 
 def build(kind: str, **kw: object) -> Reference:
-    sc = ScenarioConfig(kind=kind, csv_path="poses.csv" if kind == "csv" else "", **kw)  # type: ignore[arg-type]
-    return build_reference(sc, T, csv_text=CSV_TEXT if kind == "csv" else None)
+    sc = ScenarioConfig(kind=kind, csv_path="poses.csv" if kind == "csv" else "",  # type: ignore[arg-type]
+                        mission_path="plan.waypoints" if kind == "mission_file" else "", **kw)
+    return build_reference(sc, T, csv_text=CSV_TEXT if kind == "csv" else None,
+                           mission_points=MISSION_POINTS if kind == "mission_file" else None)
 
 
 def test_sampled_range_covers_one_step_back_and_look_ahead() -> None:
@@ -141,13 +144,13 @@ def test_csv_with_times_is_interpolated_and_held_outside_its_span() -> None:
 
 
 def test_csv_of_an_exact_plant_trajectory_is_reproduced_and_consistent() -> None:
-    # Poses written from exact_step at the control period, without times: row
-    # i is step i, so the reference is the trajectory itself and obeys (6).
+    # Poses written from exact_step at the control period, with times t = i T:
+    # row i is step i, so the reference is the trajectory itself and obeys (6).
     pose, rows = (0.0, 0.0, 3.0), []
     for i in range(80):
         rows.append(pose)
         pose = exact_step(*pose, 0.3, 0.4 * math.sin(0.1 * i), T)
-    text = "\n".join(",".join(repr(v) for v in p) for p in rows)
+    text = "\n".join(",".join(repr(v) for v in (i * T, *p)) for i, p in enumerate(rows))
     ref = build_reference(ScenarioConfig(kind="csv", csv_path="p.csv", duration_s=70 * T), T,
                           csv_text=text)
     assert ref.k_max == 74
@@ -174,6 +177,9 @@ def test_csv_parser_formats() -> None:
 
 @pytest.mark.parametrize("text, fragment", [
     ("0,0,0\n1,1\n", "line 2: expected 3 fields, got 2"),
+    ("0,0\n1,1,0\n", "line 2: expected 2 fields, got 3"),
+    ("0\n1\n", "line 1: expected 2, 3 or 4 fields, got 1"),
+    ("t,x,y\n0,0,0\n1,1,0\n", "line 1: header needs x, y"),
     ("t,x,y,theta\n0,0,0,0\n0,1,0,0\n", "increase strictly"),
     ("0,0,0\n", "at least two"),
     ("x,y,speed\n0,0,0\n1,0,0\n", "line 1: unknown column"),
@@ -267,3 +273,35 @@ def test_csv_rows_without_header_must_all_have_the_first_rows_width(text: str, l
     with pytest.raises(ParameterError) as info:
         parse_pose_csv(text)
     assert f"line {line}: expected" in info.value.violations[0][1]
+
+
+def _circle_csv(n: int, *, header: str = "x,y") -> str:
+    rows = [(math.sin(2 * math.pi * i / (n - 1)), 1 - math.cos(2 * math.pi * i / (n - 1))) for i in range(n)]
+    return header + "\n" + "\n".join(f"{x!r},{y!r}" + (",0" if header.count(",") == 2 else "") for x, y in rows)
+
+
+def test_csv_without_times_is_driven_at_the_scenario_speed_whatever_the_period() -> None:
+    # A 100-point unit circle (lap 2 pi m) at 0.3 m/s: 2 pi / 0.3 = 20.94 s, the
+    # feed-forward speed 0.3 m/s and turn rate 0.3 rad/s in the middle; at
+    # T = 0.05 and T = 0.02 the pose at t = 5 s is the same point of the path.
+    text = _circle_csv(100)
+    refs = {T_: build_reference(ScenarioConfig(kind="csv", csv_path="c.csv", speed_mps=0.3, duration_s=10.0), T_,
+                                csv_text=text) for T_ in (0.05, 0.02)}
+    for T_, ref in refs.items():
+        assert ref.natural_duration_s == pytest.approx(2 * math.pi / 0.3, abs=1e-3)
+        k_mid = round(5.0 / T_)
+        assert ref.speeds(k_mid) == (pytest.approx(0.3, abs=1e-4), pytest.approx(0.3, abs=1e-3))
+    # The headings are the path's at s = 1.5 m in both; the positions are re-integrated
+    # through (6) at each period (plant_consistent), which moves them by ~1e-5 m.
+    a, b = refs[0.05].pose(100), refs[0.02].pose(250)
+    assert a == (pytest.approx(b[0], abs=1e-4), pytest.approx(b[1], abs=1e-4), pytest.approx(b[2], abs=1e-12))
+
+
+def test_csv_path_heading_follows_the_path_not_a_theta_column() -> None:
+    # theta = 0 in every row of a circle: ignored; the heading at the middle of
+    # the lap (t = 10.47 s, s = pi) is the tangent there, pi.
+    ref = build_reference(ScenarioConfig(kind="csv", csv_path="c.csv", duration_s=12.0), T,
+                          csv_text=_circle_csv(100, header="x,y,theta"))
+    k = round(math.pi / 0.3 / T)  # 209: s = 209 * 0.05 * 0.3 = 3.135 m
+    # (to 1e-4: the free ends shift the arc length a little from the circle's)
+    assert ref.pose(k)[2] == pytest.approx(k * T * 0.3, abs=1e-4)
