@@ -50,6 +50,7 @@ class EstimatorConfig:
     Attributes
     ----------
     latency_compensation_s
+        The delay over which the pose handed to the controller is predicted.
         ``None`` (TOML ``"none"``): no prediction, the controller gets the
         odometry pose at the sample (the default). A number >= 0: the whole
         sample-to-actuation delay ``tau`` in s; the pose is predicted from

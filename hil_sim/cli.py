@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from link.runtime.main import (
     add_config_args,
@@ -27,9 +28,22 @@ from link.runtime.main import (
     setup_logging,
 )
 
+if TYPE_CHECKING:
+    from hil_sim.config import RunConfig
+
 _DESCRIPTION = ("Discrete-time path tracking for differential-drive robots: the firmware loop against "
                 "an emulated robot on CAN (run), alone on a bus (controller), the emulator alone "
                 "(emulator), plots of a run (plot), benchmarks (bench).")
+
+
+def _version() -> str:
+    """The installed distribution's version (``pip install -e .`` included)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("difftrack")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def _run_options(args: argparse.Namespace, *, auto: bool) -> object:
@@ -48,6 +62,7 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     """The argument parser of every sub-command (the benches' own only ``with_bench``)."""
     parser = argparse.ArgumentParser(prog="difftrack", description=_DESCRIPTION,
                                      epilog="--debug anywhere on the line shows the traceback of a failure.")
+    parser.add_argument("--version", action="version", version=f"difftrack {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     run = sub.add_parser("run", help="run the firmware loop against the emulator or the exact plant")
@@ -85,9 +100,14 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     plot.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (with report.json, trace.csv)")
     plot.add_argument("--out", type=Path, default=None, metavar="PNG", help="where to write (default RUN_DIR/plot.png)")
 
-    cfg = sub.add_parser("config", help="print the effective configuration as TOML")
+    cfg = sub.add_parser("config", help="print the effective configuration as commented TOML, or its reference")
     cfg.add_argument("--robot", action="store_true",
                      help="only the robot's sections (what 'difftrack controller --config' reads)")
+    cfg.add_argument("--explain", nargs="?", const="", default=None, metavar="SECTION",
+                     help="print each key's type, unit, default, allowed values and meaning "
+                          "(all, or one SECTION or SECTION.KEY)")
+    cfg.add_argument("--markdown", action="store_true", help="print the reference as Markdown "
+                     "(docs/configuration.md)")
     add_config_args(cfg)
 
     if with_bench:
@@ -95,7 +115,8 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
 
         register(sub)
     else:
-        sub.add_parser("bench", help="benchmarks and campaigns (results in ./bench/); 'difftrack bench --help'")
+        sub.add_parser("bench", help="benchmarks and campaigns (results in ./bench-results/<name>/); "
+                                     "'difftrack bench --help'")
     return parser
 
 
@@ -140,7 +161,8 @@ def _main(argv: list[str]) -> int:
     parser = build_parser(with_bench=bool(argv) and argv[0] == "bench")
     args = parser.parse_args(argv)
     if args.command is None:
-        args = parser.parse_args(["run", *argv])
+        parser.print_help()
+        return 0
     if args.command == "bench":
         if getattr(args, "bench_run", None) is None:
             parser.parse_args(["bench", "--help"])
@@ -163,7 +185,7 @@ def _main(argv: list[str]) -> int:
 def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``config``, ``emulator`` and ``run``: the commands that load the bench's configuration."""
     from firmware_model.errors import ParameterError
-    from hil_sim.config import dump_toml, load_config
+    from hil_sim.config import load_config
 
     try:
         config = load_config(args.config, args.overrides)
@@ -171,14 +193,7 @@ def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
         print_config_error(exc)
         return 2
     if args.command == "config":
-        if args.robot:
-            from link.runtime.config import RuntimeConfig
-
-            robot = RuntimeConfig(**{name: getattr(config, name) for name in RuntimeConfig.SECTIONS})
-            sys.stdout.write(dump_toml(robot))
-        else:
-            sys.stdout.write(dump_toml(config))
-        return 0
+        return _config_command(args, config)
     if args.command == "emulator":
         from hil_sim.emulator_process import run_emulator
 
@@ -204,6 +219,35 @@ def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
         return run_and_report(config, _run_options(args, auto=args.mavlink is None or args.arm_auto))  # type: ignore[arg-type]
     parser.print_help()
     return 2
+
+
+def _config_command(args: argparse.Namespace, config: RunConfig) -> int:
+    """``difftrack config``: the effective configuration (commented TOML), ``--explain`` or ``--markdown``."""
+    from hil_sim.config import RunConfig
+    from link.runtime.config import RuntimeConfig
+    from link.runtime.config_doc import commented_toml, explain, find_section
+
+    schema: type[RuntimeConfig] = RuntimeConfig if args.robot else RunConfig
+    if args.markdown:
+        from hil_sim.config_docs import configuration_markdown
+
+        sys.stdout.write(configuration_markdown())
+        return 0
+    if args.explain is not None:
+        from link.runtime.config_doc import describe
+
+        sections = describe(schema) if not args.explain else find_section(schema, args.explain)
+        if not sections:
+            known = ", ".join(["top", *schema.SECTIONS]) if schema.TOP_LEVEL else ", ".join(schema.SECTIONS)
+            print(f"difftrack config: no section or key {args.explain!r} (sections: {known})", file=sys.stderr)
+            return 2
+        sys.stdout.write(explain(sections))
+        return 0
+    shown: RuntimeConfig = config
+    if args.robot:
+        shown = RuntimeConfig(**{name: getattr(config, name) for name in RuntimeConfig.SECTIONS})
+    sys.stdout.write(commented_toml(shown))
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -53,14 +53,20 @@ def _check_seed(value: object) -> str | None:
 
 @dataclass(frozen=True, slots=True)
 class RunConfig(RuntimeConfig):
-    """The whole configuration of a bench run: the robot's sections and the bench's."""
+    """The whole configuration of a bench run: the robot's sections and the bench's.
+
+    Attributes
+    ----------
+    seed
+        Seeds the emulator's noise and the fault injection: a run with the same
+        seed and configuration is the same run.
+    """
 
     SECTIONS: ClassVar[Mapping[str, type]] = SECTIONS
     TOP_LEVEL: ClassVar[Mapping[str, TopLevelCheck]] = {"seed": _check_seed}
 
     emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
-    #: Seeds the emulator's noise and the fault injection (every run is repeatable).
     seed: int = 1
 
 

@@ -52,6 +52,8 @@ class EmulatorConfig:
     calibrated
         ``False`` simulates a drive that refuses closed loop until a
         calibration state has been run (``calibration_duration_s``).
+    calibration_duration_s
+        How long the emulated calibration state takes.
     watchdog_feed_policy
         Which frames feed the drive's comms watchdog: ``setpoints_only``
         (valid Set_Input_Vel frames) or ``any_frame_to_node`` (the 0.5.x

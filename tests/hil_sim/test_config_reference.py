@@ -1,0 +1,75 @@
+"""The configuration reference covers every key the loader accepts, and docs/configuration.md is its output."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from hil_sim.cli import main
+from hil_sim.config import SECTIONS, RunConfig, default_table, load_config
+from hil_sim.config_docs import configuration_markdown
+from link.runtime.config import RUNTIME_SECTIONS
+from link.runtime.config_doc import commented_toml, describe, undocumented
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_every_key_the_loader_accepts_has_a_line_of_meaning() -> None:
+    # Walk the loader's own schema: every field of every section (the robot's
+    # RUNTIME_SECTIONS included) and the top-level keys. A key added without an
+    # Attributes entry in its dataclass's docstring fails here, by name.
+    assert set(RUNTIME_SECTIONS) <= set(SECTIONS)
+    accepted = {f"{name}.{f.name}" for name, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
+    accepted |= set(RunConfig.TOP_LEVEL)
+    documented = {k.dotted for s in describe(RunConfig) for k in s.keys}
+    assert documented == accepted
+    assert undocumented(RunConfig) == []
+    # ... and the shipped defaults hold exactly those keys.
+    table = default_table()
+    shipped = {f"{s}.{k}" for s, t in table.items() if isinstance(t, dict) for k in t}
+    assert shipped | {k for k, v in table.items() if not isinstance(v, dict)} == accepted
+
+
+def test_every_key_has_its_unit_default_and_allowed_values() -> None:
+    for section in describe(RunConfig):
+        for k in section.keys:
+            assert k.type_text and k.default and k.allowed, k.dotted
+            if k.key.endswith(("_m", "_s", "_mps", "_radps", "_radps2", "_hz", "_v", "_a", "_ns", "_us")):
+                assert k.unit, k.dotted
+    keys = {k.dotted: k for s in describe(RunConfig) for k in s.keys}
+    assert keys["robot.wheel_radius_m"].unit == "m" and keys["robot.wheel_radius_m"].allowed == "> 0"
+    assert keys["controller.law"].allowed == 'one of "paper", "kanayama", "pure_pursuit", "dfl"'
+    assert keys["controller.local_origin"].default == "true"  # the robot's default, not ControllerConfig()'s
+    assert keys["robot.max_wheel_speed_radps"].type_text == 'float or "none"'
+
+
+def test_docs_configuration_md_is_the_generated_reference() -> None:
+    # Regenerate with: difftrack config --markdown > docs/configuration.md
+    committed = (ROOT / "docs" / "configuration.md").read_text(encoding="utf-8")
+    assert committed == configuration_markdown(), "docs/configuration.md is stale: difftrack config --markdown"
+
+
+def test_commented_config_dump_loads_back_with_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["config", "--set", "scenario.kind=circle", "--set", "faults.drop_rate=0.1"]) == 0
+    text = capsys.readouterr().out
+    assert "# Radius of each drive wheel" in text
+    path = tmp_path / "dumped.toml"
+    path.write_text(text, encoding="utf-8")
+    assert load_config(path) == load_config(None, ["scenario.kind=circle", "faults.drop_rate=0.1"])
+    assert commented_toml(load_config(path)) == text
+
+
+def test_config_explain_prints_a_section_a_key_or_refuses_with_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["config", "--explain", "robot"]) == 0
+    out = capsys.readouterr().out
+    assert "robot.track_width_m" in out and "unit m" in out and "controller." not in out
+    assert main(["config", "--explain", "drives.gear_ratio"]) == 0
+    assert "Motor turns per wheel turn" in capsys.readouterr().out
+    assert main(["config", "--explain", "seed"]) == 0
+    assert "Seeds the emulator" in capsys.readouterr().out
+    assert main(["config", "--robot", "--explain", "faults"]) == 2   # not a robot's section
+    assert "no section or key 'faults'" in capsys.readouterr().err
+    assert main(["config", "--markdown"]) == 0
+    assert capsys.readouterr().out == configuration_markdown()
