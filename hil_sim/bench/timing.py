@@ -15,8 +15,8 @@ For each period, three interleaved repetitions (``--runs``) of:
 Targets (issue 5), judged on the medians of the runs: at T = 10 ms the
 loop's p99 lateness at most 2x cyclictest's and overruns at most 0.05 % of
 cycles; at T = 1 ms overruns at most 0.5 %. Results: ``timing.json`` and
-``timing.md`` in ``--out``. cyclictest is installed with apt-get when missing
-(not in ``--quick``); when that fails the loop's figures are reported alone.
+``timing.md`` in ``--out``. Without cyclictest (rt-tests) the loop's figures
+are reported alone; ``--install`` installs it with apt-get.
 """
 
 from __future__ import annotations
@@ -77,8 +77,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="configuration override (repeatable); runs start from "
                              + ", ".join(BENCH_BASE) + " and full runs from " + ", ".join(BENCH_LOOP))
     parser.add_argument("--no-cyclictest", action="store_true", help="skip cyclictest")
-    parser.add_argument("--no-install", action="store_true",
-                        help="do not apt-get install rt-tests when cyclictest is missing")
+    parser.add_argument("--install", action="store_true",
+                        help="apt-get install rt-tests (cyclictest) when it is missing (needs root)")
     parser.add_argument("--keep-runs", type=Path, default=None, metavar="DIR",
                         help="keep each loop run's directory under DIR (default: a temporary one)")
 
@@ -92,7 +92,8 @@ def ensure_cyclictest(install: bool) -> tuple[str | None, str]:
     if found:
         return found, f"{found} ({cyclictest_version(found)})"
     if not install:
-        return None, "cyclictest not installed (rt-tests); not installing it"
+        return None, ("cyclictest not installed: install rt-tests (sudo apt-get install rt-tests), "
+                      "or run with --install")
     apt = shutil.which("apt-get")
     if apt is None:
         return None, "cyclictest not installed and no apt-get to install rt-tests"
@@ -409,7 +410,7 @@ def run(args: argparse.Namespace) -> int:
     if args.no_cyclictest:
         exe, detail = None, "skipped (--no-cyclictest)"
     else:
-        exe, detail = ensure_cyclictest(install=not quick and not args.no_install)
+        exe, detail = ensure_cyclictest(install=bool(args.install))
     _say(f"difftrack bench timing: {cycles} cycles x {runs} runs at T = "
          f"{', '.join(f'{1e3 * p:g} ms' for p in periods)}; cyclictest: {detail}")
     argv = " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith(("difftrack", "cli.py")) else ""

@@ -29,9 +29,9 @@ The plots need each plotted cell's cross-track error over time: the cells
 of :data:`~hil_sim.bench.tracking_report.PLOT_CELLS` read that series from
 their own trace as they run (only they; no trace is kept). The bench writes
 the series to ``tracking_xte.json`` beside ``tracking.json`` (not into it)
-and hands them to the report, which only draws. ``--quick`` writes to
-``bench/quick/`` (git-ignored) unless ``--out`` is given, and refuses a
-directory that holds the full results.
+and hands them to the report, which only draws. Results go where
+:func:`hil_sim.bench.default_out_dir` says unless ``--out`` is given; a
+quick sweep refuses a directory that holds the full results.
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware_model.reference import Reference
+from hil_sim.bench import default_out_dir
 from hil_sim.bench.tracking_report import (
     PLOT_CELLS,
     PLOT_DATA_FILE,
@@ -109,10 +110,10 @@ QUICK_CONTROLLERS = tuple(CONTROLLERS)
 QUICK_SCENARIOS = ("circle", "line")
 QUICK_PERIODS = (0.1,)
 QUICK_DURATION_S = 5.0
-#: Where results go without ``--out``: the committed full results, and the
-#: quick version's own (git-ignored) directory, so it never replaces them.
-FULL_OUT_DIR = Path("bench")
-QUICK_OUT_DIR = Path("bench") / "quick"
+#: Where results go without ``--out`` (:func:`hil_sim.bench.default_out_dir`): the full
+#: results, and the quick version's own directory, so it never replaces them.
+FULL_OUT_DIR = default_out_dir("tracking", quick=False)
+QUICK_OUT_DIR = default_out_dir("tracking", quick=True)
 
 
 class FullResultsError(SimError, FileExistsError):
@@ -330,23 +331,9 @@ def _indexed(item: tuple[int, Cell, bool]) -> tuple[int, dict[str, Any]]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already).
-
-    ``--out`` loses its shared default (``./bench``): :func:`run` picks it
-    from ``--quick``, and the shared options' help says so.
-    """
+    """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already)."""
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1 = in-process)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    parser.set_defaults(out=None)
-    # The shared options are declared for every bench in hil_sim/bench/__init__.py;
-    # only their help text differs here, so it is reworded in place.
-    helps = {"out": f"where results are written (default ./{FULL_OUT_DIR.as_posix()}, with --quick "
-                    f"./{QUICK_OUT_DIR.as_posix()}/)",
-             "quick": f"a small version (what the test suite runs); writes to ./{QUICK_OUT_DIR.as_posix()}/ "
-                      "(git-ignored) unless --out is given, and never over the full results"}
-    for action in parser._actions:
-        if action.dest in helps:
-            action.help = helps[action.dest]
 
 
 def out_dir_for(out: Path | None, *, quick: bool) -> Path:

@@ -139,7 +139,7 @@ def test_correlate_skips_a_cycle_whose_setpoint_never_arrived():
 
 
 def test_quick_bench_reports_consistent_figures_for_both_periods(tmp_path: Path, free_udp_port: int):
-    args = build_parser().parse_args(["bench", "timing", "--quick", "--no-install", "--out", str(tmp_path),
+    args = build_parser().parse_args(["bench", "timing", "--quick", "--out", str(tmp_path),
                                       "--port", str(free_udp_port)])
     assert args.bench_run(args) == 0
     result = json.loads((tmp_path / "timing.json").read_text(encoding="utf-8"))
@@ -181,3 +181,24 @@ def test_quick_bench_reports_consistent_figures_for_both_periods(tmp_path: Path,
         assert names == (["ratio_p99", "overrun_pct"] if per["period_s"] == 0.01 else ["overrun_pct"])
         for t in per["targets"]:
             assert t["met"] is (None if t["value"] is None else t["value"] <= t["limit"])
+
+
+def test_bench_timing_without_install_says_how_and_never_runs_apt_get(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    # A PATH with no cyclictest and an apt-get that leaves a mark when run:
+    # without --install the mark must not appear, and the answer says how to install.
+    from hil_sim.bench.timing import ensure_cyclictest
+
+    mark = tmp_path / "apt-get-ran"
+    apt = tmp_path / "apt-get"
+    apt.write_text(f"#!/bin/sh\n: > {mark}\nexit 1\n")
+    apt.chmod(0o755)
+    monkeypatch.setenv("PATH", str(tmp_path))
+    exe, detail = ensure_cyclictest(install=False)
+    assert exe is None and not mark.exists()
+    assert "apt-get install rt-tests" in detail and "--install" in detail
+    assert build_parser().parse_args(["bench", "timing"]).install is False
+    assert build_parser().parse_args(["bench", "timing", "--install"]).install is True
+    # With it, apt-get is what is tried (here it fails, softly).
+    exe, detail = ensure_cyclictest(install=True)
+    assert exe is None and mark.exists() and "could not install rt-tests" in detail

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -10,6 +11,7 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
+from hil_sim.bench import _with_default_out, default_out_dir
 from hil_sim.bench.tracking import (
     CONTROLLERS,
     PLANTS,
@@ -113,14 +115,32 @@ def test_bench_tracking_cli_with_workers_writes_results_and_a_plot(tmp_path: Pat
     assert all("xte_series" not in c for c in doc["cells"])
 
 
-def test_quick_bench_defaults_to_its_own_directory_and_the_full_run_to_bench() -> None:
+def test_bench_results_default_to_bench_results_and_never_to_the_committed_bench() -> None:
+    # Without --out: ./bench-results/tracking/ (quick: its quick/ below); the
+    # committed bench/ only when asked for by name.
     parser = build_parser()
     quick = parser.parse_args(["bench", "tracking", "--quick"])
     full = parser.parse_args(["bench", "tracking"])
     given = parser.parse_args(["bench", "tracking", "--quick", "--out", "elsewhere"])
-    assert out_dir_for(quick.out, quick=quick.quick) == QUICK_OUT_DIR == Path("bench/quick")
-    assert out_dir_for(full.out, quick=full.quick) == Path("bench")
+    assert out_dir_for(quick.out, quick=quick.quick) == QUICK_OUT_DIR == Path("bench-results/tracking/quick")
+    assert out_dir_for(full.out, quick=full.quick) == Path("bench-results/tracking")
     assert out_dir_for(given.out, quick=given.quick) == Path("elsewhere")
+    committed = parser.parse_args(["bench", "tracking", "--out", "bench"])
+    assert out_dir_for(committed.out, quick=committed.quick) == Path("bench")
+
+
+@pytest.mark.parametrize("name", ["speed", "timing", "faults", "tracking"])
+def test_every_bench_fills_in_its_default_results_directory(name: str) -> None:
+    seen: list[Path] = []
+    args = build_parser().parse_args(["bench", name, "--quick"])
+    assert args.out is None  # filled in when the bench runs, from its name and --quick
+
+    def record(ns: argparse.Namespace) -> int:
+        seen.append(ns.out)
+        return 0
+
+    assert _with_default_out(name, record)(args) == 0
+    assert seen == [default_out_dir(name, quick=True)] == [Path("bench-results") / name / "quick"]
 
 
 def test_quick_bench_refuses_a_directory_holding_full_results(tmp_path: Path) -> None:
