@@ -5,14 +5,17 @@ robot (or the exact plant), with a report, a trace, a CAN log and a plot in
 the run directory. ``difftrack controller`` is the loop alone on a bus, as a
 robot runs it (:mod:`link.runtime.main`: nothing of the bench is imported
 for it); ``difftrack emulator`` the emulated drives alone; ``difftrack
-plot`` draws a finished run; ``difftrack config`` prints the effective
-configuration; ``difftrack bench`` runs the benchmarks (imported only when
-asked for).
+plot`` draws a finished run, ``difftrack compare`` puts runs side by side,
+``difftrack replay`` decodes a CAN log recorded on a robot; ``difftrack
+config`` prints the effective configuration (``--explain``: its reference);
+``difftrack bench`` runs the benchmarks (imported only when asked for).
+Without a command it prints this help.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -33,7 +36,8 @@ if TYPE_CHECKING:
 
 _DESCRIPTION = ("Discrete-time path tracking for differential-drive robots: the firmware loop against "
                 "an emulated robot on CAN (run), alone on a bus (controller), the emulator alone "
-                "(emulator), plots of a run (plot), benchmarks (bench).")
+                "(emulator), plots of a run (plot), runs side by side (compare), a robot's CAN log "
+                "decoded (replay), the configuration and its reference (config), benchmarks (bench).")
 
 
 def _version() -> str:
@@ -99,6 +103,24 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="draw plot.png of a finished run directory")
     plot.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (with report.json, trace.csv)")
     plot.add_argument("--out", type=Path, default=None, metavar="PNG", help="where to write (default RUN_DIR/plot.png)")
+
+    cmp = sub.add_parser("compare", help="finished runs side by side: paths, errors and a table (PNG, Markdown)")
+    cmp.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR",
+                     help="run directories (report.json, trace.csv) or replay directories")
+    cmp.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="where compare.md and compare.png go (default ./runs/compare-<timestamp>/)")
+    cmp.add_argument("--labels", default=None, metavar="A,B,...", help="a label per run (default: the directory names)")
+    cmp.add_argument("--no-plot", action="store_true", help="skip compare.png")
+
+    rpl = sub.add_parser("replay", help="decode a CAN log recorded on a robot into a trace, a summary and a plot")
+    rpl.add_argument("log", type=Path, metavar="CAN_LOG", help="a candump .log, .asc, .blf ... (python-can's readers)")
+    rpl.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="where trace.csv, replay.json and plot.png go (default: <log name>-replay/ beside the log)")
+    rpl.add_argument("--start", default=None, metavar="X1,X2,THETA",
+                     help="the odometry's start pose in m, m, rad (default: the run's start when a run-config.toml "
+                          "is beside the log, else 0,0,0)")
+    rpl.add_argument("--no-plot", action="store_true", help="skip plot.png")
+    add_config_args(rpl)
 
     cfg = sub.add_parser("config", help="print the effective configuration as commented TOML, or its reference")
     cfg.add_argument("--robot", action="store_true",
@@ -179,7 +201,72 @@ def _main(argv: list[str]) -> int:
             return 2
         print(png)
         return 0
+    if args.command == "compare":
+        return _compare_command(args)
+    if args.command == "replay":
+        return _replay_command(args)
     return _bench_command(args, parser)
+
+
+def _compare_command(args: argparse.Namespace) -> int:
+    """``difftrack compare``: the table on stdout, compare.md and compare.png in ``--out``."""
+    import datetime as _dt
+
+    from hil_sim.compare import compare
+
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = args.out if args.out is not None else Path("runs") / f"compare-{stamp}"
+    labels = [x.strip() for x in args.labels.split(",")] if args.labels else None
+    try:
+        md, png, _ = compare(list(args.run_dirs), out, labels=labels, plot=not args.no_plot)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"difftrack compare: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    sys.stdout.write(md.read_text(encoding="utf-8"))
+    print(f"written: {md}" + (f", {png}" if png is not None else ""))
+    return 0
+
+
+def _replay_command(args: argparse.Namespace) -> int:
+    """``difftrack replay``: decode the log with the configuration beside it (or given), write the outputs."""
+    from firmware_model.errors import ParameterError
+    from hil_sim.config import load_config
+    from hil_sim.replay import replay_log, write_replay
+    from link.runtime.parts import load_reference, start_pose
+
+    log = Path(args.log)
+    beside = log.parent / "run-config.toml"
+    from_run = args.config is None and beside.is_file()
+    try:
+        config = load_config(beside if from_run else args.config, args.overrides)
+        if args.start is not None:
+            parts = [float(x) for x in str(args.start).split(",")]
+            if len(parts) != 3 or not all(math.isfinite(x) for x in parts):
+                raise ParameterError([("--start", f"expected X1,X2,THETA (three numbers), got {args.start!r}")])
+            start = (parts[0], parts[1], parts[2])
+        elif from_run:
+            start = start_pose(config, load_reference(config))
+        else:
+            start = (0.0, 0.0, 0.0)
+    except ValueError as exc:  # ParameterError is a ValueError; so is float("x")
+        if isinstance(exc, ParameterError):
+            print_config_error(exc)
+        else:
+            print(f"difftrack replay: --start: {exc}", file=sys.stderr)
+        return 2
+    out = args.out if args.out is not None else log.parent / f"{log.stem}-replay"
+    try:
+        result = replay_log(log, config, start=start)
+        written = write_replay(result, out, plot=not args.no_plot)
+    except (OSError, ValueError) as exc:
+        print(f"difftrack replay: {log}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    s = result.summary
+    print(f"difftrack replay: {s['cycles']} cycles over {s['duration_s']:.2f} s, {s['distance_m']:.3f} m by odometry, "
+          f"final pose ({', '.join(f'{v:.4g}' for v in s['final_pose'])}); frames {s['frames']}"
+          + (f"; configuration from {beside}" if from_run else ""))
+    print("written: " + ", ".join(str(p) for p in written))
+    return 0
 
 
 def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
