@@ -1,9 +1,12 @@
 """The shape of the code says what runs where: import layering and no import circles.
 
 - ``firmware_model`` (what would be flashed) imports no I/O, no clock and
-  nothing of ``link`` or ``hil_sim``;
+  nothing of ``link``, ``hil_sim`` or ``difftrack``;
 - ``link`` (the wires and the robot's runtime) imports nothing of ``hil_sim``
-  and no plotting library;
+  or ``difftrack`` and no plotting library;
+- ``hil_sim`` (the bench) imports nothing of ``difftrack``, the public
+  library API on top of everything (``difftrack -> hil_sim -> link ->
+  firmware_model``);
 - no module of the three packages is part of an import circle;
 - importing every module of ``link.runtime``, and ``difftrack controller
   --help``, load no bench module and no matplotlib.
@@ -24,7 +27,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[3]
-PACKAGES = ("firmware_model", "link", "hil_sim")
+PACKAGES = ("firmware_model", "link", "hil_sim", "difftrack")
 FIRMWARE_FORBIDDEN = ("can", "cantools", "pymavlink", "socket", "threading", "asyncio", "time",
                       "subprocess", "multiprocessing", "select", "selectors", "signal")
 
@@ -84,15 +87,23 @@ def _external(graph: dict[str, set[str]], module: str) -> set[str]:
 
 def test_firmware_model_imports_no_io_no_clock_and_nothing_above_it() -> None:
     graph = _graph()
-    bad = {m: sorted(d for d in deps if d.split(".")[0] in (*FIRMWARE_FORBIDDEN, "link", "hil_sim"))
+    bad = {m: sorted(d for d in deps if d.split(".")[0] in (*FIRMWARE_FORBIDDEN, "link", "hil_sim", "difftrack"))
            for m, deps in graph.items() if m.split(".")[0] == "firmware_model"}
     assert {m: d for m, d in bad.items() if d} == {}
 
 
 def test_link_imports_nothing_of_the_bench_and_no_plotting() -> None:
     graph = _graph()
-    bad = {m: sorted(d for d in deps if d.split(".")[0] in ("hil_sim", "matplotlib"))
+    bad = {m: sorted(d for d in deps if d.split(".")[0] in ("hil_sim", "difftrack", "matplotlib"))
            for m, deps in graph.items() if m.split(".")[0] == "link"}
+    assert {m: d for m, d in bad.items() if d} == {}
+
+
+def test_the_bench_imports_nothing_of_the_library_api_above_it() -> None:
+    graph = _graph()
+    assert any(m.startswith("difftrack") for m in graph)  # the topmost room is checked too
+    bad = {m: sorted(d for d in deps if d.split(".")[0] == "difftrack")
+           for m, deps in graph.items() if m.split(".")[0] == "hil_sim"}
     assert {m: d for m, d in bad.items() if d} == {}
 
 
@@ -140,7 +151,7 @@ def test_cycle_finder_finds_a_circle_and_nothing_in_a_chain() -> None:
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": set()}) == []
 
 
-def test_no_module_of_the_three_packages_is_in_an_import_circle() -> None:
+def test_no_module_of_the_four_packages_is_in_an_import_circle() -> None:
     graph = _graph()
     # A package's own __init__ re-exporting its submodules is not a circle with them.
     for name in list(graph):
