@@ -5,7 +5,7 @@ harness: the simulated-time cases in lockstep (bit-for-bit repeatable, in
 ``--jobs`` worker processes), the two process cases in wall time over the
 ``udp`` bus (one port each), each compared with the baseline of the same
 scenario. Then the long fuzz runs of :mod:`hil_sim.bench.fuzz`. Results:
-``faults.json`` and ``faults.md`` in ``--out`` (``bench/`` by default); the
+``faults.json`` and ``faults.md`` in ``--out`` (``./bench-results/faults/`` by default); the
 runs themselves (report, trace, logs of every case) under ``--runs``.
 
 The exit status is 0 when every row passed its expectation and every fuzz

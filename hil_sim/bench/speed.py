@@ -19,7 +19,7 @@ Measured, on one core (one process, no workers), on the default scenario
 - **profile**: ``cProfile`` of the full stack at T = 0.01 s, the functions
   with the most own time.
 
-Results: ``bench/speed.json`` and ``bench/speed.md``. Timings vary with the
+Results: ``speed.json`` and ``speed.md`` (in ``--out``). Timings vary with the
 machine and its load; the test suite runs ``--quick`` and checks what is
 measured, not how fast.
 """

@@ -21,8 +21,8 @@ final position error, settling time (cross-track below 1 cm for good), RMS
 cross-track error after the first 5 s (the "steady state", free of the start
 transient),
 peak commanded / demanded / actual wheel speed, saturated steps (wheel
-speed or acceleration limit active). Results: ``bench/tracking.json``,
-``bench/tracking.md`` and plots (:mod:`hil_sim.bench.tracking_report`).
+speed or acceleration limit active). Results: ``tracking.json``,
+``tracking.md`` and plots in ``--out`` (:mod:`hil_sim.bench.tracking_report`).
 Cells run in worker processes (``--workers``, default 2).
 
 The plots need each plotted cell's cross-track error over time: the cells
