@@ -214,7 +214,7 @@ def _probes(hint: Any, default: Any) -> list[Any]:
         base = list(default) if isinstance(default, (list, tuple)) and len(default) == len(args) else None
         if base is None:
             return []
-        return [base[:0] + [p] + base[1:] for p in _probes(args[0], base[0])]
+        return [[p, *base[1:]] for p in _probes(args[0], base[0])]
     return []
 
 
