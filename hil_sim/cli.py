@@ -6,16 +6,20 @@ the run directory. ``difftrack controller`` is the loop alone on a bus, as a
 robot runs it (:mod:`link.runtime.main`: nothing of the bench is imported
 for it); ``difftrack emulator`` the emulated drives alone; ``difftrack drives``
 the tool for a robot's bus (:mod:`link.tools.drives_cli`, bench-free too); ``difftrack
-plot`` draws a finished run; ``difftrack config`` prints the effective
-configuration; ``difftrack bench`` runs the benchmarks (imported only when
-asked for).
+plot`` draws a finished run, ``difftrack compare`` puts runs side by side,
+``difftrack replay`` decodes a CAN log recorded on a robot; ``difftrack
+config`` prints the effective configuration (``--explain``: its reference);
+``difftrack bench`` runs the benchmarks (imported only when asked for).
+Without a command it prints this help.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from link.runtime.main import (
     add_config_args,
@@ -28,9 +32,23 @@ from link.runtime.main import (
     setup_logging,
 )
 
+if TYPE_CHECKING:
+    from hil_sim.config import RunConfig
+
 _DESCRIPTION = ("Discrete-time path tracking for differential-drive robots: the firmware loop against "
                 "an emulated robot on CAN (run), alone on a bus (controller), the emulator alone "
-                "(emulator), plots of a run (plot), benchmarks (bench).")
+                "(emulator), plots of a run (plot), runs side by side (compare), a robot's CAN log "
+                "decoded (replay), the configuration and its reference (config), benchmarks (bench).")
+
+
+def _version() -> str:
+    """The installed distribution's version (``pip install -e .`` included)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("difftrack")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def _run_options(args: argparse.Namespace, *, auto: bool) -> object:
@@ -49,6 +67,7 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     """The argument parser of every sub-command (the benches' own only ``with_bench``)."""
     parser = argparse.ArgumentParser(prog="difftrack", description=_DESCRIPTION,
                                      epilog="--debug anywhere on the line shows the traceback of a failure.")
+    parser.add_argument("--version", action="version", version=f"difftrack {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     run = sub.add_parser("run", help="run the firmware loop against the emulator or the exact plant")
@@ -91,9 +110,32 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     plot.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (with report.json, trace.csv)")
     plot.add_argument("--out", type=Path, default=None, metavar="PNG", help="where to write (default RUN_DIR/plot.png)")
 
-    cfg = sub.add_parser("config", help="print the effective configuration as TOML")
+    cmp = sub.add_parser("compare", help="finished runs side by side: paths, errors and a table (PNG, Markdown)")
+    cmp.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR",
+                     help="run directories (report.json, trace.csv) or replay directories")
+    cmp.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="where compare.md and compare.png go (default ./runs/compare-<timestamp>/)")
+    cmp.add_argument("--labels", default=None, metavar="A,B,...", help="a label per run (default: the directory names)")
+    cmp.add_argument("--no-plot", action="store_true", help="skip compare.png")
+
+    rpl = sub.add_parser("replay", help="decode a CAN log recorded on a robot into a trace, a summary and a plot")
+    rpl.add_argument("log", type=Path, metavar="CAN_LOG", help="a candump .log, .asc, .blf ... (python-can's readers)")
+    rpl.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="where trace.csv, replay.json and plot.png go (default: <log name>-replay/ beside the log)")
+    rpl.add_argument("--start", default=None, metavar="X1,X2,THETA",
+                     help="the odometry's start pose in m, m, rad (default: the run's start when a run-config.toml "
+                          "is beside the log, else 0,0,0)")
+    rpl.add_argument("--no-plot", action="store_true", help="skip plot.png")
+    add_config_args(rpl)
+
+    cfg = sub.add_parser("config", help="print the effective configuration as commented TOML, or its reference")
     cfg.add_argument("--robot", action="store_true",
                      help="only the robot's sections (what 'difftrack controller --config' reads)")
+    cfg.add_argument("--explain", nargs="?", const="", default=None, metavar="SECTION",
+                     help="print each key's type, unit, default, allowed values and meaning "
+                          "(all, or one SECTION or SECTION.KEY)")
+    cfg.add_argument("--markdown", action="store_true", help="print the reference as Markdown "
+                     "(docs/configuration.md)")
     add_config_args(cfg)
 
     if with_bench:
@@ -101,7 +143,8 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
 
         register(sub)
     else:
-        sub.add_parser("bench", help="benchmarks and campaigns (results in ./bench/); 'difftrack bench --help'")
+        sub.add_parser("bench", help="benchmarks and campaigns (results in ./bench-results/<name>/); "
+                                     "'difftrack bench --help'")
     return parser
 
 
@@ -146,7 +189,8 @@ def _main(argv: list[str]) -> int:
     parser = build_parser(with_bench=bool(argv) and argv[0] == "bench")
     args = parser.parse_args(argv)
     if args.command is None:
-        args = parser.parse_args(["run", *argv])
+        parser.print_help()
+        return 0
     if args.command == "bench":
         if getattr(args, "bench_run", None) is None:
             parser.parse_args(["bench", "--help"])
@@ -167,13 +211,78 @@ def _main(argv: list[str]) -> int:
             return 2
         print(png)
         return 0
+    if args.command == "compare":
+        return _compare_command(args)
+    if args.command == "replay":
+        return _replay_command(args)
     return _bench_command(args, parser)
+
+
+def _compare_command(args: argparse.Namespace) -> int:
+    """``difftrack compare``: the table on stdout, compare.md and compare.png in ``--out``."""
+    import datetime as _dt
+
+    from hil_sim.compare import compare
+
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = args.out if args.out is not None else Path("runs") / f"compare-{stamp}"
+    labels = [x.strip() for x in args.labels.split(",")] if args.labels else None
+    try:
+        md, png, _ = compare(list(args.run_dirs), out, labels=labels, plot=not args.no_plot)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"difftrack compare: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    sys.stdout.write(md.read_text(encoding="utf-8"))
+    print(f"written: {md}" + (f", {png}" if png is not None else ""))
+    return 0
+
+
+def _replay_command(args: argparse.Namespace) -> int:
+    """``difftrack replay``: decode the log with the configuration beside it (or given), write the outputs."""
+    from firmware_model.errors import ParameterError
+    from hil_sim.config import load_config
+    from hil_sim.replay import replay_log, write_replay
+    from link.runtime.parts import load_reference, start_pose
+
+    log = Path(args.log)
+    beside = log.parent / "run-config.toml"
+    from_run = args.config is None and beside.is_file()
+    try:
+        config = load_config(beside if from_run else args.config, args.overrides)
+        if args.start is not None:
+            parts = [float(x) for x in str(args.start).split(",")]
+            if len(parts) != 3 or not all(math.isfinite(x) for x in parts):
+                raise ParameterError([("--start", f"expected X1,X2,THETA (three numbers), got {args.start!r}")])
+            start = (parts[0], parts[1], parts[2])
+        elif from_run:
+            start = start_pose(config, load_reference(config))
+        else:
+            start = (0.0, 0.0, 0.0)
+    except ValueError as exc:  # ParameterError is a ValueError; so is float("x")
+        if isinstance(exc, ParameterError):
+            print_config_error(exc)
+        else:
+            print(f"difftrack replay: --start: {exc}", file=sys.stderr)
+        return 2
+    out = args.out if args.out is not None else log.parent / f"{log.stem}-replay"
+    try:
+        result = replay_log(log, config, start=start)
+        written = write_replay(result, out, plot=not args.no_plot)
+    except (OSError, ValueError) as exc:
+        print(f"difftrack replay: {log}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    s = result.summary
+    print(f"difftrack replay: {s['cycles']} cycles over {s['duration_s']:.2f} s, {s['distance_m']:.3f} m by odometry, "
+          f"final pose ({', '.join(f'{v:.4g}' for v in s['final_pose'])}); frames {s['frames']}"
+          + (f"; configuration from {beside}" if from_run else ""))
+    print("written: " + ", ".join(str(p) for p in written))
+    return 0
 
 
 def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``config``, ``emulator`` and ``run``: the commands that load the bench's configuration."""
     from firmware_model.errors import ParameterError
-    from hil_sim.config import dump_toml, load_config
+    from hil_sim.config import load_config
 
     try:
         config = load_config(args.config, args.overrides)
@@ -181,14 +290,7 @@ def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
         print_config_error(exc)
         return 2
     if args.command == "config":
-        if args.robot:
-            from link.runtime.config import RuntimeConfig
-
-            robot = RuntimeConfig(**{name: getattr(config, name) for name in RuntimeConfig.SECTIONS})
-            sys.stdout.write(dump_toml(robot))
-        else:
-            sys.stdout.write(dump_toml(config))
-        return 0
+        return _config_command(args, config)
     if args.command == "emulator":
         from hil_sim.emulator_process import run_emulator
 
@@ -214,6 +316,35 @@ def _bench_command(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
         return run_and_report(config, _run_options(args, auto=args.mavlink is None or args.arm_auto))  # type: ignore[arg-type]
     parser.print_help()
     return 2
+
+
+def _config_command(args: argparse.Namespace, config: RunConfig) -> int:
+    """``difftrack config``: the effective configuration (commented TOML), ``--explain`` or ``--markdown``."""
+    from hil_sim.config import RunConfig
+    from link.runtime.config import RuntimeConfig
+    from link.runtime.config_doc import commented_toml, explain, find_section
+
+    schema: type[RuntimeConfig] = RuntimeConfig if args.robot else RunConfig
+    if args.markdown:
+        from hil_sim.config_docs import configuration_markdown
+
+        sys.stdout.write(configuration_markdown())
+        return 0
+    if args.explain is not None:
+        from link.runtime.config_doc import describe
+
+        sections = describe(schema) if not args.explain else find_section(schema, args.explain)
+        if not sections:
+            known = ", ".join(["top", *schema.SECTIONS]) if schema.TOP_LEVEL else ", ".join(schema.SECTIONS)
+            print(f"difftrack config: no section or key {args.explain!r} (sections: {known})", file=sys.stderr)
+            return 2
+        sys.stdout.write(explain(sections))
+        return 0
+    shown: RuntimeConfig = config
+    if args.robot:
+        shown = RuntimeConfig(**{name: getattr(config, name) for name in RuntimeConfig.SECTIONS})
+    sys.stdout.write(commented_toml(shown))
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

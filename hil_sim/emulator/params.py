@@ -60,6 +60,8 @@ class EmulatorConfig:
         ``watchdog_timeout``), as each drive starts; SDO changes it per drive
         at run time. On by default (0.25 s) because the bench's runs rely on
         it; ``watchdog_enabled = false`` is a factory drive.
+    calibration_duration_s
+        How long the emulated calibration state takes.
     watchdog_feed_policy
         Which frames feed the drive's comms watchdog: ``setpoints_only``
         (valid Set_Input_Vel / Set_Input_Pos / Set_Input_Torque frames) or
@@ -110,11 +112,13 @@ class EmulatorConfig:
         Motor model behind Get_Iq, Get_Torques and Get_Powers: shaft torque =
         inertia x acceleration + friction x velocity (at the motor), current
         = torque / torque constant (8.27 / KV; 0.083 is a 100 KV motor).
-    phase_resistance_ohm, ambient_temperature_c, motor_thermal_resistance_c_per_w,
-    fet_thermal_resistance_c_per_w, thermal_time_constant_s
+    phase_resistance_ohm, ambient_temperature_c, thermal_time_constant_s
         Thermal model behind Get_Temperature: copper loss iq^2 R heats the
         motor (and half of it the FETs) towards ambient + resistance x loss,
         with this time constant.
+    motor_thermal_resistance_c_per_w, fet_thermal_resistance_c_per_w
+        The thermal model's resistances (temperature rise per watt of loss)
+        of the motor and of the FETs.
     hw_version, fw_version
         What Get_Version (0.6 profile) reports: (major, minor, variant) and
         (major, minor, revision). The defaults, 6.2.0 (ODrive Micro X4) with
