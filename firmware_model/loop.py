@@ -82,12 +82,21 @@ class GuidedCommand:
 
     A position target is reached along a smooth path from where the robot is
     (a one-waypoint mission tracked by the controller); a velocity setpoint
-    is forward speed and turn rate, through the wheel limits.
+    is forward speed and turn rate, through the wheel limits. A heading
+    (given without a turn rate) is turned to at :data:`GUIDED_HEADING_GAIN_PER_S`
+    times the heading error, the forward speed scaled by the cosine of that
+    error (none while facing away), as a velocity in NED axes asks.
     """
 
     position_m: tuple[float, float] | None = None
     speed_mps: float | None = None
     yaw_rate_radps: float | None = None
+    heading_rad: float | None = None
+
+
+#: Turn rate per radian of heading error for a GUIDED heading (1/s): the
+#: heading error decays with a 0.5 s time constant, inside the wheel limits.
+GUIDED_HEADING_GAIN_PER_S = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -237,6 +246,7 @@ class FirmwareLoop:
         self._guided_mission: Mission | None = None
         self._guided_k = -1
         self._guided_pose: Pose = _NO_POSE
+        self._guided_following = False  # a guided setpoint was followed last cycle
 
     def step(self, inp: LoopInputs) -> LoopOutputs:
         """Run one cycle at time ``inp.now_s``; never raises on bad data.
@@ -254,7 +264,8 @@ class FirmwareLoop:
         enc_t = _newest_encoder_time(*inp.drives)
         pose = self._estimate(inp.drives, enc_t, now, dt)
         sup = self._supervise(inp)
-        track = self._track(sup.state, inp.guided, pose, dt)
+        # GUIDED follows the setpoint only while the supervisor says so (fresh, newer than the mode).
+        track = self._track(sup.state, inp.guided if sup.motion is Motion.FOLLOW else None, pose, dt)
         self._prev_state = sup.state
         cmd = self._command(sup, track, dt)
         status = self._status_record(now, sup.state, pose, track, cmd, enc_t)
@@ -300,9 +311,11 @@ class FirmwareLoop:
 
     def _supervise(self, inp: LoopInputs) -> SupervisorOutput:
         """3. Supervisor: staleness, drive state, failsafes, operator requests."""
+        guided = inp.guided
         return self.supervisor.step(SupervisorInput(
             inp.now_s, inp.drives, inp.consecutive_overruns, inp.gcs_heartbeat_time_s,
-            inp.guided_setpoint_time_s, inp.requests, self._prev_cmd))
+            inp.guided_setpoint_time_s, inp.requests, self._prev_cmd,
+            guided is not None and guided.position_m is not None))
 
     def _track(self, state: State, guided: GuidedCommand | None, pose: Pose, dt: float) -> _Tracking:
         """4.-6. Reference, control law and limits, only while following (AUTO, GUIDED)."""
@@ -312,8 +325,10 @@ class FirmwareLoop:
             u1, u2 = wheels_to_body(*wheel_cmd, self.robot)
             # Tracked step -1: not the AUTO reference, so no AUTO tracking figures.
             ref_pose = _NO_POSE if law == "guided" else self._guided_pose
+            self._guided_following = True
             return _Tracking(law, -1, ref_pose, 0.0, 0.0, 0.0, u1, u2, wheel_cmd, demanded, saturated, False)
         self._guided_target = None  # out of GUIDED (or no setpoint): a later target is new
+        self._guided_following = False
         if state is State.AUTO and not self.reference_done:
             return self._track_reference(pose, dt)
         return _NOT_TRACKING
@@ -412,7 +427,15 @@ class FirmwareLoop:
 
     def _guided_step(self, cmd: GuidedCommand, x1: float, x2: float, th: float,
                      dt: float) -> tuple[str, tuple[float, float], float, bool]:
-        """One GUIDED cycle: (law, limited wheel command, demanded peak, saturated)."""
+        """One GUIDED cycle: (law, limited wheel command, demanded peak, saturated).
+
+        Notes
+        -----
+        Following starts (after a hold, a timeout or a mode change) from the
+        command actually streamed, so the wheel limits hold across it.
+        """
+        if not self._guided_following:
+            self.limiter.reset(*self._prev_cmd)
         if cmd.position_m is not None:
             if cmd.position_m != self._guided_target:
                 # A new target: a smooth path from here, tracked from its step 0.
@@ -436,6 +459,11 @@ class FirmwareLoop:
         self._guided_target = None
         speed = cmd.speed_mps if cmd.speed_mps is not None and math.isfinite(cmd.speed_mps) else 0.0
         rate = cmd.yaw_rate_radps if cmd.yaw_rate_radps is not None and math.isfinite(cmd.yaw_rate_radps) else 0.0
+        heading = cmd.heading_rad
+        if cmd.yaw_rate_radps is None and heading is not None and math.isfinite(heading) and math.isfinite(th):
+            error = math.atan2(math.sin(heading - th), math.cos(heading - th))
+            rate = GUIDED_HEADING_GAIN_PER_S * error
+            speed *= max(math.cos(error), 0.0)
         wl, wr = body_to_wheels(speed, rate, self.robot)
         lim = self.limiter.limit(wl, wr, dt)
         return "guided", (lim.left_radps, lim.right_radps), max(abs(wl), abs(wr)), lim.saturated

@@ -149,7 +149,8 @@ class SupervisorInput(CycleInputs):
     """Everything the supervisor reads in one cycle: :class:`CycleInputs`, then the command streamed.
 
     ``SupervisorInput(now_s, drives, consecutive_overruns,
-    gcs_heartbeat_time_s, guided_setpoint_time_s, requests, commanded_radps)``.
+    gcs_heartbeat_time_s, guided_setpoint_time_s, requests, commanded_radps,
+    guided_position_target)``.
 
     Attributes
     ----------
@@ -158,9 +159,14 @@ class SupervisorInput(CycleInputs):
         previous cycle (the loop's previous command; (0, 0) after a cycle
         with none). ``None``: not known, and ``encoder_frozen_<side>``
         cannot fire.
+    guided_position_target
+        The newest guided setpoint is a position target: it stands until
+        reached or replaced and never times out (as in ArduPilot Rover); a
+        velocity or turn-rate setpoint times out after ``guided_timeout_s``.
     """
 
     commanded_radps: tuple[float, float] | None = None
+    guided_position_target: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -393,6 +399,11 @@ class Supervisor:
         self._events: list[Event] = []
         self._now_s = 0.0
         self._frozen_watch = FrozenEncoderWatch()
+        # GUIDED: when it was entered (setpoints older than that are not followed), whether a
+        # setpoint was followed last cycle, and how many setpoints timed out.
+        self._guided_since_s = math.inf
+        self._guided_following = False
+        self.guided_timeouts = 0
 
     @property
     def state(self) -> State:
@@ -535,7 +546,7 @@ class Supervisor:
         if all(self._confirmed(fb) for fb in inp.drives):
             self._enter_mode(self._selected, inp, "armed: both drives confirmed CLOSED_LOOP_CONTROL")
             self._selected = Mode.HOLD
-            return DriveAction.STREAM, self._motion(), ()
+            return DriveAction.STREAM, self._motion(inp), ()
         if not (inp.now_s - self._arming_started_s <= self._cfg.arming_timeout_s):
             missing = [s for s, fb in zip(SIDES, inp.drives, strict=False) if not self._confirmed(fb)]
             self._go(State.DISARMED, f"arming timed out after {self._cfg.arming_timeout_s} s: "
@@ -543,23 +554,47 @@ class Supervisor:
             return self._drive_request(DriveAction.DISARM), Motion.NONE, ()
         return DriveAction.STREAM, Motion.ZERO, ()
 
-    def _guided_stale(self, inp: SupervisorInput) -> bool:
-        t, timeout = inp.guided_setpoint_time_s, self._cfg.guided_timeout_s
-        return t is None or (timeout is not None and _stale(inp.now_s, t, timeout))
+    def _guided_active(self, inp: SupervisorInput) -> bool:
+        """A guided setpoint to follow: received since GUIDED was entered, and not timed out.
+
+        A position target does not time out; a velocity setpoint does after
+        ``guided_timeout_s`` (``None``: never). A NaN time is no setpoint.
+        """
+        t = inp.guided_setpoint_time_s
+        if t is None or not t >= self._guided_since_s:
+            return False
+        timeout = self._cfg.guided_timeout_s
+        return inp.guided_position_target or timeout is None or not _stale(inp.now_s, t, timeout)
 
     def _enter_mode(self, mode: Mode, inp: SupervisorInput, reason: str) -> None:
-        """Enter an operator mode; GUIDED without a fresh setpoint falls back to HOLD."""
-        if mode is Mode.GUIDED and self._guided_stale(inp):
-            if self._state is State.ARMING:
-                self._go(State.HOLD, reason + "; GUIDED needs a fresh guided setpoint, holding")
-            else:
-                self._note("mode GUIDED refused: no fresh guided setpoint")
-            return
+        """Enter an operator mode. GUIDED needs no setpoint: it holds until one arrives."""
         if mode.state is not self._state:
+            if mode is Mode.GUIDED:
+                self._guided_since_s = inp.now_s
+                self._guided_following = False
             self._go(mode.state, reason)
 
-    def _motion(self) -> Motion:
-        return Motion.FOLLOW if self._state in (State.AUTO, State.GUIDED) else Motion.DECELERATE
+    def _motion(self, inp: SupervisorInput) -> Motion:
+        """FOLLOW in AUTO, and in GUIDED while a setpoint is to be followed; else DECELERATE (a stop).
+
+        In GUIDED, a velocity setpoint that stops being renewed ends in a stop
+        within the wheel limits, announced once (the robot stays in GUIDED
+        and moves again with the next setpoint, as ArduPilot Rover does).
+        """
+        if self._state is State.AUTO:
+            return Motion.FOLLOW
+        if self._state is not State.GUIDED:
+            self._guided_following = False
+            return Motion.DECELERATE
+        active = self._guided_active(inp)
+        if self._guided_following and not active:
+            t = inp.guided_setpoint_time_s
+            age = inp.now_s - t if t is not None else math.nan
+            self.guided_timeouts += 1
+            self._note(f"guided setpoint timed out ({age:.2f} s old, limit {self._cfg.guided_timeout_s} s): "
+                       "stopping")
+        self._guided_following = active
+        return Motion.FOLLOW if active else Motion.DECELERATE
 
     def _step_armed(self, inp: SupervisorInput) -> tuple[DriveAction, Motion, tuple[str, ...]]:
         req = inp.requests
@@ -587,12 +622,9 @@ class Supervisor:
                 return self._drive_request(DriveAction.DISARM), Motion.NONE, names
             self._failsafe_names = names
             self._go(State.FAILSAFE, reason + " (action hold)", names)
-        else:
-            if req.mode is not None:
-                self._enter_mode(req.mode, inp, "operator mode")
-            if self._state is State.GUIDED and self._guided_stale(inp):
-                self._go(State.HOLD, "guided setpoint timed out")
-        return DriveAction.STREAM, self._motion(), names
+        elif req.mode is not None:
+            self._enter_mode(req.mode, inp, "operator mode")
+        return DriveAction.STREAM, self._motion(inp), names
 
 
 def ramp_to_zero(wheel_speed_radps: tuple[float, float], dt_s: float,

@@ -22,12 +22,12 @@ def _names(cls: type) -> list[str]:
     return [f.name for f in dataclasses.fields(cls)]
 
 
-def test_loop_and_supervisor_inputs_share_the_cycle_fields_declared_once_then_add_one_each() -> None:
+def test_loop_and_supervisor_inputs_share_the_cycle_fields_declared_once_then_add_their_own() -> None:
     shared = _names(CycleInputs)
     assert shared == ["now_s", "drives", "consecutive_overruns", "gcs_heartbeat_time_s",
                       "guided_setpoint_time_s", "requests"]
     assert _names(LoopInputs) == [*shared, "guided"]
-    assert _names(SupervisorInput) == [*shared, "commanded_radps"]
+    assert _names(SupervisorInput) == [*shared, "commanded_radps", "guided_position_target"]
     assert issubclass(LoopInputs, CycleInputs) and issubclass(SupervisorInput, CycleInputs)
 
 

@@ -203,11 +203,13 @@ def test_arming_both_confirmed_enters_selected_mode(mode):
     assert out.armed and sup.selected_mode is Mode.HOLD  # the selection is used up
 
 
-def test_arming_into_guided_without_fresh_setpoint_holds():
+def test_arming_into_guided_without_setpoint_enters_guided_and_holds():
     sup = Supervisor()
     sup.step(inp(T0, arm=True, mode=Mode.GUIDED))
     out = sup.step(armed_inp(T0 + DT, guided=None))
-    assert out.state is State.HOLD and "GUIDED needs a fresh guided setpoint" in out.events[0].reason
+    # ArduPilot Rover's GUIDED: entered at once, standing still until a setpoint arrives
+    assert transitions(out.events) == [(State.ARMING, State.GUIDED)]
+    assert (out.drive_action, out.motion) == (DriveAction.STREAM, Motion.DECELERATE)
 
 
 def test_arming_one_drive_confirmed_keeps_arming_streaming_zero():
@@ -316,27 +318,49 @@ def test_armed_arm_request_is_ignored():
     assert (out.state, out.drive_action, out.events) == (State.AUTO, DriveAction.STREAM, ())
 
 
-def test_guided_request_without_fresh_setpoint_is_refused():
+def test_guided_request_without_setpoint_enters_guided_holding_and_ignores_older_setpoints():
     cfg = FailsafeConfig(guided_timeout_s=0.5)
     sup, now = arm(cfg, mode=Mode.AUTO)
     now += DT
-    out = sup.step(armed_inp(now, guided=now - 0.6, mode=Mode.GUIDED))
-    assert out.state is State.AUTO and notes(out.events) == ["mode GUIDED refused: no fresh guided setpoint"]
+    # a setpoint from before GUIDED (0.1 s old, inside the timeout) is not one to follow
+    out = sup.step(armed_inp(now, guided=now - 0.1, mode=Mode.GUIDED))
+    assert transitions(out.events) == [(State.AUTO, State.GUIDED)] and out.motion is Motion.DECELERATE
+    out = sup.step(armed_inp(now + DT, guided=now - 0.1))
+    assert (out.state, out.motion, out.events) == (State.GUIDED, Motion.DECELERATE, ())
+    out = sup.step(armed_inp(now + 2 * DT, guided=now + 2 * DT))  # the first setpoint in GUIDED
+    assert (out.state, out.motion) == (State.GUIDED, Motion.FOLLOW)
 
 
-def test_guided_setpoint_timeout_boundary_returns_to_hold():
+def test_guided_velocity_setpoint_timeout_boundary_stops_in_guided_and_says_so_once():
     cfg = FailsafeConfig(guided_timeout_s=0.5)
     sup, _ = arm(cfg, mode=Mode.GUIDED)
-    last = T0  # 100.0 and 100.5 are exact binary floats: the age is exactly 0.5 s
-    assert sup.step(armed_inp(T0 + 0.5, guided=last)).state is State.GUIDED  # exactly the limit: fresh
-    out = sup.step(armed_inp(T0 + 0.5 + 1e-6, guided=last))
-    assert transitions(out.events) == [(State.GUIDED, State.HOLD)]
-    assert out.events[0].reason == "guided setpoint timed out" and out.motion is Motion.DECELERATE
+    last = T0 + DT  # the setpoint arm() gave, 100.01; 100.51 is the limit
+    out = sup.step(armed_inp(last + 0.5, guided=last))
+    assert (out.state, out.motion) == (State.GUIDED, Motion.FOLLOW)  # exactly the limit: fresh
+    out = sup.step(armed_inp(last + 0.5 + 1e-6, guided=last))
+    assert (out.state, out.motion) == (State.GUIDED, Motion.DECELERATE)  # a stop, not a mode change
+    assert transitions(out.events) == [] and len(notes(out.events)) == 1
+    assert notes(out.events)[0].startswith("guided setpoint timed out (0.50 s old, limit 0.5 s): stopping")
+    assert sup.guided_timeouts == 1
+    out = sup.step(armed_inp(last + 0.6, guided=last))
+    assert (out.motion, out.events) == (Motion.DECELERATE, ())  # said once
+    out = sup.step(armed_inp(last + 0.7, guided=last + 0.7))  # setpoints resume: followed again
+    assert (out.state, out.motion) == (State.GUIDED, Motion.FOLLOW)
 
 
-def test_guided_timeout_disabled_keeps_guided():
+def test_guided_position_target_never_times_out():
+    cfg = FailsafeConfig(guided_timeout_s=0.5)
+    sup, now = arm(cfg, mode=Mode.GUIDED)
+    target = dataclasses.replace(armed_inp(now + 60.0, guided=now), guided_position_target=True)
+    # a position target stands until reached or replaced (ArduPilot Rover): still followed a minute later
+    out = sup.step(target)
+    assert (out.state, out.motion, out.events) == (State.GUIDED, Motion.FOLLOW, ())
+
+
+def test_guided_timeout_disabled_keeps_following():
     sup, now = arm(FailsafeConfig(guided_timeout_s=None), mode=Mode.GUIDED)
-    assert sup.step(armed_inp(now + 60.0, guided=now)).state is State.GUIDED
+    out = sup.step(armed_inp(now + 60.0, guided=now))
+    assert (out.state, out.motion) == (State.GUIDED, Motion.FOLLOW)
 
 
 @pytest.mark.parametrize("start", [Mode.HOLD, Mode.AUTO, Mode.GUIDED])

@@ -72,6 +72,7 @@ class Checker:
         self.prev_cmd = (0.0, 0.0)
         self.prev_now: float | None = None
         self.arming_since: float | None = None
+        self.guided_since: float | None = None
         self.streamed_since_arm_request = False
 
     def step(self, inp: SupervisorInput, controller: tuple[float, float]) -> SupervisorOutput:
@@ -93,15 +94,26 @@ class Checker:
             assert all(a[1] is b[0] for a, b in zip(moves, moves[1:], strict=False))
         else:
             assert moves == []
-        # a nonzero command only in AUTO/GUIDED, or ramping down (never up, never flipping) in HOLD/FAILSAFE
+        # a nonzero command only in AUTO/GUIDED, or ramping down (never up, never flipping) in
+        # HOLD/FAILSAFE and in GUIDED without a setpoint to follow
         if cmd is not None and cmd != (0.0, 0.0):
             assert state in (State.AUTO, State.GUIDED, State.HOLD, State.FAILSAFE)
-            if state in (State.HOLD, State.FAILSAFE):
+            if state in (State.HOLD, State.FAILSAFE) or out.motion is Motion.DECELERATE:
                 for now_w, prev_w in zip(cmd, self.prev_cmd, strict=True):
                     assert abs(now_w) <= abs(prev_w) and now_w * prev_w >= 0.0
         assert all(math.isfinite(w) for w in (cmd or (0.0, 0.0)))
-        # the controller's output is used only in AUTO/GUIDED
-        assert (out.motion is Motion.FOLLOW) == (state in (State.AUTO, State.GUIDED))
+        # the controller's output is used only in AUTO (always) and in GUIDED while a setpoint
+        # received since GUIDED was entered is fresh (a position target always is)
+        if state is State.GUIDED and prev is not State.GUIDED:
+            self.guided_since = inp.now_s
+        if state is State.GUIDED:
+            t, timeout = inp.guided_setpoint_time_s, self.cfg.guided_timeout_s
+            assert self.guided_since is not None
+            fresh = (t is not None and t >= self.guided_since
+                     and (inp.guided_position_target or timeout is None or inp.now_s - t <= timeout))
+            assert (out.motion is Motion.FOLLOW) == fresh
+        else:
+            assert (out.motion is Motion.FOLLOW) == (state is State.AUTO)
         # streaming exactly in the streaming states (the arming request cycle sends its own zero)
         if out.drive_action is DriveAction.REQUEST_ARM:
             assert prev is State.DISARMED and state is State.ARMING and req.arm
@@ -128,9 +140,6 @@ class Checker:
         # FAILSAFE is left only by the operator: a mode with triggers clear, disarm, estop
         if prev is State.FAILSAFE and state is not State.FAILSAFE:
             assert req.disarm or req.estop or (req.mode is not None and out.triggers == ())
-        # GUIDED only with a guided setpoint seen
-        if state is State.GUIDED:
-            assert inp.guided_setpoint_time_s is not None
         # ARMING is bounded in time
         if state is State.ARMING:
             if prev is not State.ARMING:
@@ -166,7 +175,7 @@ def _healthy(now: float, arm_req: float | None) -> DriveFeedback:
     st.tuples(st.sampled_from([0.0, 0.01, 0.01, 0.01, 0.3, 2.0]), drive_pick, drive_pick,
               st.sampled_from([0, 0, 0, 4]),
               st.none() | st.sampled_from([0.0, 5.0]), st.none() | st.sampled_from([0.0, 1.0]),
-              requests_st, wheel_st, wheel_st), max_size=60))
+              requests_st, wheel_st, wheel_st, st.booleans()), max_size=60))
 def test_supervisor_raw_random_inputs_keep_invariants(config, start, steps):
     chk = Checker(config)
     now = 50.0
@@ -176,11 +185,12 @@ def test_supervisor_raw_random_inputs_keep_invariants(config, start, steps):
         now += 0.01
         both = (_healthy(now, 50.0), _healthy(now, 50.0))
         assert chk.step(SupervisorInput(now, both, 0, now, now), (0.0, 0.0)).state is start.state
-    for dt, left, right, overruns, gcs_age, guided_age, req, wl, wr in steps:
+    for dt, left, right, overruns, gcs_age, guided_age, req, wl, wr, position in steps:
         now += dt
         inp = SupervisorInput(now, (_raw_drive(now, left), _raw_drive(now, right)), overruns,
                               None if gcs_age is None else now - gcs_age,
-                              None if guided_age is None else now - guided_age, req)
+                              None if guided_age is None else now - guided_age, req,
+                              guided_position_target=position)
         chk.step(inp, (wl, wr))
 
 
