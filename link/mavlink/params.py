@@ -9,14 +9,27 @@ missing key is an error, so a renamed field cannot go unnoticed), and
 sections' own validation. Indices are the order of the spec list and the
 count never changes during a session (the parameter protocol requires both).
 
-On the wire every value is a float (C-cast encoding): integer, boolean and
-choice parameters are sent as MAV_PARAM_TYPE_INT32 holding the integer as a
-float; a disabled value (``None`` in the configuration) is sent as the spec's
-``none_value`` (0 for timeouts and limits, -1 where 0 is a valid setting).
+On the wire every value is a float. PARAM_VALUE uses the C-cast encoding
+(ArduPilot's, and what the vehicle's identity promises: ``docs/mavlink.md``):
+integer, boolean and choice parameters are sent as MAV_PARAM_TYPE_INT32
+holding the integer as a float; a disabled value (``None`` in the
+configuration) is sent as the spec's ``none_value`` (0 for timeouts and
+limits, -1 where 0 is a valid setting).
+
+PARAM_SET is taken in either encoding, and a value is never silently
+changed (:meth:`ParamSpec.from_wire`): an integer parameter sent with an
+integer ``param_type`` may be C-cast (7 as 7.0, as MAVProxy and QGroundControl
+send it) or byte-wise (7 as the float whose bits are the int32 7, about
+9.8e-45, as MAVSDK and PX4 send it). Both readings are tried; the one that
+is a valid value is taken. Since the valid values are small integers (|n| <
+2^23), at most one reading can be valid except for 0, which both encodings
+write the same way. When neither is, the set is refused with the reason of
+the C-cast reading (or "must be a whole number"), and the old value kept.
 """
 
 from __future__ import annotations
 
+import collections
 import math
 import re
 import struct
@@ -29,7 +42,13 @@ from firmware_model.errors import ParameterError
 
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9
+MAV_PARAM_TYPE_REAL64 = 10
+#: MAV_PARAM_TYPE values of the two float types; 1..8 are the integer types.
+FLOAT_TYPES = frozenset({MAV_PARAM_TYPE_REAL32, MAV_PARAM_TYPE_REAL64})
+PARAM_TYPES = range(1, 11)
 NAME_MAX = 16
+_INT32 = struct.Struct("<i")
+_FLOAT32 = struct.Struct("<f")
 
 KINDS = ("float", "int", "bool", "choice")
 _KEY_RE = re.compile(r"^([a-z_][a-z0-9_]*)\.([a-z_][a-z0-9_]*)(?:\[(\d+)\])?$")
@@ -102,31 +121,73 @@ class ParamSpec:
             return 1.0 if value else 0.0
         return float(value)
 
-    def from_wire(self, wire: float) -> tuple[Any, str | None]:
-        """Decode a PARAM_SET value: ``(config value, None)`` or ``(None, reason)``."""
-        if not math.isfinite(wire):
-            return None, "not a finite number"
-        if self.none_value is not None and wire == self.none_value:
-            return None, None
+    def from_wire(self, wire: float, *, param_type: int = MAV_PARAM_TYPE_REAL32,
+                  raw: bytes | None = None) -> tuple[Any, str | None]:
+        """Decode a PARAM_SET value: ``(config value, None)`` or ``(None, reason)``.
+
+        Parameters
+        ----------
+        wire
+            PARAM_SET's ``param_value`` (a float32, as a Python float).
+        param_type
+            PARAM_SET's ``param_type``: a float type, or an integer type
+            (then an integer parameter may be byte-wise encoded).
+        raw
+            The 4 bytes of ``param_value`` as received, little-endian, when
+            known: a byte-wise negative integer is a NaN bit pattern, which a
+            Python float need not preserve.
+        """
         if self.kind == "float":
+            if param_type not in FLOAT_TYPES:
+                return None, f"a float parameter, sent as type {param_type}"
+            if not math.isfinite(wire):
+                return None, "not a finite number"
+            if self.none_value is not None and wire == self.none_value:
+                return None, None
             value = shortest_float32(wire)
             if not self.minimum <= value <= self.maximum:
                 return None, f"out of range {self.minimum:g}..{self.maximum:g}"
             return value, None
-        integer = round(wire)
-        if abs(wire - integer) > 1e-3:
-            return None, "must be a whole number"
+        c_cast: int | None = int(wire) if math.isfinite(wire) and wire == math.floor(wire) else None
+        readings: list[int] = [] if c_cast is None else [c_cast]
+        if param_type not in FLOAT_TYPES:
+            try:
+                bits = raw[:4] if raw is not None and len(raw) >= 4 else _FLOAT32.pack(wire)
+            except OverflowError:
+                bits = None
+            if bits is not None:
+                byte_wise = _INT32.unpack(bits)[0]
+                if byte_wise != c_cast:
+                    readings.append(byte_wise)
+        decoded = [(n, self._integer(n)) for n in readings]
+        valid = {n: value for n, (value, reason) in decoded if reason is None}
+        if len(valid) == 1:
+            return next(iter(valid.values())), None
+        if len(valid) > 1:  # cannot happen with the default table's ranges; refuse rather than guess
+            return None, "ambiguous: " + " or ".join(str(n) for n in valid)
+        if c_cast is not None:
+            return None, decoded[0][1][1]
+        if decoded and abs(decoded[-1][0]) < 2**24:  # reads as a small integer byte-wise: say what it was
+            return None, f"{decoded[-1][1][1]} (byte-wise)"
+        if not math.isfinite(wire):
+            return None, "not a finite number"
+        return None, "must be a whole number"
+
+    def _integer(self, n: int) -> tuple[Any, str | None]:
+        """The configuration value of integer ``n`` on the wire, or the reason it is not one."""
+        if self.none_value is not None and n == self.none_value:
+            return None, None
         if self.kind == "bool":
-            if integer not in (0, 1):
-                return None, "must be 0 or 1"
-            return bool(integer), None
+            if n not in (0, 1):
+                return None, f"{n:g}: must be 0 or 1"
+            return bool(n), None
         if self.kind == "choice":
-            if not 0 <= integer < len(self.choices):
-                return None, f"out of range 0..{len(self.choices) - 1}"
-            return self.choices[integer], None
-        if not self.minimum <= integer <= self.maximum:
-            return None, f"out of range {self.minimum:g}..{self.maximum:g}"
-        return int(integer), None
+            if not 0 <= n < len(self.choices):
+                return None, f"{n:g} out of range 0..{len(self.choices) - 1}"
+            return self.choices[n], None
+        if not self.minimum <= n <= self.maximum:
+            return None, f"{n:g} out of range {self.minimum:g}..{self.maximum:g}"
+        return n, None
 
 
 def shortest_float32(x: float) -> float:
@@ -204,11 +265,17 @@ class SectionStore:
 
     Pass :meth:`apply` to the endpoint; read :attr:`sections` at the start of
     each cycle. Since the endpoint calls ``apply`` from ``service()``, which
-    runs between cycles, a change never lands in the middle of one.
+    runs between cycles, a change never lands in the middle of one. Every
+    change applied is kept as ``(key, old value, new value)`` until
+    :meth:`take_changes` (at most :data:`CHANGES_MAX`; older ones go first).
     """
+
+    #: Changes held for :meth:`take_changes` at most.
+    CHANGES_MAX = 1000
 
     def __init__(self, sections: Mapping[str, Any]) -> None:
         self._sections = dict(sections)
+        self._changes: collections.deque[tuple[str, Any, Any]] = collections.deque(maxlen=self.CHANGES_MAX)
         self.generation = 0
 
     @property
@@ -219,11 +286,20 @@ class SectionStore:
     def apply(self, updates: Mapping[str, Any]) -> str | None:
         """Validate and install ``updates``; the refusal reason, or ``None``."""
         try:
-            self._sections = updated_sections(self._sections, updates)
+            new = updated_sections(self._sections, updates)
+            old = {key: read_key(self._sections, key) for key in updates}
         except ParameterError as exc:
             return "; ".join(msg for _, msg in exc.violations) or "invalid"
+        self._sections = new
+        self._changes.extend((key, old[key], read_key(new, key)) for key in updates)
         self.generation += 1
         return None
+
+    def take_changes(self) -> list[tuple[str, Any, Any]]:
+        """The changes applied since the last call: ``(key, old value, new value)``, oldest first."""
+        out = list(self._changes)
+        self._changes.clear()
+        return out
 
 
 class ParameterTable:
@@ -285,13 +361,15 @@ class ParameterTable:
         """``(index, spec, wire value)`` for every parameter."""
         return ((i, s, self._wire[i]) for i, s in enumerate(self.specs))
 
-    def set(self, name: str, wire: float, apply: ApplyFn | None) -> tuple[int | None, str | None]:
-        """Try to store ``wire`` under ``name``.
+    def set(self, name: str, wire: float, apply: ApplyFn | None, *, param_type: int = MAV_PARAM_TYPE_REAL32,
+            raw: bytes | None = None) -> tuple[int | None, str | None]:
+        """Try to store ``wire`` (PARAM_SET's value, ``param_type`` and ``raw`` bytes) under ``name``.
 
         Returns ``(index, None)`` when stored, ``(index, reason)`` when the
         old value was kept, ``(None, reason)`` for an unknown name. ``apply``
         (the loop's validator) is asked first; the value is stored only if it
-        accepts, so the stored value is always the one in effect.
+        accepts, so the stored value is always the one in effect. See
+        :meth:`ParamSpec.from_wire` for the two encodings.
         """
         index = self._index.get(name)
         if index is None:
@@ -299,7 +377,9 @@ class ParameterTable:
         spec = self.specs[index]
         if spec.read_only:
             return index, "read-only"
-        value, reason = spec.from_wire(wire)
+        if param_type not in PARAM_TYPES:
+            return index, "bad param_type"
+        value, reason = spec.from_wire(wire, param_type=param_type, raw=raw)
         if reason is not None:
             return index, reason
         new_wire = spec.to_wire(value)
