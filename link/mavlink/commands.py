@@ -7,7 +7,9 @@ holds the requests until the loop answers (``complete_command``), sends
 IN_PROGRESS while it has not, and times them out.
 
 Conventions: ARM_DISARM param1 must be exactly 0 or 1, and force is only the
-spec's 21196 (ArduPilot's 2989 is not). Mission sequence numbers count home
+spec's 21196 (ArduPilot's 2989 is not). DO_SET_MODE names an ArduRover mode
+in param2; a nonzero sub-mode in param3 (PX4's encoding, which MAVSDK uses
+for a non-ArduPilot vehicle) is DENIED, not taken as the main mode. Mission sequence numbers count home
 as item 0, request indices count waypoints from 0, so seq = index + 1.
 MISSION_START with no mission is DENIED (what MAVProxy expects);
 DO_FLIGHTTERMINATION with param1 >= 0.5 is an e-stop, with param1 < 0.5 an
@@ -72,7 +74,11 @@ def loop_request(command: int, p: Sequence[float], token: int, *, modes: Sequenc
         flags = as_int(p[0])
         if flags is None or not flags & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return RESULT_DENIED, "Set mode needs CUSTOM_MODE_ENABLED"
-        return mode_request(token, as_int(p[1]), modes)
+        mode, sub_mode = as_int(p[1]), as_int(p[2])
+        if sub_mode:  # ArduRover modes have no sub-modes (PX4's main/sub pairs are not ours)
+            name = MODE_NAMES.get(mode, mode) if mode is not None else "?"
+            return RESULT_DENIED, f"Mode {name} has no sub-mode {sub_mode}"
+        return mode_request(token, mode, modes)
     if command == CMD_DO_SET_STANDARD_MODE:
         standard = as_int(p[0])
         return mode_request(token, STANDARD_TO_CUSTOM.get(standard if standard is not None else -1), modes)
@@ -152,6 +158,10 @@ class PendingCommands:
                 return pending
         self._items[request.token] = Pending(request, command, requester, now_s + self._timeout_s, call)
         return None
+
+    def waiting(self) -> list[Pending]:
+        """The requests held, oldest first."""
+        return list(self._items.values())
 
     def pop(self, token: int) -> Pending | None:
         """Remove and return the request with ``token``."""

@@ -94,14 +94,19 @@ class MavlinkConfig:
         File holding the MAVLink 2 signing key (32 raw bytes, or 64 hex
         digits as text); ``None`` disables signing.
     max_rx_messages
-        Incoming messages handled per service() call; the rest wait.
+        Incoming messages handled per service() call (a datagram that
+        completes no message counts as one); the rest wait.
+    max_rx_bytes
+        Incoming bytes taken per service() call (at most one datagram more);
+        the rest wait. With ``max_rx_messages`` this bounds the work any
+        input can cause in one cycle.
     """
 
     url: str = "udpout:127.0.0.1:14550"
     system_id: int = 1
-    position_rate_hz: float | None = 10.0
+    position_rate_hz: float | None = 5.0
     nav_rate_hz: float | None = 5.0
-    wheel_rate_hz: float | None = 10.0
+    wheel_rate_hz: float | None = 5.0
     status_rate_hz: float | None = 1.0
     param_rate_hz: float = 200.0
     statustext_rate_hz: float = 2.0
@@ -116,6 +121,7 @@ class MavlinkConfig:
     origin_alt_m: float = 584.0
     signing_key_path: str | None = None
     max_rx_messages: int = 64
+    max_rx_bytes: int = 8192
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -133,7 +139,7 @@ class MavlinkConfig:
                      "mission_item_timeout_s", "mission_max_range_m"):
             check(v, name, finite_positive(getattr(self, name)), f"must be > 0, got {getattr(self, name)!r}")
         for name, low in (("statustext_burst", 1), ("mission_retries", 0),
-                          ("mission_max_items", 1), ("max_rx_messages", 1)):
+                          ("mission_max_items", 1), ("max_rx_messages", 1), ("max_rx_bytes", 280)):
             val = getattr(self, name)
             check(v, name, isinstance(val, int) and not isinstance(val, bool) and val >= low,
                   f"must be an integer >= {low}, got {val!r}")

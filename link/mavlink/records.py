@@ -19,7 +19,8 @@ a mirror image of a map.) Waypoints are ``(x1_m, x2_m)`` pairs in this frame.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 #: ArduRover custom-mode numbers (pymavlink ``mode_mapping_rover``); ground
 #: stations name modes from these for a MAV_TYPE_GROUND_ROVER vehicle.
@@ -67,9 +68,14 @@ class StatusEvent:
     severity: Severity = Severity.INFO
 
 
-@dataclass(frozen=True, slots=True)
-class VehicleStatus:
+class VehicleStatus(NamedTuple):
     """What the loop knows this cycle, as the endpoint reports it.
+
+    Frozen like the other records, but a ``NamedTuple``: the bridge builds
+    one every time the endpoint has telemetry due, and a frozen dataclass of
+    this many fields costs about 4 us to build here, a named tuple under 1
+    (the endpoint's whole budget is a few microseconds per cycle). Built and
+    read by name only.
 
     Attributes
     ----------
@@ -97,11 +103,15 @@ class VehicleStatus:
         From the drives' bus readings, ``None`` when unknown.
     mission_index
         Index into the uploaded waypoint list of the waypoint being
-        approached, ``None`` when no mission is running.
+        approached (or to be approached when AUTO starts), ``None`` when
+        there is no mission.
     mission_reached_index
         Highest waypoint index reached so far in the running mission.
     events
         Events of this cycle, sent as STATUSTEXT (rate-limited).
+    prearm_ok
+        The pre-arm checks pass now (SYS_STATUS PREARM_CHECK health bit, what
+        MAVSDK's ``is_armable`` reads); ``None`` when not known.
     """
 
     armed: bool = False
@@ -124,7 +134,8 @@ class VehicleStatus:
     battery_current_a: float | None = None
     mission_index: int | None = None
     mission_reached_index: int | None = None
-    events: tuple[StatusEvent, ...] = field(default=())
+    events: tuple[StatusEvent, ...] = ()
+    prearm_ok: bool | None = None
 
 
 # --- requests that need an answer (complete_command) ----------------------

@@ -1,18 +1,23 @@
 """STATUSTEXT with a budget: events must never flood the link.
 
 A token bucket (``rate_hz`` sustained, ``burst`` at once) meters what goes
-out; a bounded queue holds the rest. When the queue is full an info-level
-text is dropped first (the oldest one, or the new one if it is info-level
-itself), so warnings and failsafe reasons survive a flood of law-switch
-notices; every drop is counted and, once the queue has drained, reported in
-one "N messages suppressed" line. Texts are cut to the 50 characters one
-STATUSTEXT holds.
+out; a bounded queue holds the rest. A text already waiting in the queue is
+not queued again: its entry counts the repeat and goes out once, as "TEXT
+(xN)", so an event is never queued behind repeats of another (a ground
+station retrying a refused command ten times queues one refusal, not ten,
+and the next event goes out right after it). When the queue is full an
+info-level text is dropped first (the oldest one, or the new one if it is
+info-level itself), so warnings and failsafe reasons survive a flood of
+law-switch notices; every drop is counted and, once the queue has drained,
+reported in one "N messages suppressed" line. Texts are cut to the 50
+characters one STATUSTEXT holds (the repeat count kept).
 """
 
 from __future__ import annotations
 
 import collections
 from collections.abc import Callable
+from typing import Any
 
 from link.mavlink.records import Severity
 
@@ -34,23 +39,35 @@ class StatusTexts:
         self._rate_hz = rate_hz
         self._burst = float(burst)
         self._tokens = float(burst)
-        self._queue: collections.deque[tuple[str, int]] = collections.deque()
+        self._queue: collections.deque[list[Any]] = collections.deque()  # [text, severity, times said]
         self._unreported = 0
         self._said: dict[str, float] = {}
         self._last_s: float | None = None
         self.dropped = 0
         self.sent = 0
+        self.repeats = 0
+
+    @property
+    def pending(self) -> bool:
+        """Texts (or a suppression count) wait to go out."""
+        return bool(self._queue) or self._unreported > 0
 
     def say(self, text: str, severity: Severity = Severity.INFO) -> None:
-        """Queue ``text``; see the module notes for what a full queue drops."""
+        """Queue ``text``; see the module notes for repeats and for what a full queue drops."""
+        sev = int(severity)
+        for entry in self._queue:
+            if entry[0] == text and entry[1] == sev:
+                entry[2] += 1
+                self.repeats += 1
+                return
         if len(self._queue) >= QUEUE_LEN:
-            victim = next((i for i, (_, sev) in enumerate(self._queue) if sev >= Severity.NOTICE), None)
+            victim = next((i for i, entry in enumerate(self._queue) if entry[1] >= Severity.NOTICE), None)
             self._unreported += 1
             self.dropped += 1
             if victim is None and severity >= Severity.NOTICE:
                 return
             del self._queue[victim if victim is not None else 0]
-        self._queue.append((text, int(severity)))
+        self._queue.append([text, sev, 1])
 
     def say_once(self, key: str, text: str, now_s: float, severity: Severity = Severity.WARNING) -> None:
         """:meth:`say`, at most once per :data:`COOLDOWN_S` for ``key``."""
@@ -68,10 +85,15 @@ class StatusTexts:
         self._last_s = now_s
         while self._tokens >= 1.0 and (self._queue or self._unreported):
             if self._queue:
-                text, severity = self._queue.popleft()
+                text, severity, times = self._queue.popleft()
+                data = text.encode("ascii", "replace")
+                if times > 1:
+                    suffix = f" (x{times})".encode("ascii")
+                    data = data[:TEXT_LEN - len(suffix)] + suffix
             else:
-                text, severity = f"{self._unreported} messages suppressed", int(Severity.NOTICE)
+                data = f"{self._unreported} messages suppressed".encode("ascii")
+                severity = int(Severity.NOTICE)
                 self._unreported = 0
-            send(severity, text.encode("ascii", "replace")[:TEXT_LEN])
+            send(severity, data[:TEXT_LEN])
             self.sent += 1
             self._tokens -= 1.0

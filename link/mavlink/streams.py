@@ -1,10 +1,14 @@
 """Telemetry stream rates, as SET_MESSAGE_INTERVAL sees them.
 
 Each streamed message has an interval (``None``: off) and a default from
-the configuration. A stream due now is sent once per service() call at
-most; after a stall it resumes one interval later instead of bursting to
-catch up. HEARTBEAT stays at 1 Hz whatever a ground station asks (link-loss
-detection on both sides counts on it).
+the configuration. Every stream runs on a grid of its interval from the
+first service() call, so streams whose intervals divide each other fall due
+in the same cycle (the 10 Hz, 5 Hz and 1 Hz messages go out together, in
+one datagram, and the cycles between them do no telemetry work at all). A
+stream due now is sent once per service() call at most; after a stall it
+skips the slots it missed instead of bursting to catch up. HEARTBEAT stays
+at 1 Hz whatever a ground station asks (link-loss detection on both sides
+counts on it).
 """
 
 from __future__ import annotations
@@ -15,21 +19,27 @@ from dataclasses import dataclass
 from link.mavlink.config import MavlinkConfig
 
 HEARTBEAT, SYS_STATUS, SYSTEM_TIME = 0, 1, 2
-ATTITUDE, LOCAL_POSITION_NED, MISSION_CURRENT = 30, 32, 42
+ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, MISSION_CURRENT = 30, 32, 33, 42
 NAV_CONTROLLER_OUTPUT, POSITION_TARGET_LOCAL_NED = 62, 85
 HOME_POSITION, CURRENT_MODE, WHEEL_DISTANCE = 242, 436, 9000
 AUTOPILOT_VERSION, AVAILABLE_MODES = 148, 435  # on request only
 HEARTBEAT_PERIOD_S = 1.0
+#: The status messages, shifted off the grid of the others.
+_STATUS_GROUP = (HEARTBEAT, SYS_STATUS, SYSTEM_TIME, MISSION_CURRENT)
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED = 0, 2, 3
+#: A slot this close ahead counts as due now: cycle times and the grid are sums of
+#: different float steps, and a slot one rounding error late must not split a group.
+DUE_EPSILON_S = 1e-6
 
 
 @dataclass(slots=True)
 class Stream:
-    """One message's schedule."""
+    """One message's schedule: ``next_s`` is on the grid ``start + phase_s + k * interval_s``."""
 
     interval_s: float | None
     default_s: float | None
-    next_s: float = 0.0
+    next_s: float = -math.inf  # the grid starts at the first call (plus phase_s)
+    phase_s: float = 0.0
 
 
 def _every(rate_hz: float | None) -> Stream:
@@ -47,6 +57,7 @@ class StreamTable:
             SYSTEM_TIME: _every(cfg.status_rate_hz),
             MISSION_CURRENT: _every(cfg.status_rate_hz),
             LOCAL_POSITION_NED: _every(cfg.position_rate_hz),
+            GLOBAL_POSITION_INT: _every(cfg.position_rate_hz),
             ATTITUDE: _every(cfg.position_rate_hz),
             NAV_CONTROLLER_OUTPUT: _every(cfg.nav_rate_hz),
             POSITION_TARGET_LOCAL_NED: _every(cfg.nav_rate_hz),
@@ -54,6 +65,20 @@ class StreamTable:
             HOME_POSITION: _every(None),
             CURRENT_MODE: _every(None),
         }
+        fast = [st.default_s for msg_id, st in self.streams.items()
+                if st.default_s is not None and msg_id not in _STATUS_GROUP]
+        phase = 0.5 * min(fast) if fast else 0.0
+        for msg_id in _STATUS_GROUP:
+            self.streams[msg_id].phase_s = phase
+        self.next_due_s = -math.inf
+        self._last_heartbeat_s = -math.inf
+        self._early_heartbeat_s: float | None = None
+
+    def _update_next_due(self) -> None:
+        self.next_due_s = min((st.next_s for st in self.streams.values() if st.interval_s is not None),
+                              default=math.inf)
+        if self._early_heartbeat_s is not None:
+            self.next_due_s = min(self.next_due_s, self._early_heartbeat_s)
 
     def set_interval(self, msg_id: int | None, interval_us: float, now_s: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 default, > 0 microseconds.
@@ -73,6 +98,7 @@ class StreamTable:
         else:
             stream.interval_s = interval_us / 1e6
             stream.next_s = now_s
+        self._update_next_due()
         return MAV_RESULT_ACCEPTED
 
     def interval_us(self, msg_id: int | None) -> int:
@@ -83,19 +109,36 @@ class StreamTable:
         return -1 if stream.interval_s is None else int(round(stream.interval_s * 1e6))
 
     def send_heartbeat_now(self, now_s: float, early_s: float) -> None:
-        """Bring the next heartbeat forward to now, if the last one is ``early_s`` old."""
-        beat = self.streams[HEARTBEAT]
-        if now_s >= beat.next_s - HEARTBEAT_PERIOD_S + early_s:
-            beat.next_s = now_s
+        """An extra heartbeat now, or ``early_s`` after the last one if that was sooner (its grid stays)."""
+        at = max(now_s, self._last_heartbeat_s + early_s)
+        self._early_heartbeat_s = at if self._early_heartbeat_s is None else min(at, self._early_heartbeat_s)
+        self.next_due_s = min(self.next_due_s, at)
 
     def due(self, now_s: float) -> list[int]:
-        """Ids of the messages to send now; their next times move on."""
+        """Ids of the messages to send now; their next times move on along their grids."""
+        if now_s + DUE_EPSILON_S < self.next_due_s:
+            return []
         out: list[int] = []
         for msg_id, stream in self.streams.items():
-            if stream.interval_s is None or now_s < stream.next_s:
+            interval = stream.interval_s
+            if interval is None or now_s + DUE_EPSILON_S < stream.next_s:
                 continue
-            stream.next_s += stream.interval_s
-            if stream.next_s <= now_s:  # late (a stall) or the first time: no catch-up burst
-                stream.next_s = now_s + stream.interval_s
+            if not math.isfinite(stream.next_s):
+                stream.next_s = now_s + stream.phase_s  # the first call: the grid starts here
+                if stream.phase_s > DUE_EPSILON_S:
+                    if msg_id == HEARTBEAT:
+                        out.append(msg_id)  # the vehicle announces itself at once, then keeps to its grid
+                    continue
+            stream.next_s += interval
+            if stream.next_s <= now_s + DUE_EPSILON_S:  # late (a stall): skip the missed slots, no burst
+                stream.next_s += interval * (math.floor((now_s + DUE_EPSILON_S - stream.next_s) / interval) + 1)
             out.append(msg_id)
+        early = self._early_heartbeat_s
+        if early is not None and now_s + DUE_EPSILON_S >= early:
+            self._early_heartbeat_s = None
+            if HEARTBEAT not in out:
+                out.append(HEARTBEAT)
+        if HEARTBEAT in out:
+            self._last_heartbeat_s = now_s
+        self._update_next_due()
         return out

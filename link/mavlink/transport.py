@@ -6,19 +6,28 @@ first MAVLink 2 byte on a MAVLink 1 connection silently replaces the
 MAVLink object (and with it the signing set-up), and ``setup_logfile`` logs
 nothing on UDP (reference B3). These two classes do only what the endpoint
 needs, and never block: every socket is non-blocking and the work per call
-is bounded by its arguments.
+is bounded by its arguments. They are also cheap when there is nothing to
+do, since the endpoint runs inside every control cycle: :meth:`Transport.
+readable` is one ``poll(0)`` (a failed ``recv`` costs three times as
+much), and outgoing packets are queued by :meth:`Transport.write` and sent
+by :meth:`Transport.flush`, several to a datagram (MAVProxy, MAVSDK and
+QGroundControl all parse every packet of a datagram).
 """
 
 from __future__ import annotations
 
 import errno
 import ipaddress
+import select
 import socket
 
 from link.errors import BusSpecError
 from link.mavlink.config import parse_url
 
 UDP_MAX = 65535
+#: Outgoing datagrams carry whole packets up to this many bytes: under the
+#: 1452 bytes of UDP payload a 1500-byte IPv6 MTU leaves, so never fragmented.
+UDP_DATAGRAM_MAX = 1400
 TCP_OUT_MAX = 256 * 1024  # bytes queued for a slow TCP client before dropping
 _TRANSIENT = (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED, errno.EINTR, errno.ENOBUFS)
 
@@ -31,6 +40,10 @@ class Transport:
     #: Each chunk is a datagram: a packet never continues into the next one.
     datagrams = False
     dropped = 0
+
+    def readable(self) -> bool:
+        """Something may be waiting to be received (``True`` when unsure)."""
+        return True
 
     def receive(self, max_chunks: int) -> list[bytes]:  # pragma: no cover - interface
         """Up to ``max_chunks`` chunks of received bytes, never blocking."""
@@ -72,7 +85,12 @@ class UdpOut(Transport):
         except (ValueError, OSError) as exc:
             self._sock.close()
             raise BusSpecError(f"udpout:{host}:{port}: {exc}") from exc
+        self._poll = select.poll()
+        self._poll.register(self._sock.fileno(), select.POLLIN | select.POLLERR)
+        self._out = bytearray()
+        self._out_packets = 0
         self.dropped = 0
+        self.datagrams_sent = 0
 
     @property
     def local_address(self) -> tuple[str, int] | None:
@@ -82,6 +100,9 @@ class UdpOut(Transport):
         except OSError:
             return None
         return (addr[0], addr[1]) if addr[1] else None
+
+    def readable(self) -> bool:
+        return bool(self._poll.poll(0))
 
     def receive(self, max_chunks: int) -> list[bytes]:
         out: list[bytes] = []
@@ -98,14 +119,26 @@ class UdpOut(Transport):
         return out
 
     def write(self, buf: bytes) -> bool:
-        try:
-            self._sock.sendto(buf, self._dest)
-        except OSError:
-            self.dropped += 1
-            return False
+        """Queue ``buf``; it leaves with the next :meth:`flush` (or now, when the datagram is full)."""
+        if self._out and len(self._out) + len(buf) > UDP_DATAGRAM_MAX:
+            self.flush()
+        self._out += buf
+        self._out_packets += 1
         return True
 
+    def flush(self) -> None:
+        if not self._out:
+            return
+        try:
+            self._sock.sendto(self._out, self._dest)
+            self.datagrams_sent += 1
+        except OSError:
+            self.dropped += self._out_packets
+        self._out.clear()
+        self._out_packets = 0
+
     def close(self) -> None:
+        self.flush()
         self._sock.close()
 
 
@@ -124,6 +157,8 @@ class TcpIn(Transport):
         except OSError as exc:
             raise BusSpecError(f"tcpin:{host}:{port}: {exc}") from exc
         self._listen.setblocking(False)
+        self._poll = select.poll()
+        self._poll.register(self._listen.fileno(), select.POLLIN)
         self._client: socket.socket | None = None
         self._out = bytearray()
         self.dropped = 0
@@ -143,14 +178,19 @@ class TcpIn(Transport):
         client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._drop_client()
         self._client = client
+        self._poll.register(client.fileno(), select.POLLIN | select.POLLERR | select.POLLHUP)
         self.accepted += 1
         self.reset_parser = True
 
     def _drop_client(self) -> None:
         if self._client is not None:
+            self._poll.unregister(self._client.fileno())
             self._client.close()
         self._client = None
         self._out.clear()
+
+    def readable(self) -> bool:
+        return bool(self._poll.poll(0))
 
     def receive(self, max_chunks: int) -> list[bytes]:
         self._accept()
@@ -176,7 +216,6 @@ class TcpIn(Transport):
             self.dropped += 1
             return False
         self._out += buf
-        self.flush()
         return True
 
     def flush(self) -> None:

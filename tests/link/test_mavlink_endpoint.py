@@ -83,9 +83,10 @@ def texts(bench: Bench) -> list[str]:
 # --- identity and telemetry --------------------------------------------------
 
 
-def test_heartbeat_identity_is_generic_ground_rover_component_1(bench: Bench) -> None:
+def test_heartbeat_identity_is_ardupilot_ground_rover_component_1(bench: Bench) -> None:
     hb = bench.gcs.of_type("HEARTBEAT")[0]
-    assert (hb.type, hb.autopilot) == (M.MAV_TYPE_GROUND_ROVER, M.MAV_AUTOPILOT_GENERIC)
+    # ArduPilot-compatible: ground stations then use C-cast parameters and ArduRover modes (docs/mavlink.md)
+    assert (hb.type, hb.autopilot) == (M.MAV_TYPE_GROUND_ROVER, M.MAV_AUTOPILOT_ARDUPILOTMEGA)
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
     assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
@@ -93,8 +94,9 @@ def test_heartbeat_identity_is_generic_ground_rover_component_1(bench: Bench) ->
 
 
 def test_heartbeat_steady_state_is_1hz(bench: Bench) -> None:
+    bench.step(20)  # past the announcement at the first call and the start of the grid
     start = len(bench.gcs.of_type("HEARTBEAT"))
-    bench.step(110)  # loop time 0.05 .. 5.5 s: heartbeats due at 1, 2, 3, 4, 5 s
+    bench.step(100)  # 5 s more: five heartbeats, one a second
     assert len(bench.gcs.of_type("HEARTBEAT")) - start == 5
 
 
@@ -247,8 +249,8 @@ def test_set_message_interval_heartbeat_denied_unknown_unsupported(bench: Bench)
 def test_get_message_interval_reports_microseconds(bench: Bench) -> None:
     command(bench, M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE)
     msg = bench.wait_for("MESSAGE_INTERVAL", max_steps=3)
-    # default position_rate_hz 10 -> 100000 us
-    assert (msg.message_id, msg.interval_us) == (M.MAVLINK_MSG_ID_ATTITUDE, 100000)
+    # default position_rate_hz 5 -> 200000 us
+    assert (msg.message_id, msg.interval_us) == (M.MAVLINK_MSG_ID_ATTITUDE, 200000)
 
 
 def test_timesync_request_is_answered_with_ts1_mirrored(bench: Bench) -> None:
