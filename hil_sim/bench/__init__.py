@@ -17,6 +17,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "speed": ("hil_sim.bench.speed", "controller compute time, lockstep throughput, peak memory"),
     "timing": ("hil_sim.bench.timing", "the wall-clock loop at 10 ms and 1 ms against cyclictest"),
     "faults": ("hil_sim.bench.faults", "a seeded fault campaign against a fault-free baseline, and fuzzing"),
+    "mavlink": ("hil_sim.bench.mavlink", "the MAVLink endpoint's cost per cycle, runs with and without it interleaved"),
 }
 
 
