@@ -49,6 +49,7 @@ from firmware_model.supervisor import (
     Supervisor,
     SupervisorInput,
     SupervisorOutput,
+    ramp_to_zero,
     wheel_command,
 )
 from firmware_model.supervisor_params import FailsafeConfig
@@ -97,6 +98,19 @@ class GuidedCommand:
 #: Turn rate per radian of heading error for a GUIDED heading (1/s): the
 #: heading error decays with a 0.5 s time constant, inside the wheel limits.
 GUIDED_HEADING_GAIN_PER_S = 2.0
+#: A GUIDED position target further off the heading than this (rad, 30 deg) is
+#: turned to on the spot before the path to it is planned.
+GUIDED_ALIGN_RAD = math.radians(30.0)
+#: A GUIDED position target this close (m) counts as reached: standing still.
+GUIDED_ARRIVED_M = 0.01
+#: A path that ends farther than this (m) from its target is planned again from
+#: where the robot stands, at most :data:`GUIDED_REPLANS` times per target.
+GUIDED_REPLAN_M = 0.03
+GUIDED_REPLANS = 2
+
+
+def _finite_or_zero(x: float) -> float:
+    return x if math.isfinite(x) else 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -247,6 +261,9 @@ class FirmwareLoop:
         self._guided_k = -1
         self._guided_pose: Pose = _NO_POSE
         self._guided_following = False  # a guided setpoint was followed last cycle
+        self._guided_turns_rad = 0.0  # whole turns between the odometry heading and the guided path's
+        self._guided_tracked = 0.0  # the step of the guided path tracked (re-timed)
+        self._guided_replans = 0  # paths planned again for the same target (it was not reached)
 
     def step(self, inp: LoopInputs) -> LoopOutputs:
         """Run one cycle at time ``inp.now_s``; never raises on bad data.
@@ -432,26 +449,65 @@ class FirmwareLoop:
         Notes
         -----
         Following starts (after a hold, a timeout or a mode change) from the
-        command actually streamed, so the wheel limits hold across it.
+        command actually streamed, so the wheel limits hold across it. A
+        position target more than :data:`GUIDED_ALIGN_RAD` off the heading is
+        first turned to on the spot (a path that starts behind the robot is one
+        no tracking law follows well), then reached along a smooth path from
+        where the robot then is; a target that cannot be planned is dropped
+        (standing still), never raised.
         """
         if not self._guided_following:
             self.limiter.reset(*self._prev_cmd)
         if cmd.position_m is not None:
             if cmd.position_m != self._guided_target:
-                # A new target: a smooth path from here, tracked from its step 0.
-                self._guided_target = cmd.position_m
-                self._guided_mission = mission_reference(
-                    (x1, x2), [cmd.position_m], speed_mps=self.cruise_speed_mps,
-                    corner_radius_m=self.corner_radius_m, period_s=self.period_s)
+                self._guided_target = cmd.position_m  # a new target: planned once faced
+                self._guided_mission = None
+                self._guided_replans = 0
+            if self._guided_mission is None:
+                tx, ty = cmd.position_m
+                error = math.atan2(ty - x2, tx - x1) - th
+                error = math.atan2(math.sin(error), math.cos(error))
+                if math.hypot(tx - x1, ty - x2) <= GUIDED_ARRIVED_M:
+                    return "guided", (0.0, 0.0), 0.0, False  # there already
+                if not abs(error) <= GUIDED_ALIGN_RAD:  # (False for NaN: turns, which is safe)
+                    wl, wr = body_to_wheels(0.0, GUIDED_HEADING_GAIN_PER_S * _finite_or_zero(error), self.robot)
+                    lim = self.limiter.limit(wl, wr, dt)
+                    return "guided", (lim.left_radps, lim.right_radps), max(abs(wl), abs(wr)), lim.saturated
+                try:
+                    self._guided_mission = mission_reference(
+                        (x1, x2), [cmd.position_m], speed_mps=self.cruise_speed_mps,
+                        corner_radius_m=self.corner_radius_m, period_s=self.period_s)
+                except FirmwareModelError:
+                    return "guided", (0.0, 0.0), 0.0, False
+                # The path's heading is atan2's, the odometry's accumulates turns: the
+                # controller gets the robot's heading in the path's own turn.
+                start_heading = self._guided_mission.reference.pose(0)[2]
+                self._guided_turns_rad = 2.0 * math.pi * round((th - start_heading) / (2.0 * math.pi))
                 self._guided_k = -1
-                self.controller.reset(x1, x2, th)
+                self.controller.reset(x1, x2, th - self._guided_turns_rad)
                 self.limiter.reset(*self._prev_cmd)
-            ref = self._guided_mission.reference  # type: ignore[union-attr]
-            self._guided_k = min(self._guided_k + max(1, round(dt / self.period_s)), ref.n_steps)
-            self._guided_pose = ref.pose(self._guided_k)
-            if self._guided_k >= ref.n_steps:
-                return "guided", (0.0, 0.0), 0.0, False  # there: stand still
-            out = self.controller.step(self._guided_k, x1, x2, th, ref)
+                self._guided_tracked = 0.0
+            ref = self._guided_mission.reference
+            self._guided_k = min(self._guided_k + max(1, round(dt / self.period_s)), 3 * ref.n_steps)
+            # As in AUTO: the path is done when its own (possibly re-timed) clock reached its
+            # end, so a robot that lags is still driven to the target (at most 3x the time).
+            if self._guided_tracked >= ref.n_steps or self._guided_k >= 3 * ref.n_steps:
+                tx, ty = cmd.position_m
+                ahead = math.cos(math.atan2(ty - x2, tx - x1) - th) > 0.0
+                if (ahead and math.hypot(tx - x1, ty - x2) > GUIDED_REPLAN_M
+                        and self._guided_replans < GUIDED_REPLANS):
+                    self._guided_replans += 1
+                    self._guided_mission = None  # short of it: face it again and plan from here
+                self._guided_pose = ref.pose(ref.n_steps)
+                # there: stop as AUTO does at a path's end, within the stop deceleration
+                stop = ramp_to_zero(self._prev_cmd, dt, self._stop_decel)
+                self.limiter.reset(*stop)
+                return "guided", stop, 0.0, False
+            out = self.controller.step(self._guided_k, x1, x2, th - self._guided_turns_rad, ref)
+            step = out.reference_step
+            self._guided_tracked = float(step) if step is not None else float(self._guided_k)
+            self._guided_pose = (ref.pose(self._guided_k) if out.reference_pose is None
+                                 else out.reference_pose)
             wl, wr = body_to_wheels(out.u1_mps, out.u2_radps, self.robot)
             lim = self.limiter.limit(wl, wr, dt)
             self.controller.applied(*wheels_to_body(lim.left_radps, lim.right_radps, self.robot))
