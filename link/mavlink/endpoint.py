@@ -98,6 +98,20 @@ _Reply = tuple[int, list[tm.Frame]]  # MAV_RESULT and the messages to send after
 StatusSource = VehicleStatus | Callable[[], VehicleStatus]
 
 
+def _first_field_bits(msg: Any) -> bytes:
+    """The 4 bytes of a received packet's first payload field as sent (PARAM_SET's param_value).
+
+    Read from the packet itself: a float does not keep every NaN bit pattern
+    (a byte-wise -1 is one), and pymavlink 2.4.50's ``get_payload()`` of a
+    received MAVLink 2 packet is cut at the MAVLink 1 header length. Bytes
+    that MAVLink 2 cut as trailing zeros are zeros.
+    """
+    buf = bytes(msg.get_msgbuf())
+    start = M.HEADER_LEN_V2 if buf[:1] == bytes((M.PROTOCOL_MARKER_V2,)) else M.HEADER_LEN_V1
+    length = buf[1] if len(buf) > 1 else 0
+    return buf[start:start + min(4, length)].ljust(4, b"\0")
+
+
 def _version() -> tuple[int, int, int]:
     try:
         parts = [int(p) for p in metadata.version("difftrack").split(".")[:3]]
@@ -579,9 +593,8 @@ class MavlinkEndpoint:
         if not self._may_command((msg.get_srcSystem(), msg.get_srcComponent()), now_s):
             index, reason = self.params.index_of(name), "another ground station is in control"
         else:
-            raw = bytes(msg.get_payload()[:4]).ljust(4, b"\0")  # param_value's own bits (first on the wire)
             index, reason = self.params.set(name, float(msg.param_value), self._apply,
-                                            param_type=int(msg.param_type), raw=raw)
+                                            param_type=int(msg.param_type), raw=_first_field_bits(msg))
         if reason is None:
             self._counters["param_sets_accepted"] += 1
         else:

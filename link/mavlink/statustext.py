@@ -5,7 +5,9 @@ out; a bounded queue holds the rest. A text already waiting in the queue is
 not queued again: its entry counts the repeat and goes out once, as "TEXT
 (xN)", so an event is never queued behind repeats of another (a ground
 station retrying a refused command ten times queues one refusal, not ten,
-and the next event goes out right after it). When the queue is full an
+and the next event goes out right after it). The most severe text waiting
+goes out first (oldest first among equals), so a warning never waits
+behind a run of notices. When the queue is full an
 info-level text is dropped first (the oldest one, or the new one if it is
 info-level itself), so warnings and failsafe reasons survive a flood of
 law-switch notices; every drop is counted and, once the queue has drained,
@@ -85,7 +87,10 @@ class StatusTexts:
         self._last_s = now_s
         while self._tokens >= 1.0 and (self._queue or self._unreported):
             if self._queue:
-                text, severity, times = self._queue.popleft()
+                queue = self._queue
+                first = min(range(len(queue)), key=lambda i: queue[i][1])  # the most severe, oldest first
+                text, severity, times = queue[first]
+                del queue[first]
                 data = text.encode("ascii", "replace")
                 if times > 1:
                     suffix = f" (x{times})".encode("ascii")
