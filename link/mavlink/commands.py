@@ -11,7 +11,8 @@ spec's 21196 (ArduPilot's 2989 is not). DO_SET_MODE names an ArduRover mode
 in param2; a nonzero sub-mode in param3 (PX4's encoding, which MAVSDK uses
 for a non-ArduPilot vehicle) is DENIED, not taken as the main mode. Mission sequence numbers count home
 as item 0, request indices count waypoints from 0, so seq = index + 1.
-MISSION_START with no mission is DENIED (what MAVProxy expects);
+MISSION_START with no mission is DENIED (what MAVProxy expects), with
+param1 = 0 it runs from the current item;
 DO_FLIGHTTERMINATION with param1 >= 0.5 is an e-stop, with param1 < 0.5 an
 e-stop reset.
 """
@@ -94,13 +95,14 @@ def loop_request(command: int, p: Sequence[float], token: int, *, modes: Sequenc
 
 
 def mission_start(token: int, p: Sequence[float], waypoint_count: int) -> MissionStart | Refusal:
-    """MISSION_START(p1 first seq, p2 last seq, 0 = to the end)."""
+    """MISSION_START(p1 first seq, 0 = from the current item; p2 last seq, 0 = to the end)."""
     if waypoint_count == 0:
         return RESULT_DENIED, "No mission to start"
     first, last = as_int(p[0]) or 0, as_int(p[1]) or 0
-    first_index = max(first, 1) - 1
+    first_index = first - 1 if first > 0 else None
     last_index = None if last <= 0 or last >= waypoint_count else last - 1
-    if first_index >= waypoint_count or (last_index is not None and last_index < first_index):
+    if (first_index is not None and first_index >= waypoint_count) or (
+            last_index is not None and last_index < (first_index or 0)):
         return RESULT_DENIED, "Mission start: no such item"
     return MissionStart(token, first_index, last_index)
 

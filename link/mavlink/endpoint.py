@@ -200,6 +200,7 @@ class MavlinkEndpoint:
         self._guided_echo: Any = None
         self._last_mission_seq: int | None = None
         self._last_reached = -1
+        self._run_first = 0
         self._shown: tuple[bool, int, int] | None = None
         self._owner: tuple[int, int] | None = None
         self._owner_heard_s = 0.0
@@ -814,7 +815,10 @@ class MavlinkEndpoint:
         reached = status.mission_reached_index
         if reached is None or reached < self._last_reached:
             self._last_reached = -1  # a new run
-        if reached is not None:
-            for index in range(self._last_reached + 1, min(reached, count - 1) + 1):
+        if reached is None:
+            # the run starts at the current item: items before it were skipped, not reached
+            self._run_first = status.mission_index or 0
+        else:
+            for index in range(max(self._last_reached + 1, self._run_first), min(reached, count - 1) + 1):
                 self._send(self.mav.mission_item_reached_encode(index + 1))
             self._last_reached = max(self._last_reached, reached)

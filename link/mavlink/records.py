@@ -166,11 +166,13 @@ class SetMode:
 class MissionStart:
     """Start the uploaded mission in AUTO at waypoint ``first_index``.
 
-    ``last_index`` is ``None`` for "to the end".
+    ``first_index`` is ``None`` for "from the current item" (MISSION_START
+    param1 = 0, ArduPilot's meaning: after a set-current the mission runs
+    from there); ``last_index`` is ``None`` for "to the end".
     """
 
     token: int
-    first_index: int = 0
+    first_index: int | None = None
     last_index: int | None = None
 
 

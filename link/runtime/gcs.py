@@ -240,7 +240,8 @@ class GcsBridge:
                     mode = wanted
                     self._pending.append(_Pending(req, self.loop.cycles))
             elif isinstance(req, MissionStart):
-                reason = self._run_from(req.first_index, req.last_index)
+                first = req.first_index if req.first_index is not None else self._mission_offset
+                reason = self._run_from(first, req.last_index)
                 if reason is not None:
                     self.endpoint.complete_command(req, CommandResult.DENIED, reason)
                 else:

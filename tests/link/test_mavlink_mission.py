@@ -255,14 +255,18 @@ def _command(bench: Bench, cmd: int, *params: float) -> None:
     bench.gcs.send(M.MAVLink_command_long_message(1, 1, cmd, 0, *p))
 
 
-def test_mission_start_goes_to_loop_from_first_waypoint(bench: Bench) -> None:
+def test_mission_start_goes_to_loop_from_the_current_or_the_given_waypoint(bench: Bench) -> None:
     upload(bench, square_items())
-    _command(bench, M.MAV_CMD_MISSION_START, 0, 0)
+    _command(bench, M.MAV_CMD_MISSION_START, 2, 0)  # from item 2: waypoint index 1, to the end
     request = bench.step(1)[0]
-    assert request == MissionStart(request.token, 0, None)
+    assert request == MissionStart(request.token, 1, None)
+    bench.endpoint.complete_command(request, CommandResult.ACCEPTED)
+    _command(bench, M.MAV_CMD_MISSION_START, 0, 0)  # param1 0: from the current item (ArduPilot)
+    request = bench.step(1)[0]
+    assert request == MissionStart(request.token, None, None)
     bench.endpoint.complete_command(request, CommandResult.ACCEPTED)
     bench.step(1)
-    assert [a.result for a in bench.gcs.of_type("COMMAND_ACK")] == [M.MAV_RESULT_ACCEPTED]
+    assert [a.result for a in bench.gcs.of_type("COMMAND_ACK")] == [M.MAV_RESULT_ACCEPTED] * 2
 
 
 def test_set_current_command_and_message_give_index(bench: Bench) -> None:

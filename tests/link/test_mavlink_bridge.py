@@ -1,0 +1,160 @@
+"""GcsBridge between a pymavlink ground station and the real FirmwareLoop, stepped in simulated time.
+
+The deployed bridge (``link.runtime.gcs``) with the real loop and supervisor
+on the exact plant (``hil_sim.plants.IdealPlant``), the runner's order of
+calls per cycle, and a loopback ground station: the parameter log, the
+current mission item, the battery, GUIDED end to end.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import replace
+from typing import Any
+
+import pytest
+from mavproxy_util import LoopbackGcs
+from pymavlink.dialects.v20 import all as M
+
+from firmware_model.loop import LoopInputs
+from firmware_model.supervisor import State
+from hil_sim.config import load_config
+from hil_sim.plants import IdealPlant
+from link.mavlink import MODE_GUIDED
+from link.runtime.gcs import GcsBridge, ParameterChange
+from link.runtime.parts import build_loop, load_reference, start_pose
+
+
+class Rig:
+    """Ground station, bridge, loop and plant, one cycle per :meth:`step` as the runner orders them."""
+
+    def __init__(self, *overrides: str) -> None:
+        self.gcs = LoopbackGcs()
+        self.config = load_config(None, [f'mavlink.url="{self.gcs.url}"', *overrides])
+        self.loop = build_loop(self.config, load_reference(self.config))
+        self.bridge = GcsBridge.open(self.config, self.loop, wall_clock=lambda: 1.7e9 + self.now_s)
+        self.plant = IdealPlant(self.config.robot, start_pose(self.config, self.loop.reference))
+        self.now_s = 100.0  # nothing may depend on time starting at 0
+        self.volts: float | None = None
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            fb = self.plant.sense(self.now_s)
+            if self.volts is not None:
+                fb = (replace(fb[0], bus_voltage_v=self.volts), fb[1])
+            requests = self.bridge.before_step(self.now_s)
+            out = self.loop.step(LoopInputs(self.now_s, fb, 0, self.bridge.gcs_heartbeat_time_s,
+                                            self.bridge.guided_time_s, requests, self.bridge.guided))
+            self.bridge.after_step(out, fb)
+            self.plant.act(self.now_s, out.drive_action, out.wheel_cmd_radps)
+            self.now_s += self.config.controller.period_s
+            self.gcs.poll()
+
+    def command(self, cmd: int, *params: float) -> None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.gcs.send(M.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+
+    def last(self, kind: str) -> Any:
+        got = self.gcs.of_type(kind)
+        return got[-1] if got else None
+
+    def close(self) -> None:
+        self.bridge.close()
+        self.gcs.close()
+
+
+@pytest.fixture
+def rig() -> Iterator[Rig]:
+    r = Rig()
+    r.step(2)
+    assert r.gcs.peer is not None
+    yield r
+    counters = r.bridge.endpoint.counters
+    r.close()
+    assert counters.get("handler_errors", 0) == 0 and counters.get("internal_errors", 0) == 0
+
+
+def _arm(rig: Rig) -> None:
+    rig.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    rig.step(4)
+    assert rig.loop.supervisor.state is State.HOLD
+
+
+def test_parameter_log_keeps_each_change_with_time_name_key_old_and_new(rig: Rig) -> None:
+    rig.step(18)  # 1 s after the first cycle (T = 0.05 s)
+    rig.gcs.send(M.MAVLink_param_set_message(1, 1, b"CTL_EPS", 0.0125, M.MAV_PARAM_TYPE_REAL32))
+    rig.gcs.send(M.MAVLink_param_set_message(1, 1, b"FS_GUIDED_TMO", 0.0, M.MAV_PARAM_TYPE_REAL32))  # 0 = off
+    rig.gcs.send(M.MAVLink_param_set_message(1, 1, b"CTL_EPS", 5.0, M.MAV_PARAM_TYPE_REAL32))  # refused
+    rig.step(2)
+    log = rig.bridge.parameter_log
+    t = log[0].time_s
+    assert log == (ParameterChange(t, "CTL_EPS", "controller.switch_epsilon", 0.005, 0.0125),
+                   ParameterChange(t, "FS_GUIDED_TMO", "failsafe.guided_timeout_s", 0.5, None))
+    assert t == pytest.approx(20 * rig.config.controller.period_s)  # the 21st cycle serviced both
+    # the configuration as it is now: what the report states at the end
+    assert rig.bridge.store.sections["controller"].switch_epsilon == 0.0125
+    assert rig.loop.supervisor.config.guided_timeout_s is None
+    report = rig.bridge.report()
+    assert report["parameter_log"][0] == {"time_s": t, "name": "CTL_EPS", "key": "controller.switch_epsilon",
+                                          "old": 0.005, "new": 0.0125}
+    assert report["param_changes"] == 1 and report["parameter_log_dropped"] == 0
+
+
+def _upload(rig: Rig, points: list[tuple[float, float]]) -> None:
+    origin = rig.bridge.endpoint.origin
+    rig.gcs.send(M.MAVLink_mission_count_message(1, 1, len(points) + 1, 0))
+    for seq, (north, east) in enumerate([(0.0, 0.0), *points]):
+        for _ in range(5):
+            rig.step(1)
+            if rig.gcs.of_type("MISSION_REQUEST_INT") and rig.gcs.of_type("MISSION_REQUEST_INT")[-1].seq == seq:
+                break
+        lat, lon = origin.to_global(north, east)
+        rig.gcs.send(M.MAVLink_mission_item_int_message(
+            1, 1, seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, int(seq == 0), 1, 0, 0, 0, 0,
+            int(round(lat * 1e7)), int(round(lon * 1e7)), 0.0, 0))
+    rig.step(2)
+    assert rig.last("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+
+
+def test_set_current_mission_item_runs_the_mission_from_that_waypoint(rig: Rig) -> None:
+    points = [(0.5, 0.1), (1.0, 0.1), (1.5, 0.1)]
+    _upload(rig, points)
+    rig.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 3)  # item 3: the last waypoint (index 2)
+    rig.step(6)
+    assert [a.result for a in rig.gcs.of_type("COMMAND_ACK") if a.command == 224] == [M.MAV_RESULT_ACCEPTED]
+    assert rig.loop.mission is not None and len(rig.loop.mission.waypoints) == 1
+    assert rig.loop.mission.waypoints[0] == pytest.approx(points[2], abs=0.02)
+    assert rig.last("MISSION_CURRENT").seq == 3 and rig.last("MISSION_CURRENT").total == 3
+    _arm(rig)
+    rig.command(M.MAV_CMD_MISSION_START, 0, 0)
+    rig.step(200)  # 10 s: the 1.5 m to the last waypoint at 0.3 m/s
+    x1, x2, _ = rig.plant.true_pose
+    assert math.hypot(x1 - 1.5, x2 - 0.1) < 0.05
+    reached = [m.seq for m in rig.gcs.of_type("MISSION_ITEM_REACHED")]
+    assert reached == [3]  # only the waypoint run (items 1 and 2 were skipped)
+
+
+def test_battery_shown_when_one_drive_reports_its_bus_voltage(rig: Rig) -> None:
+    rig.volts = 23.5  # the left drive answered Get_Bus_Voltage_Current, the right not yet
+    rig.step(25)
+    msg = rig.last("SYS_STATUS")
+    assert msg.voltage_battery == 23500 and msg.onboard_control_sensors_present & M.MAV_SYS_STATUS_SENSOR_BATTERY
+
+
+def test_guided_entered_without_setpoint_then_a_velocity_setpoint_moves_and_times_out(rig: Rig) -> None:
+    _arm(rig)
+    rig.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_GUIDED)
+    rig.step(2)
+    assert rig.loop.supervisor.state is State.GUIDED
+    assert [a.result for a in rig.gcs.of_type("COMMAND_ACK") if a.command == 176] == [M.MAV_RESULT_ACCEPTED]
+    assert rig.last("HEARTBEAT").custom_mode == MODE_GUIDED  # announced in the next cycle
+    before = rig.plant.true_pose
+    rig.gcs.send(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_BODY_NED, 4039, 0, 0, 0, 0.3, 0, 0, 0, 0, 0, 0, 0))  # MAVProxy's "velocity 0.3 0 0"
+    rig.step(30)  # 1.5 s: followed for the 0.5 s timeout, then a stop
+    moved = math.hypot(rig.plant.true_pose[0] - before[0], rig.plant.true_pose[1] - before[1])
+    assert 0.1 < moved < 0.3 * 0.6  # up to 0.3 m/s for 0.5 s and the stop ramp
+    assert rig.plant.wheel_speeds_radps == (0.0, 0.0) and rig.loop.supervisor.state is State.GUIDED
+    rig.step(40)
+    assert any(t.text.startswith("guided setpoint timed out") for t in rig.gcs.of_type("STATUSTEXT"))
