@@ -91,7 +91,11 @@ def test_mavproxy_arms_flies_a_mission_in_auto_on_the_emulator_then_holds(tmp_pa
     report = json.loads((out / "report.json").read_text())
     states = [e["to"] for e in report["events"] if e["from"] != e["to"]]
     assert states[:3] == ["ARMING", "HOLD", "AUTO"] and states[-1] == "HOLD", states
-    assert report["config"]["controller"]["switch_epsilon"] == 0.005  # config as started
+    # the change is in the report's parameter log: when, which parameter, which key, from what to what
+    (change,) = report["mavlink"]["parameter_log"]
+    assert (change["name"], change["key"], change["old"], change["new"]) == (
+        "CTL_EPS", "controller.switch_epsilon", 0.005, 0.006)
+    assert 0.0 < change["time_s"] < 90.0
     assert report["mavlink"]["param_changes"] == 1 and report["mavlink"]["mission_uploads"] == 1
     # The robot drove the mission: its true pose ended near the last waypoint.
     rows = (out / "trace.csv").read_text().splitlines()

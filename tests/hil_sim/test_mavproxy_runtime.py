@@ -60,6 +60,7 @@ class Vehicle:
         self.loop = build_loop(self.config, load_reference(self.config))
         self.bridge = GcsBridge.open(self.config, self.loop)
         plant = IdealPlant(self.config.robot, start_pose(self.config, self.loop.reference))
+        self.plant = plant
         self.runner = Runner(self.config, plant, loop=self.loop, gcs=self.bridge, truth=plant,
                              scheduler=FixedRateScheduler(self.config.controller.period_s, self.config.loop),
                              options=RunnerOptions(out_dir=out_dir, plant="ideal", progress=False,
@@ -192,22 +193,39 @@ def test_mavproxy_tunes_arms_uploads_a_mission_and_flies_it_in_auto_then_holds(
     assert v.endpoint.counters.get("internal_errors", 0) == 0
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12: GUIDED can never be entered (the endpoint drops setpoints "
-                                       "outside GUIDED, the supervisor refuses GUIDED without one)")
-def test_mavproxy_enters_guided_and_drives_a_velocity_setpoint(vehicle: tuple[Vehicle, int], home: Path) -> None:
+def test_mavproxy_sets_an_integer_exactly_enters_guided_and_a_velocity_setpoint_moves_then_stops(
+        vehicle: tuple[Vehicle, int], home: Path) -> None:
     v, port = vehicle
     mp = _run(port, home, ["set param_ftp false"])
     try:
         _connect_and_arm(mp, v)
+        # an integer parameter reads back exactly (MAVProxy sends it C-cast, as REAL32)
+        mark = mp.mark()
+        mp.send("param watch FS_OVERRUNS")
+        mp.send("param set FS_OVERRUNS 7")
+        assert mp.wait_for(["> FS_OVERRUNS=7.000000"], 10, _idle, since=mark), mp.output
+        failsafe = v.bridge.store.sections["failsafe"]
+        assert failsafe.max_consecutive_overruns == 7 and isinstance(failsafe.max_consecutive_overruns, int)
+        # GUIDED is entered without a setpoint and holds
         mark = mp.mark()
         mp.send("mode GUIDED")
         assert mp.wait_for(["Mode GUIDED"], 10, _idle, since=mark), mp.output
-        mp.send("velocity 0.3 0 0")
-        mp.pump_for(1.0, _idle)
         assert v.loop.supervisor.state is State.GUIDED
+        before = v.plant.true_pose
+        # "velocity 0.3 0 0": one SET_POSITION_TARGET_LOCAL_NED, body frame, forward 0.3 m/s
+        mark = mp.mark()
+        mp.send("velocity 0.3 0 0")
+        # followed for failsafe.guided_timeout_s (0.5 s), then a stop, announced
+        assert mp.wait_for(["AP: guided setpoint timed out"], 10, _idle, since=mark), mp.output
+        mp.pump_for(0.5, _idle)  # the stop ramp has long ended
+        moved = math.hypot(v.plant.true_pose[0] - before[0], v.plant.true_pose[1] - before[1])
+        # up to 0.3 m/s for about 0.5 s (from the cycle that took it to the one that timed out)
+        assert 0.05 < moved < 0.3 * 0.7, moved
+        assert v.plant.wheel_speeds_radps == (0.0, 0.0) and v.loop.supervisor.state is State.GUIDED
         assert v.bridge.guided is not None and v.bridge.guided.speed_mps == pytest.approx(0.3)
     finally:
         mp.close()
+    assert v.endpoint.counters.get("internal_errors", 0) == 0
 
 
 @pytest.mark.parametrize("vehicle", ["right-passphrase"], indirect=True)
