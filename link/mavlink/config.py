@@ -100,6 +100,10 @@ class MavlinkConfig:
         Incoming bytes taken per service() call (at most one datagram more);
         the rest wait. With ``max_rx_messages`` this bounds the work any
         input can cause in one cycle.
+    input_rate_hz
+        How often the link is polled for input when nothing else is due
+        (every round with other work polls too): the latency a command may
+        have at most, 1 / rate. Default 10 Hz.
     """
 
     url: str = "udpout:127.0.0.1:14550"
@@ -122,6 +126,7 @@ class MavlinkConfig:
     signing_key_path: str | None = None
     max_rx_messages: int = 64
     max_rx_bytes: int = 8192
+    input_rate_hz: float = 10.0
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -135,6 +140,8 @@ class MavlinkConfig:
         for name in ("position_rate_hz", "nav_rate_hz", "wheel_rate_hz", "status_rate_hz"):
             check(v, name, _rate_ok(getattr(self, name)),
                   f"must be in (0, 1000] Hz or absent (off), got {getattr(self, name)!r}")
+        check(v, "input_rate_hz", finite_positive(self.input_rate_hz) and float(self.input_rate_hz) <= 1000.0,
+              f"must be in (0, 1000] Hz, got {self.input_rate_hz!r}")
         for name in ("param_rate_hz", "statustext_rate_hz", "command_timeout_s",
                      "mission_item_timeout_s", "mission_max_range_m"):
             check(v, name, finite_positive(getattr(self, name)), f"must be > 0, got {getattr(self, name)!r}")

@@ -21,11 +21,12 @@ loop's ``apply_params`` callback inside service(), so a change lands between
 two cycles and PARAM_VALUE always reports the value in effect.
 
 The endpoint runs inside every control cycle, so a cycle with nothing due
-costs one ``poll`` and a few comparisons: streams fall due together on
-aligned grids (:mod:`link.mavlink.streams`), the status is built only when
-something is sent, the streamed messages are packed by
-:class:`~link.mavlink.framing.Framer`, and what one call sends leaves in one
-datagram.
+costs a few comparisons and no system call: input is polled at
+``input_rate_hz`` (and in every round that has other work), streams fall
+due together on aligned grids (:mod:`link.mavlink.streams`), the status is
+built only when something is sent, the streamed messages are packed by
+:class:`~link.mavlink.framing.Framer`, and what one round sends leaves in
+one datagram.
 
 Control: with signing off, only the ground station whose arm command armed
 the robot may command it (arm, disarm, modes, missions, parameters, guided
@@ -194,6 +195,11 @@ class MavlinkEndpoint:
         self._source: StatusSource = VehicleStatus()
         self._status: VehicleStatus | None = None
         self._next_poll_s = -1.0
+        self._next_work_s = -math.inf  # the next call that has anything to do (see service)
+        self._next_other_s = -math.inf  # ... anything besides polling the input
+        self._rx_period_s = 1.0 / cfg.input_rate_hz
+        self._next_rx_s = -math.inf
+        self._rx_deferred = False
         self._requests: list[GcsRequest] = []
         self._param_queue: collections.deque[int] = collections.deque()
         self._param_tokens = 1.0
@@ -285,33 +291,61 @@ class MavlinkEndpoint:
             a message that reads the pose or the mode, every
             :data:`STATUS_POLL_S` at least).
         """
-        requests: list[GcsRequest] = []
-        self._requests = requests
-        if self._boot_s is None:
-            self._boot_s = now_s
         self._now_s = now_s
         self._source = status
         self._status = None
         self._calls += 1
+        if callable(status):
+            if now_s < self._next_work_s:
+                return []  # nothing due: most cycles end here, without a system call
+            if now_s < self._next_other_s and not self._transport.reset_parser and not self.mav.buf \
+                    and not self._transport.readable():
+                self._advance_rx_grid(now_s)  # only the input poll was due, and nothing came
+                self._next_work_s = min(self._next_rx_s, self._next_other_s)
+                return []
+        requests: list[GcsRequest] = []
+        self._requests = requests
+        if self._boot_s is None:
+            self._boot_s = now_s
         if not callable(status):  # a status given: it is read (and its events taken) every call
             self._current()
         for step, wanted in self._steps:
-            if wanted is None or wanted():  # cheap tests first: most cycles have nothing to do
+            if wanted is None or wanted():  # cheap tests first
                 try:
                     step(now_s)
                 except Exception:  # never let the link break the loop: count and carry on
                     self._counters["internal_errors"] += 1
         self._last_s = now_s
+        self._plan_next_round(now_s)
         return requests
+
+    def _plan_next_round(self, now_s: float) -> None:
+        """When the next round has work: input due, telemetry due, the status to look at; or now."""
+        if (len(self._pending) or self._mission.uploading or self._param_queue
+                or self.mav.buf_len() > 0 or self._transport.reset_parser or self._rx_deferred):
+            self._next_work_s = self._next_other_s = -math.inf
+        else:  # (STATUSTEXT waiting for its token bucket: when a token is back, not every call)
+            self._next_other_s = min(self._streams.next_due_s - st.DUE_EPSILON_S, self._next_poll_s,
+                                     self._texts.next_send_s(now_s))
+            self._next_work_s = min(self._next_rx_s, self._next_other_s)
+
+    def _advance_rx_grid(self, now_s: float) -> None:
+        """Move the next input poll to the first slot of the ``input_rate_hz`` grid after ``now_s``."""
+        if now_s >= self._next_rx_s:
+            period = self._rx_period_s
+            grid = self._next_rx_s if math.isfinite(self._next_rx_s) else now_s
+            self._next_rx_s = grid + period * (math.floor((now_s - grid) / period) + 1)
 
     def status_changed(self) -> None:
         """The armed state, mode or system state changed: look at the status in the next call."""
-        self._next_poll_s = -math.inf
+        self._next_poll_s = self._next_work_s = self._next_other_s = -math.inf
 
     def announce(self, events: Iterable[StatusEvent]) -> None:
-        """Queue ``events`` as STATUSTEXT (rate-limited, repeats merged)."""
+        """Queue ``events`` as STATUSTEXT (rate-limited, repeats merged), sent from the next call on."""
         for event in events:
             self._texts.say(event.text, event.severity)
+        send_s = self._texts.next_send_s(self._now_s)
+        self._next_work_s, self._next_other_s = min(self._next_work_s, send_s), min(self._next_other_s, send_s)
 
     def complete_command(self, request: CommandRequest, result: CommandResult,
                          reason: str | None = None) -> bool:
@@ -331,6 +365,7 @@ class MavlinkEndpoint:
             if result != CommandResult.ACCEPTED:
                 name = type(request).__name__
                 self._texts.say(f"{name}: {reason or CommandResult(result).name}", Severity.WARNING)
+                self.announce(())
         except Exception:
             self._counters["internal_errors"] += 1
         return True
@@ -436,6 +471,8 @@ class MavlinkEndpoint:
         as surely as a flood of whole packets. What is left waits in the
         socket (or the parser) for the next call, counted in ``rx_deferred``.
         """
+        self._advance_rx_grid(now_s)
+        self._rx_deferred = False
         transport = self._transport
         if transport.reset_parser:
             transport.reset_parser = False
@@ -448,6 +485,7 @@ class MavlinkEndpoint:
             if units <= 0 or taken >= byte_budget:
                 if self.mav.buf_len() > 0 or transport.readable():
                     self._counters["rx_deferred"] += 1
+                    self._rx_deferred = True  # the rest in the next call, not the next poll
                 return
             msg = self._parse(b"") if self.mav.buf_len() > 0 else None  # leftovers of the last chunk first
             if msg is None:

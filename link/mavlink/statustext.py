@@ -18,6 +18,7 @@ characters one STATUSTEXT holds (the repeat count kept).
 from __future__ import annotations
 
 import collections
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -53,6 +54,14 @@ class StatusTexts:
     def pending(self) -> bool:
         """Texts (or a suppression count) wait to go out."""
         return bool(self._queue) or self._unreported > 0
+
+    def next_send_s(self, now_s: float) -> float:
+        """When :meth:`drain` can send next: now with a token in the bucket, else when one has refilled."""
+        if not self.pending:
+            return math.inf
+        if self._tokens >= 1.0 or self._last_s is None:
+            return now_s
+        return self._last_s + (1.0 - self._tokens) / self._rate_hz
 
     def say(self, text: str, severity: Severity = Severity.INFO) -> None:
         """Queue ``text``; see the module notes for repeats and for what a full queue drops."""

@@ -274,14 +274,15 @@ class GcsBridge:
         """Answer the commands now decided; keep the cycle's outputs for the next status."""
         if self._pending:
             self._answer_pending(out)
-        shown = (out.status.state, self.loop.supervisor.selected_mode)
+        st = out.status
+        shown = (st.state, self.loop.supervisor.selected_mode)
         if shown != self._shown:
             self._shown = shown
             self.endpoint.status_changed()  # announced in the next cycle, not at the next poll
         self._out, self._drives, self._status = out, drives, None
-        events = self._status_events(out)
-        if events:
-            self.endpoint.announce(events)
+        done = self.loop.reference_done and st.state is State.AUTO
+        if out.events or done != self._done_said or st.law != self._last_law:  # most cycles: none of these
+            self.endpoint.announce(self._status_events(out))
 
     def vehicle_status(self) -> VehicleStatus:
         """What the endpoint reports, from the last cycle's outputs (built once per cycle, on demand)."""
