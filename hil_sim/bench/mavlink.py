@@ -205,6 +205,16 @@ def summarise(runs: dict[bool, list[dict[str, Any]]]) -> dict[str, Any]:
                                              for m in (False, True)},
                            "per_run_p99_s": {str(m): [percentile(r["compute_s"], 99.0) for r in runs[m]]
                                              for m in (False, True)}}
+    # Pair by pair (the runs of a pair ran back to back): the median of the differences, which a
+    # slow drift of the machine's load shifts less than the pooled figures.
+    for q, pct in (("p50_s", 50.0), ("p99_s", 99.0)):
+        diffs = [percentile(b["compute_s"], pct) - percentile(a["compute_s"], pct)  # type: ignore[operator]
+                 for a, b in zip(runs[False], runs[True], strict=True)]
+        bases = [percentile(a["compute_s"], pct) for a in runs[False]]
+        out[f"pair_differences_{q}"] = diffs
+        median_diff, median_base = percentile(diffs, 50.0), percentile([b for b in bases if b], 50.0)
+        out[f"pair_difference_share_{q}"] = (None if median_diff is None or not median_base
+                                            else median_diff / median_base)
     for q in ("p50_s", "p99_s"):
         base, more, mine = without[q], with_[q], own[q]
         out[f"difference_{q}"] = None if base is None or more is None else more - base
@@ -234,8 +244,8 @@ def markdown(result: dict[str, Any]) -> str:
              "over every cycle of every run of a variant. Endpoint: `GcsBridge.before_step` + `after_step` "
              "per cycle in the runs with it. Target: at most 3 % of the loop's compute, at the median and the p99.",
              "",
-             "| setting | compute p50 without / with (us) | difference | compute p99 without / with (us) | "
-             "difference | endpoint p50 / p99 (us) | endpoint / compute p50, p99 | target p50, p99 |",
+             "| setting | compute p50 without / with (us) | difference (pairs) | compute p99 without / with (us) | "
+             "difference (pairs) | endpoint p50 / p99 (us) | endpoint / compute p50, p99 | target p50, p99 |",
              "|---|---|---|---|---|---|---|---|"]
     for name, s in result["settings"].items():
         if "error" in s:
@@ -244,17 +254,20 @@ def markdown(result: dict[str, Any]) -> str:
         met = ", ".join({True: "met", False: "MISSED", None: "-"}[s[f"met_{q}"]] for q in ("p50_s", "p99_s"))
         lines.append(
             f"| {name} | {_us(s['without']['p50_s'])} / {_us(s['with']['p50_s'])} "
-            f"| {_pct(s['difference_share_p50_s'])} "
+            f"| {_pct(s['difference_share_p50_s'])} ({_pct(s['pair_difference_share_p50_s'])}) "
             f"| {_us(s['without']['p99_s'])} / {_us(s['with']['p99_s'])} | {_pct(s['difference_share_p99_s'])} "
+            f"({_pct(s['pair_difference_share_p99_s'])}) "
             f"| {_us(s['endpoint']['p50_s'])} / {_us(s['endpoint']['p99_s'])} "
             f"| {_pct(s['endpoint_share_p50_s'])}, {_pct(s['endpoint_share_p99_s'])} | {met} |")
-    lines += ["", "Per-run medians and p99s are in `mavlink.json` (`per_run_p50_s`, `per_run_p99_s`).", ""]
+    lines += ["", "Difference: of the pooled figures, and in brackets the median over the pairs of the difference "
+              "within a pair. Per-run medians and p99s are in `mavlink.json` (`per_run_p50_s`, `per_run_p99_s`, "
+              "`pair_differences_*`).", ""]
     return "\n".join(lines)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already)."""
-    parser.add_argument("--pairs", type=int, default=None, help="interleaved pairs per setting (default 4; quick 1)")
+    parser.add_argument("--pairs", type=int, default=None, help="interleaved pairs per setting (default 8; quick 1)")
     parser.add_argument("--settings", default=None, metavar="S[,S]",
                         help="in-process, out-of-process (default both; quick: in-process)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -270,14 +283,14 @@ def run(args: argparse.Namespace) -> int:
     from firmware_model.errors import ParameterError
 
     quick = bool(args.quick)
-    pairs = args.pairs if args.pairs is not None else (1 if quick else 4)
+    pairs = args.pairs if args.pairs is not None else (1 if quick else 8)
     settings = (tuple(s.strip() for s in args.settings.split(",") if s.strip()) if args.settings
                 else (("in-process",) if quick else SETTINGS))
     if pairs < 1 or any(s not in SETTINGS for s in settings):
         print(f"difftrack bench mavlink: need --pairs >= 1 and settings among {', '.join(SETTINGS)}",
               file=sys.stderr)
         return 2
-    durations = {"in-process": 6.0 if quick else 60.0, "out-of-process": 3.0 if quick else 15.0}
+    durations = {"in-process": 6.0 if quick else 60.0, "out-of-process": 3.0 if quick else 10.0}
     try:
         config = load_config(None, ["failsafe.max_consecutive_overruns=none", "scenario.duration_s=60",
                                     *args.overrides])
