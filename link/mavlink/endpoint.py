@@ -177,6 +177,9 @@ class MavlinkEndpoint:
         if key is not None:
             install_signing(self.mav, key, initial_timestamp=signing_timestamp(wall_clock()))
         self._framer = Framer(self.mav)
+        self._frame = self._framer.frame
+        self._transport_write = self._transport.write
+        self._tx_frames = 0  # packets sent by _send_frame (counted apart: the hot path)
         self._tlog = TlogWriter(tlog_path) if tlog_path is not None else None
         self.origin = LocalOrigin(cfg.origin_lat_deg, cfg.origin_lon_deg, cfg.origin_alt_m)
         self._tm = tm.Telemetry(self.origin, self.modes, _version())
@@ -270,6 +273,8 @@ class MavlinkEndpoint:
     def counters(self) -> dict[str, int]:
         """Counts for the report: traffic, refusals, bad input, signing."""
         out = dict(self._counters)
+        if self._tx_frames:
+            out["tx_packets"] = out.get("tx_packets", 0) + self._tx_frames
         out.update(self._mission.counters)
         out.update(tx_dropped=self._transport.dropped, statustext_sent=self._texts.sent,
                    statustext_dropped=self._texts.dropped, statustext_repeats=self._texts.repeats)
@@ -417,11 +422,16 @@ class MavlinkEndpoint:
 
     def _send_frame(self, frame: tm.Frame) -> None:
         try:
-            buf = self._framer.frame(frame[0], frame[1])
+            buf = self._frame(frame[0], frame[1])
         except Exception:
             self._counters["tx_errors"] += 1
             return
-        self._write(buf)
+        mav = self.mav
+        mav.seq = (mav.seq + 1) & 0xFF
+        if self._transport_write(buf):
+            self._tx_frames += 1
+        if self._tlog is not None:
+            self._tlog.write(self._wall(), buf)
 
     def _write(self, buf: bytes) -> None:
         self.mav.seq = (self.mav.seq + 1) % 256

@@ -116,9 +116,6 @@ class Framer:
                 else:
                     values.append(args[index])
             payload = layout.pack(*values)
-        return self._wrap(layout, payload)
-
-    def _wrap(self, layout: _Layout, payload: bytes) -> bytes:
         payload = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 cuts trailing zeros, keeps one byte
         mav = self._mav
         signing = mav.signing

@@ -75,10 +75,11 @@ class StreamTable:
         self._early_heartbeat_s: float | None = None
 
     def _update_next_due(self) -> None:
-        self.next_due_s = min((st.next_s for st in self.streams.values() if st.interval_s is not None),
-                              default=math.inf)
-        if self._early_heartbeat_s is not None:
-            self.next_due_s = min(self.next_due_s, self._early_heartbeat_s)
+        next_s = math.inf if self._early_heartbeat_s is None else self._early_heartbeat_s
+        for stream in self.streams.values():
+            if stream.interval_s is not None and stream.next_s < next_s:
+                next_s = stream.next_s
+        self.next_due_s = next_s
 
     def set_interval(self, msg_id: int | None, interval_us: float, now_s: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 default, > 0 microseconds.
