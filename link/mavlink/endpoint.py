@@ -61,9 +61,11 @@ from link.mavlink.commands import (
     set_current,
 )
 from link.mavlink.config import MavlinkConfig
+from link.mavlink.control import ControlGate
 from link.mavlink.framing import Framer
 from link.mavlink.guided import guided_setpoint
 from link.mavlink.mission import LocalOrigin, MissionProtocol
+from link.mavlink.param_protocol import ParamProtocol
 from link.mavlink.params import ApplyFn, ParameterTable
 from link.mavlink.records import (
     MODE_AUTO,
@@ -97,20 +99,6 @@ _MISSION_WRITES = frozenset({"MISSION_COUNT", "MISSION_CLEAR_ALL"})
 _FTP_NAK, _FTP_ACK, _FTP_ERR_UNKNOWN_COMMAND = 129, 128, 7
 _Reply = tuple[int, list[tm.Frame]]  # MAV_RESULT and the messages to send after the ACK
 StatusSource = VehicleStatus | Callable[[], VehicleStatus]
-
-
-def _first_field_bits(msg: Any) -> bytes:
-    """The 4 bytes of a received packet's first payload field as sent (PARAM_SET's param_value).
-
-    Read from the packet itself: a float does not keep every NaN bit pattern
-    (a byte-wise -1 is one), and pymavlink 2.4.50's ``get_payload()`` of a
-    received MAVLink 2 packet is cut at the MAVLink 1 header length. Bytes
-    that MAVLink 2 cut as trailing zeros are zeros.
-    """
-    buf = bytes(msg.get_msgbuf())
-    start = M.HEADER_LEN_V2 if buf[:1] == bytes((M.PROTOCOL_MARKER_V2,)) else M.HEADER_LEN_V1
-    length = buf[1] if len(buf) > 1 else 0
-    return buf[start:start + min(4, length)].ljust(4, b"\0")
 
 
 def _version() -> tuple[int, int, int]:
@@ -169,7 +157,6 @@ class MavlinkEndpoint:
         self._apply = apply_params
         self.modes = tuple(modes)
         self._wall = wall_clock
-        self.gcs_timeout_s = gcs_timeout_s
         key = load_signing_key(cfg.signing_key_path) if cfg.signing_key_path is not None else None
         self._transport = transport if transport is not None else open_transport(cfg.url)
         self.mav = M.MAVLink(None, srcSystem=cfg.system_id, srcComponent=COMPONENT_ID)
@@ -204,21 +191,20 @@ class MavlinkEndpoint:
         self._next_rx_s = -math.inf
         self._rx_deferred = False
         self._requests: list[GcsRequest] = []
-        self._param_queue: collections.deque[int] = collections.deque()
-        self._param_tokens = 1.0
         self._guided_echo: Any = None
         self._last_mission_seq: int | None = None
         self._last_reached = -1
         self._run_first = 0
         self._shown: tuple[bool, int, int] | None = None
-        self._owner: tuple[int, int] | None = None
-        self._owner_heard_s = 0.0
+        self._control = ControlGate(gcs_timeout_s, say_refused=self._say_refused, say_lost=self._say_lost)
         self.gcs_last_seen_s: float | None = None
         self._counters: dict[str, int] = collections.defaultdict(int)
+        self._params = ParamProtocol(self.mav, self._send, self._texts, params, apply_params,
+                                     rate_hz=cfg.param_rate_hz, counters=self._counters)
         self._handlers: dict[str, Callable[[Any, float], None]] = {
             "HEARTBEAT": self._on_heartbeat,
-            "PARAM_REQUEST_LIST": self._on_param_list,
-            "PARAM_REQUEST_READ": self._on_param_read,
+            "PARAM_REQUEST_LIST": self._params.on_list,
+            "PARAM_REQUEST_READ": self._params.on_read,
             "PARAM_SET": self._on_param_set,
             "COMMAND_LONG": self._on_command_long,
             "COMMAND_INT": self._on_command_int,
@@ -239,7 +225,7 @@ class MavlinkEndpoint:
         #: Each round's steps, in order, with the test that says whether there is work (None: always).
         self._steps: tuple[tuple[Callable[[float], None], Callable[[], bool] | None], ...] = (
             (self._receive, None), (self._mission.poll, lambda: self._mission.uploading),
-            (self._poll_pending, lambda: len(self._pending) > 0), (self._send_params, None),
+            (self._poll_pending, lambda: len(self._pending) > 0), (self._params.send_due, None),
             (self._send_telemetry, None), (self._drain_texts, lambda: self._texts.pending), (self._flush, None))
 
     # --- public API ---------------------------------------------------------
@@ -265,9 +251,18 @@ class MavlinkEndpoint:
         return len(self._pending)
 
     @property
+    def gcs_timeout_s(self) -> float:
+        """A ground station in control not heard for longer is lost (``failsafe.gcs_timeout_s``)."""
+        return self._control.timeout_s
+
+    @gcs_timeout_s.setter
+    def gcs_timeout_s(self, value: float) -> None:
+        self._control.timeout_s = value
+
+    @property
     def in_control(self) -> tuple[int, int] | None:
         """``(system id, component id)`` of the ground station in control, ``None`` for none."""
-        return self._owner
+        return self._control.holder
 
     @property
     def counters(self) -> dict[str, int]:
@@ -326,7 +321,7 @@ class MavlinkEndpoint:
 
     def _plan_next_round(self, now_s: float) -> None:
         """When the next round has work: input due, telemetry due, the status to look at; or now."""
-        if (len(self._pending) or self._mission.uploading or self._param_queue
+        if (len(self._pending) or self._mission.uploading or self._params.sending
                 or self.mav.buf_len() > 0 or self._transport.reset_parser or self._rx_deferred):
             self._next_work_s = self._next_other_s = -math.inf
         else:  # (STATUSTEXT waiting for its token bucket: when a token is back, not every call)
@@ -407,8 +402,9 @@ class MavlinkEndpoint:
         if self._shown is not None and shown != self._shown:
             self._streams.send_heartbeat_now(self._now_s, HEARTBEAT_EARLY_S)
         self._track_mission(status)
-        if self._owner is not None and not status.armed and not self._arm_pending(self._owner):
-            self._release("disarmed")
+        holder = self._control.holder
+        if holder is not None and not status.armed:
+            self._control.disarmed(self._arm_pending(holder))
 
     # --- sending ------------------------------------------------------------
 
@@ -552,35 +548,27 @@ class MavlinkEndpoint:
     # --- who may command ----------------------------------------------------
 
     def _may_command(self, src: tuple[int, int], now_s: float) -> bool:
-        """Whether ``src`` may change the robot now (see the module notes); says why not, once in a while."""
-        owner = self._owner
-        if owner is None or src == owner or self.signing_enabled:
-            return True
-        if now_s - self._owner_heard_s > self.gcs_timeout_s:
-            self._release("lost")
-            return True
+        """Whether ``src`` may change the robot now (:class:`~link.mavlink.control.ControlGate`)."""
+        return self.signing_enabled or self._control.may_command(src, now_s)
+
+    def _say_refused(self, src: tuple[int, int], holder: tuple[int, int], now_s: float) -> None:
         self._counters["commands_not_in_control"] += 1
-        self._texts.say_once(f"control:{src}", f"GCS {src[0]}/{src[1]} refused: {owner[0]}/{owner[1]} "
+        self._texts.say_once(f"control:{src}", f"GCS {src[0]}/{src[1]} refused: {holder[0]}/{holder[1]} "
                                                "in control", now_s)
-        return False
+
+    def _say_lost(self, holder: tuple[int, int]) -> None:
+        self._texts.say(f"GCS {holder[0]}/{holder[1]} lost: control released", Severity.WARNING)
 
     def _arm_pending(self, src: tuple[int, int]) -> bool:
         return any(p.requester == src and isinstance(p.request, ArmDisarm) and p.request.arm
                    for p in self._pending.waiting())
-
-    def _release(self, why: str) -> None:
-        owner = self._owner
-        self._owner = None
-        if owner is not None and why == "lost":
-            self._texts.say(f"GCS {owner[0]}/{owner[1]} lost: control released", Severity.WARNING)
 
     # --- small protocols ----------------------------------------------------
 
     def _on_heartbeat(self, msg: Any, now_s: float) -> None:
         if msg.type == M.MAV_TYPE_GCS:
             self.gcs_last_seen_s = now_s
-        if self._owner is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == self._owner:
-            self._owner_heard_s = now_s
+        self._control.heard((msg.get_srcSystem(), msg.get_srcComponent()), now_s)
 
     def _on_ftp(self, msg: Any, now_s: float) -> None:
         """NAK every MAVLink FTP request (ERR_UnknownCommand): no FTP here."""
@@ -617,54 +605,8 @@ class MavlinkEndpoint:
 
     # --- parameters ---------------------------------------------------------
 
-    def _param_value(self, index: int) -> Any:
-        spec = self.params.specs[index]
-        return self.mav.param_value_encode(spec.name.encode("ascii"), self.params.wire_value(index),
-                                           spec.wire_type, len(self.params), index)
-
-    def _on_param_list(self, msg: Any, now_s: float) -> None:
-        self._param_queue = collections.deque(range(len(self.params)))
-
-    def _on_param_read(self, msg: Any, now_s: float) -> None:
-        index: int | None = msg.param_index
-        if index is None or index < 0:
-            index = self.params.index_of(msg.param_id)
-            if index is None:
-                self._texts.say_once(f"read:{msg.param_id}", f"Unknown parameter {msg.param_id}", now_s)
-                return
-        if 0 <= index < len(self.params):
-            self._send(self._param_value(index))
-
     def _on_param_set(self, msg: Any, now_s: float) -> None:
-        name = str(msg.param_id)
-        index: int | None
-        reason: str | None
-        if not self._may_command((msg.get_srcSystem(), msg.get_srcComponent()), now_s):
-            index, reason = self.params.index_of(name), "another ground station is in control"
-        else:
-            index, reason = self.params.set(name, float(msg.param_value), self._apply,
-                                            param_type=int(msg.param_type), raw=_first_field_bits(msg))
-        if reason is None:
-            self._counters["param_sets_accepted"] += 1
-        else:
-            self._counters["param_sets_refused"] += 1
-            self._texts.say(f"{name}: {reason}" if index is not None else f"Unknown parameter {name}",
-                            Severity.WARNING)
-        if index is not None:
-            self._send(self._param_value(index))  # always the value actually stored
-
-    def _send_params(self, now_s: float) -> None:
-        """Answer PARAM_REQUEST_LIST at ``param_rate_hz`` (a burst of 0.1 s at most)."""
-        if not self._param_queue:
-            if self._param_tokens != 1.0:
-                self._param_tokens = 1.0
-            return
-        dt = max(now_s - self._last_s, 0.0) if self._last_s is not None else 0.0
-        rate = self.cfg.param_rate_hz
-        self._param_tokens = min(self._param_tokens + rate * dt, max(rate * 0.1, 1.0))
-        while self._param_queue and self._param_tokens >= 1.0:
-            self._send(self._param_value(self._param_queue.popleft()))
-            self._param_tokens -= 1.0
+        self._params.on_set(msg, now_s, self._may_command((msg.get_srcSystem(), msg.get_srcComponent()), now_s))
 
     # --- commands -----------------------------------------------------------
 
@@ -733,9 +675,8 @@ class MavlinkEndpoint:
             if command is not None and earlier.in_progress:
                 self._ack(command, M.MAV_RESULT_IN_PROGRESS, src)
             return
-        if (command == CMD_ARM_DISARM and isinstance(request, ArmDisarm) and request.arm
-                and self._owner is None and not self.signing_enabled):
-            self._owner, self._owner_heard_s = src, now_s  # the station that arms takes control
+        if command == CMD_ARM_DISARM and isinstance(request, ArmDisarm) and request.arm and not self.signing_enabled:
+            self._control.arming(src, now_s)  # the station that arms takes control
         self._counters["commands_to_loop"] += 1
         self._requests.append(request)
 

@@ -1,6 +1,7 @@
 """What crosses the seam between the firmware loop and the MAVLink endpoint.
 
-The loop builds one frozen :class:`VehicleStatus` per cycle and passes it to
+The loop passes its :class:`VehicleStatus` (or a function that builds one,
+called only when the endpoint needs it) to
 :meth:`~link.mavlink.endpoint.MavlinkEndpoint.service`; the endpoint returns
 the ground station's requests as frozen records (:data:`GcsRequest`). Records
 carrying a ``token`` are commands the loop decides on: it answers each one,
@@ -22,8 +23,9 @@ import enum
 from dataclasses import dataclass
 from typing import NamedTuple
 
-#: ArduRover custom-mode numbers (pymavlink ``mode_mapping_rover``); ground
-#: stations name modes from these for a MAV_TYPE_GROUND_ROVER vehicle.
+#: ArduRover custom-mode numbers (pymavlink ``mode_mapping_rover``): the
+#: vehicle is an ArduPilot-compatible rover, and ground stations name its
+#: modes from these.
 MODE_MANUAL = 0
 MODE_HOLD = 4
 MODE_AUTO = 10
