@@ -60,9 +60,10 @@ class FailsafeConfig:
         GCS heartbeat timeout (ArduPilot's FS_GCS_TIMEOUT is of this order;
         MAVLink heartbeats come at 1 Hz). Default 3.0 s.
     guided_timeout_s
-        In GUIDED, no new guided setpoint for this long returns to HOLD (a
-        normal mode change, not a failsafe). Default 0.5 s, the cmd_timeout
-        of diff_drive_controller.
+        In GUIDED, a velocity or turn-rate setpoint not renewed for this long
+        stops the robot, which stays in GUIDED (ArduPilot Rover's behaviour:
+        a stop, not a failsafe); a position target never times out. Default
+        0.5 s, the cmd_timeout of diff_drive_controller.
     failsafe_action
         ``"hold"`` (enter FAILSAFE: decelerate to zero within the wheel limits
         while streaming setpoints), ``"disarm"`` (drives to IDLE, the robot
