@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import dataclasses
-import json
 import subprocess
 import sys
 import tempfile
@@ -155,7 +154,8 @@ def run(args: argparse.Namespace) -> int:
                "failed": sum(not r["ok"] for r in results),
                "tracebacks": sum(bool(r["problem"]) and r["problem"].startswith("traceback") for r in results),
                "hangs": sum(bool(r["problem"]) and r["problem"].startswith("hang") for r in results),
-               "exit_codes": dict(sorted(codes.items())), "max_wall_s": max((r["wall_s"] for r in results), default=0.0),
+               "exit_codes": dict(sorted(codes.items())),
+               "max_wall_s": max((r["wall_s"] for r in results), default=0.0),
                "wall_time_s": time.monotonic() - t0}
     doc = {"command": "difftrack bench config-fuzz" + (" --quick" if args.quick else ""),
            "date": time.strftime("%Y-%m-%d"), "summary": summary, "cases": results}
