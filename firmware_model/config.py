@@ -41,6 +41,18 @@ def finite_positive(x: object) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
 
 
+def in_range(x: object, lo: float, hi: float, *, lo_open: bool = False) -> bool:
+    """True for a finite float/int in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``), bools excluded.
+
+    The bounds of a key keep every accepted value running in bounded time
+    and memory: a subnormal radius divides by zero, a huge offset plans a
+    path of a billion metres.
+    """
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        return False
+    return (lo < x if lo_open else lo <= x) and x <= hi
+
+
 def _convert(value: Any, hint: Any, key: str) -> Any:
     """Convert a TOML value to the annotated type or raise ParameterError."""
     origin = typing.get_origin(hint)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from firmware_model.config import Violations, check, finite_positive, raise_if
+from firmware_model.config import Violations, check, finite_positive, in_range, raise_if
 from firmware_model.controllers import LAWS
 from firmware_model.gains import pole_violations
 
@@ -40,11 +40,14 @@ class RobotConfig:
 
     def __post_init__(self) -> None:
         v: Violations = []
-        check(v, "wheel_radius_m", finite_positive(self.wheel_radius_m), "must be > 0")
-        check(v, "track_width_m", finite_positive(self.track_width_m), "must be > 0")
-        for name in ("max_wheel_speed_radps", "max_wheel_accel_radps2"):
+        check(v, "wheel_radius_m", in_range(self.wheel_radius_m, 1e-3, 10.0),
+              f"must be in [0.001, 10] m, got {self.wheel_radius_m!r}")
+        check(v, "track_width_m", in_range(self.track_width_m, 1e-3, 100.0),
+              f"must be in [0.001, 100] m, got {self.track_width_m!r}")
+        for name, lo, hi in (("max_wheel_speed_radps", 1e-3, 1e4), ("max_wheel_accel_radps2", 1e-3, 1e6)):
             val = getattr(self, name)
-            check(v, name, val is None or finite_positive(val), "must be > 0 or absent (no limit)")
+            check(v, name, val is None or in_range(val, lo, hi),
+                  f"must be in [{lo:g}, {hi:g}] or absent (no limit), got {val!r}")
         raise_if(v)
 
 
@@ -152,17 +155,21 @@ class ControllerConfig:
               and 0.0 <= self.switch_epsilon < 1.0, f"must be in [0, 1), got {self.switch_epsilon!r}")
         for name in ("local_origin", "rejoin", "time_scaling"):
             check(v, name, isinstance(getattr(self, name), bool), "must be true or false")
-        for name in ("rejoin_threshold_m", "rejoin_lateral_accel_mps2", "rejoin_min_time_s",
-                     "pure_pursuit_lookahead_m", "pure_pursuit_speed_gain", "dfl_bandwidth_radps",
-                     "dfl_damping", "dfl_min_speed_mps"):
-            check(v, name, finite_positive(getattr(self, name)), f"must be > 0, got {getattr(self, name)!r}")
+        # Bounds that keep a re-join plan or a peer's step bounded in time and size.
+        for name, lo, hi in (("rejoin_threshold_m", 0.0, 100.0), ("rejoin_lateral_accel_mps2", 1e-3, 1e3),
+                             ("rejoin_min_time_s", 0.0, 600.0), ("pure_pursuit_lookahead_m", 0.0, 1e3),
+                             ("pure_pursuit_speed_gain", 0.0, 1e3), ("dfl_bandwidth_radps", 0.0, 1e3),
+                             ("dfl_damping", 0.0, 100.0), ("dfl_min_speed_mps", 0.0, 100.0)):
+            check(v, name, in_range(getattr(self, name), lo, hi, lo_open=lo == 0.0),
+                  f"must be in {'(' if lo == 0.0 else '['}{lo:g}, {hi:g}], got {getattr(self, name)!r}")
         check(v, "pure_pursuit_lookahead_time_s", isinstance(self.pure_pursuit_lookahead_time_s, float)
               and 0.0 <= self.pure_pursuit_lookahead_time_s < 100.0, "must be in [0, 100) s")
-        check(v, "time_scaling_margin", finite_positive(self.time_scaling_margin)
-              and self.time_scaling_margin <= 1.0, f"must be in (0, 1], got {self.time_scaling_margin!r}")
+        check(v, "time_scaling_margin", in_range(self.time_scaling_margin, 0.05, 1.0),
+              f"must be in [0.05, 1], got {self.time_scaling_margin!r}")
         gains = self.kanayama_gains
         check(v, "kanayama_gains", isinstance(gains, tuple) and len(gains) == 3
-              and all(finite_positive(g) for g in gains), "must be three gains (kx, ky, ktheta), each > 0")
+              and all(in_range(g, 0.0, 1e6, lo_open=True) for g in gains),
+              "must be three gains (kx, ky, ktheta), each in (0, 1e6]")
         raise_if(v)
 
 
@@ -224,10 +231,17 @@ class ScenarioConfig:
         v: Violations = []
         check(v, "kind", self.kind in SCENARIO_KINDS, f"must be one of {SCENARIO_KINDS}, got {self.kind!r}")
         check(v, "duration_s", finite_positive(self.duration_s), "must be > 0")
-        check(v, "speed_mps", finite_positive(self.speed_mps), "must be > 0")
-        check(v, "radius_m", finite_positive(self.radius_m), "must be > 0")
-        check(v, "figure8_size_m", finite_positive(self.figure8_size_m), "must be > 0")
-        check(v, "corner_radius_m", finite_positive(self.corner_radius_m), "must be > 0")
+        check(v, "speed_mps", in_range(self.speed_mps, 0.0, 100.0, lo_open=True),
+              f"must be in (0, 100] m/s, got {self.speed_mps!r}")
+        for name in ("radius_m", "figure8_size_m", "corner_radius_m"):
+            check(v, name, in_range(getattr(self, name), 1e-3, 1e6),
+                  f"must be in [0.001, 1e6] m, got {getattr(self, name)!r}")
+        for name in ("initial_offset_x1_m", "initial_offset_x2_m"):
+            # A robot far off its path re-joins it along a plan as long as the offset.
+            check(v, name, in_range(getattr(self, name), -100.0, 100.0),
+                  f"must be in [-100, 100] m, got {getattr(self, name)!r}")
+        check(v, "initial_offset_theta_rad", in_range(self.initial_offset_theta_rad, -100.0, 100.0),
+              f"must be in [-100, 100] rad, got {self.initial_offset_theta_rad!r}")
         if self.kind == "waypoints":
             check(v, "waypoints", len(self.waypoints) >= 2, "needs at least two [x, y] points")
         if self.kind == "csv":

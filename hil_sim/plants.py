@@ -190,12 +190,15 @@ class EmulatedPlant:
         self.port = BusDrives(bus_spec, config.drives, config.robot, Path(out_dir) / "can.log",
                               lockstep=lockstep, wrap_bus=self._faults)
         try:
+            emu_bus: can.BusABC | None = None
             emu_bus = open_bus(bus_spec)
             self._emu_bus = wrap_emu_bus(emu_bus) if wrap_emu_bus is not None else emu_bus
             self.emulator = EmulatorNode(self._emu_bus, config.emulator, config.drives, config.robot,
                                          config.seed, fault_cfg=config.faults, initial_pose=start_pose)
         except BaseException:
             self.port.close()
+            if emu_bus is not None:
+                emu_bus.shutdown()  # and any wrapper with it: nothing of a failed start stays open
             raise
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
