@@ -39,7 +39,9 @@ def test_every_key_has_its_unit_default_and_allowed_values() -> None:
             if k.key.endswith(("_m", "_s", "_mps", "_radps", "_radps2", "_hz", "_v", "_a", "_ns", "_us")):
                 assert k.unit, k.dotted
     keys = {k.dotted: k for s in describe(RunConfig) for k in s.keys}
-    assert keys["robot.wheel_radius_m"].unit == "m" and keys["robot.wheel_radius_m"].allowed == "in [0.001, 10] m"  # from the validator's message
+    # The range as the section's validator states it.
+    assert keys["robot.wheel_radius_m"].unit == "m"
+    assert keys["robot.wheel_radius_m"].allowed == "in [0.001, 10] m"
     assert keys["controller.law"].allowed == 'one of "paper", "kanayama", "pure_pursuit", "dfl"'
     assert keys["controller.local_origin"].default == "true"  # the robot's default, not ControllerConfig()'s
     assert keys["robot.max_wheel_speed_radps"].type_text == 'float or "none"'
