@@ -254,6 +254,8 @@ class FirmwareLoop:
         self.reference_done = False
         self.saturated_steps = 0
         self.auto_steps = 0
+        #: A mission is being planned (off the cycle): AUTO holds still until it is installed.
+        self.mission_pending = False
         self.mission: Mission | None = None
         # ... and in GUIDED: the position target and the path to it.
         self._guided_target: tuple[float, float] | None = None
@@ -346,7 +348,7 @@ class FirmwareLoop:
             return _Tracking(law, -1, ref_pose, 0.0, 0.0, 0.0, u1, u2, wheel_cmd, demanded, saturated, False)
         self._guided_target = None  # out of GUIDED (or no setpoint): a later target is new
         self._guided_following = False
-        if state is State.AUTO and not self.reference_done:
+        if state is State.AUTO and not self.reference_done and not self.mission_pending:
             return self._track_reference(pose, dt)
         return _NOT_TRACKING
 
@@ -394,8 +396,9 @@ class FirmwareLoop:
 
     def _command(self, sup: SupervisorOutput, track: _Tracking, dt: float) -> tuple[float, float] | None:
         """7. Wheel commands: the controller's (FOLLOW), a ramp to zero (HOLD, FAILSAFE), zero or none."""
-        if self.reference_done and sup.state is State.AUTO:
-            # The path is done: hold in place (ramp to zero) without leaving AUTO.
+        if (self.reference_done or self.mission_pending) and sup.state is State.AUTO:
+            # The path is done, or the mission to follow is still being planned: hold in place
+            # (ramp to zero) without leaving AUTO.
             sup = SupervisorOutput(sup.state, sup.drive_action, Motion.DECELERATE, sup.triggers, sup.events)
         cmd = wheel_command(sup, track.wheel_cmd_radps, self._prev_cmd, dt, self._stop_decel)
         self._prev_cmd = (0.0, 0.0) if cmd is None else cmd
@@ -553,12 +556,25 @@ class FirmwareLoop:
         except FirmwareModelError as exc:
             return str(exc)
 
+    def expect_mission(self) -> None:
+        """A mission is being planned: AUTO holds the robot still until :meth:`install_mission`.
+
+        (So that AUTO entered meanwhile does not drive the old reference.)
+        :meth:`install_mission` or :meth:`mission_refused` ends the wait.
+        """
+        self.mission_pending = True
+
+    def mission_refused(self) -> None:
+        """The mission being planned could not be built: AUTO follows what it had."""
+        self.mission_pending = False
+
     def install_mission(self, mission: Mission | None) -> None:
         """Follow ``mission`` in AUTO (``None`` clears it); cheap, between two cycles.
 
         In AUTO the new path starts at once, at its step 0 (from where the
         robot is: a path planned a moment ago is joined like any other).
         """
+        self.mission_pending = False
         if mission is None:
             self.mission = None
             return

@@ -135,7 +135,8 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
         if port is None:
             port = make_plant(config, options, start_pose(config, loop.reference), out_dir, scheduler)
         if gcs is None and options.mavlink is not None:
-            gcs = GcsBridge.open(config, loop, url=options.mavlink, tlog_path=out_dir / "telemetry.tlog")
+            gcs = GcsBridge.open(config, loop, url=options.mavlink, tlog_path=out_dir / "telemetry.tlog",
+                                 background_planning=options.clock == "wall")
     except BaseException:
         for part in (port, gcs):
             if part is not None:

@@ -83,7 +83,7 @@ def run_sim(name: str, case: Case | None, setup: tuple[str, ...], out_dir: Path,
         if gcs is not None:
             clock = scheduler.now_s
             bridge = GcsBridge.open(config, loop, transport=SimulatedGcsTransport(gcs, clock),
-                                    wall_clock=lambda: _GCS_EPOCH_S + clock())
+                                    wall_clock=lambda: _GCS_EPOCH_S + clock(), background_planning=False)
         run(config, RunOptions(plant="realistic", clock="sim", bus=f"virtual:campaign-{name}",
                                out_dir=out_dir, progress=False, plot=False, operator_script=(),
                                stop_on_disarm=False, max_duration_s=max_duration_s),

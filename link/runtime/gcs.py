@@ -58,6 +58,7 @@ from link.mavlink import (
 )
 from link.mavlink.transport import Transport
 from link.runtime.config import RuntimeConfig
+from link.runtime.planner import MissionPlanner
 
 #: Shortest time between two evaluations of the pre-arm checks for SYS_STATUS (s).
 PREARM_REFRESH_S = 0.5
@@ -125,8 +126,13 @@ class GcsBridge:
     """
 
     def __init__(self, endpoint: MavlinkEndpoint, store: SectionStore, loop: FirmwareLoop, *,
-                 outputs: tuple[str, ...] = ()) -> None:
+                 outputs: tuple[str, ...] = (), background_planning: bool = True) -> None:
         self.outputs = outputs
+        #: Missions are planned off the cycle (in lockstep: at once) and installed between cycles.
+        self.planner = MissionPlanner(loop, background=background_planning)
+        self._planning: tuple[tuple[float, float], ...] | None = None
+        self._planning_offset = 0
+        self._hold_next = False
         self.endpoint = endpoint
         self.store = store
         self.loop = loop
@@ -157,7 +163,7 @@ class GcsBridge:
     @classmethod
     def open(cls, config: RuntimeConfig, loop: FirmwareLoop, *, url: str | None = None,
              tlog_path: Path | None = None, transport: Transport | None = None,
-             wall_clock: Callable[[], float] = time.time) -> GcsBridge:
+             wall_clock: Callable[[], float] = time.time, background_planning: bool = True) -> GcsBridge:
         """Open the MAVLink endpoint of ``config.mavlink`` (``url`` overrides its url) for ``loop``.
 
         The ground station's parameter sets change the ``controller``,
@@ -171,12 +177,14 @@ class GcsBridge:
             The url or the signing key cannot be used.
         """
         cfg = config.mavlink if url is None else replace(config.mavlink, url=url)
+        # (background_planning: False in lockstep, where planning at once keeps a run repeatable.)
         store = SectionStore({"controller": config.controller, "robot": config.robot,
                               "failsafe": config.failsafe})
         endpoint = MavlinkEndpoint(cfg, ParameterTable.from_sections(store.sections), apply_params=store.apply,
                                    tlog_path=tlog_path, transport=transport, wall_clock=wall_clock,
                                    gcs_timeout_s=config.failsafe.gcs_timeout_s)
-        return cls(endpoint, store, loop, outputs=(tlog_path.name,) if tlog_path is not None else ())
+        return cls(endpoint, store, loop, outputs=(tlog_path.name,) if tlog_path is not None else (),
+                   background_planning=background_planning)
 
     def report(self) -> dict[str, Any]:
         """The report's ``mavlink`` section: the endpoint's counters, the bridge's, the parameter log."""
@@ -186,7 +194,8 @@ class GcsBridge:
                 "parameter_log_dropped": self.parameter_log_dropped}
 
     def close(self) -> None:
-        """Close the endpoint (and its tlog)."""
+        """Close the endpoint (and its tlog) and the mission planner."""
+        self.planner.close()
         self.endpoint.close()
 
     @property
@@ -216,13 +225,16 @@ class GcsBridge:
         if self._first_s is None:
             self._first_s = now_s
         self._now_s = now_s
+        if self._planning is not None:
+            self._install_planned()
         requests = self.endpoint.service(now_s, self.vehicle_status)
         if self.store.generation != self._generation:
             self._apply_parameters(now_s)
-        if not requests:
+        hold, self._hold_next = self._hold_next, False
+        if not requests and not hold:
             return NO_REQUESTS
         arm = disarm = estop = estop_reset = False
-        mode: Mode | None = None
+        mode: Mode | None = Mode.HOLD if hold else None
         for req in requests:
             self.requests_seen += 1
             if isinstance(req, ArmDisarm):
@@ -263,9 +275,7 @@ class GcsBridge:
                 self._guided_time = req.received_s
             elif isinstance(req, MissionUploaded):
                 self._waypoints, self._mission_offset = req.waypoints, 0
-                refusal = self.loop.set_mission(req.waypoints)
-                if refusal is not None:
-                    self.endpoint.announce((StatusEvent(f"Mission not usable: {refusal}", Severity.WARNING),))
+                self._plan(req.waypoints, 0)
         if not (arm or disarm or estop or estop_reset or mode is not None):
             return NO_REQUESTS
         return OperatorRequests(arm=arm, disarm=disarm, mode=mode, estop=estop, estop_reset=estop_reset)
@@ -305,10 +315,35 @@ class GcsBridge:
         if not waypoints or not 0 <= first_index < len(waypoints):
             return "no mission uploaded" if not waypoints else "no such mission item"
         end = len(waypoints) if last_index is None else last_index + 1
-        reason = self.loop.set_mission(tuple(waypoints[first_index:end]))
-        if reason is None:
-            self._waypoints, self._mission_offset = tuple(waypoints), first_index
-        return reason
+        self._waypoints = tuple(waypoints)
+        self._plan(tuple(waypoints[first_index:end]), first_index)
+        return None
+
+    def _plan(self, waypoints: tuple[tuple[float, float], ...], offset: int) -> None:
+        """Plan a mission off the cycle; AUTO holds the robot still until it is installed."""
+        if not waypoints:
+            self.loop.install_mission(None)
+            return
+        self._planning, self._planning_offset = waypoints, offset
+        self.loop.expect_mission()
+        self.planner.request(waypoints)
+        self._install_planned()  # in lockstep the plan is ready at once
+
+    def _install_planned(self) -> None:
+        """Between two cycles: install the mission the planner finished, or say why it was refused."""
+        planned = self.planner.poll()
+        if planned is None:
+            return
+        self._planning = None
+        if isinstance(planned, str):
+            # The robot held still while it was planned; it goes on holding (HOLD), never off along
+            # whatever it followed before.
+            self.loop.mission_refused()
+            self._hold_next = True
+            self.endpoint.announce((StatusEvent(f"Mission not usable: {planned}", Severity.WARNING),))
+            return
+        self.loop.install_mission(planned)
+        self._mission_offset = self._planning_offset
 
     def _apply_parameters(self, now_s: float) -> None:
         """Install the sections the endpoint's parameter sets changed, and log each change."""

@@ -488,7 +488,9 @@ class Runner:
             doc["wall_time_s"] = wall_s
         if self.gcs is not None:
             doc["mavlink"] = self.gcs.report()
-        doc["config"] = cfg.as_dict()
+        # The configuration as it ended: a ground station may have changed sections during the
+        # run (its changes are listed under mavlink.parameter_log); the start is in run-config.toml.
+        doc["config"] = (replace(cfg, **self.gcs.store.sections) if self.gcs is not None else cfg).as_dict()
         doc["outputs"] = ["report.json", "run-config.toml", "trace.csv", *(["timing.csv"] if self._wall else []),
                           *self.port.outputs, *(self.gcs.outputs if self.gcs is not None else ())]
         return cast(RunReport, doc)

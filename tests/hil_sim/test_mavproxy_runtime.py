@@ -13,6 +13,7 @@ change at most every 2 s, which is most of this file's run time.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import sys
@@ -191,6 +192,14 @@ def test_mavproxy_tunes_arms_uploads_a_mission_and_flies_it_in_auto_then_holds(
     finally:
         mp.close()
     assert v.endpoint.counters.get("internal_errors", 0) == 0
+    # The report says what the run ended with: the mission it flew and the parameter the ground
+    # station changed (the start-up configuration is in run-config.toml).
+    v.close()
+    report = json.loads((v.runner.options.out_dir / "report.json").read_text())
+    assert report["reference"]["label"] == "mission (2 waypoints)"
+    assert report["config"]["controller"]["switch_epsilon"] == new_eps
+    assert [c["name"] for c in report["mavlink"]["parameter_log"]] == ["CTL_EPS"]
+    assert "switch_epsilon = 0.005" in (v.runner.options.out_dir / "run-config.toml").read_text()
 
 
 def test_mavproxy_sets_an_integer_exactly_enters_guided_and_a_velocity_setpoint_moves_then_stops(
