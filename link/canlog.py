@@ -115,12 +115,15 @@ class CanLogger:
                 self._flush_file()
 
     def close(self) -> None:
-        """Finish the file (writes trailers, e.g. BLF). Idempotent."""
+        """Finish the file (writes trailers, e.g. BLF). Idempotent; a failing last flush is counted."""
         with self._lock:
             if self._closed:
                 return
             self._closed = True
-            self._writer.stop()
+            try:
+                self._writer.stop()
+            except (OSError, ValueError):
+                self.write_errors += 1
 
     @property
     def closed(self) -> bool:

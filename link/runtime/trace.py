@@ -80,25 +80,43 @@ def _cell(value: object) -> str:
 
 
 class TraceWriter:
-    """Stream :class:`TraceRow` records to a CSV file."""
+    """Stream :class:`TraceRow` records to a CSV file.
+
+    A row that cannot be written (a full disk) raises ``OSError`` from
+    :meth:`write` for its caller to count; so does the header, at the first
+    row, if the disk was already full when the file was opened.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         # Line-buffered: each row reaches the OS as it is written, so a process that is
         # killed mid-run keeps every cycle it stepped.
         self._file: TextIO = open(self.path, "w", encoding="utf-8", newline="", buffering=1)  # noqa: SIM115
-        self._file.write(",".join(TRACE_COLUMNS) + "\n")
         self.rows = 0
+        self._header = False
+        try:
+            self._write_header()
+        except OSError:
+            pass  # tried again with the first row, whose caller counts the failure
+
+    def _write_header(self) -> None:
+        self._file.write(",".join(TRACE_COLUMNS) + "\n")
+        self._header = True
 
     def write(self, row: TraceRow) -> None:
-        """Append one row."""
+        """Append one row (``OSError`` when it cannot be written)."""
+        if not self._header:
+            self._write_header()
         self._file.write(",".join(map(_cell, _values(row))) + "\n")
         self.rows += 1
 
     def close(self) -> None:
-        """Flush and close the file."""
+        """Flush and close the file (a failing flush is not raised: the rows were counted)."""
         if not self._file.closed:
-            self._file.close()
+            try:
+                self._file.close()
+            except OSError:
+                pass
 
     def __enter__(self) -> TraceWriter:
         return self

@@ -183,3 +183,27 @@ def test_a_mission_run_is_labelled_as_the_mission_it_tracked_with_its_own_progre
     assert report["status"]["outcome"] == "completed" and report["status"]["progress"] == 1.0
     assert report["status"]["reference_steps"] == loop.reference.n_steps != 40  # not the 2 s scenario's
     assert "mission (3 waypoints) / paper" in summary_table(report)
+
+
+def test_two_sigterms_in_a_row_still_leave_a_whole_report(tmp_path: Path) -> None:
+    # The signal handlers stay until report.json is written (atomically): a second SIGTERM while the
+    # run winds down is one more request to stop, not the end of the process.
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "hil_sim.cli", "run", "--clock", "sim", "--no-progress",
+                             "--no-plot", "--out", str(out), "--set", "scenario.duration_s=600",
+                             "--set", "controller.period_s=0.01"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while (not (out / "trace.csv").exists() or (out / "trace.csv").stat().st_size < 200_000) \
+            and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    time.sleep(0.01)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    # Exit 4 (the operator's stop), or killed by the second SIGTERM once the report was out and the
+    # handlers given back: either way the report is whole.
+    assert proc.returncode in (4, -signal.SIGTERM), stdout + stderr
+    report = _report(out)  # whole, valid JSON
+    assert report["status"]["reason"] == "stopped by SIGTERM" and report["trace_rows"] > 500
+    assert not list(out.glob(".*.tmp"))  # the atomic write left no temporary file

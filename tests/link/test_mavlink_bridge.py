@@ -29,11 +29,14 @@ from link.runtime.parts import build_loop, load_reference, start_pose
 class Rig:
     """Ground station, bridge, loop and plant, one cycle per :meth:`step` as the runner orders them."""
 
-    def __init__(self, *overrides: str) -> None:
+    def __init__(self, *overrides: str, background_planning: bool = False) -> None:
         self.gcs = LoopbackGcs()
         self.config = load_config(None, [f'mavlink.url="{self.gcs.url}"', *overrides])
         self.loop = build_loop(self.config, load_reference(self.config))
-        self.bridge = GcsBridge.open(self.config, self.loop, wall_clock=lambda: 1.7e9 + self.now_s)
+        # Stepped in simulated time: missions planned at once, as in lockstep (the default of a wall run
+        # is a worker thread; see the test of that below).
+        self.bridge = GcsBridge.open(self.config, self.loop, wall_clock=lambda: 1.7e9 + self.now_s,
+                                     background_planning=background_planning)
         self.plant = IdealPlant(self.config.robot, start_pose(self.config, self.loop.reference))
         self.now_s = 100.0  # nothing may depend on time starting at 0
         self.volts: float | None = None
@@ -158,3 +161,34 @@ def test_guided_entered_without_setpoint_then_a_velocity_setpoint_moves_and_time
     assert rig.plant.wheel_speeds_radps == (0.0, 0.0) and rig.loop.supervisor.state is State.GUIDED
     rig.step(40)
     assert any(t.text.startswith("guided setpoint timed out") for t in rig.gcs.of_type("STATUSTEXT"))
+
+
+def test_a_long_mission_uploaded_in_auto_is_planned_off_the_cycle_and_the_loop_goes_on(rig: Rig) -> None:
+    import time
+
+    rig.close()
+    rig = Rig("controller.period_s=0.01", background_planning=True)
+    try:
+        rig.step(2)
+        rig.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        rig.step(40)
+        assert rig.loop.supervisor.state is State.HOLD
+        rig.command(M.MAV_CMD_DO_SET_MODE, 1, 10)  # ArduRover AUTO: the scenario runs
+        rig.step(20)
+        assert rig.loop.supervisor.state is State.AUTO
+        # 40 legs of about 10 m: over 100,000 steps at T = 0.01 s; planning it takes most of a second.
+        _upload(rig, [(10.0 if i % 2 else -10.0, 2.0 * i) for i in range(1, 41)])
+        cycle_s: list[float] = []
+        t0 = time.perf_counter()
+        while rig.loop.mission is None or rig.loop.mission_pending:
+            t = time.perf_counter()
+            rig.step(1)
+            cycle_s.append(time.perf_counter() - t)
+            assert time.perf_counter() - t0 < 120, "the plan never arrived"
+        plan_s = time.perf_counter() - t0
+        assert rig.loop.mission.reference.n_steps > 100_000
+        # Meanwhile the loop cycled on (holding still in AUTO), each cycle far shorter than the plan.
+        assert len(cycle_s) >= 2 and max(cycle_s) < plan_s / 2, (max(cycle_s), plan_s)
+        assert rig.loop.supervisor.state is State.AUTO
+    finally:
+        rig.close()
