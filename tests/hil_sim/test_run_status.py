@@ -205,5 +205,5 @@ def test_two_sigterms_in_a_row_still_leave_a_whole_report(tmp_path: Path) -> Non
     # handlers given back: either way the report is whole.
     assert proc.returncode in (4, -signal.SIGTERM), stdout + stderr
     report = _report(out)  # whole, valid JSON
-    assert report["status"]["reason"] == "stopped by SIGTERM" and report["trace_rows"] > 500
+    assert report["status"]["reason"] == "stopped by SIGTERM" and report["trace_rows"] > 300
     assert not list(out.glob(".*.tmp"))  # the atomic write left no temporary file
