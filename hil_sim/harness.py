@@ -79,7 +79,9 @@ def _check(options: RunOptions) -> None:
 def make_scheduler(config: RunConfig, options: RunOptions) -> Scheduler:
     """Lockstep for ``--clock sim``, else the wall-clock scheduler with the ``[loop]`` options."""
     period = config.controller.period_s
-    return LockstepScheduler(period) if options.clock == "sim" else FixedRateScheduler(period, config.loop)
+    if options.clock == "sim":
+        return LockstepScheduler(period, options=config.loop)
+    return FixedRateScheduler(period, config.loop)
 
 
 def make_plant(config: RunConfig, options: RunOptions, start: Pose, out_dir: Path,

@@ -48,6 +48,7 @@ from link.bus import open_bus
 from link.drives import DrivePair
 from link.runtime.bus_drives import BusDrives, BusWrapper, wait_for_heartbeats
 from link.runtime.ports import Feedback, TruthSample
+from link.runtime.report import DelaySection
 
 #: The emulator process's truth file columns after its time column.
 _TRUTH_COLUMNS = 5
@@ -188,7 +189,7 @@ class EmulatedPlant:
         self.lockstep = lockstep
         self._faults = FaultInjection(config, clock, wrap_ctl_bus)
         self.port = BusDrives(bus_spec, config.drives, config.robot, Path(out_dir) / "can.log",
-                              lockstep=lockstep, wrap_bus=self._faults)
+                              lockstep=lockstep, wrap_bus=self._faults, sim_clock=clock if lockstep else None)
         try:
             emu_bus = open_bus(bus_spec)
             self._emu_bus = wrap_emu_bus(emu_bus) if wrap_emu_bus is not None else emu_bus
@@ -238,6 +239,10 @@ class EmulatedPlant:
     def act(self, now_s: float, action: DriveAction, wheel_cmd: tuple[float, float] | None) -> None:
         """Send what the supervisor decided (see :meth:`BusDrives.act`)."""
         self.port.act(now_s, action, wheel_cmd)
+
+    def encoder_arrivals(self) -> list[tuple[int, float]]:
+        """Every encoder frame's receive time since the last call (see :meth:`BusDrives.encoder_arrivals`)."""
+        return self.port.encoder_arrivals()
 
     def report(self) -> dict[str, object]:
         """The ``can`` counters, the emulator's figures and the injected faults."""
@@ -301,6 +306,9 @@ class ProcessEmulatedPlant:
             raise
         self.summary: dict[str, object] = {}
         self._truth: list[list[float]] | None = None
+        self._out_dir = out_dir
+        self._node_ids = config.drives.node_ids
+        self._substep_s = config.emulator.substep_s
 
     @property
     def drives(self) -> DrivePair:
@@ -326,6 +334,10 @@ class ProcessEmulatedPlant:
     def act(self, now_s: float, action: DriveAction, wheel_cmd: tuple[float, float] | None) -> None:
         """Send what the supervisor decided."""
         self.port.act(now_s, action, wheel_cmd)
+
+    def encoder_arrivals(self) -> list[tuple[int, float]]:
+        """Every encoder frame's receive time since the last call (see :meth:`BusDrives.encoder_arrivals`)."""
+        return self.port.encoder_arrivals()
 
     def truth_now(self) -> TruthSample:
         """Not known during the run (see :meth:`truth_at`)."""
@@ -382,6 +394,12 @@ class ProcessEmulatedPlant:
         series = self.summary.get("command_intervals_s", [])
         assert isinstance(series, list)
         return [float(x) for s in series for x in s]
+
+    def sample_to_actuation(self) -> DelaySection | None:
+        """The run's sample-to-actuation delay from ``can.log`` and ``emulator.log`` (after :meth:`close`)."""
+        from hil_sim.bench.latency_probe import measure_delay
+
+        return measure_delay(self._out_dir, self._node_ids, self._substep_s)
 
     def watchdog_trips(self) -> int | None:
         """Watchdog expiries reported by the emulator process."""

@@ -55,6 +55,7 @@ import can
 
 from firmware_model.feedback import AXIS_STATE_CLOSED_LOOP_CONTROL, DriveFeedback
 from firmware_model.params import RobotConfig
+from link.busload import BusTraffic
 from link.canlog import CanLogger
 from link.cansimple import (
     AxisState,
@@ -71,6 +72,7 @@ from link.params import DrivesConfig
 
 TWO_PI = 2.0 * math.pi
 _ECHO_MEMORY = 128  # frames remembered for echo recognition (a few cycles' worth)
+_ARRIVALS_KEPT = 64  # encoder receive times kept per wheel between two drains
 
 
 class DriveFault(IntFlag):
@@ -133,6 +135,8 @@ class DriveClient:
         self._bus_v: float | None = None
         self._bus_a: float | None = None
         self._latest: dict[Cmd, Decoded] = {}
+        #: Receive times of the encoder frames since the last drain (the loop's phase lock reads them).
+        self.encoder_arrivals: deque[float] = deque(maxlen=_ARRIVALS_KEPT)
 
     # ---------------------------------------------------------------- frames
     def arming_frames(self, *, input_mode: InputMode, vel_limit_turns_per_s: float | None,
@@ -192,6 +196,7 @@ class DriveClient:
                 self._confirmed = True
         elif decoded.cmd == Cmd.GET_ENCODER_ESTIMATES:
             self._enc_time_s = now_s
+            self.encoder_arrivals.append(now_s)
             self._angle_rad = motor_to_wheel_radps(float(v["pos_estimate"]), self.gear_ratio,
                                                    self.direction)
             self._speed_radps = motor_to_wheel_radps(float(v["vel_estimate"]), self.gear_ratio,
@@ -296,6 +301,9 @@ class DrivePair:
             None if robot.max_wheel_speed_radps is None
             else abs(wheel_to_motor_turns_per_s(robot.max_wheel_speed_radps,
                                                 drives.gear_ratio, 1)))
+        #: Frames, bytes and worst-case wire bits per direction (the run's bus load).
+        self.traffic = BusTraffic()
+        self._requests = _periodic_requests(drives, len(self.clients))
         self._sent: deque[tuple[int, bool, int, bytes]] = deque(maxlen=_ECHO_MEMORY)
         self.frames_tx = 0
         self.frames_rx = 0
@@ -377,6 +385,7 @@ class DrivePair:
                 self.frames_echo += 1
                 return
         self.frames_rx += 1
+        self.traffic.received(msg, now_s)
         if self.logger is not None:
             self.logger.write(msg, now_s, is_rx=True)
         if rejected:
@@ -399,6 +408,7 @@ class DrivePair:
             self.send_errors += 1
             return False
         self.frames_tx += 1
+        self.traffic.sent(msg, now_s)
         if self.bus_echoes:
             self._sent.append(self._key(msg))
         if self.logger is not None:
@@ -469,6 +479,44 @@ class DrivePair:
         for client in self.clients:
             self._send(self.codec.request(client.node_id, cmd), now_s)
 
+    # --------------------------------------------------- encoder arrivals
+    def drain_encoder_arrivals(self) -> list[tuple[int, float]]:
+        """(wheel, receive time) of every encoder frame received since the last drain; 0 left, 1 right.
+
+        Every frame, not only the newest: a frame that came late and was
+        superseded in the same poll still tells when it arrived (the loop's
+        phase lock, :mod:`link.runtime.phase_lock`). At most 64 per wheel.
+        """
+        out: list[tuple[int, float]] = []
+        for wheel, client in enumerate(self.clients):
+            out.extend((wheel, t) for t in client.encoder_arrivals)
+            client.encoder_arrivals.clear()
+        return out
+
+    # ------------------------------------------------ periodic requests (RTR)
+    def send_due_requests(self, now_s: float) -> int:
+        """RTR requests of the Get_ messages a drive has not sent for a period; the number sent.
+
+        Call once per cycle. Each periodic request (``[drives]``: today
+        Get_Bus_Voltage_Current every ``bus_voltage_request_period_s``) is
+        sent to a drive when no frame of that message arrived from it for a
+        period and none was requested within one: a drive that streams the
+        message is never asked, a silent one is asked once per period. Sent
+        frames count like any other (``frames_tx``, the log, the bus load).
+        """
+        sent = 0
+        for req in self._requests:
+            client = self.clients[req.wheel]
+            newest = client.latest(req.cmd)
+            if newest is not req.seen:  # a new frame since the last look
+                req.seen, req.heard_s = newest, now_s
+            quiet = req.heard_s is None or now_s - req.heard_s >= req.period_s
+            if quiet and (req.asked_s is None or now_s - req.asked_s >= req.period_s):
+                req.asked_s = now_s
+                if self._send(self.codec.request(client.node_id, req.cmd), now_s):
+                    sent += 1
+        return sent
+
     # ------------------------------------------------------------- snapshot
     def snapshot(self) -> tuple[DriveFeedback, DriveFeedback]:
         """(left, right) newest feedback."""
@@ -499,3 +547,24 @@ class DrivePair:
             "send_errors": self.send_errors,
             "setpoints_invalid": self.setpoints_invalid,
         }
+
+
+# ---------------------------------------------------------------- periodic requests (RTR)
+class _PeriodicRequest:
+    """One Get_ message asked of one drive when it has not arrived for ``period_s``."""
+
+    __slots__ = ("asked_s", "cmd", "heard_s", "period_s", "seen", "wheel")
+
+    def __init__(self, wheel: int, cmd: Cmd, period_s: float) -> None:
+        self.wheel = wheel
+        self.cmd = cmd
+        self.period_s = period_s
+        self.seen: Decoded | None = None  # the newest frame of cmd at the last look
+        self.heard_s: float | None = None  # when a new frame of cmd was first noticed
+        self.asked_s: float | None = None  # when it was last requested
+
+
+def _periodic_requests(drives: DrivesConfig, n_wheels: int) -> tuple[_PeriodicRequest, ...]:
+    """The requests ``[drives]`` asks for, one per wheel and message."""
+    periods = [(Cmd.GET_BUS_VOLTAGE_CURRENT, drives.bus_voltage_request_period_s)]
+    return tuple(_PeriodicRequest(w, cmd, p) for cmd, p in periods if p is not None for w in range(n_wheels))

@@ -56,6 +56,18 @@ class DrivesConfig:
         drive must be configured to it. Keep it above the control period and
         at least twice the heartbeat period (100 ms by default) so arming can
         be confirmed before it fires.
+    bitrate
+        The CAN bus bit rate (bit/s), for the run's bus load
+        (``timing.bus_load``); classic CAN, 10 kbit/s to 1 Mbit/s.
+    bus_load_warn_fraction
+        The run warns when the bus load it generated exceeds this fraction
+        of ``bitrate`` (worst-case bit stuffing; leave room for
+        arbitration, retransmissions and error frames).
+    bus_voltage_request_period_s
+        Ask a drive for Get_Bus_Voltage_Current (an RTR request) when none
+        arrived for this long, at most once per period: the battery is then
+        known although a stock ODrive does not stream it (and a drive that
+        streams it is never asked). ``None``: never ask.
     """
 
     profile: str = "odrive-0.6"
@@ -69,6 +81,9 @@ class DrivesConfig:
     current_limit_a: float = 10.0
     arm_timeout_s: float = 1.0
     watchdog_timeout_s: float | None = 0.25
+    bitrate: int = 1_000_000
+    bus_load_warn_fraction: float = 0.7
+    bus_voltage_request_period_s: float | None = 1.0
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -95,6 +110,14 @@ class DrivesConfig:
         check(v, "watchdog_timeout_s",
               self.watchdog_timeout_s is None or finite_positive(self.watchdog_timeout_s),
               "must be > 0 or absent (watchdog off)")
+        b = self.bitrate
+        check(v, "bitrate", isinstance(b, int) and not isinstance(b, bool) and 10_000 <= b <= 1_000_000,
+              f"must be an integer in 10000..1000000 bit/s (classic CAN), got {b!r}")
+        w = self.bus_load_warn_fraction
+        check(v, "bus_load_warn_fraction", finite_positive(w) and w <= 1.0, f"must be in (0, 1], got {w!r}")
+        check(v, "bus_voltage_request_period_s",
+              self.bus_voltage_request_period_s is None or finite_positive(self.bus_voltage_request_period_s),
+              "must be > 0 or absent (never ask)")
         raise_if(v)
 
     @property

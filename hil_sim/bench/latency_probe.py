@@ -32,8 +32,10 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 from link.cansimple import CMD_IDS, Cmd
+from link.runtime.report import DelaySection
 from link.runtime.timing import percentile
 
 ENCODER_ID = CMD_IDS[Cmd.GET_ENCODER_ESTIMATES]
@@ -191,3 +193,13 @@ def measure_run(run_dir: Path, node_ids: tuple[int, int], substep_s: float) -> d
     fw = read_candump(Path(run_dir) / "can.log")
     emu = read_candump(Path(run_dir) / "emulator.log")
     return delay_stats(correlate(fw, emu, node_ids, substep_s=substep_s))
+
+
+def measure_delay(run_dir: Path, node_ids: tuple[int, int], substep_s: float) -> DelaySection | None:
+    """The report's ``timing.sample_to_actuation`` of a run directory; ``None`` when a log is missing."""
+    run_dir = Path(run_dir)
+    if not ((run_dir / "can.log").exists() and (run_dir / "emulator.log").exists()):
+        return None
+    stats = measure_run(run_dir, node_ids, substep_s)
+    return cast(DelaySection, {"cycles_measured": stats["cycles_measured"], "resolution_s": substep_s,
+                               **{k: v for k, v in stats.items() if k != "cycles_measured"}})

@@ -1,22 +1,36 @@
-"""``difftrack bench timing``: the wall-clock loop at 10 ms and 1 ms against cyclictest.
+"""``difftrack bench timing``: the wall-clock loop at 10 ms and 1 ms, two samplings, against cyclictest.
 
 For each period, three interleaved repetitions (``--runs``) of:
 
 1. the loop as ``difftrack run --clock wall --bus udp:PORT`` runs it (the
    harness, the firmware loop, the drive client) for ``--cycles`` cycles,
-   the emulator in its own process on the udp bus; from its report the
-   wake-up lateness, overruns and compute time, and from its two CAN logs
-   the real sample-to-actuation delay (:mod:`hil_sim.bench.latency_probe`);
+   the emulator in its own process on the udp bus, once per sampling mode
+   (:data:`MODES`): ``grid``, the grid keeping the phase it started with
+   (``loop.sample_sync = "none"``), and ``lock``, the grid phase-locked to the
+   drives' encoder stream (``"encoder_stream"``, the default). From each
+   run's report: wake-up lateness, overruns, late cycles, compute time, the
+   sensor age at compute, the sample-to-actuation delay (both CAN logs,
+   :mod:`hil_sim.bench.latency_probe`) and the bus load;
 2. Debian's ``cyclictest`` (rt-tests) for as many cycles at the same period
    under the same policy: ``-p PRIO`` when the loop runs SCHED_FIFO,
    ``--laptop`` unless the loop holds ``/dev/cpu_dma_latency`` (cyclictest
    holds it at 0 by default), ``-a CPU`` when the loop is pinned, ``-m``.
 
-Targets (issue 5), judged on the medians of the runs: at T = 10 ms the
-loop's p99 lateness at most 2x cyclictest's and overruns at most 0.05 % of
-cycles; at T = 1 ms overruns at most 0.5 %. Results: ``timing.json`` and
-``timing.md`` in ``--out``. cyclictest is installed with apt-get when missing
-(not in ``--quick``); when that fails the loop's figures are reported alone.
+At 1 ms the emulator streams encoder estimates every 1 ms (and the loop is
+told so); at 10 ms every 10 ms, the ODrive's default. In full runs the
+emulator process runs SCHED_FIFO (``--emulator-fifo``, 70, below the
+loop's 80), inherited from the bench: its stream then keeps time as the
+drives' hardware does instead of queueing behind whatever else the machine
+runs. Both modes get the same.
+
+Targets, judged on the medians of the ``lock`` runs (the ``grid`` runs'
+medians beside them): at T = 10 ms the loop's p99 lateness at most 2x
+cyclictest's, overruns at most 0.05 % of cycles; at both periods the sensor
+age at compute p99 at most 1 ms, the sample-to-actuation delay p50 at most
+1 ms and p99 at most 2 ms; at T = 1 ms overruns at most 0.5 %. Results:
+``timing.json`` and ``timing.md`` (:mod:`hil_sim.bench.timing_report`) in
+``--out``. cyclictest is installed with apt-get when missing (not in
+``--quick``); when that fails the loop's figures are reported alone.
 """
 
 from __future__ import annotations
@@ -33,6 +47,8 @@ import statistics
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -51,19 +67,43 @@ BENCH_BASE: tuple[str, ...] = ("failsafe.max_consecutive_overruns=none",)
 """Every run: overruns are what the bench counts, so they must not end a run (by failing the
 arming, for instance); every other failsafe stays as configured."""
 
+MODES: dict[str, tuple[str, ...]] = {
+    "grid": ("loop.sample_sync=none",),
+    "lock": ("loop.sample_sync=encoder_stream",),
+}
+"""The samplings run side by side: the free grid (the loop before the phase lock) and the lock."""
+
+PERIOD_OVERRIDES: dict[float, tuple[str, ...]] = {
+    0.001: ("emulator.encoder_period_s=0.001", "loop.sample_stream_period_s=0.001"),
+}
+"""Per period: at 1 ms the drives stream their encoders every 1 ms (an ODrive can)."""
+
 PERIODS_S = (0.01, 0.001)
 DEFAULT_PORT = 43170
+EMULATOR_FIFO = 70
 HIST_US = 20_000  # cyclictest histogram: 1 us buckets up to 20 ms
+DELAY_TARGETS: tuple[tuple[str, str, float], ...] = (
+    ("sensor age at compute p99 <= 1 ms", "sensor_age_p99_s", 0.001),
+    ("sample-to-actuation p50 <= 1 ms", "delay_total_p50_s", 0.001),
+    ("sample-to-actuation p99 <= 2 ms", "delay_total_p99_s", 0.002),
+)
 TARGETS: dict[float, tuple[tuple[str, str, float], ...]] = {
-    # period -> (name, figure, limit)
+    # period -> (name, figure of the lock runs' medians, limit)
     0.01: (("p99 lateness <= 2x cyclictest p99", "ratio_p99", 2.0),
-           ("overruns <= 0.05 % of cycles", "overrun_pct", 0.05)),
-    0.001: (("overruns <= 0.5 % of cycles", "overrun_pct", 0.5),),
+           ("overruns <= 0.05 % of cycles", "overrun_pct", 0.05), *DELAY_TARGETS),
+    0.001: (("overruns <= 0.5 % of cycles", "overrun_pct", 0.5), *DELAY_TARGETS),
 }
+TARGET_MODE = "lock"
+#: The delay figures are whole emulator sub-steps apart, up to float rounding of the log times.
+TARGET_TOLERANCE = 1e-9
 LOOP_KEYS = ("cycles", "overruns", "skipped_slots", "lateness_p50_s", "lateness_p99_s",
              "lateness_p999_s", "lateness_max_s", "compute_p50_s", "compute_p99_s",
-             "sensor_age_p99_s", "command_interval_p50_s", "command_interval_p99_abs_error_s",
-             "watchdog_trips")
+             "sensor_age_p50_s", "sensor_age_p99_s", "sensor_age_max_s", "late_cycles", "late_worst_s",
+             "command_interval_p50_s", "command_interval_p99_abs_error_s", "watchdog_trips")
+MEDIAN_KEYS = ("lateness_p50_s", "lateness_p99_s", "lateness_p999_s", "lateness_max_s", "overrun_pct",
+               "late_cycles", "compute_p50_s", "compute_p99_s", "sensor_age_p50_s", "sensor_age_p99_s",
+               "sensor_age_max_s", "delay_sensor_leg_p50_s", "delay_actuation_leg_p50_s", "delay_total_p50_s",
+               "delay_total_p99_s", "delay_total_max_s", "bus_load_total", "lock_shift_s")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -79,6 +119,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-cyclictest", action="store_true", help="skip cyclictest")
     parser.add_argument("--no-install", action="store_true",
                         help="do not apt-get install rt-tests when cyclictest is missing")
+    parser.add_argument("--modes", default=None, metavar="M[,M]",
+                        help=f"sampling modes side by side (default {','.join(MODES)})")
+    parser.add_argument("--emulator-fifo", default=None, metavar="PRIO|none",
+                        help=f"SCHED_FIFO priority of the emulator process (default {EMULATOR_FIFO}; quick: none)")
     parser.add_argument("--keep-runs", type=Path, default=None, metavar="DIR",
                         help="keep each loop run's directory under DIR (default: a temporary one)")
 
@@ -229,28 +273,55 @@ def loop_config(overrides: list[str], period_s: float, cycles: int) -> Any:
     """The run configuration of one loop run: the period, a reference outlasting the run."""
     from hil_sim.config import load_config
 
-    return load_config(None, [*overrides, f"controller.period_s={period_s!r}",
+    return load_config(None, [*PERIOD_OVERRIDES.get(period_s, ()), *overrides,
+                              f"controller.period_s={period_s!r}",
                               f"scenario.duration_s={cycles * period_s + 5.0!r}"])
 
 
-def run_loop(config: Any, cycles: int, port: int, run_dir: Path) -> dict[str, Any]:
+@contextmanager
+def inherited_fifo(priority: int | None) -> Iterator[str]:
+    """Run the block at SCHED_FIFO ``priority`` so that processes started in it inherit it; what happened.
+
+    The policy of the calling thread is restored after. Fails soft (no
+    privilege, no SCHED_FIFO on this platform): the block runs as it was.
+    """
+    if priority is None:
+        yield "off"
+        return
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        yield f"not applied: {type(exc).__name__}: {exc}"
+        return
+    try:
+        yield f"SCHED_FIFO {priority}"
+    finally:
+        os.sched_setscheduler(0, policy, param)
+
+
+def run_loop(config: Any, cycles: int, port: int, run_dir: Path, *, emulator_fifo: int | None = None) -> dict[str, Any]:
     """One wall-clock loop run against the emulator in its own process; its figures."""
-    from hil_sim.bench.latency_probe import measure_run
     from hil_sim.errors import SimError
     from hil_sim.harness import RunOptions, run
 
     period = config.controller.period_s
     options = RunOptions(plant="realistic", clock="wall", bus=f"udp:{port}", out_dir=run_dir,
                          progress=False, plot=False, max_duration_s=(cycles - 0.5) * period)
-    try:
-        result = run(config, options)
-    except SimError as exc:
-        return {"error": str(exc)}
+    with inherited_fifo(emulator_fifo) as emulator_policy:
+        try:
+            result = run(config, options)
+        except SimError as exc:
+            return {"error": str(exc), "emulator_policy": emulator_policy}
     t = result.report["timing"]
     out: dict[str, Any] = {k: t.get(k) for k in LOOP_KEYS}
     out["overrun_pct"] = 100.0 * t["overruns"] / t["cycles"] if t["cycles"] else None
     out["options"] = t.get("options", {})
-    out["delay"] = measure_run(run_dir, config.drives.node_ids, config.emulator.substep_s)
+    out["sample_sync"] = t.get("sample_sync")
+    out["delay"] = t.get("sample_to_actuation") or {}
+    load = t.get("bus_load")
+    out["bus_load_total"] = load["total_fraction"] if load else None
+    out["emulator_policy"] = emulator_policy
     out["emulator_exit_code"] = result.report.get("emulator_exit_code")
     # Why a run ended before its cycles (a disarm, an estop): the supervisor's transitions.
     out["events"] = [f"{e['time_s']:.3f} s {e['from']} -> {e['to']}: {e['reason']}"
@@ -266,26 +337,39 @@ def _median(values: list[Any]) -> float | None:
     return statistics.median(vals) if vals else None
 
 
-def summarise(period_s: float, runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Medians over the runs, the p99 ratio to cyclictest, and the issue's targets."""
-    loops = [r["loop"] for r in runs if "error" not in r["loop"]]
+def _figure(loop: dict[str, Any], key: str) -> Any:
+    if key.startswith("delay_"):
+        return loop["delay"].get(key[len("delay_"):])
+    if key == "lock_shift_s":
+        sync = loop.get("sample_sync") or {}
+        return sync.get("shift_s") if sync.get("applied") else None
+    return loop.get(key)
+
+
+def summarise(period_s: float, runs: list[dict[str, Any]], modes: tuple[str, ...]) -> dict[str, Any]:
+    """Medians over the runs per mode, the p99 ratio to cyclictest, and the issue's targets.
+
+    ``runs`` are the repetitions, each ``{"loops": {mode: figures}, "cyclictest": ...}``.
+    """
     cts = [r["cyclictest"] for r in runs if r.get("cyclictest") and "error" not in r["cyclictest"]]
-    med: dict[str, Any] = {k: _median([lp.get(k) for lp in loops])
-                           for k in ("lateness_p50_s", "lateness_p99_s", "lateness_p999_s", "lateness_max_s",
-                                     "overrun_pct", "compute_p50_s", "compute_p99_s", "sensor_age_p99_s")}
-    for k in ("sensor_leg_p50_s", "actuation_leg_p50_s", "total_p50_s", "total_p99_s"):
-        med[f"delay_{k}"] = _median([lp["delay"].get(k) for lp in loops])
-    med["cyclictest_p99_s"] = _median([c.get("p99_s") for c in cts])
-    med["cyclictest_max_s"] = _median([c.get("max_s") for c in cts])
-    lp99, cp99 = med["lateness_p99_s"], med["cyclictest_p99_s"]
-    med["ratio_p99"] = lp99 / cp99 if lp99 is not None and cp99 else None
-    med["ratio_p99_per_run"] = [r.get("ratio_p99") for r in runs]
+    ct_p99 = _median([c.get("p99_s") for c in cts])
+    medians: dict[str, dict[str, Any]] = {}
+    for mode in modes:
+        loops = [r["loops"][mode] for r in runs if mode in r["loops"] and "error" not in r["loops"][mode]]
+        med: dict[str, Any] = {k: _median([_figure(lp, k) for lp in loops]) for k in MEDIAN_KEYS}
+        med["cyclictest_p99_s"] = ct_p99
+        med["cyclictest_max_s"] = _median([c.get("max_s") for c in cts])
+        lp99 = med["lateness_p99_s"]
+        med["ratio_p99"] = lp99 / ct_p99 if lp99 is not None and ct_p99 else None
+        medians[mode] = med
     targets = []
+    judged = medians.get(TARGET_MODE, {})
     for name, key, limit in TARGETS.get(period_s, ()):
-        value = med.get(key)
-        targets.append({"target": name, "figure": key, "limit": limit, "value": value,
-                        "met": None if value is None else value <= limit})
-    return {"median": med, "targets": targets}
+        value = judged.get(key)
+        targets.append({"target": name, "figure": key, "limit": limit, "mode": TARGET_MODE, "value": value,
+                        "met": None if value is None else value <= limit + TARGET_TOLERANCE,
+                        "others": {m: medians[m].get(key) for m in modes if m != TARGET_MODE}})
+    return {"median": medians, "targets": targets}
 
 
 def _fmt_us(v: Any) -> str:
@@ -294,66 +378,6 @@ def _fmt_us(v: Any) -> str:
 
 def _fmt(v: Any, spec: str) -> str:
     return "–" if v is None else format(v, spec)
-
-
-def markdown(result: dict[str, Any]) -> str:
-    """``timing.md``: the figures, the ratios and the targets."""
-    lines = ["# difftrack bench timing", "",
-             f"Run {result['date']} on {result['machine']['summary']}: `{result['command']}`.", "",
-             f"Loop: `difftrack run --clock wall --bus {result['bus']}` (the harness, the firmware loop "
-             "and the drive client; the emulator in its own process), "
-             f"{result['cycles']} cycles per run, {result['runs']} interleaved runs per period. "
-             f"[loop] options: {result['loop_options_words']}.", "",
-             f"cyclictest: {result['cyclictest']['detail']}.", ""]
-    for per in result["periods"]:
-        t_ms = 1e3 * per["period_s"]
-        lines += [f"## T = {t_ms:g} ms", "",
-                  "| run | lateness p50 / p99 / p99.9 / max (µs) | overruns (% of cycles) | compute p50 / p99 (µs) "
-                  "| cyclictest p99 / max (µs) | p99 ratio "
-                  "| delay: sensor leg p50, actuation leg p50, total p50 / p99 (µs) |",
-                  "| --- | --- | --- | --- | --- | --- | --- |"]
-        for i, r in enumerate(per["runs"], 1):
-            lp, ct = r["loop"], r.get("cyclictest") or {}
-            if "error" in lp:
-                lines.append(f"| {i} | loop failed: {lp['error']} | | | | | |")
-                continue
-            d = lp["delay"]
-            lines.append(
-                f"| {i} | {_fmt_us(lp['lateness_p50_s'])} / {_fmt_us(lp['lateness_p99_s'])} / "
-                f"{_fmt_us(lp['lateness_p999_s'])} / {_fmt_us(lp['lateness_max_s'])} | "
-                f"{lp['overruns']} ({_fmt(lp['overrun_pct'], '.3f')}) | "
-                f"{_fmt_us(lp['compute_p50_s'])} / {_fmt_us(lp['compute_p99_s'])} | "
-                f"{_fmt_us(ct.get('p99_s'))} / {_fmt_us(ct.get('max_s'))} | {_fmt(r.get('ratio_p99'), '.2g')} | "
-                f"{_fmt_us(d['sensor_leg_p50_s'])}, {_fmt_us(d['actuation_leg_p50_s'])}, "
-                f"{_fmt_us(d['total_p50_s'])} / {_fmt_us(d['total_p99_s'])} |")
-        m = per["median"]
-        lines += [f"| **median** | {_fmt_us(m['lateness_p50_s'])} / **{_fmt_us(m['lateness_p99_s'])}** / "
-                  f"{_fmt_us(m['lateness_p999_s'])} / {_fmt_us(m['lateness_max_s'])} | "
-                  f"**{_fmt(m['overrun_pct'], '.3f')}** | "
-                  f"{_fmt_us(m['compute_p50_s'])} / {_fmt_us(m['compute_p99_s'])} | "
-                  f"**{_fmt_us(m['cyclictest_p99_s'])}** / {_fmt_us(m['cyclictest_max_s'])} | "
-                  f"**{_fmt(m['ratio_p99'], '.2g')}** | "
-                  f"{_fmt_us(m['delay_sensor_leg_p50_s'])}, {_fmt_us(m['delay_actuation_leg_p50_s'])}, "
-                  f"{_fmt_us(m['delay_total_p50_s'])} / {_fmt_us(m['delay_total_p99_s'])} |", ""]
-        if per["runs"] and per["runs"][0].get("cyclictest"):
-            lines += [f"cyclictest policy: {per['runs'][0]['cyclictest'].get('policy')}; "
-                      f"`{per['runs'][0]['cyclictest'].get('command')}`.", ""]
-        for tg in per["targets"]:
-            verdict = {True: "**met**", False: "**missed**", None: "not judged (no figure)"}[tg["met"]]
-            lines.append(f"- target {tg['target']}: {_fmt(tg['value'], '.3f')} against {tg['limit']:g}: {verdict}")
-        lines.append("")
-    lines += ["The p99 ratio of a median row is the median loop p99 over the median cyclictest p99. "
-              "Lateness is wake-up time minus the deadline on CLOCK_MONOTONIC, as cyclictest measures it; "
-              "p99.9 and max belong to the hypervisor (cyclictest shows them too).", "",
-              "Delay: from the encoder sample to the emulated drive applying the setpoint computed from it, "
-              "matched across the emulator's and the firmware's CAN logs (hil_sim/bench/latency_probe.py). "
-              f"Resolution: the emulator's sub-step ({1e3 * result.get('emulator_substep_s', 0.001):g} ms). "
-              "The total is exact in the emulator's own time; the split at the cycle's start is not: the "
-              "emulated drive applies a setpoint from the sub-step boundary before it arrived, so the "
-              "actuation leg reads up to one sub-step short (it can be negative) and the sensor leg as "
-              "much long. The sensor leg is the phase of the loop's grid against the drives' 10 ms "
-              "encoder stream: fixed within a run, anywhere in 0-10 ms between runs.", ""]
-    return "\n".join(lines)
 
 
 def _machine() -> dict[str, Any]:
@@ -386,21 +410,54 @@ def _say(text: str) -> None:
     print(text, flush=True)
 
 
+def _parse_fifo(text: str | None, quick: bool) -> int | None:
+    if text is None:
+        return None if quick else EMULATOR_FIFO
+    if text.strip().lower() == "none":
+        return None
+    prio = int(text)
+    if not 1 <= prio <= 99:
+        raise ValueError(f"--emulator-fifo must be 1..99 or none, got {text!r}")
+    return prio
+
+
+def _run_once(entry: dict[str, Any], mode: str, p: float, rep: int, config: Any, cycles: int, port: int,
+              run_dir: Path, emulator_fifo: int | None) -> bool:
+    loop = run_loop(config, cycles, port, run_dir, emulator_fifo=emulator_fifo)
+    entry["loops"][mode] = loop
+    where = f"  T = {1e3 * p:g} ms run {rep + 1} {mode}"
+    if "error" in loop:
+        _say(f"{where}: loop failed: {loop['error']}")
+        return False
+    _say(f"{where}: lateness p99 {_fmt_us(loop['lateness_p99_s'])} us, overruns {loop['overruns']}/{loop['cycles']}, "
+         f"sensor age p50/p99 {_fmt_us(loop['sensor_age_p50_s'])}/{_fmt_us(loop['sensor_age_p99_s'])} us, "
+         f"delay p50/p99 {_fmt_us(loop['delay'].get('total_p50_s'))}/{_fmt_us(loop['delay'].get('total_p99_s'))} us")
+    return True
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the bench; 0 when every run completed (targets are reported, not enforced)."""
     from firmware_model.errors import ParameterError
+    from hil_sim.bench.timing_report import markdown
 
     quick = bool(args.quick)
     cycles = args.cycles if args.cycles is not None else (300 if quick else 10_000)
     runs = args.runs if args.runs is not None else (1 if quick else 3)
     periods = (PERIODS_S if args.periods is None
                else tuple(float(p) for p in str(args.periods).split(",") if p.strip()))
-    if cycles < 10 or runs < 1 or not periods:
-        print("difftrack bench timing: need --cycles >= 10, --runs >= 1 and a period", file=sys.stderr)
+    modes = tuple(MODES) if args.modes is None else tuple(m.strip() for m in str(args.modes).split(",") if m.strip())
+    try:
+        emulator_fifo = _parse_fifo(args.emulator_fifo, quick)
+    except ValueError as exc:
+        print(f"difftrack bench timing: {exc}", file=sys.stderr)
+        return 2
+    if cycles < 10 or runs < 1 or not periods or not modes or any(m not in MODES for m in modes):
+        print(f"difftrack bench timing: need --cycles >= 10, --runs >= 1, a period and modes among {list(MODES)}",
+              file=sys.stderr)
         return 2
     overrides = [*BENCH_BASE, *(() if quick else BENCH_LOOP), *args.overrides]
     try:
-        configs = {p: loop_config(overrides, p, cycles) for p in periods}
+        configs = {(p, m): loop_config([*MODES[m], *overrides], p, cycles) for p in periods for m in modes}
     except ParameterError as exc:
         for key, msg in exc.violations:
             print(f"difftrack bench timing: {key}: {msg}", file=sys.stderr)
@@ -410,60 +467,60 @@ def run(args: argparse.Namespace) -> int:
         exe, detail = None, "skipped (--no-cyclictest)"
     else:
         exe, detail = ensure_cyclictest(install=not quick and not args.no_install)
-    _say(f"difftrack bench timing: {cycles} cycles x {runs} runs at T = "
+    _say(f"difftrack bench timing: {cycles} cycles x {runs} runs x {len(modes)} modes ({', '.join(modes)}) at T = "
          f"{', '.join(f'{1e3 * p:g} ms' for p in periods)}; cyclictest: {detail}")
     argv = " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith(("difftrack", "cli.py")) else ""
+    first = next(iter(configs.values()))
     result: dict[str, Any] = {
         "bench": "timing", "date": _dt.datetime.now().isoformat(timespec="seconds"),
         "command": f"difftrack {argv}".strip() if argv else "difftrack bench timing",
-        "machine": _machine(), "quick": quick, "cycles": cycles, "runs": runs, "bus": f"udp:{args.port}",
-        "overrides": overrides, "loop_options_words": _options_words(loop_opts),
-        "emulator_substep_s": next(iter(configs.values())).emulator.substep_s,
+        "machine": _machine(), "quick": quick, "cycles": cycles, "runs": runs, "modes": list(modes),
+        "bus": f"udp:{args.port}", "overrides": overrides, "mode_overrides": {m: list(MODES[m]) for m in modes},
+        "period_overrides": {str(p): list(PERIOD_OVERRIDES.get(p, ())) for p in periods},
+        "loop_options_words": _options_words(loop_opts), "emulator_fifo": emulator_fifo,
+        "emulator_substep_s": first.emulator.substep_s,
+        "encoder_period_s": {str(p): configs[(p, modes[0])].emulator.encoder_period_s for p in periods},
         "cyclictest": {"available": exe is not None, "detail": detail}, "periods": [],
     }
     per_runs: dict[float, list[dict[str, Any]]] = {p: [] for p in periods}
     failed = False
     with tempfile.TemporaryDirectory(prefix="difftrack-bench-timing-") as tmp:
         base = Path(args.keep_runs) if args.keep_runs is not None else Path(tmp)
-        for rep in range(runs):  # interleaved: loop, cyclictest, next period, ...
+        for rep in range(runs):  # interleaved: each mode, cyclictest, next period, ...
             for p in periods:
-                run_dir = base / f"T{1e3 * p:g}ms-run{rep + 1}"
-                loop = run_loop(configs[p], cycles, args.port, run_dir)
-                entry: dict[str, Any] = {"loop": loop, "cyclictest": None, "ratio_p99": None}
-                if "error" in loop:
-                    failed = True
-                    _say(f"  T = {1e3 * p:g} ms run {rep + 1}: loop failed: {loop['error']}")
-                else:
-                    _say(f"  T = {1e3 * p:g} ms run {rep + 1}: loop lateness p99 {_fmt_us(loop['lateness_p99_s'])} us, "
-                         f"overruns {loop['overruns']}/{loop['cycles']}, delay total p50 "
-                         f"{_fmt_us(loop['delay']['total_p50_s'])} us")
+                entry: dict[str, Any] = {"loops": {}, "cyclictest": None, "ratio_p99": {}}
+                for mode in modes:
+                    run_dir = base / f"T{1e3 * p:g}ms-{mode}-run{rep + 1}"
+                    failed |= not _run_once(entry, mode, p, rep, configs[(p, mode)], cycles, args.port, run_dir,
+                                            emulator_fifo)
                 if exe is not None:
-                    ct = run_cyclictest(exe, configs[p].loop, p, cycles)
+                    ct = run_cyclictest(exe, configs[(p, modes[0])].loop, p, cycles)
                     entry["cyclictest"] = ct
                     if "error" in ct:
                         _say(f"  T = {1e3 * p:g} ms run {rep + 1}: cyclictest failed: {ct['error']}")
                     else:
-                        lp99 = loop.get("lateness_p99_s")
-                        if lp99 is not None and ct.get("p99_s"):
-                            entry["ratio_p99"] = lp99 / ct["p99_s"]
+                        for mode, loop in entry["loops"].items():
+                            lp99 = loop.get("lateness_p99_s")
+                            if lp99 is not None and ct.get("p99_s"):
+                                entry["ratio_p99"][mode] = lp99 / ct["p99_s"]
                         _say(f"  T = {1e3 * p:g} ms run {rep + 1}: cyclictest p99 {_fmt_us(ct.get('p99_s'))} us "
-                             f"({ct['policy']}); ratio {_fmt(entry['ratio_p99'], '.2g')}")
+                             f"({ct['policy']})")
                 per_runs[p].append(entry)
     for p in periods:
-        result["periods"].append({"period_s": p, "runs": per_runs[p], **summarise(p, per_runs[p])})
+        result["periods"].append({"period_s": p, "runs": per_runs[p], **summarise(p, per_runs[p], modes)})
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "timing.json").write_text(json.dumps(result, indent=1, default=str) + "\n", encoding="utf-8")
-    md = markdown(result)
-    (out_dir / "timing.md").write_text(md, encoding="utf-8")
+    (out_dir / "timing.md").write_text(markdown(result), encoding="utf-8")
     for per in result["periods"]:
-        m = per["median"]
-        _say(f"T = {1e3 * per['period_s']:g} ms (median of {len(per['runs'])}): lateness p99 "
-             f"{_fmt_us(m['lateness_p99_s'])} us, overruns {_fmt(m['overrun_pct'], '.3f')} %, cyclictest p99 "
-             f"{_fmt_us(m['cyclictest_p99_s'])} us, ratio {_fmt(m['ratio_p99'], '.2g')}, "
-             f"sample-to-actuation p50 {_fmt_us(m['delay_total_p50_s'])} us")
+        for mode in modes:
+            m = per["median"][mode]
+            _say(f"T = {1e3 * per['period_s']:g} ms {mode} (median of {len(per['runs'])}): lateness p99 "
+                 f"{_fmt_us(m['lateness_p99_s'])} us (ratio {_fmt(m['ratio_p99'], '.2g')}), overruns "
+                 f"{_fmt(m['overrun_pct'], '.3f')} %, sensor age p99 {_fmt_us(m['sensor_age_p99_s'])} us, "
+                 f"sample-to-actuation p50/p99 {_fmt_us(m['delay_total_p50_s'])}/{_fmt_us(m['delay_total_p99_s'])} us")
         for tg in per["targets"]:
-            _say(f"  target {tg['target']}: {_fmt(tg['value'], '.3f')} (limit {tg['limit']:g}): "
+            _say(f"  target {tg['target']} ({tg['mode']}): {_fmt(tg['value'], '.4g')} (limit {tg['limit']:g}): "
                  f"{ {True: 'met', False: 'MISSED', None: 'not judged'}[tg['met']] }")
     _say(f"written: {out_dir / 'timing.json'}, {out_dir / 'timing.md'}")
     return 1 if failed else 0

@@ -164,6 +164,8 @@ class EmulatorNode:
         self._periods = (_ticks(emulator_cfg.heartbeat_period_s, h), _ticks(emulator_cfg.encoder_period_s, h),
                          _ticks(emulator_cfg.bus_voltage_period_s, h), _ticks(emulator_cfg.error_period_s, h))
         self._next_cyclic = [0 if p is not None else None for p in self._periods]
+        if self._next_cyclic[1] is not None:  # the encoder stream's phase
+            self._next_cyclic[1] = self._tick_of(emulator_cfg.encoder_phase_s)
         self._frozen: list[tuple[float, float] | None] = [None, None]
         self._last_cmd_tick: list[int | None] = [None, None]
         self._fault_events = self._schedule_faults(self.faults)

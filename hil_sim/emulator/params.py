@@ -47,6 +47,11 @@ class EmulatorConfig:
         Cyclic Heartbeat, Get_Encoder_Estimates, Get_Bus_Voltage_Current and
         error message (Get_Error in 0.6, Get_Motor_Error in 0.5.6) periods;
         ``None`` = not sent cyclically (still answered on request).
+    encoder_phase_s
+        Time of the first cyclic Get_Encoder_Estimates (then every
+        ``encoder_period_s``), in [0, ``encoder_period_s``): the stream's phase
+        against a loop whose grid starts at time 0 (lockstep); resolved to
+        the sub-step.
     closed_loop_entry_delay_s
         Time from Set_Axis_State(CLOSED_LOOP_CONTROL) to the axis being in it.
     calibrated
@@ -103,6 +108,7 @@ class EmulatorConfig:
     substep_s: float = 0.001
     heartbeat_period_s: float | None = 0.1
     encoder_period_s: float | None = 0.01
+    encoder_phase_s: float = 0.0
     bus_voltage_period_s: float | None = None
     error_period_s: float | None = None
     closed_loop_entry_delay_s: float = 0.02
@@ -142,6 +148,9 @@ class EmulatorConfig:
             p = getattr(self, name)
             check(v, name, p is None or not finite_positive(self.substep_s) or p >= self.substep_s,
                   "must be at least substep_s")
+        ph, ep = self.encoder_phase_s, self.encoder_period_s
+        check(v, "encoder_phase_s", _nonneg(ph) and (ep is None or not _finite(ep) or ph < ep),
+              f"must be >= 0 and below encoder_period_s, got {ph!r}")
         for name in ("closed_loop_entry_delay_s", "calibration_duration_s", "encoder_pos_noise_counts",
                      "encoder_vel_noise_turns_per_s", "slip_noise", "battery_resistance_ohm",
                      "bus_current_idle_a", "bus_current_per_turn_per_s_a", "bus_current_per_turn_per_s2_a"):

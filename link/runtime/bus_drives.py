@@ -67,10 +67,15 @@ class BusDrives:
         Where every frame sent and received is written (``can.log``).
     lockstep
         True in simulated time: every frame is stamped with the poll's time
-        (deterministic); False: with its python-can receive time.
+        (deterministic), unless ``sim_clock`` is given; False: with its
+        python-can receive time.
     wrap_bus
         The bench's wrapper of the opened bus (fault injection, a witness);
         ``None`` on a robot.
+    sim_clock
+        Simulated time only: the clock the frames' timestamps are on (the
+        bench's emulator stamps them with its simulated time), for honest
+        receive times in lockstep (still deterministic).
 
     Raises
     ------
@@ -81,7 +86,8 @@ class BusDrives:
     outputs: tuple[str, ...] = ("can.log",)
 
     def __init__(self, bus_spec: str, drives: DrivesConfig, robot: RobotConfig, log_path: Path, *,
-                 lockstep: bool = False, wrap_bus: BusWrapper | None = None) -> None:
+                 lockstep: bool = False, wrap_bus: BusWrapper | None = None,
+                 sim_clock: Callable[[], float] | None = None) -> None:
         interface = parse_spec(bus_spec)[0]
         self.raw_bus = open_bus(bus_spec)
         bus = self.raw_bus
@@ -94,7 +100,7 @@ class BusDrives:
             raise
         self.bus = bus
         self.drives = DrivePair(bus, drives, robot, logger=self.logger,
-                                rx_clock=None if lockstep else rx_clock_for(bus_spec),
+                                rx_clock=sim_clock if lockstep else rx_clock_for(bus_spec),
                                 bus_echoes=interface == "udp_multicast")
         self._closed = False
 
@@ -106,9 +112,14 @@ class BusDrives:
         return wait_for_heartbeats(self.drives, timeout_s)
 
     def sense(self, now_s: float) -> Feedback:
-        """Drain the bus (bounded, never blocking); the newest feedback of both drives."""
+        """Drain the bus (bounded, never blocking), ask for what is due; the newest feedback of both drives."""
         self.drives.poll(now_s)
+        self.drives.send_due_requests(now_s)
         return self.drives.snapshot()
+
+    def encoder_arrivals(self) -> list[tuple[int, float]]:
+        """(wheel, receive time) of every encoder frame since the last call (the loop's phase lock)."""
+        return self.drives.drain_encoder_arrivals()
 
     def act(self, now_s: float, action: DriveAction, wheel_cmd: tuple[float, float] | None) -> None:
         """Send what the supervisor decided: arming, setpoints, disarm, e-stop."""
@@ -127,7 +138,7 @@ class BusDrives:
     def report(self) -> dict[str, object]:
         """The ``can`` counters (the drive client's and the log's)."""
         return {"can": {**self.drives.counters(), "log_records": self.logger.records_written,
-                        "log_write_errors": self.logger.write_errors}}
+                        "log_write_errors": self.logger.write_errors, **self.drives.traffic.counters()}}
 
     def command_intervals_s(self) -> list[float] | None:
         """Not measured here: only the drives see when setpoints arrive."""

@@ -53,6 +53,68 @@ EventRecord = TypedDict("EventRecord", {
     "time_s": float, "from": str, "to": str, "reason": str, "triggers": list[str]})
 
 
+class SampleSyncSummary(TypedDict):
+    """The report's ``timing.sample_sync``: what the phase lock did in a run."""
+
+    mode: str
+    applied: bool
+    detail: str
+    stream_period_s: float | None
+    modulus_s: float | None
+    locked: bool
+    locked_at_s: float | None
+    cycles_locked: int
+    observations: int
+    shift_s: float
+    target_phase_s: float | None
+    expected_age_s: float | None
+    slewed_s: float
+    largest_step_s: float
+
+
+class DelaySection(TypedDict):
+    """Sample-to-actuation delay of a run, from both CAN logs (the bench's ``latency_probe``).
+
+    ``sensor_leg``: encoder sample -> the cycle that used it started;
+    ``actuation_leg``: cycle start -> the drive applied its setpoint; ``total``:
+    sample -> applied. Times on the drives' side are resolved to ``resolution_s``.
+    """
+
+    cycles_measured: int
+    resolution_s: float
+    sensor_leg_p50_s: float | None
+    sensor_leg_p99_s: float | None
+    sensor_leg_max_s: float | None
+    actuation_leg_p50_s: float | None
+    actuation_leg_p99_s: float | None
+    actuation_leg_max_s: float | None
+    total_p50_s: float | None
+    total_p99_s: float | None
+    total_max_s: float | None
+
+
+class BusLoadSection(TypedDict):
+    """CAN bus load the run generated (:func:`link.busload.bus_load_section`).
+
+    Fractions of ``bitrate_bps`` over ``span_s`` (first to last frame the
+    drive client counted), each frame at its worst-case length (bit stuffing
+    included); ``rx`` counts every frame received from the bus (the drives'
+    and any other node's), not the bus's echoes of our own.
+    """
+
+    bitrate_bps: int
+    span_s: float
+    frames_tx: int
+    frames_rx: int
+    bits_tx: int
+    bits_rx: int
+    tx_fraction: float | None
+    rx_fraction: float | None
+    total_fraction: float | None
+    warn_fraction: float
+    warning: str | None
+
+
 class TimingSummary(TypedDict):
     """The loop's side of ``timing`` (:meth:`link.runtime.timing.TimingLog.summary`)."""
 
@@ -67,15 +129,27 @@ class TimingSummary(TypedDict):
     lateness_max_s: float | None
     compute_p50_s: float | None
     compute_p99_s: float | None
+    sensor_age_p50_s: float | None
     sensor_age_p99_s: float | None
+    sensor_age_max_s: float | None
+    late_threshold_s: float
+    late_cycles: int
+    late_first_s: float | None
+    late_last_s: float | None
+    late_worst_s: float | None
+    late_worst_at_s: float | None
+    late_at_s: list[float]
 
 
 class TimingSection(TimingSummary):
-    """The report's ``timing``: the loop's figures, the drives' side where known, OS options."""
+    """The report's ``timing``: the loop's figures, the drives' side where known, OS options, the bus."""
 
     command_interval_p50_s: float | None
     command_interval_p99_abs_error_s: float | None
     watchdog_trips: int | None
+    sample_sync: NotRequired[SampleSyncSummary]
+    sample_to_actuation: NotRequired[DelaySection]
+    bus_load: NotRequired[BusLoadSection]
     options: NotRequired[dict[str, dict[str, object]]]
 
 
@@ -91,6 +165,11 @@ class CanSection(TypedDict):
     setpoints_invalid: int
     log_records: int
     log_write_errors: int
+    data_bytes_tx: NotRequired[int]
+    data_bytes_rx: NotRequired[int]
+    wire_bits_tx: NotRequired[int]
+    wire_bits_rx: NotRequired[int]
+    traffic_span_s: NotRequired[float]
 
 
 class RunReport(TypedDict):
@@ -193,9 +272,54 @@ def summary_table(report: RunReport) -> str:
         rows.append(("timing: overruns / lateness p50 / p99 / max",
                      f"{t['overruns']} / {1e3 * (t['lateness_p50_s'] or 0.0):.3f} / "
                      f"{1e3 * t['lateness_p99_s']:.3f} / {1e3 * (t['lateness_max_s'] or 0.0):.3f} ms"))
+        rows.append(_late_row(t))
+    rows += _delay_rows(t, wall=report["clock"] == "wall")
     if t["watchdog_trips"] is not None:
         rows.append(("drive watchdog trips", str(t["watchdog_trips"])))
     failsafes = [e for e in report["events"] if e["to"] in ("FAILSAFE", "ESTOP")]
     rows.append(("events (failsafes)", f"{len(report['events'])} ({len(failsafes)})"))
     width = max(len(r[0]) for r in rows)
     return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)
+
+
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{1e3 * value:.3f}"
+
+
+def _late_row(t: TimingSection) -> tuple[str, str]:
+    """How many cycles started late, when, and the worst one."""
+    name = f"late cycles (> {_ms(t['late_threshold_s'])} ms, {100 * t['late_threshold_s'] / t['period_s']:g} % of T)"
+    n = t["late_cycles"]
+    if n == 0 or t["late_worst_s"] is None:
+        return name, "0"
+    when = (f"at {t['late_first_s']:.2f} s" if n == 1
+            else f"from {t['late_first_s']:.2f} to {t['late_last_s']:.2f} s")
+    return name, (f"{n} of {t['cycles']}, {when}; worst {_ms(t['late_worst_s'])} ms late at "
+                  f"{t['late_worst_at_s']:.2f} s")
+
+
+def _delay_rows(t: TimingSection, *, wall: bool) -> list[tuple[str, str]]:
+    """Sensor age, the phase lock, the sample-to-actuation delay and the bus load, where known."""
+    rows: list[tuple[str, str]] = []
+    if wall and t["sensor_age_p99_s"] is not None:
+        rows.append(("sensor age at compute p50 / p99 / max",
+                     f"{_ms(t['sensor_age_p50_s'])} / {_ms(t['sensor_age_p99_s'])} / "
+                     f"{_ms(t['sensor_age_max_s'])} ms"))
+    sync = t.get("sample_sync")
+    if wall and sync is not None:
+        state = (f"locked (grid shifted {_ms(sync['shift_s'])} ms, {sync['cycles_locked']} cycles locked)"
+                 if sync["locked"] else sync["detail"])
+        rows.append((f"sample sync ({sync['mode']})", state))
+    delay = t.get("sample_to_actuation")
+    if delay is not None and delay["total_p50_s"] is not None:
+        rows.append(("sample-to-actuation p50 / p99 / max",
+                     f"{_ms(delay['total_p50_s'])} / {_ms(delay['total_p99_s'])} / {_ms(delay['total_max_s'])} ms"
+                     f" ({delay['cycles_measured']} cycles, {_ms(delay['resolution_s'])} ms resolution)"))
+    load = t.get("bus_load")
+    if load is not None and load["total_fraction"] is not None:
+        text = (f"{100 * (load['tx_fraction'] or 0.0):.1f} / {100 * (load['rx_fraction'] or 0.0):.1f} / "
+                f"{100 * load['total_fraction']:.1f} % of {load['bitrate_bps'] / 1e6:g} Mbit/s (worst-case stuffing)")
+        if load["warning"] is not None:
+            text += f"  WARNING: {load['warning']}"
+        rows.append(("CAN bus load tx / rx / total", text))
+    return rows

@@ -35,6 +35,7 @@ from typing import Any, cast
 from firmware_model.loop import FirmwareLoop, LoopInputs
 from firmware_model.reference import Reference
 from firmware_model.supervisor import NO_REQUESTS, DriveAction, State
+from link.busload import bus_load_section
 from link.runtime.config import RuntimeConfig
 from link.runtime.errors import RunError
 from link.runtime.gcs import GcsBridge
@@ -44,7 +45,13 @@ from link.runtime.ports import DriveIO, TruthSample, TruthSource
 from link.runtime.progress import Progress
 from link.runtime.report import EventRecord, RunReport, write_report
 from link.runtime.scheduler import FixedRateScheduler, Scheduler
-from link.runtime.timing import TimingLog, timing_section, write_timing_csv
+from link.runtime.timing import (
+    TimingLog,
+    measured_delay,
+    note_encoder_arrivals,
+    timing_section,
+    write_timing_csv,
+)
 from link.runtime.trace import TraceRow, TraceWriter
 
 _NAN = math.nan
@@ -272,6 +279,7 @@ class Runner:
         log = self.scheduler.timing
         if log is not None:
             log.note_sensor_age(st.sensor_age_s)
+            note_encoder_arrivals(log, self.port, feedback)
             if out.wheel_cmd_radps is not None:
                 log.note_command_sent(self.scheduler.now_s() if self._wall else now_s)
         for ev in out.events:
@@ -374,7 +382,9 @@ class Runner:
             **self.port.report(),
         }
         timing = timing_section(timing_log, command_intervals_s=self.port.command_intervals_s(),
-                                watchdog_trips=self.port.watchdog_trips())
+                                watchdog_trips=self.port.watchdog_trips(),
+                                sample_to_actuation=measured_delay(self.port),
+                                bus_load=bus_load_section(doc.get("can"), cfg.drives))
         timing["options"] = self.scheduler.options_report
         doc["timing"] = timing
         if self._wall:

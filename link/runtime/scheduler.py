@@ -9,8 +9,17 @@ next deadline, or a wake-up comes a whole period late, the slots already in
 the past are skipped: the next cycle runs at the next slot still ahead, is
 handed the *measured* time, and no burst of catch-up cycles is ever run.
 
+With ``[loop] sample_sync = "encoder_stream"`` (the default) the grid is
+``start + k * T + shift``: a phase lock (:mod:`link.runtime.phase_lock`)
+reads, after each cycle, the receive times of the encoder frames the cycle
+used and moves ``shift`` (by at most ``sample_slew_fraction * T`` per cycle)
+so that cycles start just after the drives' frames arrive. The period stays
+T; only the phase moves, and never two cycles in one period.
+
 :class:`LockstepScheduler` is the same interface in simulated time: cycle
-``k`` runs at ``start_s + k * T`` at once, without sleeping.
+``k`` runs at ``start_s + k * T`` at once, without sleeping (plus the
+lock's shift when it is given ``[loop]`` options asking for it and the
+plant stamps frames with their simulated send times).
 
 Operating-system options (:class:`~link.runtime.timing_params.LoopTimingConfig`)
 are applied by :func:`~link.runtime.os_options.apply_loop_options` just before the first cycle and
@@ -42,6 +51,7 @@ from typing import Protocol
 
 from firmware_model.errors import ParameterError
 from link.runtime.os_options import AppliedOptions, OptionReport, apply_loop_options, libc
+from link.runtime.phase_lock import PhaseLock, make_phase_lock
 from link.runtime.timing import TimingLog
 from link.runtime.timing_params import LoopTimingConfig
 
@@ -202,7 +212,8 @@ class FixedRateScheduler:
         ``self.timing``); ``self.options_report`` says what was applied.
         Exceptions from ``cycle`` propagate after the options are undone.
         """
-        log = TimingLog(_log_capacity(max_cycles, self.options.timing_log_cycles), self.period_s, "wall")
+        log = TimingLog(_log_capacity(max_cycles, self.options.timing_log_cycles), self.period_s, "wall",
+                        late_fraction=self.options.late_fraction)
         self.timing = log
         applied = apply_loop_options(self.options) if self._apply_os else AppliedOptions()
         if not self._apply_os:
@@ -213,6 +224,9 @@ class FixedRateScheduler:
             self._loop(cycle, max_cycles, log)
         finally:
             applied.restore()
+            sync = log.sample_sync
+            if sync is not None:
+                applied.record("sample_sync", self.options.sample_sync, sync["applied"], sync["detail"])
         return log
 
     def _wait(self, deadline: int) -> None:
@@ -227,9 +241,23 @@ class FixedRateScheduler:
         period, clock = self._period_ns, self._clock
         start = clock() + period
         self.start_s = start / _NS
-        slot = pending = consecutive = done = 0
+        o = self.options
+        lock, unlocked = make_phase_lock(self.period_s, mode=o.sample_sync, stream_period_s=o.sample_stream_period_s,
+                                         origin_ns=start, margin_s=o.sample_margin_s,
+                                         miss_cost_s=o.sample_miss_cost_s, slew_fraction=o.sample_slew_fraction)
+        log.sample_sync = unlocked
+        try:
+            self._run_grid(cycle, max_cycles, log, start, lock)
+        finally:
+            if lock is not None:
+                log.sample_sync = lock.summary(self.period_s)
+
+    def _run_grid(self, cycle: Cycle, max_cycles: int | None, log: TimingLog, start: int,
+                  lock: PhaseLock | None) -> None:
+        period, clock = self._period_ns, self._clock
+        slot = pending = consecutive = done = shift = 0
         while max_cycles is None or done < max_cycles:
-            deadline = start + slot * period
+            deadline = start + slot * period + shift
             self._wait(deadline)
             wake = clock()
             late = wake - deadline
@@ -251,8 +279,11 @@ class FixedRateScheduler:
             done += 1
             if not keep:
                 break
+            if lock is not None:
+                lock.observe(wake / _NS, log.encoder_arrivals)
+                shift = lock.step()
             slot += 1
-            over = end - (start + slot * period)
+            over = end - (start + slot * period + shift)
             if over > 0:  # the next slot is already past: skip to the next one ahead
                 missed = (over - 1) // period + 1
                 slot += missed
@@ -274,40 +305,62 @@ class LockstepScheduler:
         Record each cycle's compute time on ``time.perf_counter_ns``
         (off by default so a simulated run's report is deterministic; the
         compute figures are then ``None``).
+    options
+        ``[loop]`` options; only ``sample_sync`` (with its stream period and
+        slew bound, and no margin: simulated frames arrive when they are
+        sent) and ``late_fraction`` apply in simulated time. ``None``: no
+        phase lock (the grid is exactly ``start_s + k * T``).
     """
 
     clock_name = "sim"
 
     def __init__(self, period_s: float, *, start_s: float = 0.0, timing_log_cycles: int = 100_000,
-                 measure_compute: bool = False) -> None:
+                 measure_compute: bool = False, options: LoopTimingConfig | None = None) -> None:
         _check_period(period_s, None)
         self.period_s = float(period_s)
         self.start_s = float(start_s)
         self._capacity = timing_log_cycles
         self._measure = measure_compute
+        self._options = options
         self._k = 0
+        self._shift_ns = 0
         self.consecutive_overruns = 0
         self.timing: TimingLog | None = None
         self.options_report: OptionReport = {}
 
     def now_s(self) -> float:
         """Simulated time of the cycle in progress (or the next one)."""
-        return self.start_s + self._k * self.period_s
+        now = self.start_s + self._k * self.period_s
+        return now + self._shift_ns / _NS if self._shift_ns else now
 
     def run(self, cycle: Cycle, max_cycles: int | None = None) -> TimingLog:
         """Run ``cycle(now_s, k)`` for k = 0, 1, ... until it returns False or ``max_cycles`` ran."""
-        log = TimingLog(_log_capacity(max_cycles, self._capacity), self.period_s, "sim")
+        o = self._options
+        log = TimingLog(_log_capacity(max_cycles, self._capacity), self.period_s, "sim",
+                        late_fraction=0.1 if o is None else o.late_fraction)
         self.timing = log
+        lock = None
+        if o is not None:
+            lock, log.sample_sync = make_phase_lock(
+                self.period_s, mode=o.sample_sync, stream_period_s=o.sample_stream_period_s,
+                origin_ns=round(self.start_s * _NS), margin_s=0.0, miss_cost_s=o.sample_miss_cost_s,
+                slew_fraction=o.sample_slew_fraction)
         perf = time.perf_counter_ns
         self._k = 0
+        self._shift_ns = 0
         while max_cycles is None or self._k < max_cycles:
             k = self._k
-            now = self.start_s + k * self.period_s
+            now = self.now_s()
             log.begin_cycle(k, now, 0.0)
             t0 = perf() if self._measure else 0
             keep = cycle(now, k)
             log.end_cycle((perf() - t0) / _NS if self._measure else float("nan"))
+            if lock is not None:
+                lock.observe(now, log.encoder_arrivals)
+                self._shift_ns = lock.step()
             self._k = k + 1
             if not keep:
                 break
+        if lock is not None:
+            log.sample_sync = lock.summary(self.period_s)
         return log

@@ -6,9 +6,14 @@ cycle: the slot on the grid ``start + k * T``, the wake-up time, the wake-up
 lateness, the compute time, the age of the encoder sample used and the time
 the commands left. The scheduler writes the first four; the loop body writes
 the other two through :meth:`TimingLog.note_sensor_age` and
-:meth:`TimingLog.note_command_sent`. :meth:`TimingLog.summary` gives the
-report's ``timing`` section; :func:`timing_section` adds the figures the
-emulator measures on its side of the bus.
+:meth:`TimingLog.note_command_sent`, and hands the scheduler's phase lock
+(:mod:`link.runtime.phase_lock`) the receive times of the two wheels'
+newest encoder frames through :meth:`TimingLog.note_encoder_times`. A cycle
+whose lateness exceeds ``late_fraction`` of T is counted as *late*, with
+when it happened. :meth:`TimingLog.summary` gives the report's ``timing``
+section; :func:`timing_section` adds the figures measured on the drives'
+side of the bus (command intervals, watchdog trips, the sample-to-actuation
+delay) and the bus load.
 
 Percentiles
 -----------
@@ -26,16 +31,22 @@ import math
 from array import array
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Protocol, cast, runtime_checkable
 
 from firmware_model.config import Violations, check, finite_positive, raise_if
-from link.runtime.report import TimingSection, TimingSummary
+from firmware_model.feedback import DriveFeedback
+from link.runtime.report import BusLoadSection, DelaySection, SampleSyncSummary, TimingSection, TimingSummary
 
 SERIES = ("slot", "wake_s", "lateness_s", "compute_s", "sensor_age_s", "command_time_s")
 
 SUMMARY_KEYS = ("clock", "period_s", "cycles", "overruns", "skipped_slots", "lateness_p50_s",
                 "lateness_p99_s", "lateness_p999_s", "lateness_max_s", "compute_p50_s",
-                "compute_p99_s", "sensor_age_p99_s")
+                "compute_p99_s", "sensor_age_p50_s", "sensor_age_p99_s", "sensor_age_max_s",
+                "late_threshold_s", "late_cycles", "late_first_s", "late_last_s", "late_worst_s",
+                "late_worst_at_s", "late_at_s")
+
+LATE_TIMES_KEPT = 16
+"""Late cycles whose times the report lists (the first ones; counts and the worst cover the run)."""
 
 EMULATOR_KEYS = ("command_interval_p50_s", "command_interval_p99_abs_error_s", "watchdog_trips")
 
@@ -77,12 +88,16 @@ class TimingLog:
         The loop period T.
     clock
         ``"wall"`` (monotonic clock) or ``"sim"`` (lock-step simulated time).
+    late_fraction
+        A cycle later than this fraction of T is counted as late.
     """
 
-    def __init__(self, capacity: int, period_s: float, clock: str) -> None:
+    def __init__(self, capacity: int, period_s: float, clock: str, *, late_fraction: float = 0.1) -> None:
         v: Violations = []
         check(v, "capacity", isinstance(capacity, int) and capacity >= 1, f"must be >= 1, got {capacity!r}")
         check(v, "period_s", finite_positive(period_s), f"must be > 0, got {period_s!r}")
+        check(v, "late_fraction", finite_positive(late_fraction) and late_fraction <= 1.0,
+              f"must be in (0, 1], got {late_fraction!r}")
         raise_if(v)
         self.capacity = capacity
         self.period_s = float(period_s)
@@ -98,6 +113,18 @@ class TimingLog:
         self._compute = array("d", [_NAN]) * capacity
         self._age = array("d", [_NAN]) * capacity
         self._cmd = array("d", [_NAN]) * capacity
+        self.sensor_age_max_s: float | None = None
+        #: The current cycle's encoder frames (wheel 0 left / 1 right, receive time), for the phase lock.
+        self.encoder_arrivals: Sequence[tuple[int, float]] = ()
+        #: What the scheduler's phase lock did (set by the scheduler at the end of a run).
+        self.sample_sync: SampleSyncSummary | None = None
+        self.late_threshold_s = late_fraction * self.period_s
+        self.late_cycles = 0
+        self.late_worst_s: float | None = None
+        self.late_worst_at_s: float | None = None
+        self.late_last_s: float | None = None
+        self._late_at = array("d", [_NAN]) * LATE_TIMES_KEPT
+        self._first_wake_s: float | None = None
 
     # -- writers (scheduler) ---------------------------------------------------
 
@@ -112,8 +139,21 @@ class TimingLog:
         self._compute[i] = _NAN
         self._age[i] = _NAN
         self._cmd[i] = _NAN
+        self.encoder_arrivals = ()
         if self.lateness_max_s is None or lateness_s > self.lateness_max_s:
             self.lateness_max_s = lateness_s
+        if self._first_wake_s is None:
+            self._first_wake_s = wake_s
+        if lateness_s > self.late_threshold_s:
+            self._note_late(wake_s - self._first_wake_s, lateness_s)
+
+    def _note_late(self, at_s: float, lateness_s: float) -> None:
+        if self.late_cycles < LATE_TIMES_KEPT:
+            self._late_at[self.late_cycles] = at_s
+        self.late_cycles += 1
+        self.late_last_s = at_s
+        if self.late_worst_s is None or lateness_s > self.late_worst_s:
+            self.late_worst_s, self.late_worst_at_s = lateness_s, at_s
 
     def end_cycle(self, compute_s: float) -> None:
         """Close the current row with the cycle's compute time (NaN: not measured)."""
@@ -131,6 +171,16 @@ class TimingLog:
         """Age of the encoder sample this cycle used (the older of the two wheels)."""
         if self._row >= 0:
             self._age[self._row] = age_s
+            if age_s == age_s and (self.sensor_age_max_s is None or age_s > self.sensor_age_max_s):
+                self.sensor_age_max_s = age_s
+
+    def note_encoder_arrivals(self, arrivals: Sequence[tuple[int, float]]) -> None:
+        """The encoder frames this cycle took: (wheel, receive time), wheel 0 left and 1 right.
+
+        On the cycle's time base; the scheduler's phase lock reads them after
+        the cycle (:func:`note_encoder_arrivals` fills them from a drive port).
+        """
+        self.encoder_arrivals = arrivals
 
     def note_command_sent(self, time_s: float) -> None:
         """When this cycle's wheel commands left (after the last one), on the loop's time base."""
@@ -163,10 +213,13 @@ class TimingLog:
         """The report's ``timing`` section, loop side (keys :data:`SUMMARY_KEYS`).
 
         Percentiles cover the cycles held (all of them unless the run
-        outlasted ``capacity``); counts and ``lateness_max_s`` cover the run.
+        outlasted ``capacity``); counts, the maxima and the late cycles cover
+        the run (``late_at_s``: the first :data:`LATE_TIMES_KEPT` late cycles,
+        ``late_*_s`` times from the run's first cycle).
         """
         n = self.recorded
         late, compute, age = self._late[:n], self._compute[:n], self._age[:n]
+        late_at = [float(x) for x in self._late_at[:min(self.late_cycles, LATE_TIMES_KEPT)]]
         return {
             "clock": self.clock,
             "period_s": self.period_s,
@@ -179,7 +232,16 @@ class TimingLog:
             "lateness_max_s": self.lateness_max_s,
             "compute_p50_s": percentile(compute, 50.0),
             "compute_p99_s": percentile(compute, 99.0),
+            "sensor_age_p50_s": percentile(age, 50.0),
             "sensor_age_p99_s": percentile(age, 99.0),
+            "sensor_age_max_s": self.sensor_age_max_s,
+            "late_threshold_s": self.late_threshold_s,
+            "late_cycles": self.late_cycles,
+            "late_first_s": late_at[0] if late_at else None,
+            "late_last_s": self.late_last_s,
+            "late_worst_s": self.late_worst_s,
+            "late_worst_at_s": self.late_worst_at_s,
+            "late_at_s": late_at,
         }
 
 
@@ -206,16 +268,63 @@ def command_interval_stats(intervals_s: Sequence[float], period_s: float) -> dic
     }
 
 
+@runtime_checkable
+class ArrivalSource(Protocol):
+    """A drive port that tells when each encoder frame arrived (the CAN drive port does)."""
+
+    def encoder_arrivals(self) -> list[tuple[int, float]]:
+        """(wheel, receive time) of every encoder frame since the last call."""
+        ...
+
+
+def note_encoder_arrivals(log: TimingLog, port: object, feedback: Sequence[DriveFeedback]) -> None:
+    """Hand ``log`` the encoder frames of this cycle for the phase lock.
+
+    Every frame's receive time from a port that keeps them
+    (:class:`ArrivalSource`), else the newest frame of each wheel from its
+    feedback (a frame superseded within one poll is then not seen).
+    """
+    if isinstance(port, ArrivalSource):
+        log.note_encoder_arrivals(port.encoder_arrivals())
+    else:
+        log.note_encoder_arrivals([(w, fb.encoder_time_s) for w, fb in enumerate(feedback)
+                                   if fb.encoder_time_s is not None])
+
+
+@runtime_checkable
+class DelayProbe(Protocol):
+    """A drive port that can measure the sample-to-actuation delay on the drives' side (the bench's)."""
+
+    def sample_to_actuation(self) -> DelaySection | None:
+        """The delay figures of the run, after the port was closed; ``None``: not measurable."""
+        ...
+
+
+def measured_delay(port: object) -> DelaySection | None:
+    """``port``'s sample-to-actuation figures when it can measure them (:class:`DelayProbe`), else ``None``."""
+    return port.sample_to_actuation() if isinstance(port, DelayProbe) else None
+
+
 def timing_section(log: TimingLog, *, command_intervals_s: Sequence[float] | None,
-                   watchdog_trips: int | None) -> TimingSection:
-    """The whole ``timing`` section: the loop's summary plus the emulator's figures.
+                   watchdog_trips: int | None, sample_to_actuation: DelaySection | None = None,
+                   bus_load: BusLoadSection | None = None) -> TimingSection:
+    """The whole ``timing`` section: the loop's summary plus the drives' side and the bus.
 
     ``command_intervals_s`` and ``watchdog_trips`` are ``None`` when no
     emulator measured them (a real robot); their keys are then ``None``.
+    ``sample_sync`` (what the phase lock did), ``sample_to_actuation`` (both
+    CAN logs of a run with its emulator in another process) and ``bus_load``
+    appear only when known.
     """
     stats = (command_interval_stats(command_intervals_s, log.period_s) if command_intervals_s is not None
              else {"command_interval_p50_s": None, "command_interval_p99_abs_error_s": None})
     section: dict[str, object] = {**log.summary(), **stats, "watchdog_trips": watchdog_trips}
+    if log.sample_sync is not None:
+        section["sample_sync"] = log.sample_sync
+    if sample_to_actuation is not None:
+        section["sample_to_actuation"] = sample_to_actuation
+    if bus_load is not None:
+        section["bus_load"] = bus_load
     return cast(TimingSection, section)
 
 

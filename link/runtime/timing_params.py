@@ -13,6 +13,9 @@ from dataclasses import dataclass
 
 from firmware_model.config import Violations, check, finite_positive, raise_if
 
+SAMPLE_SYNC_MODES = ("encoder_stream", "none")
+"""``[loop] sample_sync``: lock the grid to the drives' encoder stream, or today's free grid."""
+
 
 def _is_int(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
@@ -55,6 +58,36 @@ class LoopTimingConfig:
     timing_log_cycles
         Cycles of per-cycle measurements kept (newest kept when a run is
         longer; counts and the maximum cover the whole run).
+    sample_sync
+        ``"encoder_stream"``: a phase lock (:mod:`link.runtime.phase_lock`)
+        slews the deadline grid so that each cycle starts just after the
+        drives' encoder frames arrive, keeping the period T; ``"none"``: the
+        grid keeps the phase it started with (the sample is then anywhere
+        up to one stream period old). Needs honest receive times (wall time
+        on virtual, udp or socketcan; simulated time on the emulator's bus)
+        and a stream period that divides T or is a multiple of it; when that
+        does not hold the grid stays free and the report says why.
+    sample_stream_period_s
+        The period the drives stream Get_Encoder_Estimates at (ODrive
+        ``encoder_msg_rate_ms``, 10 ms by default on the drive).
+    sample_margin_s
+        Wall time: start each cycle this long after the arrival phase the
+        lock chose, for the jitter it has not seen yet. Simulated time uses
+        none (frames arrive as they are sent).
+    sample_miss_cost_s
+        What a frame that arrives after its cycle started costs the lock on
+        top of the stream period it adds to the sample's age: the lock waits
+        an extra ``x`` for late frames when more than ``x / (M + cost)`` of
+        them would be missed (``M`` the shorter of T and the stream period;
+        0.5 ms for 1 % of the frames with 50 ms at M = 10 ms). Larger: fewer
+        stale samples, older fresh ones.
+    sample_slew_fraction
+        Most the grid may move in one cycle, as a fraction of T (in (0, 0.5]):
+        consecutive cycles start between ``(1 - f) T`` and ``(1 + f) T``
+        apart, so the slew never runs two cycles in one period.
+    late_fraction
+        A cycle whose wake-up lateness exceeds this fraction of T counts as
+        *late* (the report's ``late_cycles``, said in the summary).
     """
 
     spin_s: float | None = None
@@ -66,6 +99,12 @@ class LoopTimingConfig:
     numpy_single_thread: bool = True
     cpu_dma_latency_us: int | None = None
     timing_log_cycles: int = 100_000
+    sample_sync: str = "encoder_stream"
+    sample_stream_period_s: float = 0.01
+    sample_margin_s: float = 0.0001
+    sample_miss_cost_s: float = 0.05
+    sample_slew_fraction: float = 0.1
+    late_fraction: float = 0.1
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -86,6 +125,23 @@ class LoopTimingConfig:
               f"must be an integer >= 0 or absent, got {q!r}")
         n = self.timing_log_cycles
         check(v, "timing_log_cycles", _is_int(n) and n >= 1, f"must be an integer >= 1, got {n!r}")
+        check(v, "sample_sync", self.sample_sync in SAMPLE_SYNC_MODES,
+              f"must be one of {SAMPLE_SYNC_MODES}, got {self.sample_sync!r}")
+        check(v, "sample_stream_period_s",
+              finite_positive(self.sample_stream_period_s) and self.sample_stream_period_s <= 1.0,
+              f"must be in (0, 1] s, got {self.sample_stream_period_s!r}")
+        m = self.sample_margin_s
+        check(v, "sample_margin_s", isinstance(m, (int, float)) and not isinstance(m, bool) and 0.0 <= m < 0.1,
+              f"must be in [0, 0.1) s, got {m!r}")
+        c = self.sample_miss_cost_s
+        check(v, "sample_miss_cost_s", isinstance(c, (int, float)) and not isinstance(c, bool) and 0.0 <= c <= 10.0,
+              f"must be in [0, 10] s, got {c!r}")
+        f = self.sample_slew_fraction
+        check(v, "sample_slew_fraction", finite_positive(f) and f <= 0.5,
+              f"must be in (0, 0.5] (a fraction of T), got {f!r}")
+        lf = self.late_fraction
+        check(v, "late_fraction", finite_positive(lf) and lf <= 1.0,
+              f"must be in (0, 1] (a fraction of T), got {lf!r}")
         for name in ("mlockall", "gc_freeze", "numpy_single_thread"):
             check(v, name, isinstance(getattr(self, name), bool), "must be true or false")
         raise_if(v)

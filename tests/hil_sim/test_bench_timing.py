@@ -10,13 +10,14 @@ structure and that its figures are consistent with each other.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
 import pytest
 
 from hil_sim.bench.latency_probe import Record, correlate, delay_stats
-from hil_sim.bench.timing import cyclictest_command, parse_cyclictest
+from hil_sim.bench.timing import cyclictest_command, inherited_fifo, parse_cyclictest
 from hil_sim.cli import build_parser
 from link.runtime.timing_params import LoopTimingConfig
 
@@ -138,46 +139,77 @@ def test_correlate_skips_a_cycle_whose_setpoint_never_arrived():
 # ------------------------------------------------------------------ the quick bench, end to end
 
 
-def test_quick_bench_reports_consistent_figures_for_both_periods(tmp_path: Path, free_udp_port: int):
+def test_quick_bench_reports_consistent_figures_for_both_periods_and_both_samplings(
+        tmp_path: Path, free_udp_port: int):
     args = build_parser().parse_args(["bench", "timing", "--quick", "--no-install", "--out", str(tmp_path),
                                       "--port", str(free_udp_port)])
     assert args.bench_run(args) == 0
     result = json.loads((tmp_path / "timing.json").read_text(encoding="utf-8"))
     md = (tmp_path / "timing.md").read_text(encoding="utf-8")
-    assert result["cycles"] == 300 and result["runs"] == 1
+    assert result["cycles"] == 300 and result["runs"] == 1 and result["modes"] == ["grid", "lock"]
+    assert result["emulator_fifo"] is None  # quick runs change no scheduling policy
     assert [p["period_s"] for p in result["periods"]] == [0.01, 0.001]
+    assert result["encoder_period_s"] == {"0.01": 0.01, "0.001": 0.001}  # the 1 ms loop gets a 1 ms stream
     have_ct = shutil.which("cyclictest") is not None
     assert result["cyclictest"]["available"] == have_ct
     for per in result["periods"]:
         assert f"## T = {1e3 * per['period_s']:g} ms" in md
         (r,) = per["runs"]
-        lp = r["loop"]
-        assert "error" not in lp
-        assert lp["cycles"] == 300, lp["events"]  # the run is capped at exactly the cycles asked for
-        assert lp["overrun_pct"] == pytest.approx(100.0 * lp["overruns"] / lp["cycles"])
-        assert lp["lateness_p50_s"] <= lp["lateness_p99_s"] <= lp["lateness_p999_s"] <= lp["lateness_max_s"]
-        assert lp["compute_p50_s"] <= lp["compute_p99_s"]
-        assert lp["options"]["gc_freeze"]["applied"] is True  # the run's own options report is kept
-        d = lp["delay"]
-        if per["period_s"] == 0.01:
-            # 3 s: the robot moved, and its cycles were matched across the two logs (at 1 ms the
-            # 0.3 s run may end before a loaded machine has even confirmed the arming)
-            assert d["cycles_measured"] > 0
-        if d["cycles_measured"]:
-            assert d["sensor_leg_p50_s"] >= 0.0 and d["total_p50_s"] <= d["total_p99_s"] <= d["total_max_s"]
-            # the sample is at most one encoder period (10 ms) plus the bus old at the median
-            assert d["sensor_leg_p50_s"] < 0.1
-        m = per["median"]
-        assert m["lateness_p99_s"] == lp["lateness_p99_s"]  # the median of one run is that run
-        if have_ct and "error" not in r["cyclictest"]:
-            ct = r["cyclictest"]
-            assert "-l 300" in ct["command"] and "--laptop" in ct["command"] and "SCHED_OTHER" in ct["policy"]
-            assert 0 < ct["cycles"] <= 300 and ct["p50_s"] <= ct["p99_s"] <= ct["max_s"]
-            assert r["ratio_p99"] == pytest.approx(lp["lateness_p99_s"] / ct["p99_s"])
-            assert m["ratio_p99"] == pytest.approx(lp["lateness_p99_s"] / ct["p99_s"])
-        else:
-            assert r["ratio_p99"] is None and m["ratio_p99"] is None
+        assert set(r["loops"]) == {"grid", "lock"}
+        for mode, lp in r["loops"].items():
+            assert "error" not in lp
+            assert lp["cycles"] == 300, lp["events"]  # the run is capped at exactly the cycles asked for
+            assert lp["overrun_pct"] == pytest.approx(100.0 * lp["overruns"] / lp["cycles"])
+            assert lp["lateness_p50_s"] <= lp["lateness_p99_s"] <= lp["lateness_p999_s"] <= lp["lateness_max_s"]
+            assert lp["compute_p50_s"] <= lp["compute_p99_s"]
+            assert lp["sensor_age_p50_s"] <= lp["sensor_age_p99_s"] <= lp["sensor_age_max_s"]
+            assert lp["options"]["gc_freeze"]["applied"] is True  # the run's own options report is kept
+            # the sampling asked for is the one the run reports
+            assert lp["sample_sync"]["mode"] == {"grid": "none", "lock": "encoder_stream"}[mode]
+            assert lp["sample_sync"]["applied"] is (mode == "lock")
+            assert 0.0 < lp["bus_load_total"] < 1.0
+            d = lp["delay"]
+            if per["period_s"] == 0.01:
+                # 3 s: the robot moved, and its cycles were matched across the two logs (at 1 ms the
+                # 0.3 s run may end before a loaded machine has even confirmed the arming)
+                assert d["cycles_measured"] > 0
+            if d.get("cycles_measured"):
+                assert d["sensor_leg_p50_s"] >= 0.0 and d["total_p50_s"] <= d["total_p99_s"] <= d["total_max_s"]
+                # the sample is at most one encoder period (10 ms) plus the bus old at the median
+                assert d["sensor_leg_p50_s"] < 0.1
+            m = per["median"][mode]
+            assert m["lateness_p99_s"] == lp["lateness_p99_s"]  # the median of one run is that run
+            assert m["delay_total_p50_s"] == d.get("total_p50_s")
+            if have_ct and "error" not in r["cyclictest"]:
+                ct = r["cyclictest"]
+                assert "-l 300" in ct["command"] and "--laptop" in ct["command"] and "SCHED_OTHER" in ct["policy"]
+                assert 0 < ct["cycles"] <= 300 and ct["p50_s"] <= ct["p99_s"] <= ct["max_s"]
+                assert r["ratio_p99"][mode] == pytest.approx(lp["lateness_p99_s"] / ct["p99_s"])
+                assert m["ratio_p99"] == pytest.approx(lp["lateness_p99_s"] / ct["p99_s"])
+            else:
+                assert r["ratio_p99"] == {} and m["ratio_p99"] is None
         names = [t["figure"] for t in per["targets"]]
-        assert names == (["ratio_p99", "overrun_pct"] if per["period_s"] == 0.01 else ["overrun_pct"])
+        delay = ["sensor_age_p99_s", "delay_total_p50_s", "delay_total_p99_s"]
+        assert names == (["ratio_p99", "overrun_pct", *delay] if per["period_s"] == 0.01 else ["overrun_pct", *delay])
         for t in per["targets"]:
-            assert t["met"] is (None if t["value"] is None else t["value"] <= t["limit"])
+            assert t["mode"] == "lock" and t["value"] == per["median"]["lock"][t["figure"]]
+            assert t["others"] == {"grid": per["median"]["grid"][t["figure"]]}
+            assert t["met"] is (None if t["value"] is None else t["value"] <= t["limit"] + 1e-9)
+
+
+def test_inherited_fifo_off_leaves_the_policy_alone():
+    before = os.sched_getscheduler(0)
+    with inherited_fifo(None) as what:
+        assert what == "off" and os.sched_getscheduler(0) == before
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no sched_setscheduler here")
+def test_inherited_fifo_applies_for_the_block_and_restores_or_says_why_not():
+    before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    with inherited_fifo(10) as what:
+        if what.startswith("not applied"):  # no privilege: the block ran as it was
+            assert os.sched_getscheduler(0) == before[0]
+        else:
+            assert what == "SCHED_FIFO 10" and os.sched_getscheduler(0) == os.SCHED_FIFO
+            assert os.sched_getparam(0).sched_priority == 10
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
