@@ -43,7 +43,9 @@ plant), which measures nothing and is left out. They go into a histogram of
 :data:`BINS` phase bins that forgets with a time constant of :data:`MEMORY`
 arrivals. Every :data:`UPDATE_EVERY` cycles the lock evaluates ``J`` at
 every bin edge; the target moves only when that lowers ``J`` by more than
-:data:`HYSTERESIS` of M (jitter does not make the grid wander). Each cycle
+:data:`HYSTERESIS` of M (jitter does not make the grid wander). The cycles
+then start ``margin`` after the latest arrival seen in the bin before the
+chosen edge (in simulated time: exactly at the arrival). Each cycle
 the grid moves toward the target along the shorter arc by at most
 ``slew_max``: two consecutive cycles always start between ``T - slew_max``
 and ``T + slew_max`` apart, never two in one period.
@@ -151,6 +153,7 @@ class PhaseLock:
         self.mean_age_ns: float | None = None  # the histogram's mean sample age at the target
         self.reason = "waiting for encoder frames with honest receive times"
         self._bins = array("d", bytes(8 * BINS))
+        self._latest = array("q", [-1]) * BINS  # latest phase seen in each bin (-1: none), never forgotten
         self._total = 0.0
         self._phase_sum = 0.0  # weighted sum of the phases (ns), for their mean
         self._weight = 1.0  # weight of the next arrival (grows: older ones fade)
@@ -180,7 +183,10 @@ class PhaseLock:
 
     def _add(self, phase_ns: int) -> None:
         w = self._weight
-        self._bins[phase_ns * BINS // self.modulus_ns] += w
+        b = phase_ns * BINS // self.modulus_ns
+        self._bins[b] += w
+        if phase_ns > self._latest[b]:
+            self._latest[b] = phase_ns
         self._total += w
         self._phase_sum += w * phase_ns
         self.observations += 1
@@ -243,7 +249,11 @@ class PhaseLock:
                 best = current  # not worth moving
         self.mean_age_ns = ages[best]
         self._edge = (cut + best) % BINS
-        self.target_ns = (self._edge * m // BINS + self.margin_ns) % m
+        # Just after the latest arrival of the bin before the edge (an edge after an empty bin
+        # is never the best: the empty bin's own edge has the same misses and is earlier).
+        before = self._latest[(self._edge - 1) % BINS]
+        phase = before if before >= 0 else self._edge * m // BINS
+        self.target_ns = (phase + self.margin_ns) % m
         self.reason = "locked to the encoder stream"
 
     def step(self) -> int:
