@@ -29,6 +29,16 @@ def test_loop_defaults_need_no_privilege():
     ("cpu_dma_latency_us", -1),
     ("timing_log_cycles", 0),
     ("mlockall", 1),
+    ("sample_sync", "rtr"),
+    ("sample_stream_period_s", 0.0),
+    ("sample_stream_period_s", 2.0),
+    ("sample_margin_s", -1e-4),
+    ("sample_margin_s", 0.2),
+    ("sample_miss_cost_s", -0.1),
+    ("sample_slew_fraction", 0.0),
+    ("sample_slew_fraction", 0.6),
+    ("late_fraction", 0.0),
+    ("late_fraction", 1.5),
 ])
 def test_loop_bad_value_raises_parameter_error_naming_key(key, value):
     with pytest.raises(ParameterError) as info:
@@ -54,3 +64,9 @@ def test_loop_toml_unknown_key_named_with_section():
     with pytest.raises(ParameterError) as info:
         section_from_mapping(LoopTimingConfig, {"fifo": 80}, "loop")
     assert info.value.violations[0][0] == "loop.fifo"
+
+
+def test_sampling_defaults_lock_to_a_10_ms_stream_and_call_late_above_a_tenth_of_t():
+    c = LoopTimingConfig()
+    assert (c.sample_sync, c.sample_stream_period_s, c.sample_margin_s, c.sample_miss_cost_s,
+            c.sample_slew_fraction, c.late_fraction) == ("encoder_stream", 0.01, 0.0001, 0.05, 0.1, 0.1)
