@@ -38,6 +38,14 @@ Notes
 * Buses that loop a node's own frames back (``udp``) are handled: received
   copies of frames this pair sent are recognised, counted as
   ``frames_echo`` and neither logged nor dispatched.
+* :meth:`DrivePair.send_due_requests` (once per cycle) asks a drive with an
+  RTR request for a Get_ message it has not sent for a configured period
+  (Get_Bus_Voltage_Current, which a stock ODrive does not stream, so that
+  the battery is known); a drive that streams it is never asked.
+* Every frame both ways is counted in :attr:`DrivePair.traffic` (frames,
+  data bytes, worst-case bits on the wire: :mod:`link.busload`), and every
+  encoder frame's receive time is kept until
+  :meth:`DrivePair.drain_encoder_arrivals` (the loop's phase lock).
 * Nothing here raises into the loop: bad frames are counted
   (``frames_rejected``, ``frames_unknown``), bus send errors are counted
   (``send_errors``), non-finite setpoints are replaced by zero and counted

@@ -86,6 +86,9 @@ MIN_OBSERVATIONS = 8
 UPDATE_EVERY = 16
 """Cycles between two estimates (one pass over the bins, tens of microseconds)."""
 
+ESTIMATE_SLACK_NS = 300_000
+"""Wall time: an estimate runs only with this much time left before the next wake-up (else a cycle later)."""
+
 HYSTERESIS = 0.005
 """A new target must lower the cost ``J`` by this fraction of M to be taken."""
 
@@ -162,23 +165,29 @@ class PhaseLock:
         self._fresh = 0
         self._cycles = 0
         self._estimated = False
+        self._due = False  # an estimate is due
         self.cycles_locked = 0
         self.locked = False
         self.locked_at_cycle: int | None = None
         self.slewed_ns = 0
         self.largest_step_ns = 0
 
-    def observe(self, now_s: float, arrivals: Sequence[tuple[int, float]]) -> None:
+    def observe(self, now_s: float, arrivals: Sequence[tuple[int, float]], *, may_estimate: bool = True) -> None:
         """Take the encoder frames of a cycle: (wheel, receive time), on the clock of ``now_s``.
 
         ``now_s`` is the time the cycle was handed; a receive time not before
-        it measures nothing (stamped at the poll).
+        it measures nothing (stamped at the poll). An estimate due while
+        ``may_estimate`` is False (the scheduler has no slack for it before
+        the next deadline) waits for the next cycle that may.
         """
         for _, t in arrivals:
             if t < now_s:  # (NaN compares False)
                 self._add((round(t * _NS) - self.origin_ns) % self.modulus_ns)
         self._cycles += 1
         if self._fresh and (not self._estimated or self._cycles % UPDATE_EVERY == 0):
+            self._due = True
+        if self._due and may_estimate:
+            self._due = False
             self._estimate()
 
     def _add(self, phase_ns: int) -> None:

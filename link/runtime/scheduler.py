@@ -51,7 +51,7 @@ from typing import Protocol
 
 from firmware_model.errors import ParameterError
 from link.runtime.os_options import AppliedOptions, OptionReport, apply_loop_options, libc
-from link.runtime.phase_lock import PhaseLock, make_phase_lock
+from link.runtime.phase_lock import ESTIMATE_SLACK_NS, PhaseLock, make_phase_lock
 from link.runtime.timing import TimingLog
 from link.runtime.timing_params import LoopTimingConfig
 
@@ -279,8 +279,9 @@ class FixedRateScheduler:
             done += 1
             if not keep:
                 break
-            if lock is not None:
-                lock.observe(wake / _NS, log.encoder_arrivals)
+            if lock is not None:  # the estimate only where it fits before the next wake-up
+                slack = start + (slot + 1) * period + shift - self._spin_ns - clock()
+                lock.observe(wake / _NS, log.encoder_arrivals, may_estimate=slack > ESTIMATE_SLACK_NS)
                 shift = lock.step()
             slot += 1
             over = end - (start + slot * period + shift)

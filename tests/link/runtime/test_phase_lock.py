@@ -144,3 +144,14 @@ def test_make_phase_lock_says_why_when_off_or_not_applicable():
                                 miss_cost_s=0.05, slew_fraction=0.1)
     # T = 50 ms, P = 10 ms: the modulus is P; the slew bound 10 % of T = 5 ms
     assert why is None and lock is not None and (lock.modulus_ns, lock.slew_max_ns) == (10 * MS, 5 * MS)
+
+
+def test_an_estimate_without_slack_waits_for_the_next_cycle_that_has_some():
+    # 8 arrivals (4 cycles x 2 wheels) make the first estimate due; without slack it is put off.
+    lock = _lock()
+    for k in range(1, 5):
+        lock.observe((k * M + 5 * MS) * NS, [(0, (k * M + 2 * MS) * NS), (1, (k * M + 2 * MS) * NS)],
+                     may_estimate=False)
+    assert lock.target_ns is None
+    lock.observe((5 * M + 5 * MS) * NS, [], may_estimate=True)
+    assert lock.target_ns == 2 * MS + 100_000  # the latest arrival (2 ms) plus the margin
