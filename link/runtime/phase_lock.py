@@ -43,7 +43,7 @@ plant), which measures nothing and is left out. They go into a histogram of
 :data:`BINS` phase bins that forgets with a time constant of :data:`MEMORY`
 arrivals. Every :data:`UPDATE_EVERY` cycles the lock evaluates ``J`` at
 every bin edge; the target moves only when that lowers ``J`` by more than
-:data:`HYSTERESIS` of M (jitter does not make the grid wander). The cycles
+:data:`HYSTERESIS` of M and 20 us (jitter does not make the grid wander). The cycles
 then start ``margin`` after the latest arrival seen in the bin before the
 chosen edge (in simulated time: exactly at the arrival). Each cycle
 the grid moves toward the target along the shorter arc by at most
@@ -90,7 +90,10 @@ ESTIMATE_SLACK_NS = 300_000
 """Wall time: an estimate runs only with this much time left before the next wake-up (else a cycle later)."""
 
 HYSTERESIS = 0.005
-"""A new target must lower the cost ``J`` by this fraction of M to be taken."""
+"""A new target must lower the cost ``J`` by this fraction of M, and at least :data:`HYSTERESIS_MIN_NS`, to be taken."""
+
+HYSTERESIS_MIN_NS = 20_000
+"""The floor of the hysteresis (at M = 1 ms a 0.5 % one would let the grid hop by microseconds)."""
 
 QUIET_BINS = BINS // 8
 """The arrivals are read from the end of their quietest stretch of this many bins (an eighth of M)."""
@@ -254,7 +257,7 @@ class PhaseLock:
         best = min(range(BINS), key=costs.__getitem__)  # the first of equal minima
         if self._edge is not None:
             current = (self._edge - cut) % BINS
-            if costs[current] <= costs[best] + HYSTERESIS * m:
+            if costs[current] <= costs[best] + max(HYSTERESIS * m, HYSTERESIS_MIN_NS):
                 best = current  # not worth moving
         self.mean_age_ns = ages[best]
         self._edge = (cut + best) % BINS
@@ -265,12 +268,17 @@ class PhaseLock:
         self.target_ns = (phase + self.margin_ns) % m
         self.reason = "locked to the encoder stream"
 
-    def step(self) -> int:
-        """Move the grid toward the target (bounded); the shift for the next deadline, in ns."""
+    def step(self, *, earlier_max_ns: int | None = None) -> int:
+        """Move the grid toward the target (bounded); the shift for the next deadline, in ns.
+
+        ``earlier_max_ns``: the most the next deadline may come earlier (the
+        scheduler's time left before it; a move earlier than that waits).
+        """
         locked = False
         if self.target_ns is not None:
             error = wrap_ns(self.target_ns - self.shift_ns, self.modulus_ns)
-            move = max(-self.slew_max_ns, min(self.slew_max_ns, error))
+            earliest = -self.slew_max_ns if earlier_max_ns is None else -min(self.slew_max_ns, max(0, earlier_max_ns))
+            move = max(earliest, min(self.slew_max_ns, error))
             if move:
                 self.shift_ns += move
                 self.slewed_ns += abs(move)

@@ -279,10 +279,11 @@ class FixedRateScheduler:
             done += 1
             if not keep:
                 break
-            if lock is not None:  # the estimate only where it fits before the next wake-up
+            if lock is not None:  # the estimate only where it fits, and no deadline moved into the past
                 slack = start + (slot + 1) * period + shift - self._spin_ns - clock()
                 lock.observe(wake / _NS, log.encoder_arrivals, may_estimate=slack > ESTIMATE_SLACK_NS)
-                shift = lock.step()
+                slack = start + (slot + 1) * period + shift - self._spin_ns - clock()
+                shift = lock.step(earlier_max_ns=slack - ESTIMATE_SLACK_NS)
             slot += 1
             over = end - (start + slot * period + shift)
             if over > 0:  # the next slot is already past: skip to the next one ahead

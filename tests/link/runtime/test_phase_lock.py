@@ -155,3 +155,14 @@ def test_an_estimate_without_slack_waits_for_the_next_cycle_that_has_some():
     assert lock.target_ns is None
     lock.observe((5 * M + 5 * MS) * NS, [], may_estimate=True)
     assert lock.target_ns == 2 * MS + 100_000  # the latest arrival (2 ms) plus the margin
+
+
+def test_a_move_earlier_waits_when_the_next_deadline_has_no_room_for_it():
+    # Target 0.4 ms before the grid's phase (arrivals at 9.5 ms, margin 0.1 ms): with only 0.15 ms
+    # of room before the next deadline the grid comes 0.15 ms earlier, then the rest next cycle.
+    lock = _lock()
+    for k in range(1, 5):
+        lock.observe((k * M + 5 * MS) * NS, [(0, (k * M - 500_000) * NS), (1, (k * M - 500_000) * NS)])
+    assert lock.step(earlier_max_ns=150_000) == -150_000
+    assert lock.step(earlier_max_ns=0) == -150_000 and not lock.locked
+    assert lock.step() == -400_000 and lock.locked
