@@ -67,6 +67,10 @@ BENCH_BASE: tuple[str, ...] = ("failsafe.max_consecutive_overruns=none",)
 """Every run: overruns are what the bench counts, so they must not end a run (by failing the
 arming, for instance); every other failsafe stays as configured."""
 
+QUICK_BASE: tuple[str, ...] = ("failsafe.heartbeat_timeout_s=2.0", "failsafe.encoder_timeout_s=2.0")
+"""Quick runs (the test suite's, on a machine shared with other work): a stall of the emulator process
+of half a second must not fail the arming of a 0.3 s run; full runs keep the configured staleness limits."""
+
 MODES: dict[str, tuple[str, ...]] = {
     "grid": ("loop.sample_sync=none",),
     "lock": ("loop.sample_sync=encoder_stream",),
@@ -455,7 +459,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"difftrack bench timing: need --cycles >= 10, --runs >= 1, a period and modes among {list(MODES)}",
               file=sys.stderr)
         return 2
-    overrides = [*BENCH_BASE, *(() if quick else BENCH_LOOP), *args.overrides]
+    overrides = [*BENCH_BASE, *(QUICK_BASE if quick else BENCH_LOOP), *args.overrides]
     try:
         configs = {(p, m): loop_config([*MODES[m], *overrides], p, cycles) for p in periods for m in modes}
     except ParameterError as exc:

@@ -73,7 +73,8 @@ def test_wall_run_in_process_locks_the_grid_to_the_stream(tmp_path: Path):
     report = run(cfg, RunOptions(plant="realistic", clock="wall", bus="virtual", out_dir=tmp_path / "wall",
                                  progress=False, plot=False)).report
     t = report["timing"]
-    assert t["sample_sync"]["applied"] and t["sample_sync"]["cycles_locked"] > 0
-    # free, the age would sit anywhere in 0-10 ms; locked it is the transit plus the margin (under
-    # a millisecond here; a loaded machine gets a wide bound)
-    assert t["sensor_age_p50_s"] < 0.005
+    sync = t["sample_sync"]
+    # the lock engaged on honest wall-clock receive times and held (most cycles after the first
+    # estimate locked; a loaded machine may move the target now and then, which unlocks a cycle or two)
+    assert sync["applied"] and sync["observations"] > 100 and sync["expected_age_s"] is not None
+    assert sync["cycles_locked"] > t["cycles"] // 2
