@@ -75,7 +75,7 @@ MODES: dict[str, tuple[str, ...]] = {
     "grid": ("loop.sample_sync=none",),
     "lock": ("loop.sample_sync=encoder_stream",),
 }
-"""The samplings run side by side: the free grid (the loop before the phase lock) and the lock."""
+"""The samplings run side by side: the free grid (``sample_sync = "none"``) and the phase lock."""
 
 PERIOD_OVERRIDES: dict[float, tuple[str, ...]] = {
     0.001: ("emulator.encoder_period_s=0.001", "loop.sample_stream_period_s=0.001"),
