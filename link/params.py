@@ -76,6 +76,18 @@ class DrivesConfig:
         A ``flat_endpoints.json`` from ODrive for the drives' firmware and
         hardware, for SDO (0.6); ``""``: the tables shipped in
         ``link/endpoints/``.
+    bitrate
+        The CAN bus bit rate (bit/s), for the run's bus load
+        (``timing.bus_load``); classic CAN, 10 kbit/s to 1 Mbit/s.
+    bus_load_warn_fraction
+        The run warns when the bus load it generated exceeds this fraction
+        of ``bitrate`` (worst-case bit stuffing; leave room for
+        arbitration, retransmissions and error frames).
+    bus_voltage_request_period_s
+        Ask a drive for Get_Bus_Voltage_Current (an RTR request) when none
+        arrived for this long, at most once per period: the battery is then
+        known although a stock ODrive does not stream it (and a drive that
+        streams it is never asked). ``None``: never ask.
     """
 
     profile: str = "odrive-0.6"
@@ -94,6 +106,9 @@ class DrivesConfig:
     preflight_min_bus_voltage_v: float = 12.0
     preflight_max_bus_voltage_v: float = 56.0
     endpoints_path: str = ""
+    bitrate: int = 1_000_000
+    bus_load_warn_fraction: float = 0.7
+    bus_voltage_request_period_s: float | None = 1.0
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -131,6 +146,14 @@ class DrivesConfig:
               or self.preflight_max_bus_voltage_v > self.preflight_min_bus_voltage_v,
               "must be above preflight_min_bus_voltage_v")
         check(v, "endpoints_path", isinstance(self.endpoints_path, str), "must be a path (a string)")
+        b = self.bitrate
+        check(v, "bitrate", isinstance(b, int) and not isinstance(b, bool) and 10_000 <= b <= 1_000_000,
+              f"must be an integer in 10000..1000000 bit/s (classic CAN), got {b!r}")
+        w = self.bus_load_warn_fraction
+        check(v, "bus_load_warn_fraction", finite_positive(w) and w <= 1.0, f"must be in (0, 1], got {w!r}")
+        check(v, "bus_voltage_request_period_s",
+              self.bus_voltage_request_period_s is None or finite_positive(self.bus_voltage_request_period_s),
+              "must be > 0 or absent (never ask)")
         raise_if(v)
 
     @property

@@ -136,6 +136,8 @@ class EmulatorNode(NodeFrames):
         self._next_cyclic: list[list[int | None]] = [[0 if p is not None else None for p in row]
                                                      for row in self._periods]
         self._cyclic_senders = (self._send_heartbeat, self._send_encoder, self._send_bus_voltage, self._send_error)
+        if self._next_cyclic[1][0] is not None:  # the encoder stream's phase
+            self._next_cyclic[1] = [self._tick_of(emulator_cfg.encoder_phase_s)] * 2
         self._frozen: list[tuple[float, float] | None] = [None, None]
         self._last_cmd_tick: list[int | None] = [None, None]
         self._fault_events = self._schedule_faults(self.faults)

@@ -68,7 +68,8 @@ class BusDrives:
         Where every frame sent and received is written (``can.log``).
     lockstep
         True in simulated time: every frame is stamped with the poll's time
-        (deterministic); False: with its python-can receive time.
+        (deterministic), unless ``sim_clock`` is given; False: with its
+        python-can receive time.
     wrap_bus
         The bench's wrapper of the opened bus (fault injection, a witness);
         ``None`` on a robot.
@@ -81,6 +82,10 @@ class BusDrives:
         emulated drives it configures itself).
     notify
         Called with each pre-flight check's line (the controller prints them).
+    sim_clock
+        Simulated time only: the clock the frames' timestamps are on (the
+        bench's emulator stamps them with its simulated time), for honest
+        receive times in lockstep (still deterministic).
 
     Raises
     ------
@@ -92,7 +97,8 @@ class BusDrives:
 
     def __init__(self, bus_spec: str, drives: DrivesConfig, robot: RobotConfig, log_path: Path, *,
                  lockstep: bool = False, wrap_bus: BusWrapper | None = None, bitrate: int | None = None,
-                 preflight_period_s: float | None = None, notify: Callable[[str], None] | None = None) -> None:
+                 preflight_period_s: float | None = None, notify: Callable[[str], None] | None = None,
+                 sim_clock: Callable[[], float] | None = None) -> None:
         interface = parse_spec(bus_spec)[0]
         self._drives_cfg = drives
         self._preflight_period_s = preflight_period_s
@@ -110,7 +116,7 @@ class BusDrives:
             raise
         self.bus = bus
         self.drives = DrivePair(bus, drives, robot, logger=self.logger,
-                                rx_clock=None if lockstep else rx_clock_for(bus_spec),
+                                rx_clock=sim_clock if lockstep else rx_clock_for(bus_spec),
                                 bus_echoes=interface == "udp_multicast")
         self._closed = False
 
@@ -137,9 +143,14 @@ class BusDrives:
         return True
 
     def sense(self, now_s: float) -> Feedback:
-        """Drain the bus (bounded, never blocking); the newest feedback of both drives."""
+        """Drain the bus (bounded, never blocking), ask for what is due; the newest feedback of both drives."""
         self.drives.poll(now_s)
+        self.drives.send_due_requests(now_s)
         return self.drives.snapshot()
+
+    def encoder_arrivals(self) -> list[tuple[int, float]]:
+        """(wheel, receive time) of every encoder frame since the last call (the loop's phase lock)."""
+        return self.drives.drain_encoder_arrivals()
 
     def act(self, now_s: float, action: DriveAction, wheel_cmd: tuple[float, float] | None) -> None:
         """Send what the supervisor decided: arming, setpoints, disarm, e-stop."""
@@ -158,7 +169,8 @@ class BusDrives:
     def report(self) -> dict[str, object]:
         """The ``can`` counters (the drive client's and the log's)."""
         out: dict[str, object] = {"can": {**self.drives.counters(), "log_records": self.logger.records_written,
-                                          "log_write_errors": self.logger.write_errors}}
+                                          "log_write_errors": self.logger.write_errors,
+                                          **self.drives.traffic.counters()}}
         if self.preflight is not None:
             out["preflight"] = self.preflight.as_dict()
         return out
