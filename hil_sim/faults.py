@@ -322,7 +322,11 @@ class FaultyBus(can.BusABC):
         if d is self._rx and self._ghost_active(now):
             for m in frames:
                 if not (m.is_extended_id or m.is_remote_frame) and (m.arbitration_id & 0x1F) in _GHOSTED_CMDS:
-                    heapq.heappush(d.heap, (now + cfg.ghost_drive_delay_s, next(self._seq), copy_message(m)))
+                    # A second drive sends its own frame, at its own time (a delayed copy of a
+                    # frame keeps its send time; the ghost's is stamped when the ghost sends it).
+                    ghost = copy_message(m)
+                    ghost.timestamp = m.timestamp + cfg.ghost_drive_delay_s  # on the frame's own time base
+                    heapq.heappush(d.heap, (now + cfg.ghost_drive_delay_s, next(self._seq), ghost))
                     c.ghost_frames += 1
         return frames
 
