@@ -95,11 +95,19 @@ def _report(timing: dict[str, Any]) -> RunReport:
     return cast(RunReport, {
         "scenario": "figure8", "controller": "paper", "controller_improvements": [], "period_s": T,
         "steps": 10, "plant": "realistic", "clock": "wall", "bus": "udp", "seed": 1, "completed": True,
-        "tracking": None, "estimated_tracking": None,
+        "status": {"outcome": "completed", "reason": "the reference's end was reached", "exit_code": 0,
+                   "progress": 1.0, "tracked_steps": 10, "reference_steps": 10},
+        "reference": {"label": "figure8", "steps": 10, "mission": False},
+        "tracking": None,
+        "estimated_tracking": {"rms_position_error_m": 0.0, "max_position_error_m": 0.0,
+                               "final_position_error_m": 0.0, "rms_cross_track_error_m": 0.0,
+                               "max_cross_track_error_m": 0.0, "final_cross_track_error_m": 0.0,
+                               "rms_heading_error_rad": 0.0, "settling_time_s": 0.0},
         "commutation": {"switches": 0, "steps_full": 0, "steps_complementary": 0, "fallbacks": 0},
         "limits": {"saturated_steps": 0, "peak_wheel_speed_radps": 0.0, "peak_demanded_wheel_speed_radps": 0.0,
                    "max_wheel_speed_radps": 12.0},
-        "auto_start_s": 0.0, "events": [], "trace_rows": 10, "timing": timing, "config": {}, "outputs": []})
+        "auto_start_s": 0.0, "events": [], "trace_rows": 10, "trace_write_errors": 0, "timing": timing,
+        "config": {}, "outputs": []})
 
 
 def _row(text: str, name: str) -> str:
