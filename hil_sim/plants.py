@@ -11,7 +11,11 @@ really is), handed to the same :class:`~link.runtime.runner.Runner` that
   (:class:`~link.runtime.bus_drives.BusDrives`) on a python-can bus, and the
   emulated drives and robot (:mod:`hil_sim.emulator`) on the same bus: in
   lockstep (the emulator advanced to each cycle's time before the loop reads
-  the bus) or in wall time (the emulator in a thread on the monotonic clock).
+  the bus; the in-process bus is then the bench's
+  :class:`~hil_sim.emulator.lockstep_bus.LockstepBus`, python-can's
+  ``virtual`` without its per-frame deep copy, queue locks and wall-clock
+  stamps) or in wall time (the emulator in a thread on the monotonic clock,
+  on python-can's ``virtual``).
 - :class:`ProcessEmulatedPlant`: the same drive port here, the emulator in
   another process (``difftrack emulator``) on a bus that crosses processes;
   the truth it records is read after the run.
@@ -42,9 +46,10 @@ from firmware_model.plant import exact_step
 from firmware_model.reference import Pose
 from firmware_model.supervisor import DriveAction
 from hil_sim.config import RunConfig, dump_toml
+from hil_sim.emulator.lockstep_bus import LockstepBus
 from hil_sim.emulator.node import EmulatorNode
 from hil_sim.faults import FaultyBus
-from link.bus import open_bus
+from link.bus import open_bus, parse_spec
 from link.drives import DrivePair
 from link.runtime.bus_drives import BusDrives, BusWrapper, wait_for_heartbeats
 from link.runtime.ports import Feedback, TruthSample
@@ -164,7 +169,11 @@ class EmulatedPlant:
         The run configuration (robot, drives, emulator, faults sections).
     bus_spec
         A :func:`link.bus.open_bus` spec; two handles are opened on it, one
-        for the firmware and one for the emulator (in-process buses only).
+        for the firmware and one for the emulator (in-process buses only). In
+        lockstep a ``virtual`` spec's channel is opened as a
+        :class:`~hil_sim.emulator.lockstep_bus.LockstepBus` (the same
+        delivery, a fraction of the cost per frame: ``difftrack bench
+        speed`` measures both).
     start_pose
         The robot's true start pose.
     out_dir
@@ -187,10 +196,16 @@ class EmulatedPlant:
                  wrap_emu_bus: BusWrapper | None = None) -> None:
         self.lockstep = lockstep
         self._faults = FaultInjection(config, clock, wrap_ctl_bus)
+        interface, channel, _ = parse_spec(bus_spec)
+        in_process = lockstep and interface == "virtual" and channel is not None
+
+        def open_own() -> can.BusABC:
+            return LockstepBus(channel) if in_process and channel is not None else open_bus(bus_spec)
+
         self.port = BusDrives(bus_spec, config.drives, config.robot, Path(out_dir) / "can.log",
-                              lockstep=lockstep, wrap_bus=self._faults)
+                              lockstep=lockstep, wrap_bus=self._faults, bus=open_own() if in_process else None)
         try:
-            emu_bus = open_bus(bus_spec)
+            emu_bus = open_own()
             self._emu_bus = wrap_emu_bus(emu_bus) if wrap_emu_bus is not None else emu_bus
             self.emulator = EmulatorNode(self._emu_bus, config.emulator, config.drives, config.robot,
                                          config.seed, fault_cfg=config.faults, initial_pose=start_pose)

@@ -45,21 +45,28 @@ class CanLogger:
     channel
         Channel written with every record; ``None`` lets the writer choose
         (``vcan0`` for ``.log``, 1 for ``.asc``).
+    write_through
+        True (wall time, a robot): each record is pushed to the operating
+        system as it is written, so a process that is killed loses none of
+        the records counted. False (lockstep simulated time): records reach
+        the file in batches (the writer's file buffer, :meth:`flush`,
+        :meth:`close`); a process killed mid-run loses at most the newest
+        batch, which a re-run of the same seed reproduces bit for bit.
 
     Attributes
     ----------
     records_written
         Frames handed to the writer without error; each :meth:`write` call
         adds at most one, so the count is exact (no duplicate, no drop).
-        Each record is pushed to the operating system as it is written, so a
-        process that is killed loses none of the records counted here.
     write_errors
         :meth:`write` calls whose writer raised (the frame is not in the file).
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, channel: str | int | None = None) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, channel: str | int | None = None,
+                 write_through: bool = True) -> None:
         self.path = os.fspath(path)
         self.channel = channel
+        self.write_through = write_through
         try:
             self._writer: MessageWriter = can.Logger(self.path)
         except ValueError as exc:
@@ -94,9 +101,10 @@ class CanLogger:
                 raise LinkError(f"CAN log {self.path!r} is closed")
             try:
                 self._writer.on_message_received(record)
-                # Write through to the OS at once: a process killed at any moment (SIGKILL,
-                # a crash, power cut aside) keeps every record written before it died.
-                self._flush_file()
+                if self.write_through:
+                    # Write through to the OS at once: a process killed at any moment (SIGKILL,
+                    # a crash, power cut aside) keeps every record written before it died.
+                    self._flush_file()
             except (OSError, ValueError, TypeError):
                 self.write_errors += 1
                 return False

@@ -7,7 +7,8 @@
 :class:`~link.drives.DrivePair`. The bench builds its emulated plants on
 the same class; it may hand in ``wrap_bus`` to put its own
 ``can.BusABC`` wrappers (fault injection, a witness) between the bus and the
-drive client. A robot never does.
+drive client, and, in lockstep, a bus it opened itself (``bus``). A robot
+never does.
 """
 
 from __future__ import annotations
@@ -68,7 +69,10 @@ class BusDrives:
         Where every frame sent and received is written (``can.log``).
     lockstep
         True in simulated time: every frame is stamped with the poll's time
-        (deterministic); False: with its python-can receive time.
+        (deterministic), and ``can.log`` is written in batches (a crash loses
+        at most the newest batch, which a re-run reproduces bit for bit);
+        False: frames stamped with their python-can receive time, and every
+        record written through to the operating system at once.
     wrap_bus
         The bench's wrapper of the opened bus (fault injection, a witness);
         ``None`` on a robot.
@@ -81,6 +85,11 @@ class BusDrives:
         emulated drives it configures itself).
     notify
         Called with each pre-flight check's line (the controller prints them).
+    bus
+        A bus already opened for ``bus_spec``'s medium, used (and shut down)
+        instead of opening one: the bench's lockstep bus
+        (:class:`hil_sim.emulator.lockstep_bus.LockstepBus`); ``None`` on a
+        robot.
 
     Raises
     ------
@@ -92,19 +101,20 @@ class BusDrives:
 
     def __init__(self, bus_spec: str, drives: DrivesConfig, robot: RobotConfig, log_path: Path, *,
                  lockstep: bool = False, wrap_bus: BusWrapper | None = None, bitrate: int | None = None,
-                 preflight_period_s: float | None = None, notify: Callable[[str], None] | None = None) -> None:
+                 preflight_period_s: float | None = None, notify: Callable[[str], None] | None = None,
+                 bus: can.BusABC | None = None) -> None:
         interface = parse_spec(bus_spec)[0]
         self._drives_cfg = drives
         self._preflight_period_s = preflight_period_s
         self._notify = notify
         #: The pre-flight's result once it ran (in :meth:`wait_ready`).
         self.preflight: PreflightResult | None = None
-        self.raw_bus = open_bus(bus_spec, bitrate=bitrate)
+        self.raw_bus = open_bus(bus_spec, bitrate=bitrate) if bus is None else bus
         bus = self.raw_bus
         try:
             if wrap_bus is not None:
                 bus = wrap_bus(self.raw_bus)
-            self.logger = CanLogger(log_path)
+            self.logger = CanLogger(log_path, write_through=not lockstep)
         except BaseException:
             bus.shutdown()
             raise

@@ -263,7 +263,8 @@ class Runner:
                                    f"{self.options.ready_timeout_s:g} s (is the emulator or the robot on "
                                    "that bus?)")
             log.info("both drives heard after %.2f s", time.monotonic() - t0)
-        self._trace = TraceWriter(out_dir / "trace.csv")
+        # Wall time: every row written through (a kill keeps it); lockstep: in batches.
+        self._trace = TraceWriter(out_dir / "trace.csv", write_through=self._wall)
 
     def _loop_and_stop(self) -> tuple[TimingLog, float]:
         """The loop; then, whatever happened, the drives stopped and left idle, the outputs closed."""

@@ -3,8 +3,10 @@
 A row is a :class:`TraceRow`, built by column name; :data:`TRACE_COLUMNS`
 is its field order, the CSV header. Floats are written with ``repr``
 (shortest round-tripping form), so the trace can be re-checked offline bit
-for bit; rows are streamed as they come (line-buffered) so a crash loses
-nothing already stepped.
+for bit. Rows are streamed as they come: in wall time line-buffered, so a
+crash loses nothing already stepped; in lockstep simulated time in batches
+(``write_through=False``: a crash loses at most the newest batch, which a
+re-run of the same seed reproduces bit for bit).
 """
 
 from __future__ import annotations
@@ -79,20 +81,40 @@ def _cell(value: object) -> str:
     return str(value)
 
 
-class TraceWriter:
-    """Stream :class:`TraceRow` records to a CSV file."""
+#: Columns written other than by ``repr`` (which :func:`_cell` gives numbers): text as it is,
+#: booleans as 1/0.
+_KINDS = {f.name: f.type for f in dataclasses.fields(TraceRow)}
+_SPECIAL_AT = tuple(i for i, name in enumerate(TRACE_COLUMNS) if _KINDS[name] in (str, "str", bool, "bool"))
 
-    def __init__(self, path: Path) -> None:
+
+class TraceWriter:
+    """Stream :class:`TraceRow` records to a CSV file.
+
+    Parameters
+    ----------
+    path
+        The CSV file (created, truncated).
+    write_through
+        True: line-buffered, each row reaches the operating system as it is
+        written (wall time: a process killed mid-run keeps every cycle it
+        stepped). False: block-buffered, rows reach the file in batches and
+        at :meth:`close` (lockstep: a re-run reproduces what a crash loses).
+    """
+
+    def __init__(self, path: Path, *, write_through: bool = True) -> None:
         self.path = Path(path)
-        # Line-buffered: each row reaches the OS as it is written, so a process that is
-        # killed mid-run keeps every cycle it stepped.
-        self._file: TextIO = open(self.path, "w", encoding="utf-8", newline="", buffering=1)  # noqa: SIM115
+        self._file: TextIO = open(self.path, "w", encoding="utf-8", newline="",  # noqa: SIM115
+                                  buffering=1 if write_through else -1)
         self._file.write(",".join(TRACE_COLUMNS) + "\n")
         self.rows = 0
 
     def write(self, row: TraceRow) -> None:
-        """Append one row."""
-        self._file.write(",".join(map(_cell, _values(row))) + "\n")
+        """Append one row (the cells of :func:`_cell`: ``repr`` for floats, 1/0 for booleans)."""
+        values = _values(row)
+        cells = list(map(repr, values))  # the number columns: repr, as _cell writes a number
+        for i in _SPECIAL_AT:
+            cells[i] = _cell(values[i])
+        self._file.write(",".join(cells) + "\n")
         self.rows += 1
 
     def close(self) -> None:
@@ -136,7 +158,7 @@ def fill_trace(path: Path, fill: Callable[[TraceRow], TraceRow]) -> int:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     n = 0
-    with open(path, encoding="utf-8", newline="") as src, TraceWriter(tmp) as dst:
+    with open(path, encoding="utf-8", newline="") as src, TraceWriter(tmp, write_through=False) as dst:
         header = src.readline().rstrip("\n").split(",")
         if tuple(header) != TRACE_COLUMNS:
             raise ValueError(f"{path}: not a trace of this version (columns {header[:3]} ...)")

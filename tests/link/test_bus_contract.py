@@ -1,6 +1,8 @@
 """Send/receive contract, the same suite on every bus the project supports here.
 
 ``virtual``: the peer is a thread in this process on the same channel.
+``lockstep``: the bench's in-process bus for lockstep runs
+(:class:`hil_sim.emulator.lockstep_bus.LockstepBus`), the peer a thread too.
 ``udp``: the peer is a separate process (``link_peer.py``) on the same port,
 so frames really cross a process boundary through the kernel.
 The peer answers each frame with id ``| 0x400``, same RTR flag and DLC, data
@@ -22,6 +24,7 @@ import can
 import link_peer
 import pytest
 
+from hil_sim.emulator.lockstep_bus import LockstepBus
 from link.bus import open_bus
 
 PEER = Path(__file__).resolve().parent / "link_peer.py"
@@ -60,11 +63,16 @@ def _stop_process_peer(proc: subprocess.Popen[str], bus: can.BusABC) -> None:
     assert proc.returncode == 0
 
 
-@pytest.fixture(params=["virtual", "udp"])
+@pytest.fixture(params=["virtual", "lockstep", "udp"])
 def peer(request: pytest.FixtureRequest, free_udp_port: int) -> Iterator[Peer]:
-    if request.param == "virtual":
-        spec = f"virtual:{uuid.uuid4().hex}"
-        with open_bus(spec) as mine, open_bus(spec) as theirs:
+    if request.param in ("virtual", "lockstep"):
+        channel = uuid.uuid4().hex
+        spec = f"virtual:{channel}"
+
+        def handle() -> can.BusABC:
+            return open_bus(spec) if request.param == "virtual" else LockstepBus(channel)
+
+        with handle() as mine, handle() as theirs:
             stop = threading.Event()
             thread = threading.Thread(target=link_peer.serve_echo, args=(theirs, stop),
                                       name="echo-peer")
