@@ -290,6 +290,9 @@ _SHORT_MIN_DLC: Final = 4
 
 _EMPTY: Final[Mapping[str, int | float]] = MappingProxyType({})
 
+#: Frames decoded through cantools kept for reuse (see :meth:`Codec.decode`).
+_DECODED_KEPT = 1024
+
 _F32X2 = struct.Struct("<ff")
 _U32X2 = struct.Struct("<II")
 _U32_PAD = struct.Struct("<I4x")
@@ -440,6 +443,7 @@ class Codec:
         self.host_commands: frozenset[Cmd] = frozenset(
             e.cmd for e in self._by_id.values() if e.host_to_drive)
         self._clear_errors_dlc = self._by_id[CMD_IDS[Cmd.CLEAR_ERRORS]].dlc
+        self._decoded: dict[tuple[int, bytes], Decoded] = {}
 
     # ------------------------------------------------------------------ lookup
     def _entry(self, node_id: int, cmd: Cmd | str) -> _Entry:
@@ -497,6 +501,17 @@ class Codec:
                 return self._decode_data(entry, data.ljust(entry.dlc, b"\0"))
             raise DecodeError(f"{entry.cmd} (id {msg.arbitration_id:#05x}): DLC {len(data)}, "
                               f"expected {entry.dlc}")
+        if entry.fast is None and entry.names:
+            # Bit fields (the heartbeat) go through cantools, ~10x the cost of a struct layout;
+            # a drive repeats the same few payloads, and a Decoded is immutable: decode each once.
+            key = (msg.arbitration_id, data)
+            hit = self._decoded.get(key)
+            if hit is None:
+                hit = self._decode_data(entry, data)
+                if len(self._decoded) >= _DECODED_KEPT:
+                    self._decoded.clear()
+                self._decoded[key] = hit
+            return hit
         return self._decode_data(entry, data)
 
     @staticmethod
@@ -574,7 +589,7 @@ class Codec:
 
     def _f32_pair(self, node_id: int, cmd_id: int, name: str, a: float, b: float) -> can.Message:
         """A frame of two little-endian float32 (the hot-path encoders, struct-packed)."""
-        if not _finite(a, b):
+        if not (math.isfinite(a) and math.isfinite(b)):
             raise EncodeError(f"{name} values must be finite, got {a!r}, {b!r}")
         try:
             data = _F32X2.pack(a, b)

@@ -524,9 +524,9 @@ class DrivePair:
                 client.foreign_command(now_s if t is None else t)
             return
         if client is not None:
-            t = self._rx_time(msg, now_s, wall_s)
-            if t is not None:
-                client.handle(decoded, t, bytes(msg.data))
+            t = now_s if wall_s is None else self._rx_time(msg, now_s, wall_s)
+            if t is not None:  # the payload is compared for heartbeats only (a frame delivered twice)
+                client.handle(decoded, t, bytes(msg.data) if decoded.cmd is Cmd.HEARTBEAT else b"")
 
     def _client_for(self, decoded: Decoded, *, create: bool) -> DriveClient | None:
         """The client of the node ``decoded`` concerns: ours only here (a bus monitor

@@ -66,3 +66,28 @@ def test_codec_fast_layout_decodes_exactly_as_cantools() -> None:
                 data = bytes(rng.randrange(256) for _ in range(entry.dlc))
                 msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
                 assert decode(fast, msg) == decode(slow, msg)
+
+
+def test_codec_reuses_a_bit_field_decode_only_for_the_same_frame_and_never_a_refusal() -> None:
+    # The heartbeat's bit fields go through cantools; the codec keeps each payload's Decoded
+    # (immutable), so the same frame decodes to the same values, another frame to its own, and a
+    # malformed one is refused every time.
+    import can
+    import pytest
+
+    from link.cansimple import Codec
+    from link.errors import DecodeError
+
+    codec = Codec("odrive-0.6")
+    closed = codec.heartbeat(3, 0, 8, procedure_result=0, trajectory_done=True)
+    idle = codec.heartbeat(3, 0x20, 1, procedure_result=0, trajectory_done=True)
+    first, again, other = codec.decode(closed), codec.decode(closed), codec.decode(idle)
+    assert first is not None and again is not None and other is not None
+    assert first == again and dict(first.values) == {"axis_error": 0, "axis_state": 8, "procedure_result": 0,
+                                                    "trajectory_done_flag": 1}
+    assert dict(other.values)["axis_state"] == 1 and dict(other.values)["axis_error"] == 0x20
+    bad = can.Message(arbitration_id=closed.arbitration_id, data=bytes([0, 0, 0, 0, 99, 0, 1, 0]),
+                      is_extended_id=False)  # axis state 99: not an AxisState
+    for _ in range(2):
+        with pytest.raises(DecodeError):
+            codec.decode(bad)
