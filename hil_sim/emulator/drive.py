@@ -2,8 +2,10 @@
 
 The axis lives in the drive's own units (turns and turns/s of the motor
 shaft, as on the wire) and in integer sub-step *ticks*: every event method
-takes the tick it happens at, and :meth:`DriveAxis.step` advances the wheel
-by one sub-step. It knows nothing of CAN frames (see
+takes the tick it happens at, and :meth:`DriveAxis.advance` moves the wheel
+over the ticks to the next event, in closed form
+(:mod:`hil_sim.emulator.wheel_motion`; ``[emulator] integration =
+"substeps"`` steps it instead). It knows nothing of CAN frames (see
 :mod:`hil_sim.emulator.node`) nor of the robot (see
 :mod:`hil_sim.emulator.robot`), and never reads a clock.
 
@@ -20,7 +22,9 @@ import math
 import random
 from dataclasses import dataclass
 
+from hil_sim.emulator import wheel_motion
 from hil_sim.emulator.params import EmulatorConfig
+from hil_sim.emulator.wheel_motion import Phase, Ramp, Segment
 
 PROFILE_06 = "odrive-0.6"
 PROFILE_056 = "odrive-0.5.6"
@@ -106,8 +110,8 @@ class DriveAxis:
     motor_error, encoder_error, controller_error
         0.5.6 only (Get_Motor_Error, Get_Encoder_Error, Get_Controller_Error).
     pos_turns, vel_turns_per_s, accel_turns_per_s2
-        True motor shaft position, velocity and acceleration of the newest
-        sub-step.
+        True motor shaft position, velocity and acceleration at the newest
+        instant simulated (stepped: the acceleration over the newest sub-step).
     pos_offset_turns
         ``pos_turns`` minus the reported position estimate (moved by
         Set_Absolute_Position and by a reboot, which restarts the estimate
@@ -125,7 +129,7 @@ class DriveAxis:
     """
 
     __slots__ = (
-        "cfg", "profile", "errors", "rng", "state", "axis_error", "disarm_reason", "procedure_result",
+        "cfg", "profile", "errors", "rng", "axis_error", "disarm_reason", "procedure_result",
         "motor_error", "encoder_error", "controller_error", "control_mode", "input_mode",
         "input_vel_turns_per_s", "input_torque_nm", "vel_setpoint_turns_per_s", "vel_limit_turns_per_s",
         "current_limit_a", "pos_turns", "vel_turns_per_s", "accel_turns_per_s2", "calibrated",
@@ -136,6 +140,8 @@ class DriveAxis:
         "pos_offset_turns", "input_pos_turns", "input_vel_ff_turns_per_s", "pos_gain", "vel_gain",
         "vel_integrator_gain", "traj_vel_limit_turns_per_s", "traj_accel_limit_turns_per_s2",
         "traj_decel_limit_turns_per_s2", "traj_inertia", "_pos_mode", "watchdog_timeout_s",
+        "_exact", "_ramp_rate", "_state", "_dirty", "_clock", "_plan", "_phase_i", "_plan_start_s", "_ramp",
+        "_motion", "_motion_phase", "_lag_band",
     )
 
     def __init__(self, cfg: EmulatorConfig, profile: str, rng: random.Random, *,
@@ -155,6 +161,19 @@ class DriveAxis:
         self._decel_step = math.inf if cfg.idle_decel_turns_per_s2 is None else cfg.idle_decel_turns_per_s2 * h
         ramp = cfg.vel_ramp_rate_turns_per_s2 if vel_ramp_rate_turns_per_s2 is None else vel_ramp_rate_turns_per_s2
         self._ramp_step = ramp * h
+        self._ramp_rate = ramp
+        self._exact = cfg.integration == "exact"
+        self._dirty = True  # the plan must be (re)laid out before the wheel moves on
+        # |setpoint - velocity| within which the lag is not acceleration-limited (A tau).
+        self._lag_band = (math.inf if cfg.accel_limit_turns_per_s2 is None
+                          else cfg.accel_limit_turns_per_s2 * (cfg.vel_lag_tau_s or 0.0))
+        self._clock = 0  # sub-steps advanced (the drive's clock, for its plan and motion record)
+        self._plan: list[Phase] = []
+        self._phase_i = 0
+        self._plan_start_s = 0.0
+        self._ramp: Ramp | None = None
+        self._motion: list[tuple[float, float, Phase]] = []
+        self._motion_phase: Phase | None = None
         self._watchdog_on = False
         self._watchdog_ticks = 0
         self.watchdog_timeout_s: float | None = None
@@ -203,6 +222,16 @@ class DriveAxis:
         self.traj_inertia = 0.0
 
     # ------------------------------------------------------------------ state machine
+
+    @property
+    def state(self) -> int:
+        """Current AxisState; setting it (any transition) has the wheel's motion planned anew."""
+        return self._state
+
+    @state.setter
+    def state(self, value: int) -> None:
+        self._state = value
+        self._dirty = True
 
     @property
     def armed(self) -> bool:
@@ -372,7 +401,13 @@ class DriveAxis:
         self._update_target()
         return True
 
+    @property
+    def _overspeed_lim(self) -> float:
+        tol = self.cfg.overspeed_tolerance
+        return math.inf if tol is None else tol * self.vel_limit_turns_per_s
+
     def _update_target(self) -> None:
+        self._dirty = True
         lim = self.vel_limit_turns_per_s
         u = self.input_vel_turns_per_s if self._supported else 0.0
         self._target = lim if u > lim else (-lim if u < -lim else u)
@@ -476,8 +511,148 @@ class DriveAxis:
         """Advance the wheel by one sub-step; return its mean velocity over it (turns/s)."""
         return self.run(1)[0]
 
+    @property
+    def stepped(self) -> bool:
+        """The wheel is integrated sub-step by sub-step now: ``integration = "substeps"``, or
+        armed in position control (its setpoint depends on the position it moves)."""
+        return not self._exact or (self._pos_mode and self._state == AXIS_STATE_CLOSED_LOOP_CONTROL)
+
     def run(self, n: int) -> list[float]:
         """Advance the wheel by ``n`` sub-steps; return the mean velocity of each (turns/s).
+
+        For callers that move the robot sub-step by sub-step themselves: the
+        exact means of :meth:`advance`'s motion (which this takes), or,
+        stepped, those of :meth:`_stepped`.
+        """
+        if not self._exact:
+            return self._stepped(n)
+        tick0 = self._clock
+        self.advance(n)
+        return wheel_motion.means(self.take_motion(), tick0, n, self._h, self.cfg.vel_lag_tau_s)
+
+    def advance(self, n: int) -> None:
+        """Advance the wheel by ``n`` sub-steps (to the next event), recording its motion.
+
+        The wheel follows its plan, laid out in closed form whenever its
+        inputs changed (:meth:`_replan`): armed in velocity control, the
+        velocity lag towards the setpoint with the acceleration limit
+        (:func:`hil_sim.emulator.wheel_motion.plan`); disarmed, coasting. The
+        position, velocity and acceleration are evaluated at the new time;
+        what the wheel did meanwhile is recorded for the robot
+        (:meth:`take_motion`). Stepped (:attr:`stepped`): :meth:`_stepped`,
+        recorded as one constant-velocity phase per sub-step.
+        """
+        h = self._h
+        t_from = self._clock * h
+        self._clock += n
+        t_end = self._clock * h
+        if self.stepped:
+            self._dirty = True  # the plan, if any, is stale once stepped
+            t = t_from
+            p = self.pos_turns
+            for j, m in enumerate(self._stepped(n)):
+                t_next = (self._clock - n + j + 1) * h
+                self._motion.append((t, t_next, (t, t_next, m, 0.0, 0.0, p)))
+                p += m * h
+                t = t_next
+            self._motion_phase = None
+            return
+        if self._dirty:
+            self._replan(t_from)
+        if self._state == AXIS_STATE_CLOSED_LOOP_CONTROL and not self._supported:
+            self.unsupported_mode_steps += n
+        phases = self._plan
+        i = self._phase_i
+        ph = phases[i]
+        while True:
+            stop = ph[1] if ph[1] < t_end else t_end
+            if stop > t_from:
+                motion = self._motion
+                if self._motion_phase is ph and motion[-1][1] == t_from:
+                    motion[-1] = (motion[-1][0], stop, ph)
+                else:
+                    motion.append((t_from, stop, ph))
+                    self._motion_phase = ph
+            if ph[1] >= t_end:
+                break
+            t_from = ph[1]
+            i += 1
+            ph = phases[i]
+        self._phase_i = i
+        dx, self.vel_turns_per_s, self.accel_turns_per_s2 = wheel_motion.at(
+            ph[2], ph[3], ph[4], t_end - ph[0], self.cfg.vel_lag_tau_s)
+        self.pos_turns = ph[5] + dx
+        if self._ramp is not None:
+            self.vel_setpoint_turns_per_s = self._ramp.at(t_end - self._plan_start_s)
+        elif ph[2] != 0.0 and (self.vel_turns_per_s * ph[2] <= 0.0
+                               or abs(self.vel_turns_per_s) <= 1e-12 * abs(ph[2])):
+            self.vel_turns_per_s = self.accel_turns_per_s2 = 0.0  # coasting ends at rest, to rounding
+
+    def _replan(self, t_s: float) -> None:
+        """Lay out the wheel's motion from its state at ``t_s`` until its inputs change again.
+
+        Armed: an overspeed (``|vel| > tolerance * vel_limit``) faults and
+        disarms at once (the velocity never moves away from a setpoint inside
+        the limit, so only a plan's start can find one); else the lag towards
+        the setpoint (ramped at ``vel_ramp_rate`` in VEL_RAMP). Disarmed:
+        coasting at ``idle_decel``.
+        """
+        cfg = self.cfg
+        v = self.vel_turns_per_s
+        self._phase_i = 0
+        self._plan_start_s = t_s
+        self._dirty = False
+        tau = cfg.vel_lag_tau_s
+        target = self._target
+        if (self._state == AXIS_STATE_CLOSED_LOOP_CONTROL and tau is not None and self._lag_band >= abs(target - v)
+                and self.input_mode != INPUT_MODE_VEL_RAMP and self._overspeed_lim >= abs(v)):
+            # The common case between two setpoints: one phase, the lag from v to the target.
+            self._ramp = Ramp(target, 0.0, 0.0, target)
+            self.vel_setpoint_turns_per_s = target
+            self._plan = [(t_s, math.inf, target, 0.0, v - target, self.pos_turns)]
+            return
+        segments: list[Segment] = []
+        self._ramp = None
+        if self._state == AXIS_STATE_CLOSED_LOOP_CONTROL:
+            tol = cfg.overspeed_tolerance
+            lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
+            if v > lim or v < -lim:
+                if self.profile == PROFILE_056:
+                    self.controller_error |= CONTROLLER_ERROR_OVERSPEED
+                self.fault(self.errors.overspeed)
+            else:
+                self._ramp = wheel_motion.plan(
+                    v, self.vel_setpoint_turns_per_s, self._target,
+                    ramp_rate=self._ramp_rate if self.input_mode == INPUT_MODE_VEL_RAMP else None,
+                    tau_s=cfg.vel_lag_tau_s, accel_limit=cfg.accel_limit_turns_per_s2, out=segments)
+                self.vel_setpoint_turns_per_s = self._ramp.sp0 if self._ramp.duration_s > 0.0 else self._target
+        if self._ramp is None:
+            wheel_motion.coast(v, cfg.idle_decel_turns_per_s2, segments)
+        phases: list[Phase] = []
+        start, p = t_s, self.pos_turns
+        for seg in segments:
+            end = start + seg[0]
+            phases.append((start, end, seg[1], seg[2], seg[3], p))
+            if seg[0] != math.inf:
+                p += wheel_motion.segment_end(seg, tau)[0]
+            start = end
+        self._plan = phases
+
+    @property
+    def motion_records(self) -> list[tuple[float, float, Phase]]:
+        """The motion recorded since :meth:`take_motion` last took it (read only)."""
+        return self._motion
+
+    def take_motion(self) -> list[tuple[float, float, Phase]]:
+        """What the wheel did since the last call: ``(from_s, to_s, phase)`` on the drive's clock,
+        contiguous, one per phase (a phase spanning several events is one record)."""
+        out = self._motion
+        self._motion = []
+        self._motion_phase = None
+        return out
+
+    def _stepped(self, n: int) -> list[float]:
+        """Advance the wheel by ``n`` sub-steps, stepping; return the mean velocity of each (turns/s).
 
         Armed: the setpoint is the clamped input (ramped at
         ``vel_ramp_rate`` in VEL_RAMP), the velocity follows it through the
@@ -490,8 +665,10 @@ class DriveAxis:
 
         Notes
         -----
-        The loop works on locals (no attribute access per sub-step): this is
-        the emulator's hot path (issue 7's throughput target).
+        The lag is discretised exactly with its input held over a sub-step,
+        the acceleration limit applied per sub-step: the closed form of
+        :meth:`advance` is this integration's limit as the sub-step goes to
+        zero. The loop works on locals (no attribute access per sub-step).
         """
         if self._pos_mode and self.state == AXIS_STATE_CLOSED_LOOP_CONTROL:
             return self._run_position(n)
@@ -603,7 +780,7 @@ class DriveAxis:
             if self.profile == PROFILE_056:
                 self.controller_error |= CONTROLLER_ERROR_OVERSPEED
             self.fault(self.errors.overspeed)
-            out[i:] = self.run(n - i)
+            out[i:] = self._stepped(n - i)
         return out
 
     # ------------------------------------------------------------------ motor model (telemetry)

@@ -51,6 +51,9 @@ _WHEELS = ("left", "right")
 #: Set_Input_Vel intervals kept per drive (the newest; about 17 minutes at 100 Hz).
 COMMAND_INTERVALS_KEPT = 100_000
 
+#: Heartbeat payloads kept, by drive state (a handful in any run; the cache restarts beyond).
+HEARTBEATS_CACHED = 64
+
 @dataclass(slots=True)
 class EmulatorStats:
     """What the emulator saw and did, measured on its side of the bus.
@@ -149,6 +152,12 @@ class NodeFrames:
     _sdo_by_id: dict[int, sdo.Endpoint]
     _periods: list[list[int | None]]
     _next_cyclic: list[list[int | None]]
+    _heartbeats: dict[tuple[int | bool, ...], tuple[int, bytes]]
+    _cyclic_due: int
+
+    def _cyclic_rescheduled(self) -> None:
+        """The earliest tick a cyclic frame is due (call after any change of :attr:`_next_cyclic`)."""
+        self._cyclic_due = min((t for row in self._next_cyclic for t in row if t is not None), default=2**62)
 
     @property
     def time_s(self) -> float:
@@ -185,24 +194,38 @@ class NodeFrames:
 
     def _send_heartbeat(self, i: int) -> None:
         f = self.faults
-        if self._fault_active(f.heartbeat_stop_start_s, f.heartbeat_stop_duration_s, f.heartbeat_stop_wheel, i):
+        if f.heartbeat_stop_start_s is not None and self._fault_active(
+                f.heartbeat_stop_start_s, f.heartbeat_stop_duration_s, f.heartbeat_stop_wheel, i):
             self.stats.faults_injected["heartbeats_suppressed"] += 1
             return
         d = self.drives[i]
         nid = self.node_ids[i]
         if self.profile == PROFILE_06:
-            msg = self.codec.heartbeat(nid, d.axis_error, d.state, procedure_result=d.procedure_result,
-                                       trajectory_done=d.trajectory_done)
+            key: tuple[int | bool, ...] = (nid, d.axis_error, d.state, d.procedure_result, d.trajectory_done)
         else:
-            msg = self.codec.heartbeat(nid, d.axis_error, d.state, trajectory_done=d.trajectory_done,
-                                       motor_error_flag=bool(d.motor_error),
-                                       encoder_error_flag=bool(d.encoder_error),
-                                       controller_error_flag=bool(d.controller_error))
-        self._send(msg)
+            key = (nid, d.axis_error, d.state, d.trajectory_done, bool(d.motor_error), bool(d.encoder_error),
+                   bool(d.controller_error))
+        # A heartbeat's payload changes only with the drive's state: encoded once per state
+        # (through cantools: its bit fields), a fresh Message per frame sent.
+        cached = self._heartbeats.get(key)
+        if cached is None:
+            if self.profile == PROFILE_06:
+                msg = self.codec.heartbeat(nid, d.axis_error, d.state, procedure_result=d.procedure_result,
+                                           trajectory_done=d.trajectory_done)
+            else:
+                msg = self.codec.heartbeat(nid, d.axis_error, d.state, trajectory_done=d.trajectory_done,
+                                           motor_error_flag=bool(d.motor_error),
+                                           encoder_error_flag=bool(d.encoder_error),
+                                           controller_error_flag=bool(d.controller_error))
+            if len(self._heartbeats) >= HEARTBEATS_CACHED:
+                self._heartbeats.clear()
+            cached = self._heartbeats[key] = (msg.arbitration_id, bytes(msg.data))
+        self._send(can.Message(arbitration_id=cached[0], data=cached[1], is_extended_id=False))
 
     def _send_encoder(self, i: int) -> None:
         f = self.faults
-        if self._fault_active(f.frozen_encoder_start_s, f.frozen_encoder_duration_s, f.frozen_encoder_wheel, i):
+        if f.frozen_encoder_start_s is not None and self._fault_active(
+                f.frozen_encoder_start_s, f.frozen_encoder_duration_s, f.frozen_encoder_wheel, i):
             if self._frozen[i] is None:
                 self._frozen[i] = self.drives[i].encoder_estimates()
             pos, vel = self._frozen[i]  # type: ignore[misc]
@@ -267,7 +290,7 @@ class NodeFrames:
             self._hook_rx(msg)
             return
         cmd = dec.cmd
-        if not dec.is_request and not self.codec.is_host_to_drive(cmd):
+        if not dec.is_request and cmd not in self.codec.host_commands:
             stats.frames_ignored += 1  # a drive->host frame: our own echo, or a node with our id
             return
         stats.frames_rx += 1
@@ -393,6 +416,7 @@ class NodeFrames:
             if ticks != self._periods[k][i]:
                 self._periods[k][i] = ticks
                 self._next_cyclic[k][i] = None if ticks is None else tick + ticks
+                self._cyclic_rescheduled()
 
     def _reboot(self, i: int, action: int) -> None:
         """Restart drive ``i``: off the bus for ``reboot_duration_s``, then as after a power cycle
@@ -410,6 +434,7 @@ class NodeFrames:
         for row, periods in zip(self._next_cyclic, self._periods, strict=True):
             if periods[i] is not None:
                 row[i] = end  # the first frames come when it is back
+        self._cyclic_rescheduled()
         self._last_cmd_tick[i] = None
         self.stats.reboots[i] += 1
 

@@ -15,7 +15,10 @@ until empty) at the node's current time (in lockstep: the instant the
 controller sent them), then simulates up to ``t_s`` in sub-steps, sending
 each cyclic frame at its due tick with ``Message.timestamp`` set to that
 time. Every event (cyclic frame, entry delay, watchdog expiry, fault edge) is
-resolved to the sub-step grid. :meth:`EmulatorNode.run_realtime` does the same
+resolved to the sub-step grid; between two events the wheels and the robot
+move in closed form (:meth:`~hil_sim.emulator.drive.DriveAxis.advance`,
+:meth:`~hil_sim.emulator.robot.RobotBody.move`), so the cost of an interval
+does not grow with its length in sub-steps. :meth:`EmulatorNode.run_realtime` does the same
 on a wall clock, handling each frame when it arrives.
 """
 
@@ -50,6 +53,10 @@ __all__ = ["EmulatorNode", "EmulatorStats", "FrameHook"]
 
 _TWO_PI = 2.0 * math.pi
 _WHEELS = ("left", "right")
+
+#: The robot is moved at the latest when the wheels' motion records reach this many (bounded memory
+#: when nobody reads the pose; each record is one phase of one wheel).
+_MOTION_RECORDS_KEPT = 256
 
 #: A drain ends after this many failing ``recv`` in a row (a failing bus, not error frames between frames).
 MAX_RX_ERRORS_IN_ROW = 32
@@ -126,6 +133,13 @@ class EmulatorNode(NodeFrames):
                            {ep.endpoint_id: ep for ep in self._sdo_table.endpoints.values()})
         # Motor turns/s -> wheel rad/s.
         self._to_wheel = (_TWO_PI * drives_cfg.direction_left / gear, _TWO_PI * drives_cfg.direction_right / gear)
+        # Slip noise is drawn per sub-step: the robot then needs one speed pair per sub-step.
+        self._exact = emulator_cfg.integration == "exact"
+        self._stepped_robot = not self._exact or emulator_cfg.slip_noise > 0.0
+        # Exact: the robot moves when its pose is read, on the thread that advances the node
+        # (lockstep); in wall time it moves at every step instead, so a reader on another
+        # thread only reads (see run_realtime).
+        self._lazy_robot = not self._stepped_robot
         self._tick = 0
         self._done_tick = -1  # events of this tick already handled
         # Cyclic messages (heartbeat, encoder, bus voltage, error) x (left, right): period and next
@@ -136,6 +150,9 @@ class EmulatorNode(NodeFrames):
         self._next_cyclic: list[list[int | None]] = [[0 if p is not None else None for p in row]
                                                      for row in self._periods]
         self._cyclic_senders = (self._send_heartbeat, self._send_encoder, self._send_bus_voltage, self._send_error)
+        self._cyclic_due = 0
+        self._cyclic_rescheduled()
+        self._heartbeats: dict[tuple[int | bool, ...], tuple[int, bytes]] = {}
         self._frozen: list[tuple[float, float] | None] = [None, None]
         self._last_cmd_tick: list[int | None] = [None, None]
         self._fault_events = self._schedule_faults(self.faults)
@@ -144,7 +161,9 @@ class EmulatorNode(NodeFrames):
 
     @property
     def pose(self) -> tuple[float, float, float]:
-        """True (x_m, y_m, theta_rad) of the robot."""
+        """True (x_m, y_m, theta_rad) of the robot now."""
+        if self._lazy_robot:
+            self._move_robot()
         return self.robot.pose
 
     @property
@@ -191,12 +210,17 @@ class EmulatorNode(NodeFrames):
         """Run on a wall clock until ``stop_event`` is set or ``duration_s`` has passed.
 
         For a thread or a process. The node's time is ``clock() - start``
-        plus its time at the call.
+        plus its time at the call. From here on the robot is moved at every
+        step (not when its pose is read), so :attr:`pose` may be read from
+        another thread.
         Physics is caught up to the clock before each frame is handled, so a
         frame is handled at its arrival time (to the sub-step); between
         frames the loop blocks in ``recv`` until the next cyclic frame is due
         or ``max_wait_s`` passes.
         """
+        if self._lazy_robot:  # others read the pose while this thread moves the robot
+            self._move_robot()
+            self._lazy_robot = False
         t0 = clock() - self.time_s
         end_tick = None if duration_s is None else self._tick + self._tick_of(duration_s)
         def now_tick() -> int:
@@ -234,11 +258,7 @@ class EmulatorNode(NodeFrames):
             self._tick = nxt
 
     def _next_event_tick(self, limit: int) -> int:
-        nxt = limit
-        for row in self._next_cyclic:
-            for t in row:
-                if t is not None and t < nxt:
-                    nxt = t
+        nxt = self._cyclic_due if self._cyclic_due < limit else limit
         for d in self.drives:
             t = d.next_event_tick()
             if t is not None and t < nxt:
@@ -248,11 +268,28 @@ class EmulatorNode(NodeFrames):
         return max(nxt, self._tick + 1)
 
     def _physics(self, n: int) -> None:
-        """``n`` sub-steps of both wheels and the robot."""
+        """``n`` sub-steps of both wheels and the robot: the wheels evaluated at the new time, the
+        robot moved when its pose is read (:attr:`pose`); stepped with ``integration =
+        "substeps"`` or slip noise."""
         left, right = self.drives
-        if left.at_rest and right.at_rest:
-            return  # nothing moves; the robot's pose and the encoders stay put
-        self.robot.run(left.run(n), right.run(n), self._h, scale=self._to_wheel)
+        if self._stepped_robot:
+            if left.at_rest and right.at_rest and not self._exact:
+                return  # nothing moves; the robot's pose and the encoders stay put
+            still = left.at_rest and right.at_rest
+            means = left.run(n), right.run(n)
+            if not still:
+                self.robot.run(*means, self._h, scale=self._to_wheel)
+            return
+        left.advance(n)
+        right.advance(n)
+        if not self._lazy_robot or len(left.motion_records) + len(right.motion_records) > _MOTION_RECORDS_KEPT:
+            self._move_robot()
+
+    def _move_robot(self) -> None:
+        """Move the robot along what both wheels did since it last moved (exact, any length)."""
+        left, right = self.drives
+        self.robot.move(left.take_motion(), right.take_motion(), scale=self._to_wheel,
+                        tau_s=self.cfg.vel_lag_tau_s)
 
     def _events(self, tick: int) -> None:
         for d in self.drives:
@@ -261,10 +298,13 @@ class EmulatorNode(NodeFrames):
             _, action = self._fault_events.pop(0)
             action()
         offline = self._offline_until
-        for i in (0, 1):
-            end = offline[i]
-            if end is not None and tick >= end:
-                offline[i] = None  # back on the bus after the reboot
+        if offline[0] is not None or offline[1] is not None:
+            for i in (0, 1):
+                end = offline[i]
+                if end is not None and tick >= end:
+                    offline[i] = None  # back on the bus after the reboot
+        if self._cyclic_due > tick:
+            return  # no cyclic frame due at this tick
         # Kind by kind, left then right: the order frames of one tick go out in.
         for row, periods, send in zip(self._next_cyclic, self._periods, self._cyclic_senders, strict=True):
             for i in (0, 1):
@@ -273,6 +313,7 @@ class EmulatorNode(NodeFrames):
                     row[i] = self._next_due(due, periods[i], tick)
                     if offline[i] is None:
                         send(i)
+        self._cyclic_rescheduled()
 
     @staticmethod
     def _next_due(due: int, period: int | None, tick: int) -> int:

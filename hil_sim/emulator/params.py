@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from firmware_model.config import Violations, check, finite_positive, raise_if
 
 WATCHDOG_FEED_POLICIES = ("setpoints_only", "any_frame_to_node")
+INTEGRATIONS = ("exact", "substeps")
 WHEELS = ("left", "right", "both")
 BUS_FAULT_DIRECTIONS = ("both", "tx", "rx")
 
@@ -41,8 +42,18 @@ class EmulatorConfig:
     Attributes
     ----------
     substep_s
-        Physics sub-step; every emulator event (cyclic frame, state change,
-        watchdog expiry, fault edge) is resolved to this grid.
+        The emulator's time grid: every event (cyclic frame, frame handled,
+        state change, watchdog expiry, fault edge) is resolved to it. Between
+        events the physics is integrated exactly (``integration``), so this
+        grid sets when things happen, not the accuracy of the motion.
+    integration
+        How the physics moves between events: ``exact`` solves the wheels'
+        velocity lag with its acceleration limit (and coasting) and the
+        robot's path in closed form, at a cost that does not grow with the
+        interval, and ``substeps`` steps everything at ``substep_s``. In
+        ``exact``, position control and slip noise (drawn per sub-step) are
+        still stepped; ``substeps`` holds each sub-step's speed (first-order
+        hold), a reference whose error shrinks with the sub-step.
     heartbeat_period_s, encoder_period_s, bus_voltage_period_s, error_period_s
         Cyclic Heartbeat, Get_Encoder_Estimates, Get_Bus_Voltage_Current and
         error message (Get_Error in 0.6, Get_Motor_Error in 0.5.6) periods;
@@ -127,6 +138,7 @@ class EmulatorConfig:
     """
 
     substep_s: float = 0.001
+    integration: str = "exact"
     heartbeat_period_s: float | None = 0.1
     encoder_period_s: float | None = 0.01
     bus_voltage_period_s: float | None = None
@@ -194,6 +206,8 @@ class EmulatorConfig:
               <= 150.0, "must be in [-60, 150] degC")
         check(v, "reboot_duration_s", not _nonneg(self.reboot_duration_s) or self.reboot_duration_s <= 60.0,
               "must be at most 60 s")
+        check(v, "integration", self.integration in INTEGRATIONS,
+              f"must be one of {INTEGRATIONS}, got {self.integration!r}")
         check(v, "watchdog_feed_policy", self.watchdog_feed_policy in WATCHDOG_FEED_POLICIES,
               f"must be one of {WATCHDOG_FEED_POLICIES}, got {self.watchdog_feed_policy!r}")
         check(v, "overspeed_tolerance", self.overspeed_tolerance is None

@@ -1,12 +1,14 @@
 """The robot the two drives move: its true pose, from the actual wheel speeds.
 
-The pose is integrated every physics sub-step from the wheels' actual
-angular speeds (not the commands, not the reported estimates), with the
-*true* geometry, which may differ from the nominal one the controller uses
-(``wheel_radius_scale``, ``track_width_scale``), and optional longitudinal
-slip. Over one sub-step the wheel speeds are taken as constant and the
-unicycle is moved along the exact circular arc, so the only integration
-error is that of holding the wheel speeds over the sub-step.
+The pose follows the wheels' actual angular speeds (not the commands, not
+the reported estimates), with the *true* geometry, which may differ from the
+nominal one the controller uses (``wheel_radius_scale``,
+``track_width_scale``), and optional longitudinal slip. :meth:`RobotBody.move`
+takes the wheels' closed-form motion between two events and moves the robot
+along the path it describes (:mod:`hil_sim.emulator.path`: exact);
+:meth:`RobotBody.run` takes one speed pair per sub-step, held constant over
+it, and moves the unicycle along the exact circular arc of each (the error
+is that of holding the speeds; slip noise, drawn per sub-step, needs it).
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ import math
 import random
 
 from firmware_model.params import RobotConfig
+from hil_sim.emulator import path
 from hil_sim.emulator.params import EmulatorConfig
+from hil_sim.emulator.wheel_motion import Phase
 
 #: Below this heading change per sub-step the arc's chord factor
 #: sin(d/2)/(d/2) is taken from its series 1 - d^2/24 (error < d^4/1920).
@@ -42,9 +46,11 @@ class RobotBody:
     x_m, y_m, theta_rad
         The true pose; theta is continuous (never wrapped).
     speed_mps, yaw_rate_radps
-        Body twist over the newest sub-step.
+        Body twist at the newest instant simulated (:meth:`run`: over the
+        newest sub-step).
     distance_m
-        Path length travelled (sum of |ds|).
+        Path length travelled (the sum of ``|ds|`` over the pieces moved: exact
+        where the speed keeps its sign over each).
     """
 
     __slots__ = ("x_m", "y_m", "theta_rad", "speed_mps", "yaw_rate_radps", "distance_m",
@@ -94,6 +100,27 @@ class RobotBody:
         chord ``v h sin(d/2)/(d/2)`` in the direction ``theta + d/2``.
         """
         self.run([omega_left_radps], [omega_right_radps], h_s)
+
+    def move(self, left: list[tuple[float, float, Phase]], right: list[tuple[float, float, Phase]], *,
+             scale: tuple[float, float], tau_s: float | None) -> None:
+        """Move along the path of the two wheels' motion over one interval (no slip noise).
+
+        Parameters
+        ----------
+        left, right
+            Each wheel's motion (:meth:`hil_sim.emulator.drive.DriveAxis.take_motion`).
+        scale
+            Wheel rad/s per unit of the phases' velocities, (left, right)
+            (the emulator's motor turns/s -> wheel rad/s).
+        tau_s
+            Time constant of the phases' exponentials.
+        """
+        st = path.PathState(self.x_m, self.y_m, self.theta_rad)
+        path.move(st, left, right, k_left=self._k[0] * scale[0], k_right=self._k[1] * scale[1],
+                  inv_track_m=self._inv_b, tau_s=tau_s)
+        self.x_m, self.y_m, self.theta_rad = st.x, st.y, st.th
+        self.speed_mps, self.yaw_rate_radps = st.v, st.w
+        self.distance_m += st.dist
 
     def run(self, omega_left_radps: list[float], omega_right_radps: list[float], h_s: float, *,
             scale: tuple[float, float] = (1.0, 1.0)) -> None:

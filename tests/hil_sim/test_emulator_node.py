@@ -318,9 +318,9 @@ def test_direction_sign_and_gear_ratio_map_motor_to_wheel(rig: Callable[..., Rig
     wl, wr = r.node.wheel_speeds_radps
     assert wl == pytest.approx(math.pi) and wr == pytest.approx(math.pi)
     x, y, theta = r.node.pose
-    # Straight ahead: pi rad/s * 0.05 m = 0.05 pi m/s for 1 s (no lag, no acceleration limit),
-    # less half a sub-step: the speed jumps during the first one, whose mean is half of it.
-    assert x == pytest.approx(0.05 * math.pi * (1.0 - 0.0005), abs=1e-12) and y == 0.0 and theta == 0.0
+    # Straight ahead: pi rad/s * 0.05 m = 0.05 pi m/s for 1 s (no lag, no acceleration limit:
+    # the speed jumps to the setpoint the moment the first one is handled).
+    assert x == pytest.approx(0.05 * math.pi, abs=1e-12) and y == 0.0 and theta == 0.0
 
 
 def test_equal_commands_drive_straight_and_opposite_ones_spin(rig: Callable[..., Rig]) -> None:

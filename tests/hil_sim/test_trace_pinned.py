@@ -8,7 +8,15 @@ saying why. History: pinned when the runtime moved to ``link/runtime/`` (the
 move changed no byte); updated once when every run began to show the
 firmware's own view (four more columns: the estimated errors and the drives'
 reported wheel speeds) and a re-timed reference was driven to its end instead
-of stopping on time (the first 402 rows' contract columns are unchanged).
+of stopping on time (the first 402 rows' contract columns are unchanged);
+updated once more when the emulator began to integrate its physics exactly
+between events (``[emulator] integration = "exact"``, the default: the
+wheels' lag with its acceleration limit and the robot's path in closed form,
+instead of 1 ms steps with the speed held over each): the true pose moves by
+up to 2.5e-4 m (the default figure-eight), and every row from the fourth on
+differs. The stepped integration (``integration = "substeps"``)
+still writes the previous bytes, pinned here too: the lockstep bus and the
+batched logs changed nothing else.
 
 They hold for this platform's floating point (x86-64, CPython's ``math`` on
 glibc): a lockstep run is bit-for-bit repeatable on one machine, not across
@@ -26,9 +34,13 @@ from hil_sim.config import load_config
 from hil_sim.harness import RunOptions, run
 
 PINNED = {
-    "figure8 (defaults)": ([], "e9ec8ad33d8a92eac299e98016861b2ff8da6599b8c92c23574da23198e3ffdd"),
+    "figure8 (defaults)": ([], "dbe653b218caf3b7397e50f7f9551fc75ef2df1555588bcb8b9294cad94219ba"),
     "waypoints": (["scenario.kind=waypoints"],
-                  "5667fe44a1710b1a472b4a430cbab789a473058ae91e5bed90c6d35bf7369114"),
+                  "1460aba1d45ae0b841a4e15d481d76facc0d8ce6118ef67d82ceab902759c841"),
+    "figure8, stepped physics": (["emulator.integration=substeps"],
+                                 "e9ec8ad33d8a92eac299e98016861b2ff8da6599b8c92c23574da23198e3ffdd"),
+    "waypoints, stepped physics": (["scenario.kind=waypoints", "emulator.integration=substeps"],
+                                   "5667fe44a1710b1a472b4a430cbab789a473058ae91e5bed90c6d35bf7369114"),
 }
 
 

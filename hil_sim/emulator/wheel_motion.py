@@ -1,0 +1,207 @@
+"""A wheel's velocity between two events, in closed form.
+
+Between events (a frame handled, a cyclic frame due, a state change) nothing
+changes a drive's inputs, so its velocity follows a known law, solved here
+exactly instead of stepped:
+
+- **armed** (velocity control): the setpoint ``sp`` is the clamped input (in
+  VEL_RAMP it moves towards it at the ramp rate ``R``), and the velocity
+  follows it through the first-order lag of time constant ``tau`` with its
+  change limited by the acceleration limit ``A``:
+  ``dv/dt = clamp((sp - v) / tau, -A, A)``. Without a lag, ``v`` moves
+  towards ``sp`` at ``A`` and then follows it; without either, ``v = sp``;
+- **disarmed**: the wheel coasts down at the idle deceleration ``D`` and
+  stops (``D`` absent: it stops at once).
+
+The law is piecewise: with ``e = sp - v``, a phase is either saturated
+(``|e| > A tau``: ``v`` changes at ``+-A``) or linear (``|e| <= A tau``:
+``e = s tau + (e0 - s tau) exp(-t / tau)`` for a setpoint moving at slope
+``s``); phases end where the regime changes or the ramp reaches its target,
+times found in closed form. :func:`plan` lays the phases out from a state
+until the law holds for good (its last phase is open-ended): each is one
+:data:`Segment`, ``v(t) = c0 + c1 t + c2 exp(-t / tau)``, so the wheel's
+position, velocity and acceleration at any instant (:func:`at`), and the
+robot's path (:mod:`hil_sim.emulator.path`), follow from the coefficients.
+The drive plans when its inputs change and evaluates the plan at the events.
+
+This is the limit of the stepped integration as its step goes to zero (the
+lag discretised exactly per step, the acceleration clamped per step); the
+bench states the difference (``difftrack bench speed``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+#: One phase of a wheel's motion: (duration_s, c0, c1, c2), ``v(t) = c0 + c1 t + c2 exp(-t / tau)``
+#: for ``t`` in ``[0, duration_s]`` (turns/s, turns/s^2, turns/s); ``c2`` is 0 without a lag; the
+#: last phase of a plan lasts for ever (``inf``).
+Segment = tuple[float, float, float, float]
+
+#: A planned phase on the drive's clock: (start_s, end_s, c0, c1, c2, pos_turns at start_s).
+Phase = tuple[float, float, float, float, float, float]
+
+#: Phases of a plan at most (the law has at most four: saturated, linear, ramp end, ...); a guard
+#: against a loop that rounding might keep alive, never reached in practice.
+_MAX_PHASES = 16
+
+
+class Ramp(NamedTuple):
+    """How the setpoint moves in a plan: ``sp0 + slope * t`` until ``duration_s``, then ``target``."""
+
+    sp0: float
+    slope: float
+    duration_s: float
+    target: float
+
+    def at(self, t_s: float) -> float:
+        """The setpoint ``t_s`` after the plan's start."""
+        return self.target if t_s >= self.duration_s else self.sp0 + self.slope * t_s
+
+
+def segment_end(seg: Segment, tau_s: float | None) -> tuple[float, float, float]:
+    """(displacement turns, final velocity turns/s, final acceleration turns/s^2) of a finite segment."""
+    return at(seg[1], seg[2], seg[3], seg[0], tau_s)
+
+
+def at(c0: float, c1: float, c2: float, t_s: float, tau_s: float | None) -> tuple[float, float, float]:
+    """(displacement, velocity, acceleration) ``t_s`` into the law ``c0 + c1 t + c2 exp(-t / tau)``."""
+    if c2 == 0.0 or tau_s is None:
+        return c0 * t_s + 0.5 * c1 * t_s * t_s, c0 + c1 * t_s, c1
+    u = math.exp(-t_s / tau_s)
+    return (c0 * t_s + 0.5 * c1 * t_s * t_s - c2 * tau_s * math.expm1(-t_s / tau_s),
+            c0 + c1 * t_s + c2 * u, c1 - c2 / tau_s * u)
+
+
+def coast(v0: float, decel: float | None, out: list[Segment]) -> None:
+    """Disarmed: slow down at ``decel`` (None: stop at once) to rest; append the phases to ``out``."""
+    if v0 == 0.0 or decel is None:
+        out.append((math.inf, 0.0, 0.0, 0.0))
+        return
+    out.append((abs(v0) / decel, v0, -decel if v0 > 0.0 else decel, 0.0))
+    out.append((math.inf, 0.0, 0.0, 0.0))
+
+
+def plan(v0: float, sp0: float, target: float, *, ramp_rate: float | None, tau_s: float | None,
+         accel_limit: float | None, out: list[Segment]) -> Ramp:
+    """Armed in velocity control: append the phases from ``v0`` on to ``out`` (the last open-ended).
+
+    Parameters
+    ----------
+    v0, sp0
+        Velocity and setpoint at the start (turns/s).
+    target
+        The clamped input the setpoint goes to (turns/s).
+    ramp_rate
+        VEL_RAMP slew rate of the setpoint (turns/s^2); ``None``: PASSTHROUGH
+        (the setpoint is the target at once).
+    tau_s, accel_limit
+        The lag's time constant and the acceleration limit; ``None`` = none.
+
+    Returns
+    -------
+    Ramp
+        How the setpoint moves.
+    """
+    big_a = math.inf if accel_limit is None else accel_limit
+    band = math.inf if tau_s is None or accel_limit is None else accel_limit * tau_s  # |e| of the linear regime
+    if ramp_rate is None or sp0 == target:
+        ramp = Ramp(target, 0.0, 0.0, target)
+    else:
+        slope = ramp_rate if target > sp0 else -ramp_rate
+        ramp = Ramp(sp0, slope, (target - sp0) / slope, target)
+    t = 0.0
+    v = v0
+    regime = ""  # "up", "down" (saturated), "lin" (linear lag), "track" (no lag: v = sp), chosen below
+    for _ in range(_MAX_PHASES):
+        sp = ramp.at(t)
+        if t < ramp.duration_s:
+            s, t_ramp = ramp.slope, ramp.duration_s - t
+        else:
+            s, t_ramp = 0.0, math.inf
+        e = sp - v
+        if not regime:
+            if tau_s is None:
+                regime = "track" if (e == 0.0 and abs(s) <= big_a) or big_a == math.inf else (
+                    "up" if e > 0.0 or (e == 0.0 and s > 0.0) else "down")
+            else:
+                regime = "up" if e > band else ("down" if e < -band else "lin")
+        t_sw = math.inf
+        nxt = regime
+        if regime == "up":
+            seg = (v, big_a, 0.0)
+            if s < big_a:  # e = sp - v shrinks at A - s until it enters the band (0 without a lag)
+                t_sw = max(0.0, (e - (0.0 if tau_s is None else band)) / (big_a - s))
+                nxt = "track" if tau_s is None else "lin"
+        elif regime == "down":
+            seg = (v, -big_a, 0.0)
+            if s > -big_a:
+                t_sw = max(0.0, (-(0.0 if tau_s is None else band) - e) / (s + big_a))
+                nxt = "track" if tau_s is None else "lin"
+        elif regime == "track":
+            seg = (sp, s, 0.0)
+        else:  # linear lag: e(t) = s tau + (e - s tau) exp(-t / tau)
+            assert tau_s is not None
+            st = s * tau_s
+            seg = (sp - st, s, st - e)
+            if abs(s) > big_a and e != st:  # the setpoint outruns the limit: e leaves the band
+                bound = band if s > 0.0 else -band
+                ratio = (bound - st) / (e - st)
+                if 0.0 < ratio <= 1.0:
+                    t_sw = -tau_s * math.log(ratio)
+                    nxt = "up" if s > 0.0 else "down"
+        dur = min(t_ramp, t_sw)
+        if dur == math.inf:
+            out.append((math.inf, *seg))
+            return ramp
+        if dur > 0.0:
+            segment = (dur, *seg)
+            out.append(segment)
+            v = segment_end(segment, tau_s)[1]
+            t += dur
+        if dur == t_ramp:
+            t = ramp.duration_s
+            s = 0.0
+        if nxt == "track" and abs(s) > big_a:  # reached, but the ramp is faster than the limit
+            nxt = "up" if s > 0.0 else "down"
+        if dur == t_sw:  # the regime changes here: snap to its boundary (no rounding drift)
+            sp = ramp.at(t)
+            if nxt == "track" or tau_s is None:
+                v = sp
+            elif nxt == "lin":
+                v = sp - band if regime == "up" else sp + band
+            else:
+                v = sp - band if nxt == "up" else sp + band
+            regime = nxt
+    out.append((math.inf, v, 0.0, 0.0))  # pragma: no cover - the guard above: hold what is reached
+    return ramp  # pragma: no cover
+
+
+def means(motion: list[tuple[float, float, Phase]], tick0: int, n: int, h_s: float,
+          tau_s: float | None) -> list[float]:
+    """The mean velocity over each of ``n`` sub-steps of ``h_s`` from tick ``tick0`` covered by ``motion``.
+
+    ``motion`` is a drive's (from_s, to_s, phase) record of the interval
+    (:meth:`~hil_sim.emulator.drive.DriveAxis.take_motion`); the means are
+    exact averages (displacement over a sub-step divided by its length),
+    for consumers that need one speed per sub-step (slip noise is drawn per
+    sub-step).
+    """
+    out = [0.0] * n
+    i = 0
+    last = len(motion) - 1
+
+    def pos(t: float) -> float:
+        ph = motion[i][2]
+        return ph[5] + at(ph[2], ph[3], ph[4], t - ph[0], tau_s)[0]
+
+    prev = pos(tick0 * h_s)
+    for j in range(n):
+        t = (tick0 + j + 1) * h_s
+        while i < last and motion[i][1] < t:
+            i += 1
+        here = pos(t)
+        out[j] = (here - prev) / h_s
+        prev = here
+    return out
