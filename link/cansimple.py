@@ -343,6 +343,10 @@ class _Entry:
     choices: Mapping[str, frozenset[int]]  # enumerations: legal set
     ranges: Mapping[str, tuple[float, float]]  # enforced [min, max]
     fast: struct.Struct | None = None  # whole-payload layout when every signal is byte-aligned
+    snakes: tuple[str, ...] = ()  # the snake names alone, in DBC order
+    # The checks of _check_values for the keys that have any, in DBC order (decode's fast path):
+    # (snake name, real-valued, legal set or None, [min, max] or None).
+    checks: tuple[tuple[str, bool, frozenset[int] | None, tuple[float, float] | None], ...] = ()
 
 
 def _build_entry(msg: DbcMessage) -> _Entry:
@@ -363,9 +367,12 @@ def _build_entry(msg: DbcMessage) -> _Entry:
             choices[s.name.lower()] = frozenset(int(k) for k in s.choices)
         elif s.minimum is not None and s.maximum is not None:
             ranges[s.name.lower()] = (float(s.minimum), float(s.maximum))
+    snakes = tuple(snake for _, snake in names)
+    checks = tuple((k, k in floats, choices.get(k), ranges.get(k)) for k in snakes
+                   if k in floats or k in choices or k in ranges)
     return _Entry(node_id, cmd, msg.length, host_to_drive,
                   not host_to_drive and cmd not in _NOT_REQUESTABLE, msg, names, floats,
-                  MappingProxyType(choices), MappingProxyType(ranges), _fast_layout(msg))
+                  MappingProxyType(choices), MappingProxyType(ranges), _fast_layout(msg), snakes, checks)
 
 
 _INT_CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
@@ -410,15 +417,21 @@ def _fast_layout(msg: DbcMessage) -> struct.Struct | None:
 def _check_values(entry: _Entry, values: Mapping[str, int | float]) -> str | None:
     """Return why ``values`` are illegal for ``entry``, or None if they are fine."""
     for key, val in values.items():
-        if key in entry.floats:
-            if not math.isfinite(val):
-                return f"{entry.cmd}.{key} is not finite ({val!r})"
-        allowed = entry.choices.get(key)
-        if allowed is not None and val not in allowed:
-            return f"{entry.cmd}.{key} = {val!r} is not a legal value"
-        rng = entry.ranges.get(key)
-        if rng is not None and not rng[0] <= val <= rng[1]:
-            return f"{entry.cmd}.{key} = {val!r} outside [{rng[0]:g}, {rng[1]:g}]"
+        why = _violation(entry.cmd, key, val, key in entry.floats, entry.choices.get(key), entry.ranges.get(key))
+        if why is not None:
+            return why
+    return None
+
+
+def _violation(cmd: Cmd, key: str, val: int | float, real: bool, allowed: frozenset[int] | None,
+               rng: tuple[float, float] | None) -> str | None:
+    """Why one value is illegal (not finite, not a legal value, out of range), or None."""
+    if real and not math.isfinite(val):
+        return f"{cmd}.{key} is not finite ({val!r})"
+    if allowed is not None and val not in allowed:
+        return f"{cmd}.{key} = {val!r} is not a legal value"
+    if rng is not None and not rng[0] <= val <= rng[1]:
+        return f"{cmd}.{key} = {val!r} outside [{rng[0]:g}, {rng[1]:g}]"
     return None
 
 
@@ -521,7 +534,13 @@ class Codec:
             return Decoded(entry.node_id, entry.cmd, _EMPTY, False)
         fast = entry.fast
         if fast is not None:
-            values = {snake: v for (_, snake), v in zip(entry.names, fast.unpack(data), strict=True)}
+            values = dict(zip(entry.snakes, fast.unpack(data), strict=True))
+            # _check_values over the keys that have a check only: the same order, the same answer.
+            for key, real, allowed, rng in entry.checks:
+                why = _violation(entry.cmd, key, values[key], real, allowed, rng)
+                if why is not None:
+                    raise DecodeError(why)
+            return Decoded(entry.node_id, entry.cmd, MappingProxyType(values), False)
         else:
             raw = entry.message.decode(data, decode_choices=False, scaling=True)
             assert isinstance(raw, Mapping)  # not a container message (none in our DBCs)
