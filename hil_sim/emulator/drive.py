@@ -20,69 +20,72 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass
 
 from hil_sim.emulator import wheel_motion
+from hil_sim.emulator.axis_codes import (
+    AXIS_STATE_CLOSED_LOOP_CONTROL,
+    AXIS_STATE_ENCODER_INDEX_SEARCH,
+    AXIS_STATE_ENCODER_OFFSET_CALIBRATION,
+    AXIS_STATE_FULL_CALIBRATION_SEQUENCE,
+    AXIS_STATE_IDLE,
+    AXIS_STATE_MOTOR_CALIBRATION,
+    CALIBRATION_STATES,
+    CONTROL_MODE_POSITION,
+    CONTROL_MODE_VELOCITY,
+    CONTROLLER_ERROR_OVERSPEED,
+    INPUT_MODE_PASSTHROUGH,
+    INPUT_MODE_POS_FILTER,
+    INPUT_MODE_TRAP_TRAJ,
+    INPUT_MODE_VEL_RAMP,
+    MOTOR_ERROR_DRV_FAULT,
+    PROCEDURE_BUSY,
+    PROCEDURE_CANCELLED,
+    PROCEDURE_INVALID_STATE,
+    PROCEDURE_NOT_CALIBRATED,
+    PROCEDURE_SUCCESS,
+    PROFILE_056,
+    PROFILE_06,
+    PROFILE_ERRORS,
+    SUPPORTED_MODES,
+    TRAJECTORY_DONE_TURNS,
+    ProfileErrors,
+)
 from hil_sim.emulator.params import EmulatorConfig
+from hil_sim.emulator.stepping import SteppedAxis
 from hil_sim.emulator.wheel_motion import Phase, Ramp, Segment
 
-PROFILE_06 = "odrive-0.6"
-PROFILE_056 = "odrive-0.5.6"
-
-AXIS_STATE_IDLE = 1
-AXIS_STATE_FULL_CALIBRATION_SEQUENCE = 3
-AXIS_STATE_MOTOR_CALIBRATION = 4
-AXIS_STATE_ENCODER_INDEX_SEARCH = 6
-AXIS_STATE_ENCODER_OFFSET_CALIBRATION = 7
-AXIS_STATE_CLOSED_LOOP_CONTROL = 8
-CALIBRATION_STATES = frozenset((AXIS_STATE_FULL_CALIBRATION_SEQUENCE, AXIS_STATE_MOTOR_CALIBRATION,
-                                AXIS_STATE_ENCODER_INDEX_SEARCH, AXIS_STATE_ENCODER_OFFSET_CALIBRATION))
-
-CONTROL_MODE_VELOCITY = 2
-CONTROL_MODE_POSITION = 3
-INPUT_MODE_PASSTHROUGH = 1
-INPUT_MODE_VEL_RAMP = 2
-INPUT_MODE_POS_FILTER = 3
-INPUT_MODE_TRAP_TRAJ = 5
-#: (control mode, input mode) pairs the emulator models; others hold the wheel at zero speed.
-SUPPORTED_MODES = frozenset({
-    (CONTROL_MODE_VELOCITY, INPUT_MODE_PASSTHROUGH), (CONTROL_MODE_VELOCITY, INPUT_MODE_VEL_RAMP),
-    (CONTROL_MODE_POSITION, INPUT_MODE_PASSTHROUGH), (CONTROL_MODE_POSITION, INPUT_MODE_POS_FILTER),
-    (CONTROL_MODE_POSITION, INPUT_MODE_TRAP_TRAJ)})
-#: Position reached (heartbeat trajectory_done) within this many turns of the target.
-TRAJECTORY_DONE_TURNS = 0.01
-
-PROCEDURE_SUCCESS = 0
-PROCEDURE_BUSY = 1
-PROCEDURE_CANCELLED = 2
-PROCEDURE_INVALID_STATE = 13
-PROCEDURE_NOT_CALIBRATED = 14
-
-CONTROLLER_ERROR_OVERSPEED = 0x1  # 0.5.6 Get_Controller_Error
-MOTOR_ERROR_DRV_FAULT = 0x8  # 0.5.6 Get_Motor_Error
+__all__ = [
+    "AXIS_STATE_CLOSED_LOOP_CONTROL",
+    "AXIS_STATE_ENCODER_INDEX_SEARCH",
+    "AXIS_STATE_ENCODER_OFFSET_CALIBRATION",
+    "AXIS_STATE_FULL_CALIBRATION_SEQUENCE",
+    "AXIS_STATE_IDLE",
+    "AXIS_STATE_MOTOR_CALIBRATION",
+    "CALIBRATION_STATES",
+    "CONTROLLER_ERROR_OVERSPEED",
+    "CONTROL_MODE_POSITION",
+    "CONTROL_MODE_VELOCITY",
+    "DriveAxis",
+    "INPUT_MODE_PASSTHROUGH",
+    "INPUT_MODE_POS_FILTER",
+    "INPUT_MODE_TRAP_TRAJ",
+    "INPUT_MODE_VEL_RAMP",
+    "MOTOR_ERROR_DRV_FAULT",
+    "PROCEDURE_BUSY",
+    "PROCEDURE_CANCELLED",
+    "PROCEDURE_INVALID_STATE",
+    "PROCEDURE_NOT_CALIBRATED",
+    "PROCEDURE_SUCCESS",
+    "PROFILE_056",
+    "PROFILE_06",
+    "PROFILE_ERRORS",
+    "ProfileErrors",
+    "SUPPORTED_MODES",
+    "TRAJECTORY_DONE_TURNS",
+]
 
 
-@dataclass(frozen=True, slots=True)
-class ProfileErrors:
-    """Error bits of the axis word (heartbeat bytes 0..3) for one profile."""
-
-    watchdog: int
-    estop: int
-    overspeed: int
-    invalid_state: int
-    default_fault: int
-
-
-PROFILE_ERRORS = {
-    # ODriveError: WATCHDOG_TIMER_EXPIRED, ESTOP_REQUESTED, VELOCITY_LIMIT_VIOLATION, -, DRV_FAULT.
-    PROFILE_06: ProfileErrors(0x01000000, 0x02000000, 0x8000, 0, 0x20),
-    # Axis error: WATCHDOG_TIMER_EXPIRED, ESTOP_REQUESTED, CONTROLLER_FAILED (+ OVERSPEED in the
-    # controller word), INVALID_STATE, MOTOR_FAILED (+ DRV_FAULT in the motor word).
-    PROFILE_056: ProfileErrors(0x800, 0x4000, 0x200, 0x1, 0x40),
-}
-
-
-class DriveAxis:
+class DriveAxis(SteppedAxis):
     """One axis of an ODrive-like drive, in motor turns and sub-step ticks.
 
     Parameters
@@ -130,11 +133,11 @@ class DriveAxis:
 
     __slots__ = (
         "cfg", "profile", "errors", "rng", "axis_error", "disarm_reason", "procedure_result",
-        "motor_error", "encoder_error", "controller_error", "control_mode", "input_mode",
-        "input_vel_turns_per_s", "input_torque_nm", "vel_setpoint_turns_per_s", "vel_limit_turns_per_s",
-        "current_limit_a", "pos_turns", "vel_turns_per_s", "accel_turns_per_s2", "calibrated",
+        "motor_error", "encoder_error", "control_mode", "input_mode",
+        "input_vel_turns_per_s", "input_torque_nm", "vel_limit_turns_per_s",
+        "current_limit_a", "calibrated",
         "persistent_errors", "watchdog_trips", "refused_requests", "rejected_inputs",
-        "unsupported_mode_steps", "_h", "_half_h", "_alpha", "_accel_step", "_decel_step", "_ramp_step",
+        "_h", "_half_h", "_alpha", "_accel_step", "_decel_step", "_ramp_step",
         "_target", "_supported", "_pending_state", "_pending_tick", "_watchdog_ticks", "_watchdog_deadline",
         "_entry_ticks", "_calibration_ticks", "_feed_any", "_watchdog_on",
         "pos_offset_turns", "input_pos_turns", "input_vel_ff_turns_per_s", "pos_gain", "vel_gain",
@@ -649,138 +652,6 @@ class DriveAxis:
         out = self._motion
         self._motion = []
         self._motion_phase = None
-        return out
-
-    def _stepped(self, n: int) -> list[float]:
-        """Advance the wheel by ``n`` sub-steps, stepping; return the mean velocity of each (turns/s).
-
-        Armed: the setpoint is the clamped input (ramped at
-        ``vel_ramp_rate`` in VEL_RAMP), the velocity follows it through the
-        first-order lag, its change limited by the acceleration limit; an
-        overspeed (``|vel| > tolerance * vel_limit`` entering a sub-step)
-        faults and disarms at once. Disarmed: the wheel coasts down at ``idle_decel``. Position is
-        integrated with the trapezoid rule; the mean velocities returned are
-        the ones that rule used, so the robot and the encoder see the same
-        motion.
-
-        Notes
-        -----
-        The lag is discretised exactly with its input held over a sub-step,
-        the acceleration limit applied per sub-step: the closed form of
-        :meth:`advance` is this integration's limit as the sub-step goes to
-        zero. The loop works on locals (no attribute access per sub-step).
-        """
-        if self._pos_mode and self.state == AXIS_STATE_CLOSED_LOOP_CONTROL:
-            return self._run_position(n)
-        out = [0.0] * n
-        v = self.vel_turns_per_s
-        p = self.pos_turns
-        h = self._h
-        dv = 0.0
-        i = 0
-        if self.state == AXIS_STATE_CLOSED_LOOP_CONTROL:
-            target = self._target
-            ramp = self.input_mode == INPUT_MODE_VEL_RAMP
-            r = self._ramp_step
-            sp = self.vel_setpoint_turns_per_s
-            alpha = self._alpha
-            a = self._accel_step
-            tol = self.cfg.overspeed_tolerance
-            lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
-            tripped = False
-            while i < n:
-                if v > lim or v < -lim:  # the speed the drive measures entering this sub-step
-                    tripped = True
-                    break
-                if ramp:
-                    sp = sp + r if target > sp + r else (sp - r if target < sp - r else target)
-                else:
-                    sp = target
-                dv = (sp - v) * alpha
-                if dv > a:
-                    dv = a
-                elif dv < -a:
-                    dv = -a
-                nv = v + dv
-                m = 0.5 * (v + nv)
-                out[i] = m
-                p += m * h
-                v = nv
-                i += 1
-            self.vel_setpoint_turns_per_s = sp
-            if not self._supported:
-                self.unsupported_mode_steps += i
-            if tripped:
-                if self.profile == PROFILE_056:
-                    self.controller_error |= CONTROLLER_ERROR_OVERSPEED
-                self.fault(self.errors.overspeed)
-        if i < n:
-            d = self._decel_step
-            while i < n:
-                dv = -d if v > d else (d if v < -d else -v)
-                nv = v + dv
-                m = 0.5 * (v + nv)
-                out[i] = m
-                p += m * h
-                v = nv
-                i += 1
-        self.pos_turns = p
-        self.vel_turns_per_s = v
-        self.accel_turns_per_s2 = dv / self._h
-        return out
-
-    def _run_position(self, n: int) -> list[float]:
-        """:meth:`run` in POSITION_CONTROL: the velocity setpoint is ``pos_gain * (target -
-        pos) + vel_ff`` within ``vel_limit`` (TRAP_TRAJ: also within the trajectory's speed
-        limit and slewed at its acceleration limits; POS_FILTER is taken as PASSTHROUGH),
-        then the same velocity loop, acceleration limit and overspeed check as velocity control."""
-        out = [0.0] * n
-        v = self.vel_turns_per_s
-        p = self.pos_turns
-        h = self._h
-        dv = 0.0
-        target = self.input_pos_turns + self.pos_offset_turns
-        ff = self.input_vel_ff_turns_per_s
-        kp = self.pos_gain
-        vlim = self.vel_limit_turns_per_s
-        traj = self.input_mode == INPUT_MODE_TRAP_TRAJ
-        if traj:
-            vlim = min(vlim, self.traj_vel_limit_turns_per_s)
-        up = self.traj_accel_limit_turns_per_s2 * h
-        down = self.traj_decel_limit_turns_per_s2 * h
-        sp = self.vel_setpoint_turns_per_s
-        alpha = self._alpha
-        a = self._accel_step
-        tol = self.cfg.overspeed_tolerance
-        lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
-        i = 0
-        while i < n:
-            if v > lim or v < -lim:
-                break
-            want = kp * (target - p) + ff
-            want = vlim if want > vlim else (-vlim if want < -vlim else want)
-            if traj:
-                step = up if abs(want) > abs(sp) else down
-                sp = sp + step if want > sp + step else (sp - step if want < sp - step else want)
-            else:
-                sp = want
-            dv = (sp - v) * alpha
-            dv = a if dv > a else (-a if dv < -a else dv)
-            nv = v + dv
-            m = 0.5 * (v + nv)
-            out[i] = m
-            p += m * h
-            v = nv
-            i += 1
-        self.vel_setpoint_turns_per_s = sp
-        self.pos_turns = p
-        self.vel_turns_per_s = v
-        self.accel_turns_per_s2 = dv / h
-        if i < n:  # overspeed: fault, then coast the rest of the sub-steps
-            if self.profile == PROFILE_056:
-                self.controller_error |= CONTROLLER_ERROR_OVERSPEED
-            self.fault(self.errors.overspeed)
-            out[i:] = self._stepped(n - i)
         return out
 
     # ------------------------------------------------------------------ motor model (telemetry)
