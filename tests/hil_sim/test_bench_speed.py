@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from hil_sim.bench.speed import CONTROLLERS, FULL_STACK_PERIODS
+from hil_sim.bench.speed import CONTROLLERS, FULL_STACK_PERIODS, INTEGRATIONS
 from hil_sim.cli import main
 
 
@@ -25,14 +25,37 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
         assert s["cycles"] >= round(1.0 / s["period_s"])
         assert s["cycles_per_s"] > 0.0 and s["harness_cycles_per_s"] > 0.0
         assert s["emulator_substeps_per_cycle"] == round(s["period_s"] / 0.001)
+        per_cycle = (s["controller_exact_us"], s["firmware_loop_exact_us"], s["full_stack_us"], s["harness_us"])
+        assert all(x > 0.0 for x in per_cycle)
+        # The ratios are of the per-cycle figures of the same run.
+        assert s["full_stack_over_controller"] == s["full_stack_us"] / s["controller_exact_us"]
+        assert s["harness_over_full_stack"] == s["harness_us"] / s["full_stack_us"]
+        assert set(s["parts_us"]) == {"emulator", "drive port sense", "firmware loop step", "drive port act"}
+        assert all(v > 0.0 for v in s["parts_us"].values())
+    buses = {b["bus"] for b in doc["bus_per_frame"]}
+    assert len(buses) == 3 and all(b["send_recv_us"] > 0.0 for b in doc["bus_per_frame"])
+    assert [b["period_s"] for b in doc["emulator_integration"]] == list(FULL_STACK_PERIODS)
+    for block in doc["emulator_integration"]:
+        rows = block["rows"]
+        assert [r["integration"] for r in rows] == [label for label, _ in INTEGRATIONS]
+        reference = rows[-1]
+        assert reference["max_position_difference_m"] == 0.0  # the reference against itself
+        # Every run moved the robot, and differs from the 0.1 ms reference by less than a millimetre.
+        assert all(0.0 < r["max_position_difference_m"] < 1e-3 for r in rows[:-1])
+        assert all(r["final_position_difference_m"] <= r["max_position_difference_m"] for r in rows)
+        assert all(r["emulator_us_per_cycle"] > 0.0 for r in rows)
     mem = doc["memory"]
     assert 0 < mem["tracemalloc_peak_bytes"] and mem["tracemalloc_end_bytes"] <= mem["tracemalloc_peak_bytes"]
     assert mem["max_rss_bytes"] > mem["tracemalloc_peak_bytes"]
     prof = doc["profile_full_stack_T0.01"]
     assert prof and all(0.0 <= r["own_share"] <= 1.0 for r in prof)
     assert [r["own_s"] for r in prof] == sorted((r["own_s"] for r in prof), reverse=True)
+    for p in doc["profiles"]:
+        shares = [g["own_share"] for g in p["by_component"]]
+        assert all(0.0 <= x <= 1.0 for x in shares) and abs(sum(shares) - 1.0) < 1e-6  # every own second booked once
     md = (tmp_path / "speed.md").read_text()
     assert "Target: median below 50 us" in md and "Target: at least 5000 cycles/s" in md
+    assert "Target: full stack at most 3x the controller with the exact plant" in md
 
 
 def test_codec_fast_layout_decodes_exactly_as_cantools() -> None:
