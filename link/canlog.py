@@ -72,6 +72,11 @@ class CanLogger:
         except ValueError as exc:
             raise LogFormatError(f"cannot write a CAN log to {self.path!r}: {exc}") from exc
         self._lock = threading.Lock()
+        # python-can's own writers turn a record into text or bytes at once and keep nothing of
+        # it, so one record is refilled (under the lock) for each write; another writer (a
+        # plugin) gets a fresh Message per record.
+        self._scratch: can.Message | None = (can.Message() if type(self._writer).__module__.startswith("can.io.")
+                                             else None)
         self._closed = False
         self.records_written = 0
         self.write_errors = 0
@@ -88,17 +93,31 @@ class CanLogger:
         LinkError
             The logger was closed (a programming error).
         """
-        record = can.Message(
-            timestamp=float(timestamp_s), arbitration_id=msg.arbitration_id,
-            is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-            is_error_frame=msg.is_error_frame, dlc=msg.dlc,
-            data=None if msg.is_remote_frame else msg.data, is_fd=msg.is_fd,
-            bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
-            is_rx=is_rx, channel=self.channel if self.channel is not None else None,
-        )
         with self._lock:
             if self._closed:
                 raise LinkError(f"CAN log {self.path!r} is closed")
+            record = self._scratch
+            if record is None:
+                record = can.Message(
+                    timestamp=float(timestamp_s), arbitration_id=msg.arbitration_id,
+                    is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                    is_error_frame=msg.is_error_frame, dlc=msg.dlc,
+                    data=None if msg.is_remote_frame else msg.data, is_fd=msg.is_fd,
+                    bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
+                    is_rx=is_rx, channel=self.channel)
+            else:  # the same fields, as can.Message(...) above would set them
+                record.timestamp = float(timestamp_s)
+                record.arbitration_id = msg.arbitration_id
+                record.is_extended_id = msg.is_extended_id
+                record.is_remote_frame = msg.is_remote_frame
+                record.is_error_frame = msg.is_error_frame
+                record.dlc = msg.dlc
+                record.data = bytearray() if msg.is_remote_frame else msg.data
+                record.is_fd = msg.is_fd
+                record.bitrate_switch = msg.bitrate_switch
+                record.error_state_indicator = msg.error_state_indicator
+                record.is_rx = is_rx
+                record.channel = self.channel
             try:
                 self._writer.on_message_received(record)
                 if self.write_through:

@@ -50,3 +50,21 @@ def test_lockstep_trace_of_the_main_job_is_byte_identical_to_the_pinned_one(tmp_
     run(load_config(None, overrides), RunOptions(plant="realistic", clock="sim", out_dir=tmp_path,
                                                  progress=False, plot=False))
     assert hashlib.sha256((tmp_path / "trace.csv").read_bytes()).hexdigest() == digest
+
+
+#: ``can.log`` of the default run: with the exact physics, and with the stepped physics, whose
+#: bytes are those every lockstep run wrote before the lockstep bus and the batched logs (the log
+#: records what the firmware sent and received, stamped with the cycle's simulated time).
+PINNED_CAN_LOG = {
+    "exact physics": ([], "cc40c45e04d2c129b8e469d47e9e83c75a471cd4402b44cf6111daba44f33112"),
+    "stepped physics": (["emulator.integration=substeps"],
+                        "85a1fb26014e36a540e36d209e2a078d0072150d62457e69ae4e62c7a1a76627"),
+}
+
+
+@pytest.mark.parametrize("name", list(PINNED_CAN_LOG))
+def test_lockstep_can_log_of_the_main_job_is_byte_identical_to_the_pinned_one(tmp_path: Path, name: str) -> None:
+    overrides, digest = PINNED_CAN_LOG[name]
+    run(load_config(None, overrides), RunOptions(plant="realistic", clock="sim", out_dir=tmp_path,
+                                                 progress=False, plot=False))
+    assert hashlib.sha256((tmp_path / "can.log").read_bytes()).hexdigest() == digest
