@@ -20,7 +20,8 @@ Measured, on one core (one process, no workers), on the default scenario
   ``preserve_timestamps``) against the bench's lockstep bus;
 - **emulator integration**: the closed-form integration and 1 ms sub-steps
   against a 0.1 ms sub-step reference (position difference over a run), and
-  the emulator's time per cycle with each;
+  the emulator's time per cycle with each; the physics alone per interval
+  between two events of 10, 50 and 200 ms;
 - **peak memory**: ``tracemalloc`` peak of a full-stack run, and the
   process's peak RSS (``resource.getrusage``);
 - **profile**: ``cProfile`` of the full stack at both periods, own time by
@@ -36,12 +37,14 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import dataclasses
 import gc
 import io
 import json
 import math
 import platform
 import pstats
+import random
 import resource
 import shutil
 import sys
@@ -62,7 +65,10 @@ from firmware_model.plant import exact_step
 from firmware_model.supervisor import NO_REQUESTS
 from hil_sim.bench.speed_report import markdown
 from hil_sim.config import RunConfig, load_config
+from hil_sim.emulator.drive import AXIS_STATE_CLOSED_LOOP_CONTROL, DriveAxis
 from hil_sim.emulator.lockstep_bus import LockstepBus
+from hil_sim.emulator.params import EmulatorConfig
+from hil_sim.emulator.robot import RobotBody
 from hil_sim.harness import RunOptions
 from hil_sim.harness import run as harness_run
 from hil_sim.plants import EmulatedPlant, IdealPlant
@@ -385,6 +391,49 @@ def integration_accuracy(period_s: float, duration_s: float) -> dict[str, Any]:
                                                 for a, b in zip(exact[:n], stepped[:n], strict=True)), default=0.0)}
 
 
+#: Interval lengths between two events the physics is timed over (s).
+PHYSICS_INTERVALS_S = (0.01, 0.05, 0.2)
+
+
+def physics_per_interval(intervals: int) -> list[dict[str, Any]]:
+    """The emulator's physics alone: a new setpoint pair, then both wheels and the robot moved to the
+    next event, per interval length and integration (us per interval, best of 3).
+
+    What the node does between two events, without frames: the wheels
+    (:meth:`~hil_sim.emulator.drive.DriveAxis.advance`) and the robot
+    (:meth:`~hil_sim.emulator.robot.RobotBody.move`, or with ``substeps``
+    ``run`` and ``RobotBody.run``), on the bench's drives and geometry.
+    """
+    robot = _full_stack_config(0.01, 1.0).robot
+    rows = []
+    for integration in ("exact", "substeps"):
+        cfg = dataclasses.replace(EmulatorConfig(), integration=integration, closed_loop_entry_delay_s=0.0)
+        for length_s in PHYSICS_INTERVALS_S:
+            n = round(length_s / cfg.substep_s)
+            best = math.inf
+            for _ in range(3):
+                drives = [DriveAxis(cfg, "odrive-0.6", random.Random(i), watchdog_timeout_s=None) for i in (0, 1)]
+                for d in drives:
+                    d.request_state(AXIS_STATE_CLOSED_LOOP_CONTROL, 0)
+                body = RobotBody(robot, cfg, random.Random(2))
+                scale = (2 * math.pi / 10.0, 2 * math.pi / 10.0)
+                t0 = time.perf_counter()
+                for k in range(intervals):
+                    drives[0].set_input_vel(1.0 + 0.05 * math.sin(0.1 * k), 0.0)
+                    drives[1].set_input_vel(1.1 + 0.05 * math.cos(0.1 * k), 0.0)
+                    if integration == "exact":
+                        drives[0].advance(n)
+                        drives[1].advance(n)
+                        body.move(drives[0].take_motion(), drives[1].take_motion(), scale=scale,
+                                  tau_s=cfg.vel_lag_tau_s)
+                    else:
+                        body.run(drives[0].run(n), drives[1].run(n), cfg.substep_s, scale=scale)
+                best = min(best, (time.perf_counter() - t0) / intervals)
+            rows.append({"integration": integration, "interval_s": length_s, "substeps": n,
+                         "us_per_interval": best * 1e6})
+    return rows
+
+
 def peak_memory(duration_s: float) -> dict[str, Any]:
     """``tracemalloc`` peak over a full-stack run, and the process's peak RSS."""
     cfg = _full_stack_config(0.01, duration_s)
@@ -495,6 +544,8 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
     for T in FULL_STACK_PERIODS:
         say(f"emulator integration, T = {T} s")
         integration.append(integration_accuracy(T, duration))
+    say("emulator physics per interval")
+    physics = physics_per_interval(50 if quick else 500)
     say("peak memory")
     memory = peak_memory(duration)
     say("profile")
@@ -513,6 +564,7 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
         "full_stack": stack,
         "bus_per_frame": buses,
         "emulator_integration": integration,
+        "physics_per_interval": physics,
         "memory": memory,
         "profile_full_stack_T0.01": profiles[0]["top"],
         "profiles": profiles,

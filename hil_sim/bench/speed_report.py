@@ -94,6 +94,15 @@ def _integration(doc: dict[str, Any]) -> list[str]:
     for block in doc["emulator_integration"]:
         out.append(f"- T = {block['period_s']} s: exact against 1 ms sub-steps, max position difference "
                    f"{block['exact_vs_substeps_1ms_max_m']:.2e} m.")
+    rows = doc["physics_per_interval"]
+    lengths = sorted({r["interval_s"] for r in rows})
+    out += ["", "The physics alone, per interval between two events (a new setpoint pair, then both wheels and "
+            "the robot moved to the next event; us):", "",
+            "| integration | " + " | ".join(f"{1000 * x:g} ms" for x in lengths) + " |",
+            "|---|" + "---|" * len(lengths)]
+    for integration in dict.fromkeys(r["integration"] for r in rows):
+        by = {r["interval_s"]: r["us_per_interval"] for r in rows if r["integration"] == integration}
+        out.append(f"| {integration} | " + " | ".join(f"{by[x]:.1f}" for x in lengths) + " |")
     return [*out, ""]
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from hil_sim.bench.speed import CONTROLLERS, FULL_STACK_PERIODS, INTEGRATIONS
+from hil_sim.bench.speed import CONTROLLERS, FULL_STACK_PERIODS, INTEGRATIONS, PHYSICS_INTERVALS_S
 from hil_sim.cli import main
 
 
@@ -44,6 +44,10 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
         assert all(0.0 < r["max_position_difference_m"] < 1e-3 for r in rows[:-1])
         assert all(r["final_position_difference_m"] <= r["max_position_difference_m"] for r in rows)
         assert all(r["emulator_us_per_cycle"] > 0.0 for r in rows)
+    phys = doc["physics_per_interval"]
+    assert {(r["integration"], r["interval_s"]) for r in phys} == {
+        (i, x) for i in ("exact", "substeps") for x in PHYSICS_INTERVALS_S}
+    assert all(r["us_per_interval"] > 0.0 and r["substeps"] == round(r["interval_s"] / 0.001) for r in phys)
     mem = doc["memory"]
     assert 0 < mem["tracemalloc_peak_bytes"] and mem["tracemalloc_end_bytes"] <= mem["tracemalloc_peak_bytes"]
     assert mem["max_rss_bytes"] > mem["tracemalloc_peak_bytes"]
