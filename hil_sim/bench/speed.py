@@ -62,6 +62,7 @@ from firmware_model.controller_api import make_controller
 from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
 from firmware_model.loop import LoopInputs
 from firmware_model.plant import exact_step
+from firmware_model.reference import Reference
 from firmware_model.supervisor import NO_REQUESTS
 from hil_sim.bench.speed_report import markdown
 from hil_sim.config import RunConfig, load_config
@@ -180,7 +181,7 @@ class StackTimers:
     act_s: float = 0.0
 
 
-def _loop_against(cfg: RunConfig, plant: IdealPlant | EmulatedPlant, now: list[float], *,
+def _loop_against(cfg: RunConfig, reference: Reference, plant: IdealPlant | EmulatedPlant, now: list[float], *,
                   timers: StackTimers | None = None, profiler: cProfile.Profile | None = None) -> tuple[int, float]:
     """The firmware loop against ``plant`` in lockstep: (cycles, wall seconds).
 
@@ -189,7 +190,6 @@ def _loop_against(cfg: RunConfig, plant: IdealPlant | EmulatedPlant, now: list[f
     only.
     """
     T = cfg.controller.period_s
-    reference = load_reference(cfg)
     loop = build_loop(cfg, reference)
     max_cycles = reference.n_steps + int(2.0 / T)
     cycles = 0
@@ -236,7 +236,7 @@ def _loop_against(cfg: RunConfig, plant: IdealPlant | EmulatedPlant, now: list[f
 def firmware_loop_exact(cfg: RunConfig) -> tuple[int, float]:
     """The firmware loop (odometry, supervisor, controller, limits) against the exact plant, no bus."""
     reference = load_reference(cfg)
-    return _loop_against(cfg, IdealPlant(cfg.robot, start_pose(cfg, reference)), [0.0])
+    return _loop_against(cfg, reference, IdealPlant(cfg.robot, start_pose(cfg, reference)), [0.0])
 
 
 def full_stack_loop(cfg: RunConfig, out_dir: Path, *, timers: StackTimers | None = None,
@@ -251,7 +251,7 @@ def full_stack_loop(cfg: RunConfig, out_dir: Path, *, timers: StackTimers | None
     now = [0.0]
     out_dir.mkdir(parents=True, exist_ok=True)
     plant = EmulatedPlant(cfg, "virtual", start_pose(cfg, reference), out_dir, lockstep=True, clock=lambda: now[0])
-    return _loop_against(cfg, plant, now, timers=timers, profiler=profiler)
+    return _loop_against(cfg, reference, plant, now, timers=timers, profiler=profiler)
 
 
 def full_stack(period_s: float, duration_s: float, repeats: int) -> dict[str, Any]:
