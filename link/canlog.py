@@ -45,26 +45,38 @@ class CanLogger:
     channel
         Channel written with every record; ``None`` lets the writer choose
         (``vcan0`` for ``.log``, 1 for ``.asc``).
+    write_through
+        True (wall time, a robot): each record is pushed to the operating
+        system as it is written, so a process that is killed loses none of
+        the records counted. False (lockstep simulated time): records reach
+        the file in batches (the writer's file buffer, :meth:`flush`,
+        :meth:`close`); a process killed mid-run loses at most the newest
+        batch, which a re-run of the same seed reproduces bit for bit.
 
     Attributes
     ----------
     records_written
         Frames handed to the writer without error; each :meth:`write` call
         adds at most one, so the count is exact (no duplicate, no drop).
-        Each record is pushed to the operating system as it is written, so a
-        process that is killed loses none of the records counted here.
     write_errors
         :meth:`write` calls whose writer raised (the frame is not in the file).
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, channel: str | int | None = None) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, channel: str | int | None = None,
+                 write_through: bool = True) -> None:
         self.path = os.fspath(path)
         self.channel = channel
+        self.write_through = write_through
         try:
             self._writer: MessageWriter = can.Logger(self.path)
         except ValueError as exc:
             raise LogFormatError(f"cannot write a CAN log to {self.path!r}: {exc}") from exc
         self._lock = threading.Lock()
+        # python-can's own writers turn a record into text or bytes at once and keep nothing of
+        # it, so one record is refilled (under the lock) for each write; another writer (a
+        # plugin) gets a fresh Message per record.
+        self._scratch: can.Message | None = (can.Message() if type(self._writer).__module__.startswith("can.io.")
+                                             else None)
         self._closed = False
         self.records_written = 0
         self.write_errors = 0
@@ -81,22 +93,37 @@ class CanLogger:
         LinkError
             The logger was closed (a programming error).
         """
-        record = can.Message(
-            timestamp=float(timestamp_s), arbitration_id=msg.arbitration_id,
-            is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-            is_error_frame=msg.is_error_frame, dlc=msg.dlc,
-            data=None if msg.is_remote_frame else msg.data, is_fd=msg.is_fd,
-            bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
-            is_rx=is_rx, channel=self.channel if self.channel is not None else None,
-        )
         with self._lock:
             if self._closed:
                 raise LinkError(f"CAN log {self.path!r} is closed")
+            record = self._scratch
+            if record is None:
+                record = can.Message(
+                    timestamp=float(timestamp_s), arbitration_id=msg.arbitration_id,
+                    is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                    is_error_frame=msg.is_error_frame, dlc=msg.dlc,
+                    data=None if msg.is_remote_frame else msg.data, is_fd=msg.is_fd,
+                    bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
+                    is_rx=is_rx, channel=self.channel)
+            else:  # the same fields, as can.Message(...) above would set them
+                record.timestamp = float(timestamp_s)
+                record.arbitration_id = msg.arbitration_id
+                record.is_extended_id = msg.is_extended_id
+                record.is_remote_frame = msg.is_remote_frame
+                record.is_error_frame = msg.is_error_frame
+                record.dlc = msg.dlc
+                record.data = bytearray() if msg.is_remote_frame else msg.data
+                record.is_fd = msg.is_fd
+                record.bitrate_switch = msg.bitrate_switch
+                record.error_state_indicator = msg.error_state_indicator
+                record.is_rx = is_rx
+                record.channel = self.channel
             try:
                 self._writer.on_message_received(record)
-                # Write through to the OS at once: a process killed at any moment (SIGKILL,
-                # a crash, power cut aside) keeps every record written before it died.
-                self._flush_file()
+                if self.write_through:
+                    # Write through to the OS at once: a process killed at any moment (SIGKILL,
+                    # a crash, power cut aside) keeps every record written before it died.
+                    self._flush_file()
             except (OSError, ValueError, TypeError):
                 self.write_errors += 1
                 return False

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from hil_sim.bench.speed import CONTROLLERS, FULL_STACK_PERIODS
+from hil_sim.bench.speed import CONTROLLERS, FULL_STACK_PERIODS, INTEGRATIONS, PHYSICS_INTERVALS_S
 from hil_sim.cli import main
 
 
@@ -25,14 +25,41 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
         assert s["cycles"] >= round(1.0 / s["period_s"])
         assert s["cycles_per_s"] > 0.0 and s["harness_cycles_per_s"] > 0.0
         assert s["emulator_substeps_per_cycle"] == round(s["period_s"] / 0.001)
+        per_cycle = (s["controller_exact_us"], s["firmware_loop_exact_us"], s["full_stack_us"], s["harness_us"])
+        assert all(x > 0.0 for x in per_cycle)
+        # The ratios are of the per-cycle figures of the same run.
+        assert s["full_stack_over_controller"] == s["full_stack_us"] / s["controller_exact_us"]
+        assert s["harness_over_full_stack"] == s["harness_us"] / s["full_stack_us"]
+        assert set(s["parts_us"]) == {"emulator", "drive port sense", "firmware loop step", "drive port act"}
+        assert all(v > 0.0 for v in s["parts_us"].values())
+    buses = {b["bus"] for b in doc["bus_per_frame"]}
+    assert len(buses) == 3 and all(b["send_recv_us"] > 0.0 for b in doc["bus_per_frame"])
+    assert [b["period_s"] for b in doc["emulator_integration"]] == list(FULL_STACK_PERIODS)
+    for block in doc["emulator_integration"]:
+        rows = block["rows"]
+        assert [r["integration"] for r in rows] == [label for label, _ in INTEGRATIONS]
+        reference = rows[-1]
+        assert reference["max_position_difference_m"] == 0.0  # the reference against itself
+        # Every run moved the robot, and differs from the 0.1 ms reference by less than a millimetre.
+        assert all(0.0 < r["max_position_difference_m"] < 1e-3 for r in rows[:-1])
+        assert all(r["final_position_difference_m"] <= r["max_position_difference_m"] for r in rows)
+        assert all(r["emulator_us_per_cycle"] > 0.0 for r in rows)
+    phys = doc["physics_per_interval"]
+    assert {(r["integration"], r["interval_s"]) for r in phys} == {
+        (i, x) for i in ("exact", "substeps") for x in PHYSICS_INTERVALS_S}
+    assert all(r["us_per_interval"] > 0.0 and r["substeps"] == round(r["interval_s"] / 0.001) for r in phys)
     mem = doc["memory"]
     assert 0 < mem["tracemalloc_peak_bytes"] and mem["tracemalloc_end_bytes"] <= mem["tracemalloc_peak_bytes"]
     assert mem["max_rss_bytes"] > mem["tracemalloc_peak_bytes"]
     prof = doc["profile_full_stack_T0.01"]
     assert prof and all(0.0 <= r["own_share"] <= 1.0 for r in prof)
     assert [r["own_s"] for r in prof] == sorted((r["own_s"] for r in prof), reverse=True)
+    for p in doc["profiles"]:
+        shares = [g["own_share"] for g in p["by_component"]]
+        assert all(0.0 <= x <= 1.0 for x in shares) and abs(sum(shares) - 1.0) < 1e-6  # every own second booked once
     md = (tmp_path / "speed.md").read_text()
     assert "Target: median below 50 us" in md and "Target: at least 5000 cycles/s" in md
+    assert "Target: full stack at most 3x the controller with the exact plant" in md
 
 
 def test_codec_fast_layout_decodes_exactly_as_cantools() -> None:
@@ -66,3 +93,28 @@ def test_codec_fast_layout_decodes_exactly_as_cantools() -> None:
                 data = bytes(rng.randrange(256) for _ in range(entry.dlc))
                 msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
                 assert decode(fast, msg) == decode(slow, msg)
+
+
+def test_codec_reuses_a_bit_field_decode_only_for_the_same_frame_and_never_a_refusal() -> None:
+    # The heartbeat's bit fields go through cantools; the codec keeps each payload's Decoded
+    # (immutable), so the same frame decodes to the same values, another frame to its own, and a
+    # malformed one is refused every time.
+    import can
+    import pytest
+
+    from link.cansimple import Codec
+    from link.errors import DecodeError
+
+    codec = Codec("odrive-0.6")
+    closed = codec.heartbeat(3, 0, 8, procedure_result=0, trajectory_done=True)
+    idle = codec.heartbeat(3, 0x20, 1, procedure_result=0, trajectory_done=True)
+    first, again, other = codec.decode(closed), codec.decode(closed), codec.decode(idle)
+    assert first is not None and again is not None and other is not None
+    assert first == again and dict(first.values) == {"axis_error": 0, "axis_state": 8, "procedure_result": 0,
+                                                    "trajectory_done_flag": 1}
+    assert dict(other.values)["axis_state"] == 1 and dict(other.values)["axis_error"] == 0x20
+    bad = can.Message(arbitration_id=closed.arbitration_id, data=bytes([0, 0, 0, 0, 99, 0, 1, 0]),
+                      is_extended_id=False)  # axis state 99: not an AxisState
+    for _ in range(2):
+        with pytest.raises(DecodeError):
+            codec.decode(bad)
