@@ -32,7 +32,7 @@ import can
 from firmware_model.reference import initial_pose
 from hil_sim.emulator.node import EmulatorNode
 from hil_sim.faults import FaultyBus
-from link.bus import open_bus
+from link.bus import log_channel, open_bus
 from link.canlog import CanLogger
 
 
@@ -69,14 +69,16 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
         faulty = FaultyBus(bus, config.faults, lambda: node_holder[0].time_s if node_holder else 0.0,
                            config.seed)
         bus = faulty
-    logger = CanLogger(log_path) if log_path is not None else None
+    logger = (CanLogger(log_path, channel=log_channel(bus_spec) if Path(log_path).suffix == ".log" else None)
+              if log_path is not None else None)
     truth: list[tuple[float, ...]] = []
-    t_start = [0.0]
+    t_start = [0.0]  # the emulator's time 0 on the monotonic clock (the truth's) ...
+    t_epoch = [0.0]  # ... and on the epoch (the log's, as candump -L and the controller's can.log)
 
     def hook(t_s: float, msg: can.Message, sent: bool) -> None:
         t_abs = t_start[0] + t_s
         if logger is not None:
-            logger.write(msg, t_abs, is_rx=not sent)
+            logger.write(msg, t_epoch[0] + t_s, is_rx=not sent)
         if sent and node_holder and (msg.arbitration_id & 0x1F) == 0x09:
             node = node_holder[0]
             wl, wr = node.wheel_speeds_radps
@@ -94,6 +96,7 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
                      f"{d.node_id_right} (right), on {bus_spec}"
                      + (f" for {duration_s:g} s" if duration_s is not None else " until Ctrl-C / SIGTERM"))
         t_start[0] = time.monotonic()
+        t_epoch[0] = time.time()
         node.run_realtime(stop, clock=time.monotonic, duration_s=duration_s)
         summary = node.summary()
         summary["command_intervals_s"] = [list(s) for s in node.stats.command_intervals_s]

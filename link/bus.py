@@ -56,6 +56,29 @@ NO_BITRATE: Final = {
 }
 
 
+def log_channel(spec: str) -> str:
+    """The channel a frame log names for the bus ``spec`` opens (the ``can.log`` records' channel).
+
+    ``can0`` for ``socketcan:can0`` (as candump writes it), ``udp:47000``
+    for the udp bus, ``virtual:difftrack`` for the in-process one, and
+    ``INTERFACE:CHANNEL`` for any other python-can interface; never any
+    whitespace (a candump ``.log`` field).
+
+    Raises
+    ------
+    BusSpecError
+        As :func:`parse_spec`.
+    """
+    interface, channel, port = parse_spec(spec)
+    if interface == "socketcan" and channel:
+        name = channel
+    elif interface == "udp_multicast":
+        name = f"udp:{port}"
+    else:
+        name = interface if channel is None else f"{interface}:{channel}"
+    return "_".join(name.split()) or interface
+
+
 def parse_spec(spec: str) -> tuple[str, str | None, int | None]:
     """Split a bus spec into ``(interface, channel, port)``.
 

@@ -13,14 +13,18 @@ Notes
 * The candump format does not store an RTR frame's DLC (python-can writes
   ``123#R``), so requests read back from a ``.log`` have DLC 0; ``.asc`` and
   ``.blf`` keep it.
-* python-can's writers clamp a timestamp that goes backwards to the previous
-  one; the project's callers pass a non-decreasing time.
+* Records are written in the order frames were sent and taken, and their
+  timestamps never go backwards: a frame whose own time is earlier than the
+  record before it (taken after a frame from another source stamped later)
+  carries that record's time. (python-can's candump writer means to clamp so
+  but compares with the first record only.)
 * ``.asc`` puts the date of the first timestamp in its header, ``.blf`` wall
   time in its file header; only ``.log`` is fully deterministic.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 from types import TracebackType
@@ -78,6 +82,7 @@ class CanLogger:
         self._scratch: can.Message | None = (can.Message() if type(self._writer).__module__.startswith("can.io.")
                                              else None)
         self._closed = False
+        self._last_s = -math.inf
         self.records_written = 0
         self.write_errors = 0
 
@@ -96,6 +101,12 @@ class CanLogger:
         with self._lock:
             if self._closed:
                 raise LinkError(f"CAN log {self.path!r} is closed")
+            t = float(timestamp_s)
+            if t < self._last_s:  # never backwards (see the module's notes); NaN is not < anything
+                t = self._last_s
+            elif t == t:
+                self._last_s = t
+            timestamp_s = t
             record = self._scratch
             if record is None:
                 record = can.Message(

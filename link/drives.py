@@ -350,7 +350,7 @@ class DrivePair:
         limit (Set_Limits at arming; not sent when ``None``).
     logger
         Optional frame log; every frame sent and received (except own echoes)
-        is written with the caller's ``now_s``.
+        is written with its own time: see ``log_clock``.
     max_frames_per_poll
         Bound on frames drained by one :meth:`poll`; the rest wait for the next.
     rx_clock
@@ -372,17 +372,28 @@ class DrivePair:
         ``frames_echo`` and dropped. Off for buses that do not echo (virtual,
         socketcan without receive_own_messages), where an identical frame is
         another node's and is received like any other.
+    log_clock
+        The clock of the log's records. ``None`` (lockstep simulated time):
+        the loop's time base, a frame sent at the ``now_s`` of the cycle that
+        sent it and a frame received at its receive time on that base (as
+        :meth:`poll` stamps its feedback; ``now_s`` without ``rx_clock``):
+        deterministic. A clock (``time.time`` in wall time and on a robot:
+        the epoch, as ``candump -L`` writes): a frame sent at the clock's
+        time when it was sent, a frame received at the bus's own timestamp
+        when ``rx_clock`` is this clock and the timestamp is plausible (see
+        ``max_rx_age_s``), at the clock's time when it was taken otherwise.
     """
 
     def __init__(self, bus: can.BusABC, drives: DrivesConfig, robot: RobotConfig, *,
                  logger: CanLogger | None = None, max_frames_per_poll: int = 256,
                  rx_clock: Callable[[], float] | None = None, max_rx_age_s: float = 1.0,
-                 bus_echoes: bool = False) -> None:
+                 bus_echoes: bool = False, log_clock: Callable[[], float] | None = None) -> None:
         if max_frames_per_poll < 1:
             raise ValueError("max_frames_per_poll must be >= 1")
         if not (math.isfinite(max_rx_age_s) and max_rx_age_s > 0.0):
             raise ValueError(f"max_rx_age_s must be > 0, got {max_rx_age_s!r}")
         self.rx_clock = rx_clock
+        self.log_clock = log_clock
         self.bus_echoes = bus_echoes
         self.max_rx_age_s = float(max_rx_age_s)
         self.bus = bus
@@ -495,6 +506,17 @@ class DrivePair:
         self.frames_stale += 1
         return None
 
+    def _rx_log_time(self, msg: can.Message, now_s: float, wall_s: float | None) -> float:
+        """The time ``msg``'s log record carries (see ``log_clock``); counts nothing."""
+        ts = msg.timestamp
+        age = wall_s - ts if wall_s is not None and isinstance(ts, (int, float)) else math.nan
+        plausible = -1e-3 <= age <= self.max_rx_age_s  # False for NaN
+        if self.log_clock is None:
+            return now_s - age if plausible and age > 0.0 else now_s
+        if plausible and self.rx_clock is self.log_clock:
+            return float(ts)
+        return self.log_clock()
+
     @staticmethod
     def _key(msg: can.Message) -> tuple[int, bool, int, bytes]:
         return (msg.arbitration_id, msg.is_remote_frame, msg.dlc,
@@ -522,7 +544,7 @@ class DrivePair:
         self.frames_rx += 1
         self.traffic.received(msg, now_s)
         if self.logger is not None:
-            self.logger.write(msg, now_s, is_rx=True)
+            self.logger.write(msg, self._rx_log_time(msg, now_s, wall_s), is_rx=True)
         if msg.is_error_frame:
             self.error_frames += 1
             return
@@ -563,7 +585,7 @@ class DrivePair:
         if self.bus_echoes:
             self._sent.append(self._key(msg))
         if self.logger is not None:
-            self.logger.write(msg, now_s, is_rx=False)
+            self.logger.write(msg, now_s if self.log_clock is None else self.log_clock(), is_rx=False)
         return True
 
     def arm(self, now_s: float) -> None:

@@ -4,15 +4,18 @@ The exact discretisation (6) assumes a command acts at the instant the pose
 it was computed from was sampled. This module measures how late it really
 acts, end to end, by correlating the two CAN logs of a run whose emulator
 is in another process (``difftrack run --bus udp``): both are stamped on
-CLOCK_MONOTONIC, which is system-wide.
+the epoch (as ``candump -L``), one clock for both processes of a machine.
 
 - ``emulator.log`` (the emulator's side): when each Get_Encoder_Estimates
   frame was *sent* (the sample instant: the emulated encoder is read at that
   sub-step) and when each Set_Input_Vel was *handled* (the instant the
   emulated drive applies it, to the emulator's sub-step: it takes effect
   from that sub-step on).
-- ``can.log`` (the firmware's side, records stamped with the cycle's time):
-  which encoder frames each cycle had received, and the setpoints it sent.
+- ``can.log`` (the firmware's side, each frame stamped with its own time):
+  when each encoder frame was received and when each setpoint was sent. A
+  cycle is one setpoint to each drive (it begins with a setpoint to a drive
+  that already has one in the current cycle, as ``difftrack replay`` reads
+  a log).
 
 For each cycle that sent setpoints, the sample it used is the newest encoder
 frame of each wheel received by then (the older of the two, as the loop's
@@ -22,9 +25,10 @@ matched out of order). Frames whose payload repeats the previous one of the
 same wheel (a robot at rest) cannot be told apart and are left out, so the
 figures describe the robot while it moves.
 
-Per cycle: ``sensor_leg = cycle start - sample``, ``actuation_leg = applied -
-cycle start`` (compute, the bus, the emulator waking up; minus up to one
-emulator sub-step, the resolution), ``total = applied - sample``.
+Per cycle: ``sensor_leg = sent - sample`` (the sample's age when the cycle
+woke, and its compute), ``actuation_leg = applied - sent`` (the bus, the
+emulator waking up; minus up to one emulator sub-step, the resolution), with
+``sent`` the cycle's first setpoint; ``total = applied - sample``.
 """
 
 from __future__ import annotations
@@ -72,7 +76,7 @@ def read_candump(path: Path) -> list[Record]:
 
 @dataclass(frozen=True, slots=True)
 class DelaySample:
-    """One cycle's sample-to-actuation delay (times on CLOCK_MONOTONIC, s)."""
+    """One cycle's sample-to-actuation delay (times on the logs' clock, s)."""
 
     cycle_s: float
     sample_s: float
@@ -80,12 +84,12 @@ class DelaySample:
 
     @property
     def sensor_leg_s(self) -> float:
-        """Sample -> the cycle that used it started."""
+        """Sample -> the cycle that used it sent its first setpoint."""
         return self.cycle_s - self.sample_s
 
     @property
     def actuation_leg_s(self) -> float:
-        """Cycle start -> the emulated drive applied the setpoint (the later wheel)."""
+        """First setpoint sent -> the emulated drive applied the setpoint (the later wheel)."""
         return self.applied_s - self.cycle_s
 
     @property
@@ -131,9 +135,9 @@ def correlate(firmware: list[Record], emulator: list[Record], node_ids: tuple[in
         The emulator's sub-step: its handling times are floored to it, so a
         setpoint may be logged up to this much before the cycle that sent it.
     rx_slack_s
-        How much later than the cycle's time a frame it took may have been
-        sent (a firmware rx record carries the cycle's time, the frame may
-        have arrived between the wake-up and the poll).
+        How much later than its firmware receive record a frame may have
+        been sent by the emulator (the clocks of the two processes' records
+        are read at different moments of a frame's journey).
     max_actuation_s
         A setpoint not applied within this long after its cycle counts as
         lost (bounds the search).
@@ -145,6 +149,7 @@ def correlate(firmware: list[Record], emulator: list[Record], node_ids: tuple[in
     sample: dict[int, float | None] = dict.fromkeys(node_ids)
     last_data: dict[int, str | None] = dict.fromkeys(node_ids)
     pending: dict[int, float] = {}
+    cycle_nodes: set[int] = set()  # the drives the current cycle sent a setpoint to
     pending_cycle: float | None = None
     pending_sample: float | None = None
     out: list[DelaySample] = []
@@ -162,12 +167,14 @@ def correlate(firmware: list[Record], emulator: list[Record], node_ids: tuple[in
             f = enc[r.node].match(r.data, not_after_s=r.t_s + rx_slack_s)
             sample[r.node] = f.t_s if (f is not None and moving) else None
         elif not r.rx and r.cmd == SETPOINT_ID:
-            if r.t_s != pending_cycle:
+            if pending_cycle is None or r.node in cycle_nodes:  # a new cycle
                 flush()
                 pending.clear()
+                cycle_nodes.clear()
                 pending_cycle = r.t_s
                 s = [sample[n] for n in node_ids]
                 pending_sample = None if None in s else min(s)  # type: ignore[type-var]
+            cycle_nodes.add(r.node)
             h = sp[r.node].match(r.data, not_before_s=r.t_s - substep_s - 1e-6,
                                  not_after_s=r.t_s + max_actuation_s)
             if h is not None:

@@ -64,12 +64,25 @@ _CLOSED_LOOP, _IDLE = 8, 1  # ODrive AxisState
 _WATCHDOG_TIMER_EXPIRED = 0x01000000  # ODrive axis error bit, in the heartbeat
 
 
+#: A log stamp above this is on the epoch (a wall-time run's logs, as ``candump -L`` writes them);
+#: below, on the monotonic clock (a machine up for 30 years aside).
+_EPOCH_STAMPS_FROM = 1e9
+
+
 def _frames(path: Path) -> list[tuple[FrameKey, float]]:
+    """A process's frame log, its stamps on this machine's monotonic clock (the campaign's time base).
+
+    The controller's ``can.log`` and the emulator's log are stamped on the
+    epoch; every process of a case ran on this machine moments ago, so one
+    offset between the two clocks, read now, maps them (to the clocks' drift
+    over the case: microseconds).
+    """
     try:
         keys, stamps = read_log(path)
     except (OSError, ValueError):
         return []
-    return list(zip(keys, stamps, strict=False))
+    offset = time.time() - time.monotonic()
+    return [(k, t - offset if t > _EPOCH_STAMPS_FROM else t) for k, t in zip(keys, stamps, strict=False)]
 
 
 def moves_robot(key: FrameKey) -> bool:

@@ -21,7 +21,7 @@ import can
 
 from firmware_model.params import RobotConfig
 from firmware_model.supervisor import DriveAction
-from link.bus import open_bus, parse_spec
+from link.bus import log_channel, open_bus, parse_spec
 from link.canlog import CanLogger
 from link.drives import DrivePair
 from link.params import DrivesConfig
@@ -119,13 +119,17 @@ class BusDrives:
         try:
             if wrap_bus is not None:
                 bus = wrap_bus(self.raw_bus)
-            self.logger = CanLogger(log_path, write_through=not lockstep)
+            # candump's .log names the bus in every record; the other formats number channels.
+            channel = log_channel(bus_spec) if Path(log_path).suffix == ".log" else None
+            self.logger = CanLogger(log_path, channel=channel, write_through=not lockstep)
         except BaseException:
             bus.shutdown()
             raise
         self.bus = bus
+        rx_clock = sim_clock if lockstep else rx_clock_for(bus_spec)
         self.drives = DrivePair(bus, drives, robot, logger=self.logger,
-                                rx_clock=sim_clock if lockstep else rx_clock_for(bus_spec),
+                                rx_clock=rx_clock,
+                                log_clock=None if lockstep else (rx_clock or time.time),
                                 bus_echoes=interface == "udp_multicast")
         self._closed = False
 

@@ -93,7 +93,10 @@ def test_a_case_is_bit_for_bit_repeatable(tmp_path: Path) -> None:
     for name in ("a", "b"):
         assert not run_sim(name, case, case.setup, tmp_path / name, quick=True)["crashed"]
     assert (tmp_path / "a" / "trace.csv").read_bytes() == (tmp_path / "b" / "trace.csv").read_bytes()
-    assert (tmp_path / "a" / "can.log").read_bytes() == (tmp_path / "b" / "can.log").read_bytes()
+    # each run has a bus of its own (virtual:campaign-a, -b), which can.log names in every record
+    log_a, log_b = ((tmp_path / n / "can.log").read_text() for n in ("a", "b"))
+    assert " virtual:campaign-a " in log_a and " virtual:campaign-b " in log_b
+    assert log_a.replace(" virtual:campaign-a ", " BUS ") == log_b.replace(" virtual:campaign-b ", " BUS ")
 
 
 # ---------------------------------------------------------------- the checks themselves

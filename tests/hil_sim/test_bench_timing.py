@@ -136,6 +136,18 @@ def test_correlate_skips_a_cycle_whose_setpoint_never_arrived():
     assert correlate(fw, emu, (0, 1), substep_s=0.001) == []
 
 
+def test_correlate_groups_a_cycle_by_drive_when_each_setpoint_has_its_own_send_time():
+    # can.log stamps each frame with its own time: the cycle's two setpoints 0.2 ms apart are one
+    # cycle (a new one starts with a second setpoint to a drive), its time the first one's
+    emu = [_emu_sent(1.000, 0, "A0"), _emu_sent(1.000, 1, "A1"), _emu_sp(1.006, 0, "S0"), _emu_sp(1.006, 1, "S1"),
+           _emu_sent(1.010, 0, "B0"), _emu_sent(1.010, 1, "B1"), _emu_sp(1.016, 0, "U0"), _emu_sp(1.016, 1, "U1")]
+    fw = [_fw_rx(1.0011, 0, "A0"), _fw_rx(1.0012, 1, "A1"), _fw_sp(1.0041, 0, "S0"), _fw_sp(1.0043, 1, "S1"),
+          _fw_rx(1.0111, 0, "B0"), _fw_rx(1.0112, 1, "B1"), _fw_sp(1.0141, 0, "U0"), _fw_sp(1.0143, 1, "U1")]
+    got = correlate(fw, emu, (0, 1), substep_s=0.001)
+    assert [(s.cycle_s, s.sensor_leg_s, s.total_s) for s in got] == [
+        pytest.approx((1.0041, 0.0041, 0.006)), pytest.approx((1.0141, 0.0041, 0.006))]
+
+
 # ------------------------------------------------------------------ the quick bench, end to end
 
 

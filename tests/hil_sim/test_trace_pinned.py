@@ -56,9 +56,9 @@ def test_lockstep_trace_of_the_main_job_is_byte_identical_to_the_pinned_one(tmp_
 #: bytes are those every lockstep run wrote before the lockstep bus and the batched logs (the log
 #: records what the firmware sent and received, stamped with the cycle's simulated time).
 PINNED_CAN_LOG = {
-    "exact physics": ([], "aedc72cffe4b474c4c48d2e46b59b5221187386d43214273db162a5f468fc822"),
+    "exact physics": ([], "552dd367844f1fefa752f0451d835c0ffbe7c935c00f4475c272b907f633e16b"),
     "stepped physics": (["emulator.integration=substeps"],
-                        "21d52ea0747673c542d0f356031b5ea9deb23a87d1042e24f609c9b5d3bcfbae"),
+                        "864be6c8445b414989d44b68657c81cddc97de4199ab322b9ef02a9ab64024f9"),
 }
 
 
