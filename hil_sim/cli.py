@@ -38,7 +38,8 @@ if TYPE_CHECKING:
 _DESCRIPTION = ("Discrete-time path tracking for differential-drive robots: the firmware loop against "
                 "an emulated robot on CAN (run), alone on a bus (controller), the emulator alone "
                 "(emulator), plots of a run (plot), runs side by side (compare), a robot's CAN log "
-                "decoded (replay), the configuration and its reference (config), benchmarks (bench).")
+                "decoded (replay), the configuration and its reference (config), campaigns of runs (sweep), "
+                "benchmarks (bench).")
 
 
 def _version() -> str:
@@ -138,6 +139,11 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
                      "(docs/configuration.md)")
     add_config_args(cfg)
 
+    swp = sub.add_parser("sweep", help="a Monte-Carlo or grid campaign of runs on Dask (embedded or a cluster)")
+    from hil_sim.sweep.cli import add_sweep_arguments
+
+    add_sweep_arguments(swp)
+
     if with_bench:
         from hil_sim.bench import register
 
@@ -215,6 +221,10 @@ def _main(argv: list[str]) -> int:
         return _compare_command(args)
     if args.command == "replay":
         return _replay_command(args)
+    if args.command == "sweep":
+        from hil_sim.sweep.cli import run_sweep_command
+
+        return run_sweep_command(args)
     return _bench_command(args, parser)
 
 

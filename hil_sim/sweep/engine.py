@@ -1,0 +1,351 @@
+"""The fan-out engine: tasks on dask.distributed (or in this process), results as they finish.
+
+Every bench that runs many independent runs (``difftrack sweep``, ``bench
+tracking``, the simulated cases of ``bench faults``, the tuning grid) hands
+them to an :class:`Engine`:
+
+- by default an embedded ``LocalCluster``: one single-threaded worker
+  process per core, everything on 127.0.0.1 (scheduler, workers, nannies and
+  their HTTP endpoints on ephemeral ports; the dashboard is served only when
+  its dependency, bokeh, is installed, and then on 127.0.0.1 too);
+- ``scheduler="tcp://HOST:PORT"`` (or the environment variable
+  :data:`ENV_SCHEDULER`): a cluster started elsewhere with ``dask scheduler``
+  / ``dask worker``, or by a deployment project (dask-jobqueue,
+  dask-kubernetes). Its workers need difftrack installed, the same version;
+- ``workers=0``: in this process, one task at a time, on one helper thread
+  (so the run's own SIGINT handling stays out of the way and Ctrl-C stops the
+  whole sweep).
+
+:meth:`Engine.map_unordered` keeps a bounded number of futures in flight
+(twice the cluster's threads, re-read as workers come and go) and yields each
+result as it arrives, so the client holds O(workers) tasks, never the whole
+sweep. A worker that dies costs only its tasks: the scheduler reschedules
+them on the others (after ``distributed.scheduler.allowed-failures`` deaths
+of the same task it gives up, and the task's failure is reported).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import ctypes
+import functools
+import importlib.util
+import logging
+import os
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any, Generic, TypeVar
+
+from hil_sim.errors import SimError
+
+__all__ = ["ENV_SCHEDULER", "Engine", "EngineError", "EngineOptions", "add_engine_arguments", "options_from_args"]
+
+#: The environment variable naming a scheduler when ``--scheduler`` is not given.
+ENV_SCHEDULER = "DIFFTRACK_SCHEDULER"
+#: How long to wait for a remote scheduler to answer and for its first worker.
+CONNECT_TIMEOUT_S = 30.0
+
+T = TypeVar("T")
+R = TypeVar("R")
+log = logging.getLogger(__name__)
+
+
+class EngineError(SimError):
+    """The cluster cannot be used: no scheduler at the address, or workers without difftrack."""
+
+
+@dataclass(frozen=True, slots=True)
+class EngineOptions:
+    """Where the tasks run.
+
+    Attributes
+    ----------
+    scheduler
+        A scheduler's address (``tcp://HOST:PORT``); ``None``: the
+        environment variable :data:`ENV_SCHEDULER`, else an embedded
+        ``LocalCluster``.
+    workers
+        Worker processes of the embedded cluster (``None``: one per core);
+        ``0``: in this process.
+    in_flight_per_thread
+        Futures kept in flight per worker thread.
+    """
+
+    scheduler: str | None = None
+    workers: int | None = None
+    in_flight_per_thread: int = 2
+
+    def address(self) -> str | None:
+        """The scheduler to use, or ``None`` for an embedded cluster (or this process)."""
+        return self.scheduler or os.environ.get(ENV_SCHEDULER) or None
+
+
+def _probe() -> str:
+    """Run on each worker: that it can import the runs' code, and its difftrack version."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    importlib.import_module("hil_sim.sweep.task")
+    try:
+        return version("difftrack")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _local_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("difftrack")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+class Engine(Generic[T, R]):
+    """A pool of workers for independent tasks (a context manager: it starts and stops the cluster).
+
+    Parameters
+    ----------
+    options
+        Where to run.
+    label
+        Prefix of the tasks' keys on the scheduler (what its dashboard shows).
+    """
+
+    def __init__(self, options: EngineOptions = EngineOptions(), *, label: str = "difftrack") -> None:
+        self.options = options
+        self.label = label
+        self.description = ""
+        self.dashboard: str | None = None
+        self._client: Any = None
+        self._cluster: Any = None
+        self._pool: concurrent.futures.ThreadPoolExecutor | None = None
+        self._token = uuid.uuid4().hex[:8]
+        #: The in-process engine's helper thread while it runs a task (Ctrl-C interrupts it).
+        self._helper: int | None = None
+
+    @property
+    def in_process(self) -> bool:
+        """Whether tasks run in this process (``workers=0`` and no scheduler)."""
+        return self.options.address() is None and self.options.workers == 0
+
+    def __enter__(self) -> Engine[T, R]:
+        self.start()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def start(self) -> None:
+        """Start the embedded cluster or connect to the scheduler.
+
+        Raises
+        ------
+        EngineError
+            The scheduler cannot be reached, has no worker within
+            :data:`CONNECT_TIMEOUT_S`, or its workers cannot import difftrack.
+        """
+        if self.in_process:
+            self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="difftrack-run")
+            self.description = "in this process"
+            return
+        distributed: Any = importlib.import_module("distributed")  # untyped: its objects are Any here
+        Client, LocalCluster = distributed.Client, distributed.LocalCluster  # noqa: N806 - their own names
+
+        # difftrack's own logging is at INFO; the cluster's start and stop messages are not news.
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+
+        address = self.options.address()
+        if address is None:
+            n = self.options.workers or os.cpu_count() or 1
+            has_bokeh = importlib.util.find_spec("bokeh") is not None
+            # Every listener on loopback, on a port of its own: ":8787" would mean all interfaces.
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                         scheduler_port=0, dashboard_address="127.0.0.1:0",
+                                         worker_dashboard_address=None, silence_logs=logging.ERROR)
+            self._client = Client(self._cluster, set_as_default=False)
+            self.description = f"embedded LocalCluster, {n} worker process{'es' if n != 1 else ''} on 127.0.0.1"
+            if has_bokeh:
+                self.dashboard = str(self._client.dashboard_link)
+        else:
+            try:
+                self._client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+                self._client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError) as exc:
+                self.close()
+                raise EngineError(f"no Dask scheduler with workers at {address} ({type(exc).__name__}: {exc})") \
+                    from exc
+            self.description = f"Dask scheduler {address}"
+        try:
+            versions = self._client.run(_probe)
+        except Exception as exc:
+            self.close()
+            raise EngineError(f"the workers cannot run difftrack's tasks ({type(exc).__name__}: {exc}); "
+                              "install difftrack on them") from exc
+        mine = _local_version()
+        other = sorted({v for v in versions.values() if v != mine})
+        if other:
+            log.warning("workers run difftrack %s, this client %s", ", ".join(other), mine)
+        if address is not None:
+            self.description += f", {len(versions)} worker{'s' if len(versions) != 1 else ''} at start"
+
+    def close(self) -> None:
+        """Stop the embedded cluster (or disconnect); idempotent."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def threads(self) -> int:
+        """Worker threads in the cluster now (1 in this process)."""
+        if self._client is None:
+            return 1
+        return max(1, int(sum(self._client.nthreads().values())))
+
+    def map_unordered(self, fn: Callable[[T], R], items: Iterable[T], *, key: Callable[[T], str],
+                      on_failure: Callable[[T, BaseException], R]) -> Iterator[tuple[T, R]]:
+        """Run ``fn`` on every item; yield ``(item, result)`` as each finishes.
+
+        Parameters
+        ----------
+        fn
+            A module-level function (it is pickled by reference for the workers).
+        items
+            Consumed lazily: at most a bounded number of them are submitted at once.
+        key
+            A short name of an item (the task's key on the scheduler, made unique).
+        on_failure
+            The result of an item whose task failed outside ``fn`` (a worker
+            lost too often, a cancelled or unpicklable task, or ``fn`` raising).
+        """
+        if self._pool is not None:
+            yield from self._map_here(self._pool, fn, items, on_failure)
+            return
+        if self._client is None:
+            raise EngineError("the engine is not started (use it as a context manager)")
+        yield from self._map_dask(fn, items, key, on_failure)
+
+    def _map_dask(self, fn: Callable[[T], R], items: Iterable[T], key: Callable[[T], str],
+                  on_failure: Callable[[T, BaseException], R]) -> Iterator[tuple[T, R]]:
+        as_completed: Any = importlib.import_module("distributed").as_completed
+        client = self._client
+        source = iter(items)
+        pending: dict[Any, T] = {}
+        done = as_completed(loop=client.loop)
+        limit = self.options.in_flight_per_thread * self.threads() + 1
+        next_check = time.monotonic() + 2.0
+        seq = 0
+
+        def submit_one() -> bool:
+            nonlocal seq
+            item = next(source, _END)
+            if item is _END:
+                return False
+            seq += 1
+            fut = client.submit(fn, item, key=f"{self.label}-{key(item)}-{self._token}-{seq}", pure=False)
+            pending[fut] = item
+            done.add(fut)
+            return True
+
+        while len(pending) < limit and submit_one():
+            pass
+        try:
+            for fut in done:
+                item = pending.pop(fut)
+                try:
+                    res = fut.result()
+                except Exception as exc:  # noqa: BLE001 - reported through on_failure
+                    res = on_failure(item, exc)
+                fut.release()
+                yield item, res
+                if time.monotonic() >= next_check:  # workers may have joined or left
+                    limit = self.options.in_flight_per_thread * self.threads() + 1
+                    next_check = time.monotonic() + 2.0
+                while len(pending) < limit and submit_one():
+                    pass
+        finally:
+            if pending:
+                client.cancel(list(pending))
+            done.clear()
+
+    def _map_here(self, pool: concurrent.futures.ThreadPoolExecutor, fn: Callable[[T], R], items: Iterable[T],
+                  on_failure: Callable[[T, BaseException], R]) -> Iterator[tuple[T, R]]:
+        for item in items:
+            fut = pool.submit(self._on_helper, fn, item)
+            try:
+                res = fut.result()
+            except BaseException as exc:
+                if not isinstance(exc, Exception):  # Ctrl-C here: stop the task on the helper thread too
+                    self._interrupt_helper()
+                    raise
+                res = on_failure(item, exc)
+            yield item, res
+
+    def _on_helper(self, fn: Callable[[T], R], item: T) -> R:
+        self._helper = threading.get_ident()
+        try:
+            return fn(item)
+        finally:
+            self._helper = None
+
+    def _interrupt_helper(self) -> None:
+        """Raise ``KeyboardInterrupt`` in the task running on the helper thread (Ctrl-C on the main thread)."""
+        tid = self._helper
+        if tid is not None:
+            ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(tid), ctypes.py_object(KeyboardInterrupt))
+
+    def map(self, fn: Callable[[T], R], items: list[T], *, key: Callable[[T], str],
+            on_failure: Callable[[T, BaseException], R],
+            on_result: Callable[[int, T, R], None] | None = None) -> list[R]:
+        """:meth:`map_unordered`, results in the order of ``items`` (for a list small enough to hold).
+
+        ``on_result(n_done, item, result)`` is called as each arrives (progress).
+        """
+        out: list[Any] = [None] * len(items)
+        run: Any = self.map_unordered  # over (index, item) pairs: the item types differ from T and R
+        pairs = run(functools.partial(_apply_indexed, fn), list(enumerate(items)), key=lambda p: key(p[1]),
+                    on_failure=lambda p, exc: (p[0], on_failure(p[1], exc)))
+        for n, (pair, (i, res)) in enumerate(pairs, start=1):
+            out[i] = res
+            if on_result is not None:
+                on_result(n, pair[1], res)
+        return out
+
+
+def _apply_indexed(fn: Callable[[Any], Any], pair: tuple[int, Any]) -> tuple[int, Any]:
+    """``(i, fn(item))``: what :meth:`Engine.map` sends to a worker."""
+    return pair[0], fn(pair[1])
+
+
+class _EndType:
+    pass
+
+
+_END: Any = _EndType()
+
+
+def add_engine_arguments(parser: Any, *, workers_default: int | None = None, workers_flag: str = "--workers") -> None:
+    """``--scheduler`` and ``--workers`` (or another name for the worker count) on a command's parser."""
+    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                        help=f"a running Dask scheduler (default: ${ENV_SCHEDULER}, else an embedded "
+                             "LocalCluster on 127.0.0.1)")
+    default = "one per core" if workers_default is None else str(workers_default)
+    parser.add_argument(workers_flag, type=int, default=workers_default, metavar="N", dest="workers",
+                        help=f"worker processes of the embedded cluster (default {default}; 0: in this process)")
+
+
+def options_from_args(args: Any) -> EngineOptions:
+    """:class:`EngineOptions` from the parsed ``--scheduler`` / ``--workers``."""
+    workers = getattr(args, "workers", None)
+    if workers is not None and workers < 0:
+        raise EngineError(f"--workers must be >= 0, got {workers}")
+    return EngineOptions(scheduler=getattr(args, "scheduler", None), workers=workers)

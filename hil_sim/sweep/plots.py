@@ -1,0 +1,102 @@
+"""The sweep's plots: the distribution of each field, and each field against each axis.
+
+PNG files 1600 px wide (16 in at 100 dpi) in ``plots/`` of the sweep's
+directory: ``fields.png`` (a histogram per numeric field, a bar chart of
+the values of a text field) and ``<field>.png`` per numeric field (one
+panel per axis: a scatter against a numeric axis, a box plot per value of a
+categorical one; runs that failed their criteria in red).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from hil_sim.sweep.fields import format_value
+from hil_sim.sweep.spec import SweepSpec
+from hil_sim.sweep.summary import Table, axis_is_numeric, numeric_fields
+
+__all__ = ["WIDTH_IN", "make_plots"]
+
+WIDTH_IN = 16.0
+DPI = 100
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def make_plots(spec: SweepSpec, table: Table, out_dir: Path) -> list[str]:
+    """Draw the plots into ``out_dir``; their file names relative to ``out_dir.parent``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    numeric = numeric_fields(spec, table)
+    written: list[str] = []
+    if not len(table) or not spec.fields:
+        return written
+    ncols = min(3, len(spec.fields))
+    nrows = math.ceil(len(spec.fields) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(WIDTH_IN, 4.0 * nrows), squeeze=False)
+    for ax, f in zip(axes.flat, spec.fields, strict=False):
+        if f in numeric:
+            v = table.numeric(f)
+            v = v[np.isfinite(v)]
+            ax.hist(v, bins=min(50, max(5, int(math.sqrt(v.size)))) if v.size else 5, color="tab:blue")
+            ax.set_xlabel(f)
+            ax.set_ylabel("runs")
+        else:
+            values = [format_value(x) or "(none)" for x, e in zip(table.fields[f], table.errors, strict=True)
+                      if not e]
+            names = sorted(set(values))
+            ax.bar(names, [values.count(n) for n in names], color="tab:blue")
+            ax.set_xlabel(f)
+            ax.set_ylabel("runs")
+        ax.grid(True, alpha=0.3)
+    for ax in list(axes.flat)[len(spec.fields):]:
+        ax.set_visible(False)
+    fig.suptitle(f"sweep {spec.name}: {len(table)} runs", fontsize=14)
+    fig.tight_layout()
+    fig.savefig(out_dir / "fields.png", dpi=DPI)
+    plt.close(fig)
+    written.append(f"{out_dir.name}/fields.png")
+    if not spec.axes:
+        return written
+    passed = np.asarray(table.passed, dtype=bool)
+    for f in numeric:
+        y = table.numeric(f)
+        ncols = min(3, len(spec.axes))
+        nrows = math.ceil(len(spec.axes) / ncols)
+        fig, axes = plt.subplots(nrows, ncols, figsize=(WIDTH_IN, 4.5 * nrows), squeeze=False)
+        for ax, axis in zip(axes.flat, spec.axes, strict=False):
+            col = table.axes[axis.name]
+            if axis_is_numeric(axis) and all(isinstance(c, float) for c in col):
+                x = np.asarray(col, dtype=float)
+                ax.scatter(x[passed], y[passed], s=8, alpha=0.6, color="tab:blue", label="pass")
+                ax.scatter(x[~passed], y[~passed], s=8, alpha=0.6, color="tab:red", label="fail")
+                ax.legend(loc="best", fontsize=8)
+            else:
+                keys = [format_value(c) for c in col]
+                names = [format_value(v) for v in axis.values] or sorted(set(keys))
+                data = [y[[k == n for k in keys]] for n in names]
+                data = [d[np.isfinite(d)] for d in data]
+                ax.boxplot([d if d.size else np.asarray([np.nan]) for d in data])
+                ax.set_xticks(range(1, len(names) + 1), names, rotation=20, ha="right")
+            ax.set_xlabel(axis.name)
+            ax.set_ylabel(f)
+            ax.grid(True, alpha=0.3)
+        for ax in list(axes.flat)[len(spec.axes):]:
+            ax.set_visible(False)
+        fig.suptitle(f"sweep {spec.name}: {f} against each axis", fontsize=14)
+        fig.tight_layout()
+        name = f"{_slug(f)}.png"
+        fig.savefig(out_dir / name, dpi=DPI)
+        plt.close(fig)
+        written.append(f"{out_dir.name}/{name}")
+    return written

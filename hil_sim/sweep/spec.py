@@ -1,0 +1,632 @@
+"""A sweep's specification (``SPEC.toml``): what to vary, what to collect, what passes.
+
+Every key is checked when the file is read, and every problem is reported
+with its key, before anything runs (:class:`SweepSpecError`). The format::
+
+    name = "robustness"           # default: the file's stem
+    seed = 7                      # every run's seed and every draw derive from it
+    samples = 200                 # Monte-Carlo samples per grid point (default 1)
+    plant = "realistic"           # or "ideal"
+    clock = "sim"                 # lockstep (default) or "wall"
+    timeout_s = 120               # a run taking longer is recorded as an error
+    config = "base.toml"          # optional: a difftrack configuration file (relative to the spec)
+    fields = ["tracking.rms_cross_track_error_m", "status.outcome"]
+    pass = ["tracking.rms_cross_track_error_m < 0.05", "status.outcome == 'completed'"]
+    keep_worst = 5                # the K worst runs keep their full run directories
+    worst_by = "tracking.rms_cross_track_error_m"
+    worst = "largest"             # or "smallest"
+    min_pass_rate = 0.9           # optional: exit 1 below it
+
+    [base.scenario]               # any `difftrack run` keys, as in a configuration file
+    kind = "figure8"
+
+    [[axes]]                      # a grid of values
+    key = "controller.period_s"
+    grid = [0.05, 0.1]
+
+    [[axes]]                      # a grid of named sets of keys
+    name = "controller"
+    sets.paper = { "controller.law" = "paper" }
+    sets.kanayama = { "controller.law" = "kanayama" }
+
+    [[axes]]                      # a distribution, drawn once per sample
+    key = "emulator.wheel_radius_scale[0]"     # [i]: one element of a list value
+    normal = { mean = 1.0, std = 0.02 }        # or uniform / log_uniform = { low, high },
+                                               # choice = { values = [...], weights = [...] }
+
+    [summary]
+    group_by = ["controller", "controller.period_s"]   # field percentiles per combination
+    baseline = { axis = "model", value = "nominal" }   # paired ratios against these runs
+
+Runs are every combination of the grid axes, ``samples`` times; sample
+``i`` draws the same values (and the same run seed) at every grid point,
+so grid points are compared under common random numbers. Where two axes
+set the same key the later one wins.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from firmware_model.errors import ParameterError
+from hil_sim.config import RunConfig, load_config
+from hil_sim.errors import SimError
+from hil_sim.sweep.fields import field_kind
+
+__all__ = ["DISTRIBUTIONS", "RESERVED_COLUMNS", "Axis", "Criterion", "SweepSpec", "SweepSpecError",
+           "load_spec", "render_value", "spec_from_table"]
+
+#: The distributions an axis may draw from, with the parameters each takes.
+DISTRIBUTIONS: dict[str, tuple[str, ...]] = {
+    "uniform": ("low", "high"),
+    "normal": ("mean", "std"),
+    "log_uniform": ("low", "high"),
+    "choice": ("values", "weights"),
+}
+#: Columns of ``results.csv`` that are not axes or fields.
+RESERVED_COLUMNS = ("id", "sample", "seed", "pass", "error", "wall_s")
+_TOP_KEYS = ("name", "seed", "samples", "plant", "clock", "timeout_s", "config", "base", "axes", "fields",
+             "pass", "keep_worst", "worst_by", "worst", "min_pass_rate", "summary")
+_AXIS_KEYS = ("name", "key", "grid", "sets", *DISTRIBUTIONS)
+_OPS = ("<=", ">=", "==", "!=", "<", ">")
+_CRITERION = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*(<=|>=|==|!=|<|>)\s*(.+?)\s*$")
+_KEY = re.compile(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)?)(?:\[(\d+)\])?$")
+
+
+class SweepSpecError(SimError, ValueError):
+    """A sweep specification is invalid.
+
+    Parameters
+    ----------
+    violations
+        ``(key, message)`` pairs, one per problem; ``key`` names the spec's
+        key (``axes[2].normal.std``, ``base.scenario.kind``, ``pass[0]``).
+    """
+
+    def __init__(self, violations: Sequence[tuple[str, str]]) -> None:
+        self.violations: tuple[tuple[str, str], ...] = tuple(violations)
+        super().__init__("; ".join(f"{k}: {m}" for k, m in self.violations) or "invalid sweep spec")
+
+
+@dataclass(frozen=True, slots=True)
+class Axis:
+    """One dimension of a sweep.
+
+    Attributes
+    ----------
+    name
+        Its column in ``results.csv`` (default: its key).
+    key
+        The configuration key it sets (``section.key``, ``seed``, or
+        ``section.key[i]`` for one element of a list); ``None`` for an axis
+        of named sets.
+    kind
+        ``"grid"``, ``"sets"``, or one of :data:`DISTRIBUTIONS`.
+    values
+        Grid values, set names (``sets``) or the values of a ``choice``.
+    params
+        ``(low, high)`` for ``uniform`` / ``log_uniform``, ``(mean, std)``
+        for ``normal``; the weights of a ``choice`` (empty: equal).
+    sets
+        Set name -> its ``(key, value)`` pairs (a ``sets`` axis only).
+    """
+
+    name: str
+    key: str | None
+    kind: str
+    values: tuple[Any, ...] = ()
+    params: tuple[float, ...] = ()
+    sets: Mapping[str, tuple[tuple[str, Any], ...]] = field(default_factory=dict)
+
+    @property
+    def is_grid(self) -> bool:
+        """Whether the axis is a grid (its values are enumerated, not drawn)."""
+        return self.kind in ("grid", "sets")
+
+    def draw(self, u: float, z: float) -> Any:
+        """The value for one sample, from a uniform ``u`` in [0, 1) and a standard normal ``z``."""
+        if self.kind == "uniform":
+            low, high = self.params
+            return low + (high - low) * u
+        if self.kind == "log_uniform":
+            low, high = self.params
+            return math.exp(math.log(low) + (math.log(high) - math.log(low)) * u)
+        if self.kind == "normal":
+            mean, std = self.params
+            return mean + std * z
+        if self.kind == "choice":
+            weights = self.params or tuple(1.0 for _ in self.values)
+            total = math.fsum(weights)
+            acc = 0.0
+            for value, w in zip(self.values, weights, strict=True):
+                acc += w / total
+                if u < acc:
+                    return value
+            return self.values[-1]
+        raise ValueError(f"axis {self.name!r} is a grid, not drawn")
+
+
+@dataclass(frozen=True, slots=True)
+class Criterion:
+    """One pass criterion: ``FIELD OP VALUE`` (``tracking.rms_cross_track_error_m < 0.02``)."""
+
+    field: str
+    op: str
+    value: Any
+    text: str
+
+    def holds(self, got: Any) -> bool:
+        """Whether a run's value meets the criterion (a missing value never does)."""
+        if got is None:
+            return False
+        if isinstance(self.value, (int, float)) and not isinstance(self.value, bool):
+            if isinstance(got, bool) or not isinstance(got, (int, float)) or math.isnan(got):
+                return False
+            a, b = float(got), float(self.value)
+            return {"<": a < b, "<=": a <= b, ">": a > b, ">=": a >= b, "==": a == b, "!=": a != b}[self.op]
+        if self.op == "==":
+            return bool(got == self.value)
+        if self.op == "!=":
+            return bool(got != self.value)
+        return False
+
+
+@dataclass(frozen=True, slots=True)
+class SweepSpec:
+    """A validated sweep specification (see the module docstring for the file format).
+
+    Attributes
+    ----------
+    base
+        ``(key, value)`` pairs every run starts from: the ``config`` file's
+        keys, then ``[base]``'s, in order.
+    fields
+        Every report field collected: ``fields``, then those the criteria
+        and ``worst_by`` read.
+    """
+
+    name: str
+    seed: int = 1
+    samples: int = 1
+    plant: str = "realistic"
+    clock: str = "sim"
+    timeout_s: float | None = None
+    base: tuple[tuple[str, Any], ...] = ()
+    axes: tuple[Axis, ...] = ()
+    fields: tuple[str, ...] = ()
+    criteria: tuple[Criterion, ...] = ()
+    keep_worst: int = 0
+    worst_by: str | None = None
+    worst: str = "largest"
+    min_pass_rate: float | None = None
+    group_by: tuple[str, ...] = ()
+    baseline: tuple[str, Any] | None = None
+    source: Path | None = None
+
+    def base_overrides(self) -> list[str]:
+        """The base as ``key=value`` overrides (what :func:`hil_sim.config.load_config` takes)."""
+        return [f"{k}={render_value(v)}" for k, v in self.base]
+
+    @property
+    def grid_axes(self) -> tuple[Axis, ...]:
+        """The axes whose values are enumerated."""
+        return tuple(a for a in self.axes if a.is_grid)
+
+    @property
+    def drawn_axes(self) -> tuple[Axis, ...]:
+        """The axes drawn once per sample."""
+        return tuple(a for a in self.axes if not a.is_grid)
+
+    def axis(self, name: str) -> Axis:
+        """The axis called ``name``."""
+        for a in self.axes:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+
+def _toml_char(c: str) -> str:
+    if c in ('"', "\\"):
+        return "\\" + c
+    if ord(c) < 0x20 or ord(c) == 0x7F:
+        return f"\\u{ord(c):04X}"
+    return c
+
+
+def render_value(value: Any) -> str:
+    """A value as TOML text, as ``--set key=VALUE`` parses it (``None`` -> ``"none"``, floats exact)."""
+    if value is None:
+        return '"none"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + "".join(_toml_char(c) for c in value) + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(render_value(v) for v in value) + "]"
+    raise TypeError(f"cannot render {value!r} as a configuration value")
+
+
+def _flatten(table: Mapping[str, Any], where: str, problems: list[tuple[str, str]]) -> list[tuple[str, Any]]:
+    """``{"scenario": {"kind": "x"}}`` -> ``[("scenario.kind", "x")]`` (top-level ``seed`` refused)."""
+    out: list[tuple[str, Any]] = []
+    for name, value in table.items():
+        if isinstance(value, Mapping):
+            for key, v in value.items():
+                if isinstance(v, Mapping):
+                    problems.append((f"{where}{name}.{key}", "expected a value, not a table"))
+                else:
+                    out.append((f"{name}.{key}", v))
+        elif name == "seed":
+            problems.append((f"{where}seed", "each run's seed is derived from the sweep's seed; "
+                                            "an axis with key = \"seed\" sets it instead"))
+        else:
+            problems.append((f"{where}{name}", "expected a section table (e.g. [base.scenario])"))
+    return out
+
+
+def _check_config(overrides: list[str], where: str, problems: list[tuple[str, str]]) -> RunConfig | None:
+    try:
+        return load_config(None, overrides)
+    except ParameterError as exc:
+        problems.extend((f"{where}{k}" if where else k, m) for k, m in exc.violations)
+        return None
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _parse_axis(i: int, raw: Any, base_cfg: RunConfig | None, base_over: list[str],
+                problems: list[tuple[str, str]]) -> Axis | None:
+    where = f"axes[{i}]"
+    if not isinstance(raw, Mapping):
+        problems.append((where, "expected a table ([[axes]])"))
+        return None
+    for k in raw:
+        if k not in _AXIS_KEYS:
+            problems.append((f"{where}.{k}", f"unknown key (known: {', '.join(_AXIS_KEYS)})"))
+    kinds = [k for k in ("grid", "sets", *DISTRIBUTIONS) if k in raw]
+    if len(kinds) != 1:
+        problems.append((where, "needs exactly one of grid, sets, " + ", ".join(DISTRIBUTIONS)
+                         + (f" (has {', '.join(kinds)})" if kinds else "")))
+        return None
+    kind = kinds[0]
+    key = raw.get("key")
+    name = raw.get("name", key)
+    if kind == "sets":
+        if key is not None:
+            problems.append((f"{where}.key", "an axis of sets names its keys in each set, not in key"))
+        if not isinstance(name, str) or not name:
+            problems.append((f"{where}.name", "an axis of sets needs a name (its column)"))
+            return None
+        return _parse_sets(where, name, raw["sets"], base_over, problems)
+    if not isinstance(key, str) or _KEY.match(key) is None:
+        problems.append((f"{where}.key", f"expected section.key, seed or section.key[i], got {key!r}"))
+        return None
+    if not isinstance(name, str) or not name:
+        problems.append((f"{where}.name", "expected a non-empty string"))
+        return None
+    spec = raw[kind]
+    values: tuple[Any, ...] = ()
+    params: tuple[float, ...] = ()
+    if kind == "grid":
+        if not isinstance(spec, list) or not spec:
+            problems.append((f"{where}.grid", "expected a non-empty list of values"))
+            return None
+        values = tuple(spec)
+        if len({render_value(v) for v in values}) != len(values):
+            problems.append((f"{where}.grid", "a value is repeated"))
+    else:
+        if not isinstance(spec, Mapping):
+            problems.append((f"{where}.{kind}", f"expected a table {{{', '.join(DISTRIBUTIONS[kind])}}}"))
+            return None
+        for k in spec:
+            if k not in DISTRIBUTIONS[kind]:
+                problems.append((f"{where}.{kind}.{k}", f"unknown key (known: {', '.join(DISTRIBUTIONS[kind])})"))
+        if kind == "choice":
+            vals, weights = spec.get("values"), spec.get("weights", [])
+            if not isinstance(vals, list) or not vals:
+                problems.append((f"{where}.choice.values", "expected a non-empty list"))
+                return None
+            if not isinstance(weights, list) or (weights and (len(weights) != len(vals) or not all(
+                    _number(w) and w >= 0 for w in weights) or not math.fsum(weights) > 0)):
+                problems.append((f"{where}.choice.weights", "expected one non-negative weight per value, "
+                                                            "not all zero"))
+                return None
+            values, params = tuple(vals), tuple(float(w) for w in weights)
+        else:
+            a_name, b_name = DISTRIBUTIONS[kind]
+            a, b = spec.get(a_name), spec.get(b_name)
+            bad = False
+            for n, v in ((a_name, a), (b_name, b)):
+                if not _number(v):
+                    problems.append((f"{where}.{kind}.{n}", f"expected a finite number, got {v!r}"))
+                    bad = True
+            if bad:
+                return None
+            assert isinstance(a, (int, float)) and isinstance(b, (int, float))
+            if kind == "normal" and not b > 0:
+                problems.append((f"{where}.normal.std", f"must be > 0, got {b!r}"))
+            if kind in ("uniform", "log_uniform") and not a < b:
+                problems.append((f"{where}.{kind}", f"low must be < high, got {a!r} and {b!r}"))
+            if kind == "log_uniform" and not a > 0:
+                problems.append((f"{where}.log_uniform.low", f"must be > 0, got {a!r}"))
+            params = (float(a), float(b))
+    axis = Axis(name=name, key=key, kind=kind, values=values, params=params)
+    # The values a run can take are checked against the configuration now:
+    # every grid / choice value, the ends of a uniform range, a normal's mean.
+    probe = values if values else (params if kind != "normal" else params[:1])
+    for v in probe:
+        text = _override(key, v, base_cfg, f"{where}.key", problems)
+        if text is None:
+            return None
+        _check_config([*base_over, text], f"{where} ({key} = {render_value(v)}): ", problems)
+    return axis
+
+
+def _parse_sets(where: str, name: str, raw: Any, base_over: list[str],
+                problems: list[tuple[str, str]]) -> Axis | None:
+    if not isinstance(raw, Mapping) or not raw:
+        problems.append((f"{where}.sets", "expected a table of named sets, each a table of keys"))
+        return None
+    sets: dict[str, tuple[tuple[str, Any], ...]] = {}
+    for set_name, keys in raw.items():
+        if not isinstance(keys, Mapping):
+            problems.append((f"{where}.sets.{set_name}", "expected a table of \"section.key\" = value"))
+            continue
+        pairs: list[tuple[str, Any]] = []
+        for k, v in keys.items():
+            if isinstance(v, Mapping):  # written as nested tables: sets.a.controller.law = ...
+                pairs.extend((f"{k}.{kk}", vv) for kk, vv in v.items())
+            else:
+                pairs.append((k, v))
+        for k, _ in pairs:
+            if k == "seed" or _KEY.match(k) is None or "[" in k:
+                problems.append((f"{where}.sets.{set_name}.{k}", "expected a section.key"))
+        sets[set_name] = tuple(pairs)
+        _check_config([*base_over, *(f"{k}={render_value(v)}" for k, v in pairs)],
+                      f"{where}.sets.{set_name}: ", problems)
+    return Axis(name=name, key=None, kind="sets", values=tuple(sets), sets=sets)
+
+
+def _override(key: str, value: Any, base_cfg: RunConfig | None, where: str,
+              problems: list[tuple[str, str]]) -> str | None:
+    """``key=value`` for an axis value; an indexed key replaces one element of the base's list."""
+    m = _KEY.match(key)
+    assert m is not None
+    dotted, index = m.group(1), m.group(2)
+    if index is None:
+        return f"{dotted}={render_value(value)}"
+    if base_cfg is None:
+        return None
+    current = base_value(base_cfg, dotted)
+    if not isinstance(current, list) or int(index) >= len(current):
+        problems.append((where, f"{dotted} is not a list with an element [{index}] "
+                                f"(its base value is {render_value(current) if current is not None else 'none'})"))
+        return None
+    new = list(current)
+    new[int(index)] = value
+    return f"{dotted}={render_value(new)}"
+
+
+def base_value(config: RunConfig, dotted: str) -> Any:
+    """The value of ``section.key`` (or ``seed``) in a configuration, in plain form (lists, not tuples)."""
+    plain = config.as_dict()
+    if "." not in dotted:
+        return plain.get(dotted)
+    section, key = dotted.split(".", 1)
+    return plain.get(section, {}).get(key)
+
+
+def _parse_criterion(i: int, text: Any, problems: list[tuple[str, str]]) -> Criterion | None:
+    where = f"pass[{i}]"
+    if not isinstance(text, str):
+        problems.append((where, "expected a string such as \"tracking.rms_cross_track_error_m < 0.02\""))
+        return None
+    m = _CRITERION.match(text)
+    if m is None:
+        problems.append((where, f"expected FIELD OP VALUE with OP one of {' '.join(_OPS)}, got {text!r}"))
+        return None
+    fld, op, raw = m.groups()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip("'\"")
+    try:
+        kind = field_kind(fld)
+    except ValueError as exc:
+        problems.append((where, str(exc)))
+        return None
+    numeric = _number(value)
+    if op not in ("==", "!=") and not numeric:
+        problems.append((where, f"{op} needs a number, got {raw!r}"))
+    if kind == "number" and not numeric:
+        problems.append((where, f"{fld} is a number; compare it with a number, got {raw!r}"))
+    if kind in ("text", "flag") and numeric:
+        problems.append((where, f"{fld} is {'a string' if kind == 'text' else 'true/false'}, not a number"))
+    return Criterion(field=fld, op=op, value=value, text=text.strip())
+
+
+def _get(table: Mapping[str, Any], key: str, kind: type | tuple[type, ...], default: Any,
+         problems: list[tuple[str, str]], what: str) -> Any:
+    value = table.get(key, default)
+    if value is default:
+        return value
+    if isinstance(value, bool) and bool not in (kind if isinstance(kind, tuple) else (kind,)):
+        problems.append((key, f"expected {what}, got {value!r}"))
+        return default
+    if not isinstance(value, kind):
+        problems.append((key, f"expected {what}, got {value!r}"))
+        return default
+    return value
+
+
+def spec_from_table(table: Mapping[str, Any], *, name: str, source: Path | None = None) -> SweepSpec:
+    """Validate a parsed spec.
+
+    Parameters
+    ----------
+    table
+        The spec's TOML, parsed.
+    name
+        The sweep's name when the table gives none.
+    source
+        The spec file (its directory resolves ``config``).
+
+    Raises
+    ------
+    SweepSpecError
+        Naming every bad key.
+    """
+    problems: list[tuple[str, str]] = []
+    for k in table:
+        if k not in _TOP_KEYS:
+            problems.append((k, f"unknown key (known: {', '.join(_TOP_KEYS)})"))
+    name = _get(table, "name", str, name, problems, "a string")
+    seed = _get(table, "seed", int, 1, problems, "a non-negative integer")
+    if seed < 0:
+        problems.append(("seed", f"must be >= 0, got {seed}"))
+    samples = _get(table, "samples", int, 1, problems, "a positive integer")
+    if samples < 1:
+        problems.append(("samples", f"must be >= 1, got {samples}"))
+    plant = _get(table, "plant", str, "realistic", problems, "\"realistic\" or \"ideal\"")
+    if plant not in ("realistic", "ideal"):
+        problems.append(("plant", f"expected \"realistic\" or \"ideal\", got {plant!r}"))
+    clock = _get(table, "clock", str, "sim", problems, "\"sim\" or \"wall\"")
+    if clock not in ("sim", "wall"):
+        problems.append(("clock", f"expected \"sim\" or \"wall\", got {clock!r}"))
+    timeout = _get(table, "timeout_s", (int, float), None, problems, "a number of seconds")
+    if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
+        problems.append(("timeout_s", f"must be > 0, got {timeout!r}"))
+    base: list[tuple[str, Any]] = []
+    config_file = _get(table, "config", str, None, problems, "a path to a configuration file")
+    if config_file is not None:
+        path = (source.parent if source is not None else Path.cwd()) / config_file
+        try:
+            base += _flatten(tomllib.loads(path.read_text(encoding="utf-8")), f"config ({path}): ", problems)
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            problems.append(("config", f"{path}: {exc}"))
+    base += _flatten(_get(table, "base", dict, {}, problems, "a table of sections"), "base.", problems)
+    base_over = [f"{k}={render_value(v)}" for k, v in base]
+    base_cfg = _check_config(base_over, "base.", problems)
+
+    axes: list[Axis] = []
+    raw_axes = _get(table, "axes", list, [], problems, "an array of tables ([[axes]])")
+    for i, raw in enumerate(raw_axes):
+        axis = _parse_axis(i, raw, base_cfg, base_over, problems)
+        if axis is not None:
+            axes.append(axis)
+    names = [a.name for a in axes]
+    for n in sorted({n for n in names if names.count(n) > 1}):
+        problems.append(("axes", f"two axes are called {n!r} (give one a name)"))
+    for n in names:
+        if n in RESERVED_COLUMNS:
+            problems.append(("axes", f"{n!r} is a column of results.csv already; name the axis otherwise"))
+
+    fields: list[str] = []
+    for i, f in enumerate(_get(table, "fields", list, [], problems, "a list of report keys")):
+        if not isinstance(f, str):
+            problems.append((f"fields[{i}]", f"expected a report key, got {f!r}"))
+            continue
+        try:
+            field_kind(f)
+        except ValueError as exc:
+            problems.append((f"fields[{i}]", str(exc)))
+            continue
+        if f not in fields:
+            fields.append(f)
+    criteria = [crit for i, t in enumerate(_get(table, "pass", list, [], problems, "a list of criteria"))
+                if (crit := _parse_criterion(i, t, problems)) is not None]
+    fields += [crit.field for crit in criteria if crit.field not in fields]
+    keep_worst = _get(table, "keep_worst", int, 0, problems, "a non-negative integer")
+    if keep_worst < 0:
+        problems.append(("keep_worst", f"must be >= 0, got {keep_worst}"))
+    worst_by = _get(table, "worst_by", str, None, problems, "a report key")
+    if worst_by is not None:
+        try:
+            if field_kind(worst_by) not in ("number", "any"):
+                problems.append(("worst_by", f"{worst_by} is not a number"))
+        except ValueError as exc:
+            problems.append(("worst_by", str(exc)))
+        if worst_by not in fields:
+            fields.append(worst_by)
+    elif keep_worst > 0:
+        problems.append(("worst_by", "keep_worst needs worst_by (the field that ranks the runs)"))
+    worst = _get(table, "worst", str, "largest", problems, "\"largest\" or \"smallest\"")
+    if worst not in ("largest", "smallest"):
+        problems.append(("worst", f"expected \"largest\" or \"smallest\", got {worst!r}"))
+    min_rate = _get(table, "min_pass_rate", (int, float), None, problems, "a fraction in [0, 1]")
+    if min_rate is not None and not 0.0 <= min_rate <= 1.0:
+        problems.append(("min_pass_rate", f"must be in [0, 1], got {min_rate!r}"))
+    for f in fields:
+        if f in names or f in RESERVED_COLUMNS:
+            problems.append(("fields", f"{f!r} is also an axis or a column of results.csv"))
+
+    group_by, baseline = _parse_summary(_get(table, "summary", dict, {}, problems, "a table"), axes, problems)
+    if problems:
+        raise SweepSpecError(problems)
+    return SweepSpec(name=name, seed=seed, samples=samples, plant=plant, clock=clock,
+                     timeout_s=None if timeout is None else float(timeout), base=tuple(base), axes=tuple(axes),
+                     fields=tuple(fields), criteria=tuple(criteria), keep_worst=keep_worst, worst_by=worst_by,
+                     worst=worst, min_pass_rate=None if min_rate is None else float(min_rate),
+                     group_by=group_by, baseline=baseline, source=source)
+
+
+def _parse_summary(raw: Mapping[str, Any], axes: list[Axis],
+                   problems: list[tuple[str, str]]) -> tuple[tuple[str, ...], tuple[str, Any] | None]:
+    for k in raw:
+        if k not in ("group_by", "baseline"):
+            problems.append((f"summary.{k}", "unknown key (known: group_by, baseline)"))
+    by_name = {a.name: a for a in axes}
+    group_by = raw.get("group_by", [])
+    if not isinstance(group_by, list) or not all(isinstance(g, str) for g in group_by):
+        problems.append(("summary.group_by", "expected a list of axis names"))
+        group_by = []
+    for g in group_by:
+        if g not in by_name:
+            problems.append(("summary.group_by", f"no axis called {g!r} (axes: {', '.join(by_name) or 'none'})"))
+        elif not by_name[g].is_grid and by_name[g].kind != "choice":
+            problems.append(("summary.group_by", f"{g!r} is drawn from a continuous distribution; "
+                                                 "group by grid or choice axes"))
+    baseline = raw.get("baseline")
+    if baseline is None:
+        return tuple(group_by), None
+    if not isinstance(baseline, Mapping) or set(baseline) != {"axis", "value"}:
+        problems.append(("summary.baseline", "expected { axis = NAME, value = VALUE }"))
+        return tuple(group_by), None
+    axis = by_name.get(baseline["axis"])
+    if axis is None or not axis.is_grid:
+        problems.append(("summary.baseline.axis", f"expected the name of a grid axis, got {baseline['axis']!r}"))
+    elif baseline["value"] not in axis.values:
+        problems.append(("summary.baseline.value", f"{baseline['value']!r} is not a value of axis {axis.name!r}"))
+    elif axis.name in group_by:
+        problems.append(("summary.baseline.axis", "the baseline's axis cannot also be in group_by"))
+    return tuple(group_by), (str(baseline["axis"]), baseline["value"])
+
+
+def load_spec(path: Path) -> SweepSpec:
+    """Read and validate a ``SPEC.toml``.
+
+    Raises
+    ------
+    SweepSpecError
+        The file cannot be read, is not TOML, or has bad keys (each named).
+    """
+    path = Path(path)
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SweepSpecError([(str(path), "spec file not found")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepSpecError([(str(path), f"cannot be read: {exc}")]) from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepSpecError([(str(path), f"not valid TOML: {exc}")]) from exc
+    return spec_from_table(table, name=path.stem, source=path.resolve())
