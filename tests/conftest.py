@@ -7,7 +7,9 @@
   back-to-back pattern of python-can's own suite;
 * a child process still alive or not reaped (zombie), except
   multiprocessing's own long-lived helpers (resource tracker, forkserver);
-* a thread still running after a short grace period.
+* a thread still running after a short grace period, except the few a
+  library keeps for the life of the process (dask.distributed's offload
+  executor).
 
 What leaked is cleaned up (bus shut down, process killed and reaped) so one
 leak does not cascade into later tests. Buses and processes created by
@@ -37,6 +39,9 @@ import can
 import pytest
 
 _THREAD_GRACE_S = 1.0
+#: Threads a library keeps for the life of the process, once started (like multiprocessing's helpers):
+#: dask.distributed's offload executor, started by the first client or cluster.
+_PROCESS_WIDE_THREADS = ("Dask-Offload",)
 _PROCESS_GRACE_S = 1.0
 
 _bus_seq = itertools.count()
@@ -142,6 +147,8 @@ def no_leaks(request: pytest.FixtureRequest) -> Iterator[None]:
 
     deadline = time.monotonic() + _THREAD_GRACE_S
     for thread in set(threading.enumerate()) - threads_before:
+        if thread.name.startswith(_PROCESS_WIDE_THREADS):
+            continue
         thread.join(max(0.0, deadline - time.monotonic()))
         if thread.is_alive():
             problems.append(f"running thread {thread.name!r} (daemon={thread.daemon})")

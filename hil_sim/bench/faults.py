@@ -1,10 +1,11 @@
 """``difftrack bench faults``: a seeded fault campaign against a fault-free baseline, and fuzzing.
 
 Every case of :mod:`hil_sim.campaign.cases` runs once through the real
-harness: the simulated-time cases in lockstep (bit-for-bit repeatable, in
-``--jobs`` worker processes), the two process cases in wall time over the
-``udp`` bus (one port each), each compared with the baseline of the same
-scenario. Then the long fuzz runs of :mod:`hil_sim.bench.fuzz`. Results:
+harness: the simulated-time cases in lockstep (bit-for-bit repeatable, on
+the sweep engine, :mod:`hil_sim.sweep.engine`: ``--jobs`` worker processes,
+or ``--scheduler``), the two process cases in wall time over the ``udp``
+bus (one port each), each compared with the baseline of the same scenario.
+Then the long fuzz runs of :mod:`hil_sim.bench.fuzz`. Results:
 ``faults.json`` and ``faults.md`` in ``--out`` (``./bench-results/faults/`` by default); the
 runs themselves (report, trace, logs of every case) under ``--runs``.
 
@@ -34,7 +35,11 @@ from hil_sim.config import load_config
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The campaign's own options (``--out``, ``--quick``, ``--no-progress`` are common to benches)."""
     parser.add_argument("--jobs", type=int, default=2, metavar="N",
-                        help="worker processes for the simulated-time cases and the fuzz runs (default 2)")
+                        help="worker processes for the simulated-time cases and the fuzz runs (default 2; "
+                             "0: in this process)")
+    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                        help="run them on this Dask scheduler's workers instead (they must see --runs at the "
+                             "same path)")
     parser.add_argument("--runs", type=Path, default=Path("runs") / "bench-faults", metavar="DIR",
                         help="where each case's run directory goes (default ./runs/bench-faults)")
     parser.add_argument("--only", action="append", default=[], metavar="CASE",
@@ -57,17 +62,50 @@ def _fuzz_task(target: str, n: int, seed: int) -> dict[str, Any]:
     return run_target(target, n, seed)
 
 
+#: One task of the campaign on the sweep engine: ``("sim", name, case, setup, out_dir, quick)`` or
+#: ``("fuzz", target, inputs, seed)``.
+Task = tuple[Any, ...]
+
+
+def _task(task: Task) -> dict[str, Any]:
+    """Run one task on a worker (a simulated-time case, or a fuzz run)."""
+    if task[0] == "sim":
+        return _sim_task(*task[1:])
+    return _fuzz_task(*task[1:])
+
+
+def _task_key(task: Task) -> str:
+    return f"{task[0]}-{task[1]}"
+
+
+def _task_failed(task: Task, exc: BaseException) -> dict[str, Any]:
+    """A task the engine could not run (its worker lost too often), reported as the crash it is."""
+    error = f"{type(exc).__name__}: {exc}"
+    if task[0] == "sim":
+        return {"name": task[1], "out_dir": task[4], "overrides": [], "crashed": True, "error": error}
+    return {"target": task[1], "inputs": 0, "rejected": 0, "accepted": 0, "escaped": 1, "ok": False,
+            "failures": [error], "wall_s": 0.0}
+
+
 def _say(enabled: bool, text: str) -> None:
     if enabled:
         print(text, file=sys.stderr, flush=True)
 
 
 def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[str], process: bool,
-                 fuzz_inputs: int | None, progress: bool) -> dict[str, Any]:
-    """Run the campaign and write ``faults.json`` / ``faults.md`` into ``out``; return the results."""
+                 fuzz_inputs: int | None, progress: bool, scheduler: str | None = None) -> dict[str, Any]:
+    """Run the campaign and write ``faults.json`` / ``faults.md`` into ``out``; return the results.
+
+    The simulated-time cases and the fuzz runs go to the sweep engine: an
+    embedded Dask cluster of ``jobs`` worker processes (0: in this process),
+    or the cluster of ``scheduler``, whose workers must then see ``runs`` at
+    the same path (a shared file system): the analysis reads each case's
+    run directory.
+    """
     from hil_sim.bench.fuzz import TARGETS
     from hil_sim.campaign.process_cases import run_process_case
     from hil_sim.campaign.procs import free_udp_ports
+    from hil_sim.sweep.engine import Engine, EngineOptions
 
     t_start = time.monotonic()
     cases = [c for c in sim_cases(quick=quick) if not only or c.name in only]
@@ -78,22 +116,25 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
     runs.mkdir(parents=True, exist_ok=True)
     n_fuzz = fuzz_inputs if fuzz_inputs is not None else (2_000 if quick else 100_000)
     results: dict[str, dict[str, Any]] = {}
-    fuzz: list[dict[str, Any]] = []
-    with concurrent.futures.ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures: dict[concurrent.futures.Future[dict[str, Any]], str] = {}
-        for s in setups:
-            name = baseline_name[s]
-            futures[pool.submit(_sim_task, name, None, s, str(runs / name), quick)] = name
-        for c in cases:
-            futures[pool.submit(_sim_task, c.name, c, c.setup, str(runs / c.name), quick)] = c.name
-        fuzz_futures = [pool.submit(_fuzz_task, t, n_fuzz, 1) for t in TARGETS] if fuzz_inputs != 0 else []
-        for fut in concurrent.futures.as_completed(futures):
-            res = fut.result()
-            results[futures[fut]] = res
-            _say(progress, f"  {futures[fut]:<22} {'CRASH' if res['crashed'] else 'ran'}")
-        for fut in fuzz_futures:
-            fuzz.append(fut.result())
-            _say(progress, f"  fuzz {fuzz[-1]['target']:<17} {fuzz[-1]['inputs']} inputs")
+    tasks: list[Task] = [("sim", baseline_name[s], None, s, str((runs / baseline_name[s]).resolve()), quick)
+                         for s in setups]
+    tasks += [("sim", c.name, c, c.setup, str((runs / c.name).resolve()), quick) for c in cases]
+    if fuzz_inputs != 0:
+        tasks += [("fuzz", t, n_fuzz, 1) for t in TARGETS]
+
+    def said(_n: int, task: Task, res: dict[str, Any]) -> None:
+        if task[0] == "sim":
+            _say(progress, f"  {task[1]:<22} {'CRASH' if res['crashed'] else 'ran'}")
+        else:
+            _say(progress, f"  fuzz {task[1]:<17} {res['inputs']} inputs")
+
+    with Engine[Task, dict[str, Any]](EngineOptions(scheduler=scheduler, workers=max(0, jobs)),
+                                      label="bench-faults") as engine:
+        done = engine.map(_task, tasks, key=_task_key, on_failure=_task_failed, on_result=said)
+    for task, res in zip(tasks, done, strict=True):
+        if task[0] == "sim":
+            results[task[1]] = res
+    fuzz = [res for task, res in zip(tasks, done, strict=True) if task[0] == "fuzz"]
     t_sim = time.monotonic()
     proc_rows: list[dict[str, Any]] = []
     if proc_cases:
@@ -159,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the campaign from the command line; 0 when everything passed."""
     data = run_campaign(args.out, args.runs, quick=args.quick, jobs=args.jobs, only=args.only,
                         process=not args.no_process, fuzz_inputs=0 if args.no_fuzz else args.fuzz_inputs,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, scheduler=args.scheduler)
     s = data["summary"]
     print(f"difftrack bench faults: {s['passed']}/{s['rows']} rows passed, {s['crashes']} crashes, "
           f"{s['escaped_exceptions']} escaped exceptions, {s['log_records_lost_or_duplicated']} log records "

@@ -23,7 +23,9 @@ transient),
 peak commanded / demanded / actual wheel speed, saturated steps (wheel
 speed or acceleration limit active). Results: ``tracking.json``,
 ``tracking.md`` and plots in ``--out`` (:mod:`hil_sim.bench.tracking_report`).
-Cells run in worker processes (``--workers``, default 2).
+Cells run on the sweep engine (:mod:`hil_sim.sweep.engine`): an embedded
+Dask cluster of ``--workers`` processes (default 2; 0: in this process), or
+the cluster of ``--scheduler``.
 
 The plots need each plotted cell's cross-track error over time: the cells
 of :data:`~hil_sim.bench.tracking_report.PLOT_CELLS` read that series from
@@ -40,7 +42,6 @@ import argparse
 import csv
 import json
 import math
-import multiprocessing
 import shutil
 import sys
 import tempfile
@@ -162,7 +163,9 @@ def run_cell(cell: Cell, *, keep_xte: bool = False) -> dict[str, Any]:
     tmp = Path(tempfile.mkdtemp(prefix="difftrack-bench-"))
     try:
         t0 = time.perf_counter()
-        report = harness_run(cfg, RunOptions(plant=cell.plant, clock="sim", out_dir=tmp,
+        # A bus channel of the cell's own: cells sharing a worker process never meet.
+        bus = f"virtual:bench-tracking-{cell.controller}-{cell.scenario}-{cell.period_s}-{cell.plant}"
+        report = harness_run(cfg, RunOptions(plant=cell.plant, clock="sim", bus=bus, out_dir=tmp,
                                      progress=False, plot=False)).report
         wall = time.perf_counter() - t0
         extra = _trace_figures(tmp / "trace.csv", cell.period_s, report.get("auto_start_s"),
@@ -267,72 +270,65 @@ def cells_for(*, quick: bool, controllers: tuple[str, ...] | None = None) -> lis
 
 
 def run_sweep(cells: list[Cell], *, workers: int, progress: bool,
-              keep_xte: Collection[Cell] = ()) -> list[dict[str, Any]]:
-    """Run the cells, ``workers`` at a time (1: in this process), in the given order.
+              keep_xte: Collection[Cell] = (), scheduler: str | None = None) -> list[dict[str, Any]]:
+    """Run the cells on the sweep engine (:class:`hil_sim.sweep.engine.Engine`), results in the given order.
 
     Parameters
     ----------
     cells
         What to run.
     workers
-        Worker processes (1: in this process).
+        Worker processes of the embedded Dask cluster (0: in this process).
     progress
-        Show a progress bar on stderr.
+        Show progress on stderr.
     keep_xte
         The cells whose results also carry their cross-track series
         (``"xte_series"``, see :func:`run_cell`).
+    scheduler
+        A Dask scheduler's address (``tcp://HOST:PORT``) instead of the
+        embedded cluster.
 
     Returns
     -------
     list of dict
         One result per cell, in the order of ``cells``.
     """
-    results: list[dict[str, Any] | None] = [None] * len(cells)
-    t0 = time.monotonic()
+    from hil_sim.sweep.engine import Engine, EngineOptions
+    from hil_sim.sweep.progress import Progress
 
-    shown = [0.0]
-
-    def show(done: int) -> None:
-        if not progress:
-            return
-        now = time.monotonic()
-        if done < len(cells) and now < shown[0]:
-            return
-        shown[0] = now + 0.25
-        el = now - t0
-        eta = el / done * (len(cells) - done) if done else 0.0
-        width = 30
-        bar = "#" * round(width * done / len(cells))
-        sys.stderr.write(f"\rbench tracking [{bar:<{width}}] {done}/{len(cells)} "
-                         f"{el:6.1f} s elapsed, ~{eta:5.0f} s left ")
-        sys.stderr.flush()
-
-    show(0)
-    if workers <= 1:
-        for i, cell in enumerate(cells):
-            results[i] = _run_cell_safe(cell, cell in keep_xte)
-            show(i + 1)
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers) as pool:
-            items = [(i, cell, cell in keep_xte) for i, cell in enumerate(cells)]
-            for n, (i, res) in enumerate(pool.imap_unordered(_indexed, items)):
-                results[i] = res
-                show(n + 1)
-            pool.close()
-            pool.join()
-    if progress:
-        sys.stderr.write("\n")
-    return [r for r in results if r is not None]
+    bar = Progress("bench tracking", len(cells), enabled=progress)
+    items = [(cell, cell in keep_xte) for cell in cells]
+    with Engine[tuple[Cell, bool], dict[str, Any]](EngineOptions(scheduler=scheduler, workers=workers),
+                                                   label="bench-tracking") as engine:
+        try:
+            return engine.map(_run_item, items, key=_item_key, on_failure=_item_failed,
+                              on_result=lambda _n, _item, res: bar.update(failed="error" in res))
+        finally:
+            bar.close()
 
 
-def _indexed(item: tuple[int, Cell, bool]) -> tuple[int, dict[str, Any]]:
-    return item[0], _run_cell_safe(item[1], item[2])
+def _run_item(item: tuple[Cell, bool]) -> dict[str, Any]:
+    """A cell on a worker: ``(cell, keep_xte)`` -> its figures or its error."""
+    return _run_cell_safe(item[0], item[1])
+
+
+def _item_key(item: tuple[Cell, bool]) -> str:
+    c = item[0]
+    return f"{c.controller}-{c.scenario}-{c.period_s}-{c.plant}"
+
+
+def _item_failed(item: tuple[Cell, bool], exc: BaseException) -> dict[str, Any]:
+    """A cell the engine could not run (its worker lost too often): its error, as a failed cell's."""
+    c = item[0]
+    return {"controller": c.controller, "scenario": c.scenario, "period_s": c.period_s, "plant": c.plant,
+            "error": f"{type(exc).__name__}: {exc}"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The bench's own options (``--out``, ``--quick``, ``--no-progress`` exist already)."""
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 1 = in-process)")
+    from hil_sim.sweep.engine import add_engine_arguments
+
+    add_engine_arguments(parser, workers_default=2)
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
@@ -395,7 +391,7 @@ def plot_data(chosen: tuple[PlotCell, ...], results: list[dict[str, Any]]) -> li
 
 
 def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
-              plots: bool) -> dict[str, Any]:
+              plots: bool, scheduler: str | None = None) -> dict[str, Any]:
     """Run the sweep and write its results to ``out_dir``.
 
     Parameters
@@ -406,11 +402,13 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
     quick
         The small sweep (:func:`cells_for`).
     workers
-        Worker processes (1: in this process).
+        Worker processes of the embedded Dask cluster (0: in this process).
     progress
         Show a progress bar on stderr.
     plots
         Keep the plotted cells' series and draw them.
+    scheduler
+        A Dask scheduler's address instead of the embedded cluster.
 
     Returns
     -------
@@ -429,7 +427,7 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
     plotted = {(p.scenario, p.plant, p.period_s) for p in chosen}
     keep_xte = {c for c in cells if (c.scenario, c.plant, c.period_s) in plotted}
     t0 = time.monotonic()
-    results = run_sweep(cells, workers=workers, progress=progress, keep_xte=keep_xte)
+    results = run_sweep(cells, workers=workers, progress=progress, keep_xte=keep_xte, scheduler=scheduler)
     wall = time.monotonic() - t0
     data = plot_data(chosen, results)
     meta = {
@@ -458,7 +456,7 @@ def run(args: argparse.Namespace) -> int:
     out_dir = out_dir_for(None if args.out is None else Path(args.out), quick=args.quick)
     try:
         doc = run_bench(out_dir, quick=args.quick, workers=args.workers,
-                        progress=not args.no_progress, plots=not args.no_plots)
+                        progress=not args.no_progress, plots=not args.no_plots, scheduler=args.scheduler)
     except FullResultsError as exc:
         sys.stderr.write(f"bench tracking: {exc}\n")
         return 2

@@ -1,7 +1,8 @@
 """How the controllers' gains were chosen: one grid search, the same for every controller.
 
-``python -m hil_sim.bench.tuning [--workers 2] [--only NAME]`` prints, per
-controller, every grid point's figures and the chosen one. The search runs
+``python -m hil_sim.bench.tuning [--workers 2 | --scheduler URL] [--only NAME]``
+prints, per controller, every grid point's figures and the chosen one. The
+points run on the sweep engine (:mod:`hil_sim.sweep.engine`). The search runs
 on *tuning* scenarios that are deliberately not cells of ``difftrack bench
 tracking`` (so the benchmark is not tuned to its own answer):
 
@@ -25,11 +26,12 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import multiprocessing
+import math
 import sys
 from typing import Any
 
 from hil_sim.bench.tracking import NOISE
+from hil_sim.sweep.engine import Engine, add_engine_arguments, options_from_args
 
 TUNING_SCENARIOS: dict[str, tuple[str, ...]] = {
     "circle_r1.5": ("scenario.kind=circle", "scenario.radius_m=1.5", "scenario.initial_offset_x2_m=0.05",
@@ -108,20 +110,33 @@ def evaluate(point: tuple[str, ...], strict: bool = False) -> dict[str, Any]:
                                                                   or max(dem) <= limit)}
 
 
+def _evaluate_item(item: tuple[tuple[str, ...], bool]) -> dict[str, Any]:
+    """A grid point on a worker: ``(point, strict)`` -> :func:`evaluate`."""
+    return evaluate(item[0], item[1])
+
+
+def _failed(item: tuple[tuple[str, ...], bool], exc: BaseException) -> dict[str, Any]:
+    """A grid point that could not be evaluated: never admissible, its error kept."""
+    return {"point": item[0], "mean_rms_xte_m": math.inf, "rms_xte_m": [], "peak_demanded_radps": math.nan,
+            "saturated_steps": 0, "admissible": False, "error": f"{type(exc).__name__}: {exc}"}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the grid search and print the table and the winners."""
     p = argparse.ArgumentParser(prog="python -m hil_sim.bench.tuning", description=__doc__.split("\n\n")[0])
-    p.add_argument("--workers", type=int, default=2)
+    add_engine_arguments(p, workers_default=2)
     p.add_argument("--only", default=None, help="one controller of the grids")
     p.add_argument("--top", type=int, default=10, help="grid points shown per controller")
     args = p.parse_args(argv)
-    for name, points in grids().items():
-        if args.only and name != args.only:
-            continue
-        with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
-            res = pool.starmap(evaluate, [(p, name in STRICT) for p in points])
-            pool.close()
-            pool.join()
+    chosen = {name: points for name, points in grids().items() if not args.only or name == args.only}
+    items = [(point, name in STRICT) for name, points in chosen.items() for point in points]
+    with Engine[tuple[tuple[str, ...], bool], dict[str, Any]](options_from_args(args), label="tuning") as engine:
+        done = engine.map(_evaluate_item, items, key=lambda item: "-".join(item[0])[:80],
+                          on_failure=_failed)
+    at = 0
+    for name, points in chosen.items():
+        res = done[at:at + len(points)]
+        at += len(points)
         res.sort(key=lambda r: (not r["admissible"], r["mean_rms_xte_m"]))
         print(f"## {name}: {len(points)} points")
         for r in res[:args.top]:

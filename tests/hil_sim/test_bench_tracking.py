@@ -35,7 +35,7 @@ KEYS = ("rms_position_error_m", "max_position_error_m", "final_position_error_m"
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
     out = tmp_path_factory.mktemp("bench")
-    doc = run_bench(out, quick=True, workers=1, progress=False, plots=False)
+    doc = run_bench(out, quick=True, workers=0, progress=False, plots=False)
     return doc, out
 
 
@@ -149,7 +149,7 @@ def test_quick_bench_refuses_a_directory_holding_full_results(tmp_path: Path) ->
     full = {"meta": {"quick": False}, "cells": []}
     (tmp_path / "tracking.json").write_text(json.dumps(full))
     with pytest.raises(FullResultsError):
-        run_bench(tmp_path, quick=True, workers=1, progress=False, plots=False)
+        run_bench(tmp_path, quick=True, workers=0, progress=False, plots=False)
     assert main(["bench", "tracking", "--quick", "--out", str(tmp_path), "--no-progress"]) == 2
     assert json.loads((tmp_path / "tracking.json").read_text()) == full
 
