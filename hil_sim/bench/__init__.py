@@ -24,6 +24,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "speed": ("hil_sim.bench.speed", "controller compute time, lockstep throughput, peak memory"),
     "timing": ("hil_sim.bench.timing", "the wall-clock loop at 10 ms and 1 ms against cyclictest"),
     "faults": ("hil_sim.bench.faults", "a seeded fault campaign against a fault-free baseline, and fuzzing"),
+    "sweep": ("hil_sim.bench.sweep", "the sweep engine: overhead per run, speed-up on 2 workers, client memory"),
 }
 
 

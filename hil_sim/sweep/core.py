@@ -15,6 +15,7 @@ directory:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import shlex
 import shutil
@@ -89,7 +90,7 @@ def _keep_worst(spec: SweepSpec, plan: Plan, doc: dict[str, Any], out_dir: Path)
                         f"--config {shlex.quote(str(where / 'run-config.toml'))} --out runs/{task.id}")
 
 
-def run_sweep(spec: SweepSpec, out_dir: Path, engine: EngineOptions | None = None, *,
+def run_sweep(spec: SweepSpec, out_dir: Path, engine: EngineOptions | Engine[RunTask, RunOutcome] | None = None, *,
               progress: bool = True, retry_errors: bool = False, plots: bool = True,
               stream: TextIO | None = None) -> SweepResult:
     """Run (or resume) a sweep and write its outputs.
@@ -101,7 +102,8 @@ def run_sweep(spec: SweepSpec, out_dir: Path, engine: EngineOptions | None = Non
     out_dir
         The sweep's directory; the runs already in its ``results.csv`` are skipped.
     engine
-        Where the runs run (default: an embedded cluster, one worker per core).
+        Where the runs run (default: an embedded cluster, one worker per
+        core), or an engine already started (it is left running).
     progress
         Show progress on ``stream`` (default stderr).
     retry_errors
@@ -131,7 +133,10 @@ def run_sweep(spec: SweepSpec, out_dir: Path, engine: EngineOptions | None = Non
         todo = len(planned) - len(recorded)
         t0 = time.monotonic()
         failed = 0
-        with Engine[RunTask, RunOutcome](engine or EngineOptions(), label=f"sweep-{spec.name}") as pool, journal:
+        started = isinstance(engine, Engine)
+        pool = engine if isinstance(engine, Engine) else Engine[RunTask, RunOutcome](
+            engine or EngineOptions(), label=f"sweep-{spec.name}")
+        with contextlib.nullcontext(pool) if started else pool, journal:
             if progress:
                 stream.write(f"sweep {spec.name}: {len(planned)} runs, {todo} to run on {pool.description}"
                              + (f" (dashboard {pool.dashboard})" if pool.dashboard else "") + "\n")

@@ -448,9 +448,9 @@ def _parse_criterion(i: int, text: Any, problems: list[tuple[str, str]]) -> Crit
     numeric = _number(value)
     if op not in ("==", "!=") and not numeric:
         problems.append((where, f"{op} needs a number, got {raw!r}"))
-    if kind == "number" and not numeric:
+    elif kind == "number" and not numeric:
         problems.append((where, f"{fld} is a number; compare it with a number, got {raw!r}"))
-    if kind in ("text", "flag") and numeric:
+    elif kind in ("text", "flag") and numeric:
         problems.append((where, f"{fld} is {'a string' if kind == 'text' else 'true/false'}, not a number"))
     return Criterion(field=fld, op=op, value=value, text=text.strip())
 
