@@ -50,33 +50,23 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from firmware_model.errors import ParameterError
-from hil_sim.config import RunConfig, load_config
 from hil_sim.errors import SimError
+from hil_sim.sweep.axes import DISTRIBUTIONS, Axis, check_config, is_number, parse_axis, render_value
 from hil_sim.sweep.fields import field_kind
 
 __all__ = ["DISTRIBUTIONS", "RESERVED_COLUMNS", "Axis", "Criterion", "SweepSpec", "SweepSpecError",
            "load_spec", "render_value", "spec_from_table"]
 
-#: The distributions an axis may draw from, with the parameters each takes.
-DISTRIBUTIONS: dict[str, tuple[str, ...]] = {
-    "uniform": ("low", "high"),
-    "normal": ("mean", "std"),
-    "log_uniform": ("low", "high"),
-    "choice": ("values", "weights"),
-}
 #: Columns of ``results.csv`` that are not axes or fields.
 RESERVED_COLUMNS = ("id", "sample", "seed", "pass", "error", "wall_s")
 _TOP_KEYS = ("name", "seed", "samples", "plant", "clock", "timeout_s", "config", "base", "axes", "fields",
              "pass", "keep_worst", "worst_by", "worst", "min_pass_rate", "summary")
-_AXIS_KEYS = ("name", "key", "grid", "sets", *DISTRIBUTIONS)
 _OPS = ("<=", ">=", "==", "!=", "<", ">")
 _CRITERION = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*(<=|>=|==|!=|<|>)\s*(.+?)\s*$")
-_KEY = re.compile(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)?)(?:\[(\d+)\])?$")
 
 
 class SweepSpecError(SimError, ValueError):
@@ -92,64 +82,6 @@ class SweepSpecError(SimError, ValueError):
     def __init__(self, violations: Sequence[tuple[str, str]]) -> None:
         self.violations: tuple[tuple[str, str], ...] = tuple(violations)
         super().__init__("; ".join(f"{k}: {m}" for k, m in self.violations) or "invalid sweep spec")
-
-
-@dataclass(frozen=True, slots=True)
-class Axis:
-    """One dimension of a sweep.
-
-    Attributes
-    ----------
-    name
-        Its column in ``results.csv`` (default: its key).
-    key
-        The configuration key it sets (``section.key``, ``seed``, or
-        ``section.key[i]`` for one element of a list); ``None`` for an axis
-        of named sets.
-    kind
-        ``"grid"``, ``"sets"``, or one of :data:`DISTRIBUTIONS`.
-    values
-        Grid values, set names (``sets``) or the values of a ``choice``.
-    params
-        ``(low, high)`` for ``uniform`` / ``log_uniform``, ``(mean, std)``
-        for ``normal``; the weights of a ``choice`` (empty: equal).
-    sets
-        Set name -> its ``(key, value)`` pairs (a ``sets`` axis only).
-    """
-
-    name: str
-    key: str | None
-    kind: str
-    values: tuple[Any, ...] = ()
-    params: tuple[float, ...] = ()
-    sets: Mapping[str, tuple[tuple[str, Any], ...]] = field(default_factory=dict)
-
-    @property
-    def is_grid(self) -> bool:
-        """Whether the axis is a grid (its values are enumerated, not drawn)."""
-        return self.kind in ("grid", "sets")
-
-    def draw(self, u: float, z: float) -> Any:
-        """The value for one sample, from a uniform ``u`` in [0, 1) and a standard normal ``z``."""
-        if self.kind == "uniform":
-            low, high = self.params
-            return low + (high - low) * u
-        if self.kind == "log_uniform":
-            low, high = self.params
-            return math.exp(math.log(low) + (math.log(high) - math.log(low)) * u)
-        if self.kind == "normal":
-            mean, std = self.params
-            return mean + std * z
-        if self.kind == "choice":
-            weights = self.params or tuple(1.0 for _ in self.values)
-            total = math.fsum(weights)
-            acc = 0.0
-            for value, w in zip(self.values, weights, strict=True):
-                acc += w / total
-                if u < acc:
-                    return value
-            return self.values[-1]
-        raise ValueError(f"axis {self.name!r} is a grid, not drawn")
 
 
 @dataclass(frozen=True, slots=True)
@@ -231,29 +163,6 @@ class SweepSpec:
         raise KeyError(name)
 
 
-def _toml_char(c: str) -> str:
-    if c in ('"', "\\"):
-        return "\\" + c
-    if ord(c) < 0x20 or ord(c) == 0x7F:
-        return f"\\u{ord(c):04X}"
-    return c
-
-
-def render_value(value: Any) -> str:
-    """A value as TOML text, as ``--set key=VALUE`` parses it (``None`` -> ``"none"``, floats exact)."""
-    if value is None:
-        return '"none"'
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, str):
-        return '"' + "".join(_toml_char(c) for c in value) + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(render_value(v) for v in value) + "]"
-    raise TypeError(f"cannot render {value!r} as a configuration value")
-
-
 def _flatten(table: Mapping[str, Any], where: str, problems: list[tuple[str, str]]) -> list[tuple[str, Any]]:
     """``{"scenario": {"kind": "x"}}`` -> ``[("scenario.kind", "x")]`` (top-level ``seed`` refused)."""
     out: list[tuple[str, Any]] = []
@@ -270,160 +179,6 @@ def _flatten(table: Mapping[str, Any], where: str, problems: list[tuple[str, str
         else:
             problems.append((f"{where}{name}", "expected a section table (e.g. [base.scenario])"))
     return out
-
-
-def _check_config(overrides: list[str], where: str, problems: list[tuple[str, str]]) -> RunConfig | None:
-    try:
-        return load_config(None, overrides)
-    except ParameterError as exc:
-        problems.extend((f"{where}{k}" if where else k, m) for k, m in exc.violations)
-        return None
-
-
-def _number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _parse_axis(i: int, raw: Any, base_cfg: RunConfig | None, base_over: list[str],
-                problems: list[tuple[str, str]]) -> Axis | None:
-    where = f"axes[{i}]"
-    if not isinstance(raw, Mapping):
-        problems.append((where, "expected a table ([[axes]])"))
-        return None
-    for k in raw:
-        if k not in _AXIS_KEYS:
-            problems.append((f"{where}.{k}", f"unknown key (known: {', '.join(_AXIS_KEYS)})"))
-    kinds = [k for k in ("grid", "sets", *DISTRIBUTIONS) if k in raw]
-    if len(kinds) != 1:
-        problems.append((where, "needs exactly one of grid, sets, " + ", ".join(DISTRIBUTIONS)
-                         + (f" (has {', '.join(kinds)})" if kinds else "")))
-        return None
-    kind = kinds[0]
-    key = raw.get("key")
-    name = raw.get("name", key)
-    if kind == "sets":
-        if key is not None:
-            problems.append((f"{where}.key", "an axis of sets names its keys in each set, not in key"))
-        if not isinstance(name, str) or not name:
-            problems.append((f"{where}.name", "an axis of sets needs a name (its column)"))
-            return None
-        return _parse_sets(where, name, raw["sets"], base_over, problems)
-    if not isinstance(key, str) or _KEY.match(key) is None:
-        problems.append((f"{where}.key", f"expected section.key, seed or section.key[i], got {key!r}"))
-        return None
-    if not isinstance(name, str) or not name:
-        problems.append((f"{where}.name", "expected a non-empty string"))
-        return None
-    spec = raw[kind]
-    values: tuple[Any, ...] = ()
-    params: tuple[float, ...] = ()
-    if kind == "grid":
-        if not isinstance(spec, list) or not spec:
-            problems.append((f"{where}.grid", "expected a non-empty list of values"))
-            return None
-        values = tuple(spec)
-        if len({render_value(v) for v in values}) != len(values):
-            problems.append((f"{where}.grid", "a value is repeated"))
-    else:
-        if not isinstance(spec, Mapping):
-            problems.append((f"{where}.{kind}", f"expected a table {{{', '.join(DISTRIBUTIONS[kind])}}}"))
-            return None
-        for k in spec:
-            if k not in DISTRIBUTIONS[kind]:
-                problems.append((f"{where}.{kind}.{k}", f"unknown key (known: {', '.join(DISTRIBUTIONS[kind])})"))
-        if kind == "choice":
-            vals, weights = spec.get("values"), spec.get("weights", [])
-            if not isinstance(vals, list) or not vals:
-                problems.append((f"{where}.choice.values", "expected a non-empty list"))
-                return None
-            if not isinstance(weights, list) or (weights and (len(weights) != len(vals) or not all(
-                    _number(w) and w >= 0 for w in weights) or not math.fsum(weights) > 0)):
-                problems.append((f"{where}.choice.weights", "expected one non-negative weight per value, "
-                                                            "not all zero"))
-                return None
-            values, params = tuple(vals), tuple(float(w) for w in weights)
-        else:
-            a_name, b_name = DISTRIBUTIONS[kind]
-            a, b = spec.get(a_name), spec.get(b_name)
-            bad = False
-            for n, v in ((a_name, a), (b_name, b)):
-                if not _number(v):
-                    problems.append((f"{where}.{kind}.{n}", f"expected a finite number, got {v!r}"))
-                    bad = True
-            if bad:
-                return None
-            assert isinstance(a, (int, float)) and isinstance(b, (int, float))
-            if kind == "normal" and not b > 0:
-                problems.append((f"{where}.normal.std", f"must be > 0, got {b!r}"))
-            if kind in ("uniform", "log_uniform") and not a < b:
-                problems.append((f"{where}.{kind}", f"low must be < high, got {a!r} and {b!r}"))
-            if kind == "log_uniform" and not a > 0:
-                problems.append((f"{where}.log_uniform.low", f"must be > 0, got {a!r}"))
-            params = (float(a), float(b))
-    axis = Axis(name=name, key=key, kind=kind, values=values, params=params)
-    # The values a run can take are checked against the configuration now:
-    # every grid / choice value, the ends of a uniform range, a normal's mean.
-    probe = values if values else (params if kind != "normal" else params[:1])
-    for v in probe:
-        text = _override(key, v, base_cfg, f"{where}.key", problems)
-        if text is None:
-            return None
-        _check_config([*base_over, text], f"{where} ({key} = {render_value(v)}): ", problems)
-    return axis
-
-
-def _parse_sets(where: str, name: str, raw: Any, base_over: list[str],
-                problems: list[tuple[str, str]]) -> Axis | None:
-    if not isinstance(raw, Mapping) or not raw:
-        problems.append((f"{where}.sets", "expected a table of named sets, each a table of keys"))
-        return None
-    sets: dict[str, tuple[tuple[str, Any], ...]] = {}
-    for set_name, keys in raw.items():
-        if not isinstance(keys, Mapping):
-            problems.append((f"{where}.sets.{set_name}", "expected a table of \"section.key\" = value"))
-            continue
-        pairs: list[tuple[str, Any]] = []
-        for k, v in keys.items():
-            if isinstance(v, Mapping):  # written as nested tables: sets.a.controller.law = ...
-                pairs.extend((f"{k}.{kk}", vv) for kk, vv in v.items())
-            else:
-                pairs.append((k, v))
-        for k, _ in pairs:
-            if k == "seed" or _KEY.match(k) is None or "[" in k:
-                problems.append((f"{where}.sets.{set_name}.{k}", "expected a section.key"))
-        sets[set_name] = tuple(pairs)
-        _check_config([*base_over, *(f"{k}={render_value(v)}" for k, v in pairs)],
-                      f"{where}.sets.{set_name}: ", problems)
-    return Axis(name=name, key=None, kind="sets", values=tuple(sets), sets=sets)
-
-
-def _override(key: str, value: Any, base_cfg: RunConfig | None, where: str,
-              problems: list[tuple[str, str]]) -> str | None:
-    """``key=value`` for an axis value; an indexed key replaces one element of the base's list."""
-    m = _KEY.match(key)
-    assert m is not None
-    dotted, index = m.group(1), m.group(2)
-    if index is None:
-        return f"{dotted}={render_value(value)}"
-    if base_cfg is None:
-        return None
-    current = base_value(base_cfg, dotted)
-    if not isinstance(current, list) or int(index) >= len(current):
-        problems.append((where, f"{dotted} is not a list with an element [{index}] "
-                                f"(its base value is {render_value(current) if current is not None else 'none'})"))
-        return None
-    new = list(current)
-    new[int(index)] = value
-    return f"{dotted}={render_value(new)}"
-
-
-def base_value(config: RunConfig, dotted: str) -> Any:
-    """The value of ``section.key`` (or ``seed``) in a configuration, in plain form (lists, not tuples)."""
-    plain = config.as_dict()
-    if "." not in dotted:
-        return plain.get(dotted)
-    section, key = dotted.split(".", 1)
-    return plain.get(section, {}).get(key)
 
 
 def _parse_criterion(i: int, text: Any, problems: list[tuple[str, str]]) -> Criterion | None:
@@ -445,7 +200,7 @@ def _parse_criterion(i: int, text: Any, problems: list[tuple[str, str]]) -> Crit
     except ValueError as exc:
         problems.append((where, str(exc)))
         return None
-    numeric = _number(value)
+    numeric = is_number(value)
     if op not in ("==", "!=") and not numeric:
         problems.append((where, f"{op} needs a number, got {raw!r}"))
     elif kind == "number" and not numeric:
@@ -516,12 +271,12 @@ def spec_from_table(table: Mapping[str, Any], *, name: str, source: Path | None 
             problems.append(("config", f"{path}: {exc}"))
     base += _flatten(_get(table, "base", dict, {}, problems, "a table of sections"), "base.", problems)
     base_over = [f"{k}={render_value(v)}" for k, v in base]
-    base_cfg = _check_config(base_over, "base.", problems)
+    base_cfg = check_config(base_over, "base.", problems)
 
     axes: list[Axis] = []
     raw_axes = _get(table, "axes", list, [], problems, "an array of tables ([[axes]])")
     for i, raw in enumerate(raw_axes):
-        axis = _parse_axis(i, raw, base_cfg, base_over, problems)
+        axis = parse_axis(i, raw, base_cfg, base_over, problems)
         if axis is not None:
             axes.append(axis)
     names = [a.name for a in axes]

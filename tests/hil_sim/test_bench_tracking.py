@@ -129,7 +129,7 @@ def test_bench_results_default_to_bench_results_and_never_to_the_committed_bench
     assert out_dir_for(committed.out, quick=committed.quick) == Path("bench")
 
 
-@pytest.mark.parametrize("name", ["speed", "timing", "faults", "tracking"])
+@pytest.mark.parametrize("name", ["speed", "timing", "faults", "tracking", "sweep"])
 def test_every_bench_fills_in_its_default_results_directory(name: str) -> None:
     seen: list[Path] = []
     args = build_parser().parse_args(["bench", name, "--quick"])

@@ -194,3 +194,17 @@ normal = { mean = 0.0, std = 0.02 }
     again = run_sweep(spec, tmp_path / "out", HERE, progress=False, plots=False, retry_errors=True)
     assert again.ran == doc["runs"]["errors"]
     assert len(rows(tmp_path / "out" / "results.csv")) == 16
+
+
+def test_a_worker_importing_the_run_code_opens_no_bus() -> None:
+    # What a Dask worker imports to run a task: nothing of it may open a CAN bus at import time.
+    import subprocess
+    import sys
+
+    code = ("import can; opened = []; orig = can.BusABC.__init__\n"
+            "def init(self, *a, **k):\n    opened.append(type(self).__name__); orig(self, *a, **k)\n"
+            "can.BusABC.__init__ = init\n"
+            "import hil_sim.sweep.task, hil_sim.sweep.engine, hil_sim.harness, hil_sim.bench.tracking\n"
+            "import hil_sim.bench.faults, hil_sim.campaign.simrun\n"
+            "raise SystemExit(1 if opened else 0)")
+    assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
