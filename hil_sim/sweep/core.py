@@ -61,7 +61,12 @@ def _key(task: RunTask) -> str:
 
 def rerun_command(spec: SweepSpec, run_id: str = "ID") -> str:
     """The command that runs one run of the sweep alone, with all its outputs."""
-    src = str(spec.source) if spec.source is not None else "SPEC.toml"
+    src = "SPEC.toml"
+    if spec.source is not None:
+        try:
+            src = str(spec.source.relative_to(Path.cwd()))
+        except ValueError:
+            src = str(spec.source)
     return f"difftrack sweep {shlex.quote(src)} --rerun {run_id} --out runs/{run_id}"
 
 
@@ -153,7 +158,7 @@ def run_sweep(spec: SweepSpec, out_dir: Path, engine: EngineOptions | Engine[Run
         wall = time.monotonic() - t0
         table = load_table(spec, out_dir / RESULTS_FILE, planned)
         doc = summarise(spec, table, planned=len(planned))
-        doc.update({"command": f"difftrack sweep {spec.source or spec.name}", "engine": description,
+        doc.update({"command": rerun_command(spec).split(" --rerun")[0], "engine": description,
                     "ran_now": todo, "wall_time_s": wall, "worst_by": spec.worst_by,
                     "rerun_command": rerun_command(spec), "results": RESULTS_FILE})
         _keep_worst(spec, plan, doc, out_dir)

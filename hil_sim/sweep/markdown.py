@@ -29,8 +29,10 @@ def _rate(r: dict[str, Any]) -> str:
     return f"{r['passed']}/{r['n']} = {100 * r['rate']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
-def _short(name: str) -> str:
-    return name.rsplit(".", 1)[-1]
+def _shorts(names: list[str]) -> list[str]:
+    """Column heads: each field's last key, or the whole name where two fields share a last key."""
+    last = [n.rsplit(".", 1)[-1] for n in names]
+    return [s if last.count(s) == 1 else n for s, n in zip(last, names, strict=True)]
 
 
 def _table(head: list[str], rows: list[list[str]]) -> list[str]:
@@ -69,7 +71,7 @@ def summary_markdown(doc: dict[str, Any]) -> str:
         for r in rows:
             label = (f"{r['bin'][0]:.4g} .. {r['bin'][1]:.4g}" if "bin" in r else format_value(r["value"]))
             table_rows.append([label, _rate(r), *(_g(r["p50"][f]) for f in numeric)])
-        lines += [f"### `{axis}`", "", *_table(["value", "pass rate [95 % CI]", *(_short(f) for f in numeric)],
+        lines += [f"### `{axis}`", "", *_table(["value", "pass rate [95 % CI]", *_shorts(numeric)],
                                               table_rows), ""]
     if doc["groups"]:
         lines += ["## Groups", ""]

@@ -4,7 +4,7 @@ PNG files 1600 px wide (16 in at 100 dpi) in ``plots/`` of the sweep's
 directory: ``fields.png`` (a histogram per numeric field, a bar chart of
 the values of a text field) and ``<field>.png`` per numeric field (one
 panel per axis: a scatter against a numeric axis, a box plot per value of a
-categorical one; runs that failed their criteria in red).
+grid or a choice; runs that failed their criteria in red).
 """
 
 from __future__ import annotations
@@ -17,12 +17,14 @@ import numpy as np
 
 from hil_sim.sweep.fields import format_value
 from hil_sim.sweep.spec import SweepSpec
-from hil_sim.sweep.summary import Table, axis_is_numeric, numeric_fields
+from hil_sim.sweep.summary import Table, numeric_fields
 
 __all__ = ["WIDTH_IN", "make_plots"]
 
 WIDTH_IN = 16.0
 DPI = 100
+#: Axes drawn as a scatter (the others, grids and choices, as a box per value).
+CONTINUOUS = ("uniform", "normal", "log_uniform")
 
 
 def _slug(name: str) -> str:
@@ -62,7 +64,7 @@ def make_plots(spec: SweepSpec, table: Table, out_dir: Path) -> list[str]:
     for ax in list(axes.flat)[len(spec.fields):]:
         ax.set_visible(False)
     fig.suptitle(f"sweep {spec.name}: {len(table)} runs", fontsize=14)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.96))
     fig.savefig(out_dir / "fields.png", dpi=DPI)
     plt.close(fig)
     written.append(f"{out_dir.name}/fields.png")
@@ -76,7 +78,7 @@ def make_plots(spec: SweepSpec, table: Table, out_dir: Path) -> list[str]:
         fig, axes = plt.subplots(nrows, ncols, figsize=(WIDTH_IN, 4.5 * nrows), squeeze=False)
         for ax, axis in zip(axes.flat, spec.axes, strict=False):
             col = table.axes[axis.name]
-            if axis_is_numeric(axis) and all(isinstance(c, float) for c in col):
+            if axis.kind in CONTINUOUS and all(isinstance(c, float) for c in col):
                 x = np.asarray(col, dtype=float)
                 ax.scatter(x[passed], y[passed], s=8, alpha=0.6, color="tab:blue", label="pass")
                 ax.scatter(x[~passed], y[~passed], s=8, alpha=0.6, color="tab:red", label="fail")
@@ -94,7 +96,7 @@ def make_plots(spec: SweepSpec, table: Table, out_dir: Path) -> list[str]:
         for ax in list(axes.flat)[len(spec.axes):]:
             ax.set_visible(False)
         fig.suptitle(f"sweep {spec.name}: {f} against each axis", fontsize=14)
-        fig.tight_layout()
+        fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.96))
         name = f"{_slug(f)}.png"
         fig.savefig(out_dir / name, dpi=DPI)
         plt.close(fig)

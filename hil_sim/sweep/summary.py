@@ -220,10 +220,10 @@ def _paired(spec: SweepSpec, table: Table, numeric: list[str]) -> list[dict[str,
             a, b = data[f][i], data[f][j]
             if math.isfinite(a) and math.isfinite(b) and b != 0.0:
                 bucket[f].append(a / b)
-    out = []
-    for gkey, bucket in groups.items():
-        out.append({"values": labels[gkey], "ratios": {f: percentiles(r) for f, r in bucket.items()}})
-    return out
+    order = [tuple(format_value(v) for v in combo) for combo in itertools.product(
+        *(_categories(spec.axis(n), table.axes[n]) for n in (*spec.group_by, b_axis)))]
+    return [{"values": labels[g], "ratios": {f: percentiles(r) for f, r in groups[g].items()}}
+            for g in order if g in groups]
 
 
 def _worst(spec: SweepSpec, table: Table) -> list[dict[str, Any]]:
