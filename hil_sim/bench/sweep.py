@@ -10,15 +10,18 @@ one single-threaded worker process each):
    ``results.csv``, summary; no plots). Both are warm (imports done, one run
    first), the cluster's start is timed apart. Overhead = engine / sequential
    - 1 (target at most 5 %), per run = their difference over the runs. Each
-   is timed :data:`ROUNDS` times, alternating, and the medians compared.
+   is timed :data:`ROUNDS` times, alternating. The figures compare the best
+   round of each (on a shared machine other processes only ever add time,
+   and they hurt two workers more than one); the medians are reported beside.
 2. **Speed-up** of two workers over one on the same sweep (target at least
-   1.7x on this two-core machine): median of the 1-worker times over the
-   median of the 2-worker times.
+   1.7x on this two-core machine): the best 1-worker time over the best
+   2-worker time.
 3. **Client memory** over a sweep of :data:`MEMORY_RUNS` short runs (ideal
-   plant, 0.2 s): this process's resident set sampled every 0.2 s, with the
-   number of rows written at the time. The client here also hosts the
-   embedded scheduler. Bounded means the resident set at the end is the
-   resident set after the first thousand runs, give or take a few MB.
+   plant, 0.2 s) on a ``dask scheduler`` and two ``dask worker`` processes
+   of its own (127.0.0.1), so that this process is the client alone: its
+   resident set sampled every 0.2 s with the number of rows written at the
+   time (and the scheduler's beside it). Bounded means the resident set at
+   the end is the one after the first thousand runs, give or take a few MB.
 
 Results: ``sweep.json`` and ``sweep.md`` in ``--out``.
 """
@@ -28,7 +31,10 @@ from __future__ import annotations
 import argparse
 import platform
 import resource
+import signal
+import socket
 import statistics
+import subprocess
 import sys
 import tempfile
 import threading
@@ -44,8 +50,8 @@ from hil_sim.sweep.spec import SweepSpec, spec_from_table
 from hil_sim.sweep.task import RunOutcome, run_task
 from link.runtime.report import write_json
 
-ROUNDS = 3
-OVERHEAD_SAMPLES = 40  # x 2 periods = 80 runs
+ROUNDS = 5
+OVERHEAD_SAMPLES = 30  # x 2 periods = 60 runs
 MEMORY_RUNS = 10_000
 TARGET_OVERHEAD = 0.05
 TARGET_SPEEDUP = 1.7
@@ -130,36 +136,97 @@ def measure_overhead(*, samples: int, rounds: int, say: Any) -> dict[str, Any]:
         for engine in engines.values():
             engine.close()
     med = {k: statistics.median(v) for k, v in times.items()}
+    best = {k: min(v) for k, v in times.items()}
     return {
-        "runs": n, "rounds": rounds, "times_s": times, "median_s": med, "cluster_start_s": starts,
-        "overhead": med["1 worker"] / med["sequential"] - 1.0,
-        "overhead_per_run_s": (med["1 worker"] - med["sequential"]) / n,
-        "sequential_per_run_s": med["sequential"] / n,
-        "speedup_2_over_1": med["1 worker"] / med["2 workers"],
+        "runs": n, "rounds": rounds, "times_s": times, "median_s": med, "best_s": best, "cluster_start_s": starts,
+        "overhead": best["1 worker"] / best["sequential"] - 1.0,
+        "overhead_per_run_s": (best["1 worker"] - best["sequential"]) / n,
+        "overhead_of_medians": med["1 worker"] / med["sequential"] - 1.0,
+        "sequential_per_run_s": best["sequential"] / n,
+        "speedup_2_over_1": best["1 worker"] / best["2 workers"],
+        "speedup_of_medians": med["1 worker"] / med["2 workers"],
     }
 
 
-def _rss_bytes() -> int:
-    with open("/proc/self/statm", encoding="ascii") as fh:
+def _rss_bytes(pid: int | str = "self") -> int:
+    with open(f"/proc/{pid}/statm", encoding="ascii") as fh:
         return int(fh.read().split()[1]) * resource.getpagesize()
 
 
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class _Cluster:
+    """``dask scheduler`` and two single-threaded ``dask worker`` processes on 127.0.0.1 (a port of its own)."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.port = _free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.log_dir = log_dir
+        self.procs: list[subprocess.Popen[bytes]] = []
+
+    def __enter__(self) -> _Cluster:
+        dask = str(Path(sys.executable).parent / "dask")
+        loopback = ["--dashboard-address", "127.0.0.1:0", "--no-dashboard"]
+        try:
+            self._start([dask, "scheduler", "--host", "127.0.0.1", "--port", str(self.port), *loopback],
+                        "scheduler", "Scheduler at")
+            for i in range(2):
+                self._start([dask, "worker", self.address, "--host", "127.0.0.1", "--nthreads", "1",
+                             "--name", f"w{i}", *loopback], f"worker{i}", None)
+        except BaseException:
+            self.__exit__()
+            raise
+        return self
+
+    def _start(self, cmd: list[str], name: str, ready: str | None) -> None:
+        log = self.log_dir / f"{name}.log"
+        with open(log, "wb") as fh:
+            self.procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=fh))
+        deadline = time.monotonic() + 60
+        while ready is not None and ready not in log.read_text(errors="replace"):
+            if time.monotonic() > deadline or self.procs[-1].poll() is not None:
+                raise RuntimeError(f"{name} did not start: {log.read_text(errors='replace')[-2000:]}")
+            time.sleep(0.1)
+
+    def __exit__(self, *exc: object) -> None:
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in self.procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
 def measure_memory(*, runs: int, say: Any) -> dict[str, Any]:
-    """Measurement 3: the client's resident set over a sweep of ``runs`` short runs on 2 workers."""
+    """Measurement 3: the client's resident set over a sweep of ``runs`` short runs on 2 workers.
+
+    The cluster is a ``dask scheduler`` and two ``dask worker`` processes, so
+    that the client's process holds the client alone; the scheduler's
+    resident set is sampled too.
+    """
     spec = memory_spec(runs)
-    samples: list[tuple[float, int, int]] = []  # (t_s, rows written, rss bytes)
+    samples: list[tuple[float, int, int, int]] = []  # (t_s, rows written, client rss, scheduler rss)
     stop = threading.Event()
-    with tempfile.TemporaryDirectory(prefix="difftrack-bench-memory-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="difftrack-bench-memory-") as tmp, _Cluster(Path(tmp)) as cluster:
         results = Path(tmp) / "results.csv"
+        scheduler_pid = cluster.procs[0].pid
 
         def sample() -> None:
             t0 = time.monotonic()
             while not stop.is_set():
                 rows = max(0, results.read_bytes().count(b"\n") - 1) if results.exists() else 0
-                samples.append((time.monotonic() - t0, rows, _rss_bytes()))
+                samples.append((time.monotonic() - t0, rows, _rss_bytes(), _rss_bytes(scheduler_pid)))
                 stop.wait(0.2)
 
-        with Engine[RunTask, RunOutcome](EngineOptions(workers=2), label="bench-memory") as engine:
+        with Engine[RunTask, RunOutcome](EngineOptions(scheduler=cluster.address), label="bench-memory") as engine:
+            engine.wait_for_workers(2)
             before = _rss_bytes()
             sampler = threading.Thread(target=sample, name="bench-sweep-rss", daemon=True)
             sampler.start()
@@ -170,22 +237,32 @@ def measure_memory(*, runs: int, say: Any) -> dict[str, Any]:
                 stop.set()
                 sampler.join()
             wall = time.perf_counter() - t0
-            samples.append((samples[-1][0] if samples else 0.0, runs, _rss_bytes()))  # the end, all rows written
+            # The end, every row written and the summary made.
+            samples.append((samples[-1][0] if samples else 0.0, runs, _rss_bytes(), _rss_bytes(scheduler_pid)))
     done = result.summary["runs"]
-    at = {k: next((rss for _t, rows, rss in samples if rows >= k), None) for k in (1_000, runs // 2, runs)}
-    peak = max(rss for _t, _rows, rss in samples)
-    first = at[1_000] if runs >= 1_000 else samples[0][2]
-    after = samples[-1][2]
-    say(f"  {runs} runs in {wall:.0f} s; client RSS {before / 2**20:.0f} MB before, peak {peak / 2**20:.0f} MB")
+    mb = 2**20
+
+    def at(k: int, col: int) -> float | None:
+        return next((s[col] / mb for s in samples if s[1] >= k), None)
+
+    marks = [k for k in (1_000, runs // 2, runs) if k <= runs]
+    first = at(1_000, 2) if runs >= 1_000 else samples[0][2] / mb
+    peak = max(s[2] for s in samples) / mb
+    say(f"  {runs} runs in {wall:.0f} s; client RSS {before / mb:.0f} MB before, peak {peak:.0f} MB")
     return {
         "runs": runs, "recorded": done["recorded"], "errors": done["errors"], "wall_s": wall,
-        "runs_per_s": runs / wall, "rss_before_mb": before / 2**20, "rss_peak_mb": peak / 2**20,
-        "rss_at_runs_mb": {str(k): (None if v is None else v / 2**20) for k, v in at.items()},
-        "rss_end_mb": after / 2**20,
-        "growth_after_first_1000_mb": (after - first) / 2**20 if first is not None else None,
-        "samples": [[round(t, 2), rows, round(rss / 2**20, 2)] for t, rows, rss in samples[:: max(1, len(samples)
-                                                                                              // 200)]],
+        "runs_per_s": runs / wall, "rss_before_mb": before / mb, "rss_peak_mb": peak,
+        "rss_at_runs_mb": {str(k): at(k, 2) for k in marks},
+        "scheduler_rss_at_runs_mb": {str(k): at(k, 3) for k in marks},
+        "rss_end_mb": samples[-1][2] / mb,
+        "growth_after_first_1000_mb": None if first is None else samples[-1][2] / mb - first,
+        "samples": [[round(s[0], 2), s[1], round(s[2] / mb, 2), round(s[3] / mb, 2)]
+                    for s in samples[:: max(1, len(samples) // 200)]],
     }
+
+
+def _mb(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}"
 
 
 def markdown(doc: dict[str, Any]) -> str:
@@ -199,33 +276,38 @@ def markdown(doc: dict[str, Any]) -> str:
         "cluster (LocalCluster on 127.0.0.1, single-threaded worker processes).", "",
         "## Overhead and speed-up", "",
         f"{o['runs']} runs (realistic plant, 10 s figure-eight, model error; {1e3 * o['sequential_per_run_s']:.0f} ms "
-        f"each sequentially), {o['rounds']} rounds alternating, medians:", "",
-        "| how | median s | rounds s |", "|---|---|---|",
-        *(f"| {k} | {med[k]:.2f} | {', '.join(f'{x:.2f}' for x in v)} |" for k, v in o["times_s"].items()),
+        f"each sequentially), {o['rounds']} rounds alternating; load average "
+        f"{doc['load_average'][0]:.1f} / {doc['load_average'][1]:.1f} at the start / end:", "",
+        "| how | best s | median s | rounds s |", "|---|---|---|---|",
+        *(f"| {k} | {o['best_s'][k]:.2f} | {med[k]:.2f} | {', '.join(f'{x:.2f}' for x in v)} |"
+          for k, v in o["times_s"].items()),
         "",
         f"- **Overhead of the engine on one worker: {100 * o['overhead']:+.1f} %** "
-        f"({1e3 * o['overhead_per_run_s']:+.1f} ms per run; target at most {100 * TARGET_OVERHEAD:.0f} %: "
-        f"{'met' if ok['overhead'] else 'MISSED'}). It includes the whole sweep: the plan and its ids, the "
-        "fan-out, `results.csv`, the summary.",
-        f"- **Speed-up of 2 workers over 1: {o['speedup_2_over_1']:.2f}x** (target at least {TARGET_SPEEDUP}x: "
-        f"{'met' if ok['speedup'] else 'MISSED'}).",
+        f"({1e3 * o['overhead_per_run_s']:+.1f} ms per run; of the medians {100 * o['overhead_of_medians']:+.1f} %; "
+        f"target at most {100 * TARGET_OVERHEAD:.0f} %: {'met' if ok['overhead'] else 'MISSED'}). It includes the "
+        "whole sweep: the plan and its ids, the fan-out, `results.csv`, the summary.",
+        f"- **Speed-up of 2 workers over 1: {o['speedup_2_over_1']:.2f}x** (of the medians "
+        f"{o['speedup_of_medians']:.2f}x; target at least {TARGET_SPEEDUP}x: {'met' if ok['speedup'] else 'MISSED'}).",
         "- Cluster start (not in the times above): " + ", ".join(
             f"{k} {v:.1f} s" for k, v in o["cluster_start_s"].items()) + ".",
         "", "## Client memory", "",
-        f"{m['runs']:,} runs (ideal plant, 0.2 s each) on 2 workers in {format_duration(m['wall_s'])} "
-        f"({m['runs_per_s']:.0f} runs/s), {m['errors']} errors. Resident set of the client process (which also "
-        "hosts the embedded scheduler):", "",
-        "| when | RSS MB |", "|---|---|",
-        f"| before the sweep (cluster started) | {m['rss_before_mb']:.0f} |",
-        *(f"| after {int(k):,} runs | {'-' if v is None else f'{v:.0f}'} |" for k, v in m["rss_at_runs_mb"].items()),
-        f"| peak | {m['rss_peak_mb']:.0f} |", "",
+        f"{m['runs']:,} runs (ideal plant, 0.2 s each) on a `dask scheduler` and two `dask worker` processes "
+        f"(127.0.0.1) in {format_duration(m['wall_s'])} ({m['runs_per_s']:.0f} runs/s), {m['errors']} errors. "
+        "Resident set of the client's process (the sweep: plan, fan-out, `results.csv`, summary) and, for "
+        "comparison, of the scheduler's:", "",
+        "| when | client RSS MB | scheduler RSS MB |", "|---|---|---|",
+        f"| before the sweep (connected) | {m['rss_before_mb']:.1f} | |",
+        *(f"| after {int(k):,} runs | {_mb(v)} | {_mb(m['scheduler_rss_at_runs_mb'][k])} |"
+          for k, v in m["rss_at_runs_mb"].items()),
+        f"| peak | {m['rss_peak_mb']:.1f} | |", "",
     ]
     growth = m["growth_after_first_1000_mb"]
     if growth is not None:
         span = f"from run 1,000 to run {m['runs']:,}" if m["runs"] >= 1_000 else "over the sweep"
         lines += [f"- **Growth {span}: {growth:+.1f} MB** "
                   f"({'bounded' if ok['memory'] else 'NOT bounded'}: results are streamed to `results.csv` and "
-                  "the client keeps only the futures in flight, twice the workers' threads).", ""]
+                  "the client keeps only the futures in flight, twice the workers' threads, and a set of the "
+                  "runs' ids).", ""]
     lines += ["See `sweep.json` for every sample.", ""]
     return "\n".join(lines)
 
@@ -249,6 +331,7 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(text + "\n")
             sys.stderr.flush()
 
+    load_start = os.getloadavg()[0]
     say("bench sweep: overhead and speed-up")
     over = measure_overhead(samples=QUICK["samples"] if quick else OVERHEAD_SAMPLES,
                             rounds=QUICK["rounds"] if quick else ROUNDS, say=say)
@@ -262,7 +345,8 @@ def run(args: argparse.Namespace) -> int:
            "date": _dt.datetime.now().isoformat(timespec="seconds"), "python": platform.python_version(),
            "cpus": os.cpu_count(), "targets": {"overhead": TARGET_OVERHEAD, "speedup": TARGET_SPEEDUP,
                                                "memory_growth_mb_below": 20.0},
-           "overhead": over, "memory": mem, "verdicts": verdicts}
+           "overhead": over, "memory": mem, "verdicts": verdicts,
+           "load_average": [load_start, os.getloadavg()[0]]}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_json(doc, out / "sweep.json")

@@ -205,6 +205,11 @@ class Engine(Generic[T, R]):
             self._cluster.close()
             self._cluster = None
 
+    def wait_for_workers(self, n: int, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+        """Block until the cluster has ``n`` workers (nothing to wait for in this process)."""
+        if self._client is not None:
+            self._client.wait_for_workers(n, timeout=timeout_s)
+
     def threads(self) -> int:
         """Worker threads in the cluster now (1 in this process)."""
         if self._client is None:

@@ -17,11 +17,13 @@ def test_quick_bench_sweep_writes_its_figures_from_its_timings(tmp_path: Path) -
     rc = main(["bench", "sweep", "--quick", "--out", str(tmp_path), "--no-progress"])
     doc = json.loads((tmp_path / "sweep.json").read_text())
     o, m = doc["overhead"], doc["memory"]
-    # 4 samples x 2 periods, each way; the figures are the ratios of the medians.
+    # 4 samples x 2 periods, each way; the figures are the ratios of the best rounds (and of the medians).
     assert o["runs"] == 8 and all(len(v) == o["rounds"] == 1 for v in o["times_s"].values())
+    best = {k: min(v) for k, v in o["times_s"].items()}
     med = {k: statistics.median(v) for k, v in o["times_s"].items()}
-    assert o["overhead"] == med["1 worker"] / med["sequential"] - 1.0
-    assert o["speedup_2_over_1"] == med["1 worker"] / med["2 workers"]
+    assert o["overhead"] == best["1 worker"] / best["sequential"] - 1.0
+    assert o["speedup_2_over_1"] == best["1 worker"] / best["2 workers"]
+    assert o["speedup_of_medians"] == med["1 worker"] / med["2 workers"]
     # Every run of the memory sweep recorded, none failed; RSS sampled throughout.
     assert m["recorded"] == m["runs"] == 300 and m["errors"] == 0
     assert m["rss_peak_mb"] >= m["rss_before_mb"] > 0 and len(m["samples"]) >= 2
