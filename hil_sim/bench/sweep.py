@@ -4,8 +4,9 @@ Three measurements, on the embedded cluster (``LocalCluster`` on 127.0.0.1,
 one single-threaded worker process each):
 
 1. **Overhead per run.** The same runs (realistic plant, a 10 s figure-eight,
-   Monte-Carlo model error) done sequentially in this process (a plain loop
-   over :func:`hil_sim.sweep.task.run_task`), and as a whole
+   Monte-Carlo model error) done sequentially in one process (a plain loop
+   over :func:`hil_sim.sweep.task.run_task` in a fresh process, as clean as
+   a worker's: this one hosts the embedded schedulers), and as a whole
    :func:`hil_sim.sweep.core.run_sweep` on one worker (plan, fan-out,
    ``results.csv``, summary; no plots). Both are warm (imports done, one run
    first), the cluster's start is timed apart. Overhead = engine / sequential
@@ -85,13 +86,26 @@ def memory_spec(runs: int) -> SweepSpec:
     })
 
 
-def _sequential(spec: SweepSpec) -> float:
-    tasks = list(Plan(spec).tasks())
+def sequential_seconds(samples: int) -> float:
+    """The runs of :func:`overhead_spec` one after the other in this process (warm: one run first)."""
+    tasks = list(Plan(overhead_spec(samples)).tasks())
+    run_task(tasks[0])
     t0 = time.perf_counter()
     for t in tasks:
         out = run_task(t)
         assert out["error"] is None, out["error"]
     return time.perf_counter() - t0
+
+
+def _sequential(samples: int) -> float:
+    """:func:`sequential_seconds` in a process of its own, as clean as a worker's.
+
+    Not in this one: the embedded clusters' schedulers and clients live here,
+    and their event loops would take the interpreter from the runs.
+    """
+    code = f"import hil_sim.bench.sweep as b; print(repr(b.sequential_seconds({samples})))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=3600)
+    return float(done.stdout.strip().splitlines()[-1])
 
 
 def _warm(engine: Engine[RunTask, RunOutcome], spec: SweepSpec) -> None:
@@ -116,7 +130,6 @@ def measure_overhead(*, samples: int, rounds: int, say: Any) -> dict[str, Any]:
     """Measurements 1 and 2 (see the module docstring)."""
     spec = overhead_spec(samples)
     n = len(Plan(spec))
-    run_task(next(iter(Plan(spec).tasks())))  # warm this process too
     times: dict[str, list[float]] = {"sequential": [], "1 worker": [], "2 workers": []}
     starts: dict[str, float] = {}
     engines: dict[str, Engine[RunTask, RunOutcome]] = {}
@@ -128,7 +141,7 @@ def measure_overhead(*, samples: int, rounds: int, say: Any) -> dict[str, Any]:
             starts[label] = time.perf_counter() - t0
             _warm(engines[label], spec)
         for r in range(rounds):
-            times["sequential"].append(_sequential(spec))
+            times["sequential"].append(_sequential(samples))
             for label, engine in engines.items():
                 times[label].append(_timed_sweep(engine, spec))
             say(f"  round {r + 1}/{rounds}: " + ", ".join(f"{k} {v[-1]:.2f} s" for k, v in times.items()))
