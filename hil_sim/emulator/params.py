@@ -45,7 +45,8 @@ class EmulatorConfig:
         The emulator's time grid: every event (cyclic frame, frame handled,
         state change, watchdog expiry, fault edge) is resolved to it. Between
         events the physics is integrated exactly (``integration``), so this
-        grid sets when things happen, not the accuracy of the motion.
+        grid sets when things happen, not the accuracy of the motion; in
+        [1e-5, 0.01] s.
     integration
         How the physics moves between events: ``exact`` solves the wheels'
         velocity lag with its acceleration limit (and coasting) and the
@@ -113,7 +114,8 @@ class EmulatorConfig:
     wheel_radius_scale, track_width_scale
         True geometry over the nominal one (``[robot]``), (left, right) for
         the radii: 1.02 means the true wheel is 2 % larger than the
-        controller believes.
+        controller believes; each in [0.5, 2] (a model error, not another
+        robot).
     slip_ratio, slip_noise
         Longitudinal slip: each wheel's ground speed is its rim speed times
         ``1 - s`` with ``s = slip_ratio[i] + N(0, slip_noise)`` drawn every
@@ -188,8 +190,8 @@ class EmulatorConfig:
 
     def __post_init__(self) -> None:
         v: Violations = []
-        check(v, "substep_s", finite_positive(self.substep_s) and self.substep_s <= 0.01,
-              f"must be in (0, 0.01] s, got {self.substep_s!r}")
+        check(v, "substep_s", _finite(self.substep_s) and 1e-5 <= self.substep_s <= 0.01,
+              f"must be in [1e-5, 0.01] s, got {self.substep_s!r}")
         for name in ("heartbeat_period_s", "encoder_period_s", "bus_voltage_period_s", "error_period_s",
                      "vel_lag_tau_s", "accel_limit_turns_per_s2", "idle_decel_turns_per_s2"):
             _pos_or_none(v, name, getattr(self, name))
@@ -207,8 +209,7 @@ class EmulatorConfig:
                      "phase_resistance_ohm", "motor_thermal_resistance_c_per_w", "fet_thermal_resistance_c_per_w"):
             check(v, name, _nonneg(getattr(self, name)), "must be >= 0")
         for name in ("vel_limit_turns_per_s", "current_limit_a", "watchdog_timeout_s", "torque_constant_nm_per_a",
-                     "thermal_time_constant_s", "vel_ramp_rate_turns_per_s2", "track_width_scale",
-                     "battery_voltage_v"):
+                     "thermal_time_constant_s", "vel_ramp_rate_turns_per_s2", "battery_voltage_v"):
             check(v, name, finite_positive(getattr(self, name)), "must be > 0")
         check(v, "watchdog_enabled", isinstance(self.watchdog_enabled, bool), "must be true or false")
         check(v, "ambient_temperature_c", _finite(self.ambient_temperature_c) and -60.0 <= self.ambient_temperature_c
@@ -227,8 +228,11 @@ class EmulatorConfig:
               "must be a positive integer or absent (no quantisation)")
         check(v, "encoder_pos_noise_counts", not self.encoder_pos_noise_counts or self.counts_per_turn is not None,
               "needs counts_per_turn (the noise is in encoder counts)")
+        # A model error, not another robot: within a factor 2 of the nominal geometry.
         check(v, "wheel_radius_scale", len(self.wheel_radius_scale) == 2
-              and all(finite_positive(s) for s in self.wheel_radius_scale), "both must be > 0")
+              and all(_finite(s) and 0.5 <= s <= 2.0 for s in self.wheel_radius_scale), "both must be in [0.5, 2]")
+        check(v, "track_width_scale", _finite(self.track_width_scale) and 0.5 <= self.track_width_scale <= 2.0,
+              f"must be in [0.5, 2], got {self.track_width_scale!r}")
         check(v, "slip_ratio", len(self.slip_ratio) == 2
               and all(_finite(s) and 0.0 <= s < 1.0 for s in self.slip_ratio), "both must be in [0, 1)")
         for name in ("hw_version", "fw_version"):
@@ -281,7 +285,8 @@ class FaultConfig:
         received (frames arriving meanwhile are lost).
     garbage_frames_per_s
         Random frames (random 11-bit id, length, payload) mixed into the
-        traffic at this mean rate (Poisson), in each faulted direction.
+        traffic at this mean rate (Poisson), in each faulted direction; at
+        most 1e5 per s.
     garbage_exclude_nodes
         Node ids (``id >> 5``) garbage never uses, to keep it off the drives.
     frozen_encoder_*, heartbeat_stop_*
@@ -364,8 +369,11 @@ class FaultConfig:
             check(v, name, _prob(getattr(self, name)), "must be a probability in [0, 1]")
         check(v, "drop_burst_frames", isinstance(self.drop_burst_frames, int) and self.drop_burst_frames >= 1,
               "must be an integer >= 1")
-        for name in ("delay_max_s", "reorder_hold_s", "garbage_frames_per_s", "voltage_sag_v"):
+        for name in ("delay_max_s", "reorder_hold_s", "voltage_sag_v"):
             check(v, name, _nonneg(getattr(self, name)), "must be >= 0")
+        # A 1 Mbit/s bus carries at most ~2 x 10^4 frames/s; more garbage than 10^5/s is no bus.
+        check(v, "garbage_frames_per_s", _nonneg(self.garbage_frames_per_s) and self.garbage_frames_per_s <= 1e5,
+              "must be in [0, 1e5] per s")
         check(v, "error_frames_per_s", _nonneg(self.error_frames_per_s) and self.error_frames_per_s <= 1e5,
               "must be in [0, 1e5] per s")
         check(v, "foreign_setpoints_per_s", finite_positive(self.foreign_setpoints_per_s)

@@ -21,6 +21,8 @@ ONCE_FAILING = [
     ("controller.time_scaling_margin", "5e-324"), ("robot.max_wheel_accel_radps2", "5e-324"),
     ("robot.wheel_radius_m", "5e-324"), ("scenario.figure8_size_m", "5e-324"),
     ("scenario.initial_offset_x1_m", "1e9"), ("scenario.initial_offset_x2_m", "-1e300"),
+    ("emulator.substep_s", "5e-324"), ("emulator.track_width_scale", "5e-324"),
+    ("faults.garbage_frames_per_s", "1e9"), ("faults.garbage_frames_per_s", "1e300"),
 ]
 
 
