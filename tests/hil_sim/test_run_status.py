@@ -116,6 +116,17 @@ def test_a_failure_the_user_causes_is_one_line_exit_2_and_leaves_no_run_director
     assert not out.exists()
 
 
+def test_a_bad_signing_key_is_refused_before_the_emulator_starts(tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    # read only after the plant was up before (can.log written, directory marked incomplete)
+    out = tmp_path / "out"
+    assert main(["run", "--mavlink", "udpout:127.0.0.1:9", "--no-progress", "--out", str(out),
+                 "--set", f"mavlink.signing_key_path={tmp_path / 'none.key'}"]) == 2
+    err = capsys.readouterr().err
+    assert "signing key" in err and "No such file" in err and "Traceback" not in err
+    assert not out.exists()
+
+
 def test_socketcan_without_kernel_can_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # Here the kernel has no CAN (no AF_CAN); on a machine with it, vcan-missing-here fails the same way
     # unless someone made one: then this test has nothing to show.

@@ -32,3 +32,19 @@ def test_no_drives_on_the_bus_exits_2_after_the_wait_with_the_bus_released(
     assert rc == 2
     assert "no heartbeat from both drives" in capsys.readouterr().err
     assert not (tmp_path / "run" / "report.json").exists()
+
+
+@pytest.mark.parametrize("key", ["missing", "directory", "31 bytes"])
+def test_a_bad_signing_key_exits_2_before_the_drives_bus_opens(key: str, tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    # The key was read only once the drives' bus was up (can.log written, the run directory left
+    # marked incomplete); now it is read first: one line, exit 2, no run directory.
+    path = {"missing": tmp_path / "none.key", "directory": tmp_path}.get(key, tmp_path / "short.key")
+    if key == "31 bytes":
+        path.write_bytes(b"k" * 31)
+    rc = main(["--bus", "virtual:nobody", "--mavlink", "udpout:127.0.0.1:9", "--no-progress",
+               "--out", str(tmp_path / "run"), "--set", f"mavlink.signing_key_path={path}"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert f"signing key {path}" in err and "Traceback" not in err
+    assert not (tmp_path / "run").exists()
