@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from firmware_model.config import Violations, check, finite_positive, raise_if
+from firmware_model.config import Violations, check, finite_positive, in_range, raise_if
 
 PROFILES = ("odrive-0.6", "odrive-0.5.6")
 INPUT_MODES = ("passthrough", "vel_ramp")
@@ -33,7 +33,7 @@ class DrivesConfig:
         CAN node ids (0..63, distinct).
     gear_ratio
         Motor turns per wheel turn (> 0); encoder estimates are at the motor.
-        Wheel rad/s * gear_ratio / (2 pi) = motor turns/s.
+        Wheel rad/s * gear_ratio / (2 pi) = motor turns/s; in [0.01, 1000].
     direction_left, direction_right
         +1 or -1: sign from "wheel forward" to "motor positive" (mirrored
         motors on a diff-drive need -1 on one side).
@@ -120,7 +120,9 @@ class DrivesConfig:
               f"must be an integer in 0..63, got {self.node_id_right!r}")
         check(v, "node_id_right", self.node_id_left != self.node_id_right,
               "must differ from node_id_left (duplicate node ids crash the bus)")
-        check(v, "gear_ratio", finite_positive(self.gear_ratio), "must be > 0")
+        # Hub motors are 1:1, geared wheel drives up to ~100:1; outside [0.01, 1000] a wheel speed in
+        # motor turns/s is no longer a float32 the drive can hold with any precision (5e-324 made NaN).
+        check(v, "gear_ratio", in_range(self.gear_ratio, 0.01, 1000.0), "must be in [0.01, 1000]")
         for name in ("direction_left", "direction_right"):
             val = getattr(self, name)
             check(v, name, val in (1, -1) and not isinstance(val, bool),

@@ -23,6 +23,7 @@ ONCE_FAILING = [
     ("scenario.initial_offset_x1_m", "1e9"), ("scenario.initial_offset_x2_m", "-1e300"),
     ("emulator.substep_s", "5e-324"), ("emulator.track_width_scale", "5e-324"),
     ("faults.garbage_frames_per_s", "1e9"), ("faults.garbage_frames_per_s", "1e300"),
+    ("drives.gear_ratio", "5e-324"),
 ]
 
 

@@ -147,7 +147,15 @@ def test_reboot_flow_of_odrive_can_sees_the_drive_go_away_and_come_back_fresh(tm
         drv.check_alive()
         assert drv.axis_state == "IDLE"
         drv.check_errors()
+        # On a loaded machine the client's one-item response queue may still hold an estimate the
+        # drive streamed before its reboot (>= 0.8 turns); newer replies follow within the stream's
+        # 10 ms. A drive that never restarted its estimate keeps answering >= 0.8 and fails below.
         after = await _request(drv, "Get_Encoder_Estimates", "Pos_Estimate")
+        for _ in range(20):
+            if after["Pos_Estimate"] < 0.5:
+                break
+            await asyncio.sleep(0.05)
+            after = await _request(drv, "Get_Encoder_Estimates", "Pos_Estimate")
         assert after["Pos_Estimate"] == pytest.approx(0.05, abs=0.01)
 
     with running_emulator(tmp_path, free_udp_port, *FACTORY) as emu:
