@@ -216,7 +216,9 @@ class FirmwareLoop:
     failsafe, a re-arm) resumes it at the step the robot had tracked when it
     stopped. Each time, the controller is reset from the estimated pose at rest.
     When the reference's last step has been tracked, :attr:`reference_done`
-    becomes true and the loop holds (decelerates to zero) from then on.
+    becomes true and the loop holds (decelerates to zero) from then on; so it
+    does when a re-timed reference reaches three times its nominal length
+    first, and :attr:`reference_time_capped` says so.
     """
 
     def __init__(self, robot: RobotConfig, controller_cfg: ControllerConfig,
@@ -252,6 +254,8 @@ class FirmwareLoop:
         self._tracked_prev = 0.0
         self._restart_path = True
         self.reference_done = False
+        #: The reference ended at its time cap (3x its nominal length, re-timed) before its last step.
+        self.reference_time_capped = False
         self.saturated_steps = 0
         self.auto_steps = 0
         #: A mission is being planned (off the cycle): AUTO holds still until it is installed.
@@ -375,6 +379,7 @@ class FirmwareLoop:
         # (a mission to its last waypoint), at most 3x its nominal time.
         if self._tracked_prev >= ref.n_steps or self._ref_k >= 3 * ref.n_steps:
             self.reference_done = True
+            self.reference_time_capped = self._tracked_prev < ref.n_steps
             return _NOT_TRACKING
         # 5. control law.
         out = self.controller.step(self._ref_k, x1, x2, th, ref)
@@ -581,6 +586,7 @@ class FirmwareLoop:
         self.mission = mission
         self.reference = mission.reference
         self.reference_done = False
+        self.reference_time_capped = False
         self._prev_state = State.DISARMED
         self._restart_path = True  # the next AUTO cycle starts the path at step 0
 

@@ -412,8 +412,10 @@ class GcsBridge:
                               or "timed out" in e.reason else Severity.INFO) for e in out.events]
         done = self.loop.reference_done and st.state is State.AUTO
         if done and not self._done_said:
-            events.append(StatusEvent("mission complete" if self.loop.has_mission else "path complete",
-                                      Severity.INFO))
+            what = "mission" if self.loop.has_mission else "path"
+            events.append(StatusEvent(f"{what} stopped at its time cap (3x its nominal time), not complete",
+                                      Severity.WARNING) if self.loop.reference_time_capped
+                          else StatusEvent(f"{what} complete", Severity.INFO))
         self._done_said = done
         if st.law != self._last_law and st.law != "none":
             events.append(StatusEvent(f"law {st.law}", Severity.DEBUG))

@@ -45,6 +45,8 @@ class LimitsSection(TypedDict):
     peak_wheel_speed_radps: float
     peak_demanded_wheel_speed_radps: float
     max_wheel_speed_radps: float | None
+    #: Set when the limits clipped most steps in AUTO (the gains too fast for the period).
+    warning: str | None
 
 
 #: One supervisor transition (or refusal), its time from the run's first cycle
@@ -317,6 +319,8 @@ def summary_table(report: RunReport) -> str:
         ("saturated steps / peak wheel",
          f"{lim['saturated_steps']} / {lim['peak_wheel_speed_radps']:.3g} rad/s"),
     ]
+    if lim.get("warning"):
+        rows.append(("WARNING: wheel limits", str(lim["warning"])))
     if "can" in report:
         c = report["can"]
         rows.append(("CAN tx / rx / rejected / unknown",

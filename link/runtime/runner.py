@@ -481,7 +481,8 @@ class Runner:
                             "fallbacks": counters.fallbacks},
             "limits": {"saturated_steps": loop.saturated_steps, "peak_wheel_speed_radps": fig.peak_cmd,
                        "peak_demanded_wheel_speed_radps": fig.peak_demand,
-                       "max_wheel_speed_radps": cfg.robot.max_wheel_speed_radps},
+                       "max_wheel_speed_radps": cfg.robot.max_wheel_speed_radps,
+                       "warning": saturation_warning(loop.saturated_steps, loop.auto_steps, period)},
             "auto_start_s": (fig.t_auto - fig.t_first if fig.t_auto is not None and fig.t_first is not None
                              else None),
             "events": fig.events,
@@ -507,6 +508,29 @@ class Runner:
         return cast(RunReport, doc)
 
 
+#: Above this share of AUTO steps clipped by the wheel limits, the run says its gains are too fast.
+SATURATION_WARN_FRACTION = 0.5
+
+
+def saturation_warning(saturated_steps: int, auto_steps: int, period_s: float) -> str | None:
+    """A warning when the wheel limits clipped most steps in AUTO (``None`` otherwise).
+
+    The poles of (12) and (16) are per step: a pole p is a time constant of
+    -T / ln p, so the defaults (0.5-0.7), fit for T = 0.05 s (0.07-0.14 s),
+    ask for 1.4-2.8 ms at T = 1 ms. On the emulated drives at T = 1 ms the
+    limits clip 99.9 % of the steps with the defaults, and still 98 % with
+    poles of 0.97-0.98 (the acceleration limit: the drives' 10 ms lag and
+    their encoder noise seen every millisecond), while the exact plant
+    clips 54 of 2,000 (measured with ``difftrack run --clock sim``).
+    """
+    if auto_steps <= 0 or saturated_steps <= SATURATION_WARN_FRACTION * auto_steps:
+        return None
+    return (f"the wheel limits (speed or acceleration) clipped {100.0 * saturated_steps / auto_steps:.1f} % of "
+            f"the steps in AUTO: the robot went as the limiter let it, not as the law asked. At T = {period_s:g} s "
+            f"the poles may be too fast (a pole p is a time constant of -T/ln p: move them towards 1) or the "
+            f"feedback too slow or noisy for the period")
+
+
 def _reported(sample_time_s: float | None, speed_radps: float) -> float:
     """A drive's reported wheel speed for the trace (NaN before its first encoder sample)."""
     return speed_radps if sample_time_s is not None else _NAN
@@ -521,8 +545,8 @@ def run_status(loop: FirmwareLoop, events: list[EventRecord], *, stopped_by: str
     e-stop or a failed arming; the reason is the supervisor's), ``operator``
     (a signal, or a disarm by the operator or ground station), ``duration``
     (the ``--duration`` cap) and ``time_cap`` (the run's own cap: the
-    reference plus room for arming; at most three times the reference when
-    re-timed).
+    reference plus room for arming; or a re-timed reference that reached
+    three times its nominal length before its last step).
     """
     n = loop.reference.n_steps
     progress = min(1.0, max(best_step, 0) / n) if n > 0 else 0.0
@@ -532,8 +556,11 @@ def run_status(loop: FirmwareLoop, events: list[EventRecord], *, stopped_by: str
              or e["reason"].startswith(("arming refused", "arm refused"))]
     last = stops[-1] if stops else None
     state = loop.supervisor.state
-    if loop.reference_done:
+    if loop.reference_done and not loop.reference_time_capped:
         outcome, reason = "completed", "the reference's end was reached"
+    elif loop.reference_done:
+        outcome, reason = "time_cap", (f"the re-timed reference reached its cap of 3x its nominal time at "
+                                       f"{100.0 * progress:.1f} % of the path (the wheel limits slowed it)")
     elif last is not None and state in _STOPPED_STATES and last["reason"].startswith(("failsafe", "arm")):
         outcome, reason = "failsafe", last["reason"]
     elif state in (State.FAILSAFE, State.ESTOP):

@@ -46,6 +46,19 @@ def test_the_duration_cap_before_the_end_is_named_exit_3_with_the_progress_reach
     assert "stopped at the duration cap: the duration cap of 1 s was reached" in capsys.readouterr().out
 
 
+def test_a_reference_slowed_past_its_time_cap_is_a_time_cap_exit_3_not_completed(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Wheels limited to 2.5 rad/s: the figure-eight (up to ~9 rad/s) re-timed to its 3x cap covers
+    # about 3 x 2.5 / 9 of the path; the run once said "completed: the reference's end was reached".
+    out = tmp_path / "run"
+    assert main(["run", "--clock", "sim", "--plant", "ideal", "--no-progress", "--no-plot", "--out", str(out),
+                 "--set", "robot.max_wheel_speed_radps=2.5"]) == 3
+    status = _report(out)["status"]
+    assert status["outcome"] == "time_cap" and 0.5 < status["progress"] < 0.95
+    assert status["tracked_steps"] == 3 * status["reference_steps"]
+    assert "re-timed reference reached its cap of 3x its nominal time" in capsys.readouterr().out
+
+
 def test_a_failsafe_that_stops_the_robot_is_named_in_the_summary_exit_1(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run"
@@ -218,3 +231,18 @@ def test_two_sigterms_in_a_row_still_leave_a_whole_report(tmp_path: Path) -> Non
     report = _report(out)  # whole, valid JSON
     assert report["status"]["reason"] == "stopped by SIGTERM" and report["trace_rows"] > 300
     assert not list(out.glob(".*.tmp"))  # the atomic write left no temporary file
+
+
+def test_a_run_whose_limits_clip_most_steps_says_so_in_its_summary_and_report(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # T = 1 ms with the poles made for 50 ms on the emulated drives: nearly every step clipped
+    # (99.9 % when measured); the run used to say nothing of it
+    out = tmp_path / "run"
+    main(["run", "--clock", "sim", "--no-progress", "--no-plot", "--out", str(out),
+          "--set", "controller.period_s=0.001", "--set", "scenario.duration_s=1"])
+    limits = _report(out)["limits"]
+    assert limits["warning"] is not None and "clipped" in limits["warning"]
+    assert "WARNING: wheel limits" in capsys.readouterr().out
+    # the default run at T = 0.05 s clips nothing and warns of nothing
+    main(["run", "--clock", "sim", "--no-progress", "--no-plot", "--out", str(tmp_path / "default"), *SHORT])
+    assert _report(tmp_path / "default")["limits"]["warning"] is None
