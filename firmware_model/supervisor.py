@@ -127,7 +127,8 @@ class CycleInputs:
     drives
         Feedback of the (left, right) drives.
     consecutive_overruns
-        Cycles in a row that each followed at least one skipped slot.
+        Slots skipped by the overruns in a row up to this cycle (a cycle that
+        followed a stall of k slots adds k).
     gcs_heartbeat_time_s
         Receive time of the newest ground-station heartbeat, ``None`` if none.
     guided_setpoint_time_s

@@ -46,8 +46,10 @@ class FailsafeConfig:
         other than CLOSED_LOOP_CONTROL, triggers the failsafe (this catches a
         drive that dropped to IDLE on its own, ODrive #700). Default on.
     max_consecutive_overruns
-        More than this many consecutive loop cycles that each followed a
-        skipped slot trigger the failsafe. Default 3.
+        More than this many slots skipped by overruns in a row trigger the
+        failsafe: three cycles that each followed a skipped slot, or one
+        cycle that stalled past three slots (a cycle of 4T or more without
+        control). Default 3.
     battery_low_v
         The lowest bus voltage reported by either drive below this triggers
         the failsafe and refuses arming; arming also needs a reading. Off by

@@ -281,7 +281,7 @@ class OverrunScheduler(LockstepScheduler):
             now = self.start_s + slot * self.period_s
             if pending:
                 log.add_overrun(pending)
-                consecutive += 1
+                consecutive += pending  # as the deployed scheduler counts: the slots skipped
                 pending = 0
                 self.injected_overruns += 1
             else:

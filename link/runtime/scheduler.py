@@ -37,8 +37,11 @@ overrun
     a cycle started after at least one slot was skipped, counted once per
     cycle whatever the number of slots; ``skipped_slots`` counts the slots.
 consecutive_overruns
-    overruns in a row up to and including the current cycle (0 when this
-    cycle started on its own slot); read it inside the cycle.
+    the slots skipped by the overruns in a row up to and including the
+    current cycle (0 when this cycle started on its own slot): a cycle that
+    followed one skipped slot adds 1, one that followed a stall of k slots
+    adds k, so one stall as long as many overruns counts as many. Read it
+    inside the cycle.
 """
 
 from __future__ import annotations
@@ -82,7 +85,7 @@ class Scheduler(Protocol):
 
     @property
     def consecutive_overruns(self) -> int:
-        """Overruns in a row up to and including the current cycle."""
+        """Slots skipped by the overruns in a row up to and including the current cycle."""
         ...
 
     @property
@@ -267,7 +270,7 @@ class FixedRateScheduler:
                 pending += missed
             if pending:
                 log.add_overrun(pending)
-                consecutive += 1
+                consecutive += pending  # a stall of k slots is k periods without control
                 pending = 0
             else:
                 consecutive = 0

@@ -129,6 +129,14 @@ def test_after_long_stall_no_catch_up_burst():
     assert (log.overruns, log.skipped_slots) == (1, 10)  # ends at start+11.5T: slots 2..11 past
 
 
+def test_one_long_stall_counts_as_many_overruns_as_the_slots_it_skipped():
+    # cycle 1 stalls 10.5T (slots 2..11 skipped): the next cycle sees 10 consecutive overruns, so
+    # the overruns failsafe (limit 3) trips on it; it used to see 1, one giant cycle counting once
+    calls, _, log = run({1: 105 * MS}, cycles=4)
+    assert [c for _, _, c in calls] == [0, 0, 10, 0]
+    assert (log.overruns, log.skipped_slots) == (1, 10)
+
+
 def test_every_cycle_overrunning_counts_consecutive_overruns():
     # every cycle computes 1.2T: each ends past the next slot -> every second slot runs
     calls, _, log = run(cycles=5, default_compute_ns=12 * MS)
