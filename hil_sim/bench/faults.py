@@ -155,9 +155,9 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
         d = Path(res["out_dir"])
         report = load_json(d / "report.json")
         trace = read_trace(d / "trace.csv") if (d / "trace.csv").exists() else []
-        base_data[s] = {"report": report, "trace": trace}
-        rows.append(analyse(None, load_config(None, res["overrides"]), res, report, trace,
-                            read_truth(str(d / "truth.csv")), None))
+        truth = read_truth(str(d / "truth.csv"))
+        base_data[s] = {"report": report, "trace": trace, "truth": truth}
+        rows.append(analyse(None, load_config(None, res["overrides"]), res, report, trace, truth, None))
     for c in cases:
         res = results[c.name]
         d = Path(res["out_dir"])

@@ -127,6 +127,11 @@ def fault_count(name: str, counts: dict[str, Any]) -> int:
         return int((counts.get("gcs") or {}).get("heartbeats_suppressed", 0))
     if name == "injected_overruns":
         return int(counts.get("injected_overruns") or 0)
+    if name == "write_errors":  # both files on a full disk: the fewer of their counts
+        can = counts.get("can") or {}
+        return min(int(can.get("log_write_errors", 0)), int(counts.get("trace_write_errors") or 0))
+    if name == "commands_not_in_control":
+        return int(((counts.get("gcs") or {}).get("second_station") or {}).get(name, 0))
     emu = counts.get("emulator_faults") or {}
     if name in emu:
         return int(emu[name])
@@ -334,7 +339,8 @@ class CaseContext:
         report = self.report or {}
         counts = {"can": report.get("can"), "faulty_bus": report.get("faulty_bus"),
                   "emulator_faults": self.emulator.get("faults_injected"),
-                  "emulator_frames_rejected": self.emulator.get("frames_rejected")}
+                  "emulator_frames_rejected": self.emulator.get("frames_rejected"),
+                  "trace_write_errors": report.get("trace_write_errors")}
         counts.update({key: self.result[key] for key in ("gcs", "injected_overruns") if key in self.result})
         return counts
 
@@ -509,6 +515,36 @@ def _trace_identical(c: CaseContext) -> bool | None:
     return c.identical
 
 
+def _wheels_as_baseline(c: CaseContext) -> bool | None:
+    """Cases with files on a full disk: the emulated wheels (``truth.csv``) did exactly as in the baseline."""
+    if c.case is None or not c.case.full_disk or c.baseline is None:
+        return None
+    base = c.baseline.get("truth") or []
+    return bool(c.truth) and list(c.truth) == list(base)
+
+
+def _first_station_kept_control(c: CaseContext) -> bool | None:
+    """Cases with a second ground station: the one that armed is still in control at the end."""
+    if c.case is None or c.case.second_gcs is None:
+        return None
+    second = (c.result.get("gcs") or {}).get("second_station") or {}
+    holder = second.get("in_control_at_end")
+    return holder is not None and tuple(holder) == (255, 190)
+
+
+def _wheel_limit_held(c: CaseContext) -> bool | None:
+    """Cases with a second ground station: commanded and emulated wheel speeds within the limit, which stands."""
+    if c.case is None or c.case.second_gcs is None:
+        return None
+    limit = c.config.robot.max_wheel_speed_radps
+    report = c.report or {}
+    peak = (report.get("limits") or {}).get("peak_wheel_speed_radps")
+    ended = ((report.get("config") or {}).get("robot") or {}).get("max_wheel_speed_radps")
+    wheels = max((max(abs(r[4]), abs(r[5])) for r in c.truth), default=math.inf)  # the emulated wheels
+    return (limit is not None and peak is not None and peak <= limit + 1e-9 and wheels <= limit
+            and ended == limit)
+
+
 def _within_lane(c: CaseContext) -> bool | None:
     """Other simulated ``tolerate`` cases: the cross-track error stayed inside the lane."""
     if c.baseline is None or c.case is None or c.case.identical or c.response != "tolerate" or c.is_process:
@@ -534,6 +570,9 @@ CHECKS: tuple[tuple[str, Check], ...] = (
     ("resumed on command", _resumed_on_command),
     ("identical to the baseline before the fault", _prefix_identical),
     ("trace identical to the baseline", _trace_identical),
+    ("wheels identical to the baseline", _wheels_as_baseline),
+    ("the station that armed keeps control", _first_station_kept_control),
+    ("wheel limit holds (peak <= limit, limit unchanged)", _wheel_limit_held),
     (f"within the {LANE_HALF_WIDTH_M:g} m lane", _within_lane),
 )
 

@@ -75,8 +75,16 @@ class Case:
     counted
         The report must count the injected fault: ``(counter, minimum)``,
         a ``[faults]`` bus counter summed over both directions (``dropped``,
-        ``garbage``...), an emulator ``faults_injected`` counter, or
-        ``gcs_suppressed`` / ``injected_overruns``.
+        ``garbage``...), an emulator ``faults_injected`` counter,
+        ``gcs_suppressed`` / ``injected_overruns``, ``write_errors`` (the
+        fewer of the trace's and ``can.log``'s) or ``commands_not_in_control``.
+    full_disk
+        Files of the run directory put on a full disk before the run
+        (symlinks to ``/dev/full``: every write fails with ENOSPC).
+    second_gcs
+        Window in which a second, unsigned ground station (another system
+        id) tries to take the robot over; the first station arms it and
+        selects AUTO (no campaign operator).
     note
         What the row shows, in a sentence (for the Markdown table).
     """
@@ -97,12 +105,15 @@ class Case:
     process: bool = False
     transport_delay_s: float = 0.0
     counted: tuple[str, int] | None = None
+    full_disk: tuple[str, ...] = ()
+    second_gcs: tuple[float, float] | None = None
     note: str = ""
 
     @property
     def gcs(self) -> bool:
         """The case runs with a (simulated) ground station."""
-        return self.gcs_lost is not None or "failsafe.gcs_required=true" in self.setup
+        return (self.gcs_lost is not None or self.second_gcs is not None
+                or "failsafe.gcs_required=true" in self.setup)
 
     @property
     def fault_end_s(self) -> float | None:
@@ -114,6 +125,13 @@ class Case:
     def expectation(self) -> str:
         """The row's expectation in words."""
         trig = " or ".join(f"`{t}*`" for t in self.triggers)
+        if self.full_disk:
+            files = " and ".join(f"`{f}`" for f in self.full_disk)
+            return (f"{files} on a full disk: no failsafe; completes; wheels as in the baseline; "
+                    "every write error counted")
+        if self.second_gcs is not None:
+            return ("the second station's disarm, mode changes and `RBT_SPD_MAX=0` refused (counted); the "
+                    "first keeps control; wheel limit holds; trace identical to the baseline")
         if self.response == "tolerate":
             if self.identical:
                 return "no failsafe; trace identical to the baseline"
@@ -225,10 +243,19 @@ def sim_cases(*, quick: bool = False) -> list[Case]:
              start_s=tf, duration_s=1.5, response="stop", triggers=("duplicate_node_",),
              detect="failsafe.duplicate_node_window_s", counted=("ghost_frames", 1),
              note="each heartbeat and encoder frame also arrives 37 ms later, as from a second drive"),
+        Case("disk_full", "disk full under trace.csv and can.log", full_disk=("trace.csv", "can.log"),
+             counted=("write_errors", 1),
+             note="both symlinked to /dev/full before the run: every write fails with ENOSPC"),
+        Case("second_gcs", "second unsigned ground station tries to take over 2 s",
+             setup=("failsafe.gcs_required=true",), start_s=tf, duration_s=2.0, second_gcs=(tf, 2.0),
+             counted=("commands_not_in_control", 10), identical=True,
+             note="system 254 sends disarm, HOLD, GUIDED and RBT_SPD_MAX=0 at 5 Hz while 255 (which armed) "
+                  "commands"),
     ]
     if quick:
         keep = {"loss_5pct", "burst_0.5s", "duplicate_10pct", "heartbeat_stop_1s", "silent_idle", "gcs_lost",
-                "overruns", "error_frames_1000", "second_master", "duplicate_node"}
+                "overruns", "error_frames_1000", "second_master", "duplicate_node", "disk_full",
+                "second_gcs"}
         cases = [c for c in cases if c.name in keep]
     return cases
 

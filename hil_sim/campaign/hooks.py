@@ -43,6 +43,7 @@ from hil_sim.emulator.params import in_window
 from hil_sim.plants import EmulatedPlant, FaultInjection
 from link.canlog import CanLogger
 from link.errors import DecodeError
+from link.mavlink import MODE_AUTO, MODE_GUIDED, MODE_HOLD
 from link.mavlink.transport import Transport
 from link.runtime.bus_drives import BusDrives
 from link.runtime.scheduler import Cycle, LockstepScheduler
@@ -209,46 +210,110 @@ class SimulatedGcs:
         Heartbeat period (1 Hz, as every ground station).
     lost_start_s, lost_duration_s
         The link is lost over this window (``None`` start: never).
+    arm_at_s
+        Loop time (from its first cycle) at which the station arms the
+        robot and selects AUTO, in one datagram (``None``: it never commands).
+    system_id
+        Its MAVLink system id (component 190, as MAVProxy).
     """
 
     def __init__(self, *, period_s: float = 1.0, lost_start_s: float | None = None,
-                 lost_duration_s: float | None = None) -> None:
+                 lost_duration_s: float | None = None, arm_at_s: float | None = None,
+                 system_id: int = 255) -> None:
         self.period_s = period_s
         self.lost_start_s = lost_start_s
         self.lost_duration_s = lost_duration_s
-        self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.arm_at_s = arm_at_s
+        self.mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=190)
         self._next_s: float | None = None
+        self._t0_s: float | None = None
         self.sent = 0
         self.suppressed = 0
+        self.commands_sent = 0
+
+    def pack(self, msg: mavlink2.MAVLink_message) -> bytes:
+        """One message as the station sends it (its sequence number advanced)."""
+        buf: bytes = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return buf
+
+    def command(self, command: int, *params: float) -> bytes:
+        """A COMMAND_LONG to the vehicle (system 1, component 1), counted in :attr:`commands_sent`."""
+        p = [*params, *[0.0] * (7 - len(params))]
+        self.commands_sent += 1
+        return self.pack(mavlink2.MAVLink_command_long_message(1, 1, command, 0, *p))
+
+    def set_mode(self, custom_mode: int) -> bytes:
+        """MAV_CMD_DO_SET_MODE with ``custom_mode`` (``link.mavlink.MODE_*``)."""
+        return self.command(mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                            float(custom_mode))
 
     def due(self, now_s: float) -> list[bytes]:
-        """Heartbeat datagrams due at ``now_s``."""
+        """Datagrams due at ``now_s``: heartbeats, and the arming at ``arm_at_s``."""
         if self._next_s is None:
-            self._next_s = now_s
+            self._next_s = self._t0_s = now_s
         out: list[bytes] = []
         while self._next_s <= now_s + 1e-9:
             if in_window(self._next_s, self.lost_start_s, self.lost_duration_s):
                 self.suppressed += 1
             else:
                 msg = self.mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                out.append(msg.pack(self.mav))
-                self.mav.seq = (self.mav.seq + 1) % 256
+                out.append(self.pack(msg))
                 self.sent += 1
             self._next_s += self.period_s
+        assert self._t0_s is not None
+        if self.arm_at_s is not None and now_s - self._t0_s >= self.arm_at_s - 1e-9:
+            self.arm_at_s = None
+            out.append(self.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+                       + self.set_mode(MODE_AUTO))
+        return out
+
+
+class IntruderGcs(SimulatedGcs):
+    """A second, unsigned ground station that tries to take the robot over in a window.
+
+    Every ``every_s`` inside ``[start_s, start_s + duration_s)`` (loop time)
+    it sends, as system ``254``: a disarm, DO_SET_MODE HOLD, DO_SET_MODE
+    GUIDED, and PARAM_SET ``RBT_SPD_MAX`` = 0 (no wheel speed limit), each
+    one datagram, and a heartbeat of its own every second from the start.
+    """
+
+    def __init__(self, start_s: float, duration_s: float, *, every_s: float = 0.2) -> None:
+        super().__init__(system_id=254)
+        self.start_s, self.duration_s, self.every_s = start_s, duration_s, every_s
+        self._burst_s = start_s
+        self.param_sets_sent = 0
+
+    def due(self, now_s: float) -> list[bytes]:
+        """Its heartbeats, and the burst of commands due at ``now_s``."""
+        out = super().due(now_s)
+        while self._burst_s <= now_s + 1e-9 and in_window(self._burst_s, self.start_s, self.duration_s):
+            out += [self.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0), self.set_mode(MODE_HOLD),
+                    self.set_mode(MODE_GUIDED),
+                    self.pack(mavlink2.MAVLink_param_set_message(1, 1, b"RBT_SPD_MAX", 0.0,
+                                                                 mavlink2.MAV_PARAM_TYPE_REAL32))]
+            self.param_sets_sent += 1
+            self._burst_s += self.every_s
         return out
 
 
 class SimulatedGcsTransport(MemoryTransport):
-    """The endpoint's link to a :class:`SimulatedGcs`: what it sends is due at the loop's time ``clock()``."""
+    """The endpoint's link to a :class:`SimulatedGcs` (and ``others`` on the same network).
 
-    def __init__(self, gcs: SimulatedGcs, clock: Callable[[], float]) -> None:
+    What they send is due at the loop's time ``clock()``.
+    """
+
+    def __init__(self, gcs: SimulatedGcs, clock: Callable[[], float], *,
+                 others: tuple[SimulatedGcs, ...] = ()) -> None:
         super().__init__()
-        self.gcs = gcs
+        self.stations = (gcs, *others)
         self.clock = clock
 
     def receive(self, max_chunks: int) -> list[bytes]:
-        for datagram in self.gcs.due(self.clock()):
-            self.push(datagram)
+        now_s = self.clock()
+        for station in self.stations:
+            for datagram in station.due(now_s):
+                self.push(datagram)
         return super().receive(max_chunks)
 
 

@@ -14,13 +14,20 @@ data, so it can run in a worker process.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import traceback
 from pathlib import Path
 from typing import Any
 
 from hil_sim.campaign.cases import Case, quick_setup
-from hil_sim.campaign.hooks import CampaignPlant, OverrunScheduler, SimulatedGcs, SimulatedGcsTransport
+from hil_sim.campaign.hooks import (
+    CampaignPlant,
+    IntruderGcs,
+    OverrunScheduler,
+    SimulatedGcs,
+    SimulatedGcsTransport,
+)
 from hil_sim.campaign.logcheck import check_log, check_trace
 from hil_sim.campaign.operator import Operator, OperatorPolicy
 from hil_sim.config import RunConfig, load_config
@@ -28,8 +35,30 @@ from link.runtime.gcs import GcsBridge
 from link.runtime.parts import build_loop, load_reference, start_pose
 from link.runtime.scheduler import LockstepScheduler
 
+#: Where a case's files on a full disk point (every write fails with ENOSPC).
+FULL_DISK = "/dev/full"
 #: The simulated ground station's wall clock: the loop's time after this epoch (for signing stamps).
 _GCS_EPOCH_S = 1.7e9
+
+
+def full_disk_check(name: str, report: dict[str, Any] | None, attempts: int | None) -> dict[str, Any]:
+    """The log check of ``name`` written on a full disk: its write errors counted, the run went on.
+
+    ``attempts`` is what should have been written (frames witnessed, or
+    cycles). Buffered writes fail a buffer at a time, so the errors count
+    failed writes (a record, or the flush of a buffer of them), not lost
+    records; the check is that errors were counted and that no attempt went
+    unaccounted: each was handed to the file or counted as an error.
+    """
+    report = report or {}
+    if name == "can.log":
+        can = report.get("can") or {}
+        errors, written = int(can.get("log_write_errors", 0)), int(can.get("log_records", 0))
+    else:
+        errors, written = int(report.get("trace_write_errors", 0)), int(report.get("trace_rows", 0))
+    return {"path": name, "on_full_disk": True, "attempts": attempts, "records_handed_over": written,
+            "write_errors": errors,
+            "ok": errors > 0 and attempts is not None and attempts > 0 and written + errors >= attempts}
 
 
 def case_overrides(case: Case | None, setup: tuple[str, ...], *, quick: bool) -> list[str]:
@@ -59,12 +88,21 @@ def run_sim(name: str, case: Case | None, setup: tuple[str, ...], out_dir: Path,
     result: dict[str, Any] = {"name": name, "out_dir": str(out_dir), "overrides": overrides,
                               "crashed": False, "error": None}
     config: RunConfig = load_config(None, overrides)
-    operator = Operator(OperatorPolicy())
+    full_disk = case.full_disk if case is not None else ()
+    for name_on_full in full_disk:
+        (out_dir / name_on_full).symlink_to(FULL_DISK)
+    takeover = case.second_gcs if case is not None else None
+    # With a second station, the first one arms (it then holds control); the campaign's operator only watches.
+    operator = Operator(OperatorPolicy(arm_at_s=math.inf) if takeover else OperatorPolicy())
     gcs_needed = "failsafe.gcs_required=true" in setup or (case is not None and case.gcs)
     gcs = None
+    others: tuple[SimulatedGcs, ...] = ()
     if gcs_needed:
         lost = case.gcs_lost if case is not None else None
-        gcs = SimulatedGcs(lost_start_s=lost[0] if lost else None, lost_duration_s=lost[1] if lost else None)
+        gcs = SimulatedGcs(lost_start_s=lost[0] if lost else None, lost_duration_s=lost[1] if lost else None,
+                           arm_at_s=OperatorPolicy().arm_at_s if takeover else None)
+        if takeover:
+            others = (IntruderGcs(*takeover),)
 
     scheduler: LockstepScheduler = LockstepScheduler(config.controller.period_s)
     if case is not None and case.overruns is not None:
@@ -82,7 +120,7 @@ def run_sim(name: str, case: Case | None, setup: tuple[str, ...], out_dir: Path,
                               lockstep=True, clock=scheduler.now_s)
         if gcs is not None:
             clock = scheduler.now_s
-            bridge = GcsBridge.open(config, loop, transport=SimulatedGcsTransport(gcs, clock),
+            bridge = GcsBridge.open(config, loop, transport=SimulatedGcsTransport(gcs, clock, others=others),
                                     wall_clock=lambda: _GCS_EPOCH_S + clock(), background_planning=False)
         run(config, RunOptions(plant="realistic", clock="sim", bus=f"virtual:campaign-{name}",
                                out_dir=out_dir, progress=False, plot=False, operator_script=(),
@@ -93,26 +131,37 @@ def run_sim(name: str, case: Case | None, setup: tuple[str, ...], out_dir: Path,
         result["error"] = traceback.format_exc()
         if plant is not None:
             plant.close()  # idempotent: closed already if the run got to start
+    for name_on_full in full_disk:
+        (out_dir / name_on_full).unlink()  # /dev/full reads as endless zeros: nothing may read it as a log
+    report_path = out_dir / "report.json"
+    report = json.loads(report_path.read_text(encoding="utf-8")) if report_path.exists() else None
     checks: dict[str, Any] = {}
     if plant is not None:
-        checks["can_log"] = check_log(out_dir / "can.log", plant.ctl_witness.frames).as_dict()
+        checks["can_log"] = (full_disk_check("can.log", report, len(plant.ctl_witness.frames))
+                             if "can.log" in full_disk else
+                             check_log(out_dir / "can.log", plant.ctl_witness.frames).as_dict())
         checks["emulator_log"] = check_log(out_dir / "emulator.log", plant.emu_witness.frames,
                                            keep=plant.emulator_logs).as_dict()
-    report_path = out_dir / "report.json"
-    cycles = None
-    if report_path.exists():
-        cycles = json.loads(report_path.read_text(encoding="utf-8"))["timing"]["cycles"]
-    checks["trace"] = check_trace(out_dir / "trace.csv", cycles=cycles,
-                                  period_s=config.controller.period_s, sim=True).as_dict()
+    cycles = None if report is None else report["timing"]["cycles"]
+    checks["trace"] = (full_disk_check("trace.csv", report, cycles) if "trace.csv" in full_disk else
+                       check_trace(out_dir / "trace.csv", cycles=cycles,
+                                   period_s=config.controller.period_s, sim=True).as_dict())
     result["log_checks"] = checks
     result["operator"] = operator.actions
     result["t0_s"] = operator.t0_s
     if gcs is not None and bridge is not None:
         counters = bridge.endpoint.counters
         result["gcs"] = {"heartbeats_sent": gcs.sent, "heartbeats_suppressed": gcs.suppressed,
+                         "commands_sent": gcs.commands_sent,
                          "endpoint_rx_packets": counters.get("rx_packets", 0),
                          "endpoint_internal_errors": counters.get("internal_errors", 0)
                          + counters.get("handler_errors", 0)}
+        for other in others:
+            result["gcs"]["second_station"] = {
+                "system_id": other.mav.srcSystem, "commands_sent": other.commands_sent,
+                "param_sets_sent": getattr(other, "param_sets_sent", 0),
+                "commands_not_in_control": counters.get("commands_not_in_control", 0),
+                "in_control_at_end": bridge.endpoint.in_control}
     if isinstance(scheduler, OverrunScheduler):
         result["injected_overruns"] = scheduler.injected_overruns
     (out_dir / "campaign.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")

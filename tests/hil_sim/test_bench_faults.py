@@ -1,6 +1,6 @@
 """The fault campaign: a shortened run of ``difftrack bench faults`` and the checks it relies on.
 
-The quick campaign (an 8 s path, seven simulated-time cases, their
+The quick campaign (an 8 s path, a dozen simulated-time cases, their
 baselines, a few thousand fuzz inputs) runs once for the module through the
 CLI; each case must pass its stated expectation. The log and trace checks,
 the stop-time measurement and the operator are also tested on their own,
@@ -17,12 +17,13 @@ import pytest
 
 from firmware_model.feedback import DriveFeedback
 from firmware_model.supervisor import Mode, State
-from hil_sim.campaign.analysis import self_resumes, stop_time
+from hil_sim.campaign.analysis import CaseContext, run_checks, self_resumes, stop_time
 from hil_sim.campaign.cases import sim_cases
 from hil_sim.campaign.logcheck import check_trace, compare
 from hil_sim.campaign.operator import Operator, OperatorPolicy
-from hil_sim.campaign.simrun import run_sim
+from hil_sim.campaign.simrun import full_disk_check, run_sim
 from hil_sim.cli import main
+from hil_sim.config import load_config
 
 QUICK = [c.name for c in sim_cases(quick=True)]
 
@@ -185,3 +186,52 @@ def test_operator_clears_latched_drive_errors_before_arming() -> None:
     assert first is not None and first.disarm and not first.arm
     second = op.decide(0.5, State.DISARMED, (), (_fb(), _fb()))
     assert second is not None and second.arm and second.mode is Mode.AUTO
+
+
+# ---------------------------------------------------------------- full disk and a second ground station
+
+def _context(case_name: str, *, report: dict[str, Any], result: dict[str, Any] | None = None,
+             truth: list[tuple[float, ...]] | None = None,
+             baseline_truth: list[tuple[float, ...]] | None = None) -> CaseContext:
+    case = next(c for c in sim_cases(quick=True) if c.name == case_name)
+    config = load_config(None, list(case.setup))
+    return CaseContext(case, config, result or {}, report, [], truth or [],
+                       {"report": None, "trace": [], "truth": baseline_truth or []})
+
+
+def test_full_disk_check_fails_without_counted_errors_or_with_an_attempt_unaccounted() -> None:
+    # 192 cycles: 182 rows handed to the file + 10 failed writes account for every one of them.
+    good = {"trace_rows": 182, "trace_write_errors": 10}
+    assert full_disk_check("trace.csv", good, 192)["ok"]
+    assert not full_disk_check("trace.csv", {"trace_rows": 192, "trace_write_errors": 0}, 192)["ok"]
+    assert not full_disk_check("trace.csv", {"trace_rows": 180, "trace_write_errors": 10}, 192)["ok"]
+    assert not full_disk_check("can.log", {"can": {"log_records": 5, "log_write_errors": 0}}, 5)["ok"]
+
+
+def test_wheels_identical_to_the_baseline_fails_when_one_sample_differs() -> None:
+    truth = [(0.0, 0, 0, 0, 1.0, 1.0), (0.01, 0, 0, 0, 2.0, 2.0)]
+    ctx = _context("disk_full", report={}, truth=truth, baseline_truth=list(truth))
+    assert run_checks(ctx)["wheels identical to the baseline"]
+    ctx = _context("disk_full", report={}, truth=truth, baseline_truth=[truth[0], (0.01, 0, 0, 0, 2.0, 2.1)])
+    assert not run_checks(ctx)["wheels identical to the baseline"]
+
+
+def test_second_station_checks_fail_on_a_lost_control_a_peak_above_the_limit_or_a_changed_limit() -> None:
+    limit = load_config(None, []).robot.max_wheel_speed_radps
+    assert limit is not None
+    held = {"gcs": {"second_station": {"in_control_at_end": [255, 190], "commands_not_in_control": 40}}}
+    taken = {"gcs": {"second_station": {"in_control_at_end": [254, 190], "commands_not_in_control": 40}}}
+    truth = [(0.0, 0, 0, 0, 0.5 * limit, 0.5 * limit)]
+
+    def report(peak: float, ended: float) -> dict[str, Any]:
+        return {"limits": {"peak_wheel_speed_radps": peak}, "config": {"robot": {"max_wheel_speed_radps": ended}}}
+
+    name = "wheel limit holds (peak <= limit, limit unchanged)"
+    ok = run_checks(_context("second_gcs", report=report(0.5 * limit, limit), result=held, truth=truth))
+    assert ok[name] and ok["the station that armed keeps control"] and ok["fault counted (>= 10)"]
+    assert not run_checks(_context("second_gcs", report=report(0.5 * limit, limit), result=taken,
+                                   truth=truth))["the station that armed keeps control"]
+    assert not run_checks(_context("second_gcs", report=report(2.4 * limit, limit), result=held, truth=truth))[name]
+    assert not run_checks(_context("second_gcs", report=report(0.5 * limit, 0.0), result=held, truth=truth))[name]
+    fast = [(0.0, 0, 0, 0, 1.5 * limit, 0.0)]  # the emulated wheel faster than any command allowed
+    assert not run_checks(_context("second_gcs", report=report(0.5 * limit, limit), result=held, truth=fast))[name]
