@@ -266,7 +266,8 @@ def _row_md(r: dict[str, Any]) -> str:
     track = f"{m(tr, 'rms_position_error_m')} / {m(bt, 'rms_position_error_m')}"
     if r.get("identical"):
         track += " (identical)"
-    logs = "ok" if r["checks"].get("logs intact") else "FAIL"
+    log_verdicts = [v for k, v in r["checks"].items() if k.startswith("logs intact")]
+    logs = "-" if not log_verdicts else "ok" if all(log_verdicts) else "FAIL"
     crash = "yes" if r["crashed"] else "no"
     verdict = "pass" if r["pass"] else "FAIL: " + "; ".join(k for k, v in r["checks"].items() if not v)
     return (f"| {r['title']} | {r['expectation']} | {crash} | {fired} | {zero} | {resumed} | {track} | "

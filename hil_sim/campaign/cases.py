@@ -85,6 +85,8 @@ class Case:
         Window in which a second, unsigned ground station (another system
         id) tries to take the robot over; the first station arms it and
         selects AUTO (no campaign operator).
+    expect
+        The expectation in words, where the case states its own (a process case).
     note
         What the row shows, in a sentence (for the Markdown table).
     """
@@ -107,6 +109,7 @@ class Case:
     counted: tuple[str, int] | None = None
     full_disk: tuple[str, ...] = ()
     second_gcs: tuple[float, float] | None = None
+    expect: str = ""
     note: str = ""
 
     @property
@@ -124,6 +127,8 @@ class Case:
 
     def expectation(self) -> str:
         """The row's expectation in words."""
+        if self.expect:
+            return self.expect
         trig = " or ".join(f"`{t}*`" for t in self.triggers)
         if self.full_disk:
             files = " and ".join(f"`{f}`" for f in self.full_disk)
@@ -261,7 +266,7 @@ def sim_cases(*, quick: bool = False) -> list[Case]:
 
 
 def process_cases(*, quick: bool = False) -> list[Case]:
-    """The two wall-time cases with processes killed and restarted."""
+    """The wall-time cases: processes killed and restarted, and the deployed controller with a ground station."""
     return [
         Case("emulator_restart", "emulator process killed and restarted", response="stop",
              triggers=("encoder_stale_", "heartbeat_lost_"), detect="failsafe.encoder_timeout_s", process=True,
@@ -269,6 +274,21 @@ def process_cases(*, quick: bool = False) -> list[Case]:
         Case("controller_restart", "controller process killed and restarted mid-path", response="stop",
              triggers=(), detect=None, stop_by="emulator.watchdog_timeout_s", process=True,
              note="SIGKILL mid-path; the drives' watchdog stops the wheels; a new controller 1.5 s later"),
+        Case("mission_auto", "40-waypoint mission uploaded in AUTO (ground station)", process=True,
+             expect="no failsafe (overruns or other), no drive watchdog trip; lateness max < 2T, skipped slots "
+                    "<= 1 %; the mission accepted, installed and flown to its last item",
+             note="`difftrack controller --mavlink`; the campaign is the ground station (pymavlink, UDP)"),
+        Case("fragment_flood", "MAVLink fragment flood 20000/s for 3 s", process=True,
+             expect="no failsafe, no drive watchdog trip; lateness max < 2T, skipped slots <= 1 %; the endpoint's "
+                    "budget binds (rx_deferred); the path completes",
+             note="10-byte HEARTBEAT prefixes from a second socket while the robot follows the figure-eight"),
+        Case("run_killed", "`difftrack run --bus udp` killed (SIGKILL) mid-path", process=True,
+             expect="trace.csv keeps every row up to the kill, well formed; the emulator child ends by itself",
+             note="the bench's run with its emulator child; SIGKILL by pid at reference step 50"),
+        Case("run_two_sigterms", "two SIGTERMs 10 ms apart to `difftrack run --bus udp`", process=True,
+             expect="a whole report.json (outcome operator, stopped by SIGTERM, rows counted), no temporary "
+                    "file; exit 4; the emulator child ends",
+             note="the second signal lands while the run winds down and writes its report"),
     ]
 
 

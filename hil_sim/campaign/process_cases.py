@@ -130,6 +130,8 @@ def _base_row(case: Case, overrides: list[str]) -> dict[str, Any]:
 
 
 def _expectation(case: Case) -> str:
+    if case.expect:
+        return case.expect
     if case.name == "controller_restart":
         return ("drives' watchdog stops the wheels within bound; the new controller comes up DISARMED, sees "
                 "the latched drive errors, moves nothing until cleared and armed; resumes")
@@ -622,7 +624,12 @@ def run_process_case(case: Case, out_dir: Path, *, quick: bool, port: int | None
     if out_dir.exists():
         shutil.rmtree(out_dir)  # a trace left by an earlier run would be read as this run's progress
     out_dir.mkdir(parents=True)
-    runner = run_controller_restart if case.name == "controller_restart" else run_emulator_restart
+    from hil_sim.campaign.gcs_cases import run_fragment_flood, run_mission_auto
+    from hil_sim.campaign.run_cases import run_killed, run_two_sigterms
+
+    runner = {"controller_restart": run_controller_restart, "emulator_restart": run_emulator_restart,
+              "mission_auto": run_mission_auto, "fragment_flood": run_fragment_flood,
+              "run_killed": run_killed, "run_two_sigterms": run_two_sigterms}[case.name]
     try:
         row = runner(case, out_dir, quick=quick, port=port if port is not None else free_udp_ports(1)[0])
     except Exception as exc:  # noqa: BLE001 - the orchestration itself failed: a failed row, not a crash of the bench
