@@ -3,8 +3,13 @@
 Every case of :mod:`hil_sim.campaign.cases` runs once through the real
 harness: the simulated-time cases in lockstep (bit-for-bit repeatable, on
 the sweep engine, :mod:`hil_sim.sweep.engine`: ``--jobs`` worker processes,
-or ``--scheduler``), the two process cases in wall time over the ``udp``
-bus (one port each), each compared with the baseline of the same scenario.
+or ``--scheduler``), each compared with the baseline of the same scenario;
+then the process cases in wall time over the ``udp`` bus (one port each, two
+at a time): processes killed and restarted
+(:mod:`hil_sim.campaign.process_cases`), the deployed ``difftrack controller
+--mavlink`` with the campaign as its ground station
+(:mod:`hil_sim.campaign.gcs_cases`), and ``difftrack run`` killed or
+signalled (:mod:`hil_sim.campaign.run_cases`).
 Then the long fuzz runs of :mod:`hil_sim.bench.fuzz`. Results:
 ``faults.json`` and ``faults.md`` in ``--out`` (``./bench-results/faults/`` by default); the
 runs themselves (report, trace, logs of every case) under ``--runs``.
@@ -103,7 +108,7 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
     run directory.
     """
     from hil_sim.bench.fuzz import TARGETS
-    from hil_sim.campaign.process_cases import run_process_case
+    from hil_sim.campaign.process_run import run_process_case
     from hil_sim.campaign.procs import free_udp_ports
     from hil_sim.sweep.engine import Engine, EngineOptions
 
@@ -237,6 +242,26 @@ NOTES = (
     "- *Ground station*: the real MAVLink endpoint, fed HEARTBEATs of a simulated GCS over an in-memory "
     "transport by the campaign's loop wrapper (`difftrack run --mavlink` with MAVProxy is tested "
     "separately, tests/hil_sim/test_mavproxy_e2e.py).",
+    "- *Full disk*: `trace.csv` and `can.log` are symlinks to `/dev/full` before the run, so every write "
+    "fails with ENOSPC. Buffered writes fail a buffer at a time: the counts are failed writes, and the check "
+    "is that each attempt was either handed to the file or counted; the emulated wheels (`truth.csv`, on a "
+    "disk with room) must equal the baseline's sample for sample.",
+    "- *Second ground station*: with signing off, system 255 arms the robot and selects AUTO (the "
+    "campaign's operator only watches); from the fault instant, system 254 sends every 0.2 s a disarm, "
+    "DO_SET_MODE HOLD and GUIDED, and PARAM_SET `RBT_SPD_MAX` = 0 (no limit). Each must be refused and "
+    "counted (`commands_not_in_control`), 255 keep control, the commanded and emulated wheel speeds stay "
+    "within `robot.max_wheel_speed_radps` (which the report's config still states), and the trace equal "
+    "the baseline's, which the operator armed at the same cycle.",
+    "- *Mission in AUTO, fragment flood*: the deployed `difftrack controller --mavlink` with `difftrack "
+    "emulator`; the campaign is the ground station (pymavlink over UDP on 127.0.0.1). The mission has 40 "
+    "waypoints with a 25 m loop in it (about 1,900 steps to plan); the robot flies items 1-3, then the "
+    "station makes item 39 current and the robot flies to item 40 (the loop would take 80 s); the emulator's "
+    "truth must pass within 0.15 m of items 2, 3, 39 and 40 (item 1's corner depends on where the "
+    "figure-eight left the robot). The flood: 10-byte HEARTBEAT prefixes, 20,000 a second for 3 s, from a "
+    "second socket. Both: lateness max < 2T and skipped slots <= 1 % of the cycles (a cycle that lasts long "
+    "shows as slots skipped, not as lateness), no failsafe, no trip of the drives' watchdog.",
+    "- *`difftrack run --bus udp` killed or signalled*: SIGKILL (by pid) at reference step 50, or two "
+    "SIGTERMs 10 ms apart; the run's emulator is its child process, which must end by itself.",
 )
 
 

@@ -15,5 +15,10 @@
 - :mod:`hil_sim.campaign.cases`: the table of cases and their expectations;
 - :mod:`hil_sim.campaign.simrun`: one simulated-time case and its baseline;
 - :mod:`hil_sim.campaign.procs` and :mod:`hil_sim.campaign.process_cases`:
-  processes killed and restarted, in wall time over the ``udp`` bus.
+  processes killed and restarted, in wall time over the ``udp`` bus;
+- :mod:`hil_sim.campaign.gcs_cases`: the deployed ``difftrack controller
+  --mavlink`` with the campaign as its ground station (a mission uploaded in
+  AUTO, a flood of packet fragments);
+- :mod:`hil_sim.campaign.run_cases`: ``difftrack run --bus udp`` killed, or
+  sent two SIGTERMs.
 """

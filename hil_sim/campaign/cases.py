@@ -276,7 +276,8 @@ def process_cases(*, quick: bool = False) -> list[Case]:
              note="SIGKILL mid-path; the drives' watchdog stops the wheels; a new controller 1.5 s later"),
         Case("mission_auto", "40-waypoint mission uploaded in AUTO (ground station)", process=True,
              expect="no failsafe (overruns or other), no drive watchdog trip; lateness max < 2T, skipped slots "
-                    "<= 1 %; the mission accepted, installed and flown to its last item",
+                    "<= 1 %; the mission accepted, flown (within 0.15 m of items 2, 3, 39, 40), item 40 reached at "
+                    "the path's end",
              note="`difftrack controller --mavlink`; the campaign is the ground station (pymavlink, UDP)"),
         Case("fragment_flood", "MAVLink fragment flood 20000/s for 3 s", process=True,
              expect="no failsafe, no drive watchdog trip; lateness max < 2T, skipped slots <= 1 %; the endpoint's "

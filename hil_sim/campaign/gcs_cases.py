@@ -11,12 +11,13 @@
     them per waypoint. The robot flies its first items; then the station
     makes item :data:`JUMP_TO_ITEM` current (planned again) and the robot
     flies to the mission's end, passing within :data:`MISSION_PASS_M` of
-    items 1-3, 39 and 40 (the emulator's truth). Both plans must be made off
-    the cycle: no failsafe (overruns or any other),
-    no trip of the drives' watchdog, the loop's wake-up lateness under
-    :data:`LATENESS_BOUND_PERIODS` T and at most :data:`SKIPPED_SLOTS_MAX_FRACTION`
-    of its slots skipped (one long cycle shows as skipped slots, not as
-    lateness), and the last waypoint reached.
+    items 2, 3, 39 and 40 (the emulator's truth). Both plans must be made
+    off the cycle: no failsafe (overruns or any other), no trip of the
+    drives' watchdog, the loop's wake-up lateness under
+    :data:`LATENESS_BOUND_PERIODS` T and at most
+    :data:`SKIPPED_SLOTS_MAX_FRACTION` of its slots skipped (one long cycle
+    shows as skipped slots, not as lateness), and the last item reported
+    reached at the path's end.
 ``fragment_flood``
     The same processes; once the robot follows the figure-eight, a second
     socket sends the endpoint :data:`FLOOD_DATAGRAMS_PER_S` datagrams a
@@ -27,9 +28,10 @@
     (``rx_deferred``).
 
 Both widen the staleness limits as the other process cases do
-(:data:`~hil_sim.campaign.process_cases.WALL_SETUP`), and end the
-controller with ``--duration`` (exit status 3, outcome ``duration``: a
-``--mavlink`` run has no end of its own).
+(:data:`~hil_sim.campaign.process_cases.WALL_SETUP`). A ``--mavlink`` run
+holds at its path's end until Ctrl-C: the campaign sends SIGINT half a
+second after the vehicle said so (outcome ``completed``, exit 0); a
+``--duration`` cap ends a run that never gets there.
 """
 
 from __future__ import annotations
@@ -47,7 +49,16 @@ from pymavlink.dialects.v20 import all as mavlink2  # type: ignore[import-untype
 from hil_sim.campaign.analysis import failsafe_events, read_truth
 from hil_sim.campaign.cases import Case
 from hil_sim.campaign.jsonfile import load_json
-from hil_sim.campaign.process_cases import _as_rx, _base_row, _finish, _frames, _rx, _tracebacks, _tx
+from hil_sim.campaign.process_cases import (
+    WALL_SETUP,
+    as_rx,
+    base_row,
+    count_tracebacks,
+    finish_row,
+    read_frames,
+    rx_frames,
+    tx_frames,
+)
 from hil_sim.campaign.procs import Children, emulator_argv, wait_until
 from hil_sim.config import RunConfig, dump_toml, load_config
 from link.mavlink import MODE_AUTO
@@ -72,7 +83,7 @@ JUMP_TO_ITEM = 39
 FLOOD_DATAGRAMS_PER_S = 20_000.0
 FLOOD_DURATION_S = 3.0
 #: The staleness limits of a shared machine (as the other process cases) and a shorter path for the flood.
-GCS_CASE_SETUP = ("failsafe.encoder_timeout_s=0.2", "failsafe.heartbeat_timeout_s=0.5")
+GCS_CASE_SETUP = WALL_SETUP
 FLOOD_SETUP = ("scenario.duration_s=10.0",)
 _GCS = (255, 190)
 _ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
@@ -367,9 +378,9 @@ def run_with_gcs(case: Case, out_dir: Path, script_of: Callable[[UdpGcs], GcsScr
 
 
 def _failed(case: Case, overrides: list[str], error: str) -> dict[str, Any]:
-    row = _base_row(case, overrides)
+    row = base_row(case, overrides)
     row.update(crashed=True, error=error)
-    return _finish(row, {"no crash": False})
+    return finish_row(row, {"no crash": False})
 
 
 def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c_dir: Path, script: GcsScript,
@@ -385,10 +396,10 @@ def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c
     watchdog_trips = int(sum(trips)) if isinstance(trips, list) else int(trips or 0)
     failsafes = failsafe_events((report or {}).get("events", []))
     status = (report or {}).get("status") or {}
-    tracebacks = _tracebacks(*stderr)
+    tracebacks = count_tracebacks(*stderr)
     # The path's end: outcome "completed", exit 0 (EXIT_CODES); --duration would be 3, a failsafe 1.
     crashed = report is None or tracebacks > 0 or rc_ctl not in (0, 1, 3) or rc_emu != 0
-    row = _base_row(case, overrides)
+    row = base_row(case, overrides)
     row.update(crashed=crashed, completed=float(status.get("progress") or 0.0) >= 1.0,
                error=None if not crashed else f"controller exit {rc_ctl}, emulator exit {rc_emu}, "
                                               f"{tracebacks} tracebacks; " + (stderr[-1] if stderr else "")[-1500:],
@@ -403,8 +414,8 @@ def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c
                        "skipped_slots_max": SKIPPED_SLOTS_MAX_FRACTION * cycles},
                status=status, mavlink={k: v for k, v in ((report or {}).get("mavlink") or {}).items()
                                        if k != "parameter_log"})
-    c_tx = [_as_rx(k) for k, _ in _tx(_frames(c_dir / "can.log"))]
-    e_rx = [k for k, _ in _rx(_frames(out_dir / "emulator.log"))]
+    c_tx = [as_rx(k) for k, _ in tx_frames(read_frames(c_dir / "can.log"))]
+    e_rx = [k for k, _ in rx_frames(read_frames(out_dir / "emulator.log"))]
     logs = {"controller can.log vs the emulator's log": {
         "controller_tx": len(c_tx), "emulator_rx": len(e_rx), "ok": bool(c_tx) and c_tx == e_rx}}
     row["log_check"] = logs
@@ -422,7 +433,7 @@ def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c
     checks.update(own_checks)
     checks["done said by the vehicle"] = t_done is not None
     checks["logs intact"] = all(v["ok"] for v in logs.values())
-    return _finish(row, checks)
+    return finish_row(row, checks)
 
 
 def _within(value: float | None, bound: float) -> bool:

@@ -1,4 +1,6 @@
-"""The two wall-time cases: a process killed (SIGKILL, by pid) mid-path and restarted, over ``udp:PORT``.
+"""The wall-time restart cases: a process killed (SIGKILL, by pid) mid-path and restarted, over ``udp:PORT``.
+
+(:func:`hil_sim.campaign.process_run.run_process_case` runs any process case.)
 
 ``controller_restart``
     ``difftrack emulator`` runs throughout. Controller 1 arms and follows
@@ -31,9 +33,7 @@ Each case runs its processes, collects what they left in a
 
 from __future__ import annotations
 
-import json
 import math
-import shutil
 import struct
 import time
 from collections.abc import Sequence
@@ -54,7 +54,7 @@ from hil_sim.campaign.analysis import (
 from hil_sim.campaign.cases import ZERO_RADPS, Case, quick_setup, resolve_timeout
 from hil_sim.campaign.jsonfile import load_json
 from hil_sim.campaign.logcheck import LogCheck, check_trace, compare, read_log, read_trace
-from hil_sim.campaign.procs import Children, controller_argv, emulator_argv, free_udp_ports, max_ref_k, wait_until
+from hil_sim.campaign.procs import Children, controller_argv, emulator_argv, max_ref_k, wait_until
 from hil_sim.campaign.witness import FrameKey
 from hil_sim.config import RunConfig, dump_toml, load_config
 
@@ -69,7 +69,7 @@ _WATCHDOG_TIMER_EXPIRED = 0x01000000  # ODrive axis error bit, in the heartbeat
 _EPOCH_STAMPS_FROM = 1e9
 
 
-def _frames(path: Path) -> list[tuple[FrameKey, float]]:
+def read_frames(path: Path) -> list[tuple[FrameKey, float]]:
     """A process's frame log, its stamps on this machine's monotonic clock (the campaign's time base).
 
     The controller's ``can.log`` and the emulator's log are stamped on the
@@ -118,11 +118,11 @@ def _config(out_dir: Path, quick: bool) -> tuple[Path, RunConfig, list[str]]:
     return path, config, overrides
 
 
-def _tracebacks(*texts: str) -> int:
+def count_tracebacks(*texts: str) -> int:
     return sum(t.count("Traceback (most recent call last)") for t in texts)
 
 
-def _base_row(case: Case, overrides: list[str]) -> dict[str, Any]:
+def base_row(case: Case, overrides: list[str]) -> dict[str, Any]:
     return {"name": case.name, "title": case.title, "kind": "process", "response": case.response,
             "expectation": _expectation(case), "overrides": overrides, "note": case.note,
             "crashed": False, "error": None, "completed": False, "failsafe": None, "stop": None,
@@ -154,15 +154,15 @@ def _stop_row(truth: Sequence[tuple[float, ...]], t_ref: float, t_until: float, 
             "held_until_s": None if not math.isfinite(t_until) else t_until}
 
 
-def _tx(frames: list[tuple[FrameKey, float]]) -> list[tuple[FrameKey, float]]:
+def tx_frames(frames: list[tuple[FrameKey, float]]) -> list[tuple[FrameKey, float]]:
     return [f for f in frames if not f[0][0]]
 
 
-def _rx(frames: list[tuple[FrameKey, float]]) -> list[tuple[FrameKey, float]]:
+def rx_frames(frames: list[tuple[FrameKey, float]]) -> list[tuple[FrameKey, float]]:
     return [f for f in frames if f[0][0]]
 
 
-def _as_rx(key: FrameKey) -> FrameKey:
+def as_rx(key: FrameKey) -> FrameKey:
     return (True, *key[1:])
 
 
@@ -309,7 +309,7 @@ def restart_row(run: RestartRun, findings: RestartFindings) -> dict[str, Any]:
         case's own, ``resumed on command``, ``logs intact``.
     """
     ctl, t_auto = run.controller, findings.t_auto_s
-    row = _base_row(run.case, run.overrides)
+    row = base_row(run.case, run.overrides)
     row["crashed"], row["error"] = _crash(run)
     row["completed"] = bool((ctl.report or {}).get("completed"))
     row.update(findings.figures)
@@ -320,14 +320,14 @@ def restart_row(run: RestartRun, findings: RestartFindings) -> dict[str, Any]:
     logs = {**(ctl.campaign.get("log_checks") or {}), **findings.logs}
     row["log_check"] = logs
     resumed = t_auto is not None and tracked >= 1.0 and _left_wheel_moved_after(run.truth, t_auto)
-    return _finish(row, {"no crash": not row["crashed"], run.reached_check: run.reached, **findings.checks,
+    return finish_row(row, {"no crash": not row["crashed"], run.reached_check: run.reached, **findings.checks,
                          "resumed on command": resumed, "logs intact": all(v.get("ok") for v in logs.values())})
 
 
 def _crash(run: RestartRun) -> tuple[bool, str | None]:
     """``(crashed, error)``: the survivor's own crash record, an unclean exit, a traceback, or no report."""
     ctl = run.controller
-    tracebacks = _tracebacks(*run.stderr)
+    tracebacks = count_tracebacks(*run.stderr)
     crashed = (bool(ctl.campaign.get("crashed")) or any(rc != 0 for _, rc in run.exit_codes)
                or tracebacks > 0 or ctl.report is None)
     exits = ", ".join(f"{name} {rc}" for name, rc in run.exit_codes)
@@ -341,9 +341,9 @@ def _left_wheel_moved_after(truth: Sequence[tuple[float, ...]], t_s: float) -> b
 
 
 def _not_started(case: Case, overrides: list[str], emulator_stderr: str) -> dict[str, Any]:
-    row = _base_row(case, overrides)
+    row = base_row(case, overrides)
     row.update(crashed=True, error="emulator did not start: " + emulator_stderr[-2000:])
-    return _finish(row, {"no crash": False})
+    return finish_row(row, {"no crash": False})
 
 
 def _wheels_moving(sample: tuple[float, ...]) -> bool:
@@ -381,7 +381,7 @@ def run_controller_restart(case: Case, out_dir: Path, *, quick: bool, port: int)
 def _controller_restart_findings(run: RestartRun, c1_dir: Path) -> RestartFindings:
     """The killed controller's stop (by the drives' watchdog) and how the new one came up."""
     ctl, config, t_kill = run.controller, run.config, run.t_kill_s
-    e_frames = _frames(run.out_dir / "emulator.log")
+    e_frames = read_frames(run.out_dir / "emulator.log")
     summary = load_json(run.out_dir / "emulator.json") or {}
     trips = summary.get("watchdog_trips", [0, 0])
     watchdog_trips = int(sum(trips)) if isinstance(trips, list) else 0
@@ -442,7 +442,7 @@ def _motion_before_arm(run: RestartRun, e_frames: list[tuple[FrameKey, float]], 
     # down, up to one sub-step before its arrival): frames stamped within two
     # sub-steps before the ARMING event are that cycle's arming frames.
     t_arming_frames = t_arm - 2.0 * run.config.emulator.substep_s
-    frames = sum(1 for k, t in _rx(e_frames) if run.t_kill_s <= t < t_arming_frames and moves_robot(k))
+    frames = sum(1 for k, t in rx_frames(e_frames) if run.t_kill_s <= t < t_arming_frames and moves_robot(k))
     if t_zero is None:
         return frames, 0
     return frames, sum(1 for r in run.truth if t_zero <= r[0] < t_arm and _wheels_moving(r))
@@ -453,9 +453,9 @@ def _controller_restart_logs(run: RestartRun, c1_dir: Path, e_frames: list[tuple
 
     Controller 2's own logs were checked against its witness in its process (its ``campaign.json``).
     """
-    e_rx = [k for k, _ in _rx(e_frames)]
-    c1_tx = [_as_rx(k) for k, _ in _tx(_frames(c1_dir / "can.log"))]
-    c2_tx = [_as_rx(k) for k, _ in _tx(_frames(run.controller.out_dir / "can.log"))]
+    e_rx = [k for k, _ in rx_frames(e_frames)]
+    c1_tx = [as_rx(k) for k, _ in tx_frames(read_frames(c1_dir / "can.log"))]
+    c2_tx = [as_rx(k) for k, _ in tx_frames(read_frames(run.controller.out_dir / "can.log"))]
     head_ok = e_rx[:len(c1_tx)] == c1_tx
     tail_ok = _ends_with(e_rx, c2_tx)
     lost = len(e_rx) - len(c1_tx) - len(c2_tx)  # negative: the emulator has fewer frames than were logged
@@ -496,7 +496,7 @@ def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -
 def _emulator_restart_findings(run: RestartRun, t_e2: float) -> RestartFindings:
     """The controller's detection and stop when its drives vanished, and how it met the new ones."""
     ctl, config, t_kill = run.controller, run.config, run.t_kill_s
-    c_frames = _frames(ctl.out_dir / "can.log")
+    c_frames = read_frames(ctl.out_dir / "can.log")
     detect = resolve_timeout(run.case.detect, config, run.case) or 0.0
     # Wall time on a shared machine: the controller's worst wake-up lateness in this run (measured by its
     # scheduler) is allowed on top, since a cycle that wakes late sees the staleness late.
@@ -560,7 +560,7 @@ def _new_drives_met(run: RestartRun, c_frames: list[tuple[FrameKey, float]], t_e
     # before the kill can carry a stamp up to one (late) period after it. Such a frame is not the new drive's.
     gap, new_state = _heartbeat_gap(c_frames, t_kill + run.config.controller.period_s + late_s)
     # Log stamps have microsecond resolution: the arming frames of the operator's cycle print just below it.
-    tx_moving = [k for k, t in _tx(c_frames) if t_e2 <= t < t_arm_req - 1e-5 and moves_robot(k)]
+    tx_moving = [k for k, t in tx_frames(c_frames) if t_e2 <= t < t_arm_req - 1e-5 and moves_robot(k)]
     t_end = t_auto if t_auto is not None else math.inf
     truth_moving = [r for r in run.truth if r[0] < t_end and _wheels_moving(r)]
     restart = {
@@ -597,10 +597,10 @@ def _odometry_jump(trace: list[dict[str, str]], t_zero: float | None, t_until: f
 def _emulator_restart_logs(run: RestartRun, c_frames: list[tuple[FrameKey, float]], t_e2: float) -> dict[str, Any]:
     """Emulator 1, killed: a prefix of what the controller sent it; emulator 2: all it sent once it was up."""
     out_dir = run.out_dir
-    c_tx_before = [_as_rx(k) for k, t in _tx(c_frames) if t <= run.t_kill_s]
-    killed = _prefix_check(out_dir / "emulator-1.log", _rx(_frames(out_dir / "emulator-1.log")), c_tx_before)
-    c_tx_after = [_as_rx(k) for k, t in _tx(c_frames) if t >= t_e2]
-    e2_rx = [k for k, _ in _rx(_frames(out_dir / "emulator-2.log"))]
+    c_tx_before = [as_rx(k) for k, t in tx_frames(c_frames) if t <= run.t_kill_s]
+    killed = _prefix_check(out_dir / "emulator-1.log", rx_frames(read_frames(out_dir / "emulator-1.log")), c_tx_before)
+    c_tx_after = [as_rx(k) for k, t in tx_frames(c_frames) if t >= t_e2]
+    e2_rx = [k for k, _ in rx_frames(read_frames(out_dir / "emulator-2.log"))]
     tail_ok = _ends_with(e2_rx, c_tx_after)
     return {"emulator_1_log (killed)": killed.as_dict(),
             "emulator_2_log vs the controller": {"path": str(out_dir / "emulator-2.log"), "rx_records": len(e2_rx),
@@ -608,35 +608,7 @@ def _emulator_restart_logs(run: RestartRun, c_frames: list[tuple[FrameKey, float
                                                  "all_received_in_order": tail_ok, "ok": tail_ok}}
 
 
-def _finish(row: dict[str, Any], checks: dict[str, bool]) -> dict[str, Any]:
+def finish_row(row: dict[str, Any], checks: dict[str, bool]) -> dict[str, Any]:
     row["checks"] = checks
     row["pass"] = all(checks.values())
-    return row
-
-
-def run_process_case(case: Case, out_dir: Path, *, quick: bool, port: int | None = None) -> dict[str, Any]:
-    """Run one process case into ``out_dir`` on ``udp:port``; its table row.
-
-    Cases run side by side must be given distinct ports
-    (:func:`~hil_sim.campaign.procs.free_udp_ports`); ``None`` picks one.
-    """
-    out_dir = Path(out_dir)
-    if out_dir.exists():
-        shutil.rmtree(out_dir)  # a trace left by an earlier run would be read as this run's progress
-    out_dir.mkdir(parents=True)
-    from hil_sim.campaign.gcs_cases import run_fragment_flood, run_mission_auto
-    from hil_sim.campaign.run_cases import run_killed, run_two_sigterms
-
-    runner = {"controller_restart": run_controller_restart, "emulator_restart": run_emulator_restart,
-              "mission_auto": run_mission_auto, "fragment_flood": run_fragment_flood,
-              "run_killed": run_killed, "run_two_sigterms": run_two_sigterms}[case.name]
-    try:
-        row = runner(case, out_dir, quick=quick, port=port if port is not None else free_udp_ports(1)[0])
-    except Exception as exc:  # noqa: BLE001 - the orchestration itself failed: a failed row, not a crash of the bench
-        import traceback
-
-        row = _base_row(case, [])
-        row.update(crashed=True, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-        row = _finish(row, {"case ran": False})
-    (out_dir / "row.json").write_text(json.dumps(row, indent=1, default=str) + "\n", encoding="utf-8")
     return row

@@ -27,7 +27,7 @@ from typing import Any
 
 from hil_sim.campaign.cases import Case
 from hil_sim.campaign.logcheck import check_trace, read_trace
-from hil_sim.campaign.process_cases import WALL_SETUP, _base_row, _finish, _tracebacks
+from hil_sim.campaign.process_cases import WALL_SETUP, base_row, count_tracebacks, finish_row
 from hil_sim.campaign.procs import Children, max_ref_k, wait_until
 from hil_sim.config import load_config
 
@@ -91,7 +91,7 @@ def run_killed(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str
     rows_after = _trace_rows(run_dir / "trace.csv")
     gone, exit_after = _child_gone(run_dir)
     trace = check_trace(run_dir / "trace.csv", cycles=None, period_s=_PERIOD_S, sim=False).as_dict()
-    row = _base_row(case, list(WALL_SETUP))
+    row = base_row(case, list(WALL_SETUP))
     row.update(crashed=False, error=None if reached else "the run never reached the kill point: "
                + run.stderr()[-1500:], log_check={"trace.csv (killed)": trace},
                killed={"at_ref_k": SIGNAL_AT_REF_K, "exit_status": rc, "rows_seen_before": rows_before,
@@ -105,7 +105,7 @@ def run_killed(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str
               "logs intact (trace.csv: steps contiguous, time increasing)": bool(trace.get("ok")),
               f"the emulator child ends by itself within {CHILD_EXIT_S:g} s (its summary written)":
               gone and (run_dir / "emulator.json").exists()}
-    return _finish(row, checks)
+    return finish_row(row, checks)
 
 
 def run_two_sigterms(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:
@@ -130,8 +130,8 @@ def run_two_sigterms(case: Case, out_dir: Path, *, quick: bool, port: int) -> di
     temporaries = [p.name for p in run_dir.glob(".*.tmp")]
     cycles = ((report or {}).get("timing") or {}).get("cycles")
     trace = check_trace(run_dir / "trace.csv", cycles=cycles, period_s=_PERIOD_S, sim=False).as_dict()
-    row = _base_row(case, list(WALL_SETUP))
-    tracebacks = _tracebacks(stderr)
+    row = base_row(case, list(WALL_SETUP))
+    tracebacks = count_tracebacks(stderr)
     row.update(crashed=tracebacks > 0 or rc is None,
                error=None if reached and not tracebacks else stderr[-1500:],
                status=status, completed=bool((report or {}).get("completed")), log_check={"trace.csv": trace},
@@ -147,4 +147,4 @@ def run_two_sigterms(case: Case, out_dir: Path, *, quick: bool, port: int) -> di
               "no temporary file left": not temporaries,
               f"the emulator child ends within {CHILD_EXIT_S:g} s": gone,
               "logs intact (trace.csv: a row per cycle the report counts)": bool(trace.get("ok"))}
-    return _finish(row, checks)
+    return finish_row(row, checks)

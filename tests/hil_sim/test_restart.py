@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from hil_sim.campaign.cases import process_cases
-from hil_sim.campaign.process_cases import run_process_case
+from hil_sim.campaign.process_run import run_process_case
 from hil_sim.campaign.procs import free_udp_ports
 
 
