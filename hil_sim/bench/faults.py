@@ -258,10 +258,14 @@ NOTES = (
     "station makes item 39 current and the robot flies to item 40 (the loop would take 80 s); the emulator's "
     "truth must pass within 0.15 m of items 2, 3, 39 and 40 (item 1's corner depends on where the "
     "figure-eight left the robot). The flood: 10-byte HEARTBEAT prefixes, 20,000 a second for 3 s, from a "
-    "second socket. Both: lateness max < 2T and skipped slots <= 1 % of the cycles (a cycle that lasts long "
-    "shows as slots skipped, not as lateness), no failsafe, no trip of the drives' watchdog.",
-    "- *`difftrack run --bus udp` killed or signalled*: SIGKILL (by pid) at reference step 50, or two "
-    "SIGTERMs 10 ms apart; the run's emulator is its child process, which must end by itself.",
+    "second socket. Both: lateness p99 < 2T, its worst under the drives' watchdog timeout (0.25 s: a single "
+    "stall of a loaded machine is not held to 2T), and skipped slots <= 1 % of the cycles (a cycle that lasts "
+    "long shows as slots skipped, not as lateness); no failsafe (staleness limits widened to 0.5 s and 1 s "
+    "for the loaded machine), no trip of the drives' watchdog.",
+    "- *`difftrack run` killed or signalled*: `--bus udp` (the run's emulator is its child process, which "
+    "must end by itself) SIGKILLed by pid once 50 rows are in its trace; a lockstep run of 600 s at T = 0.01 s "
+    "(where a loaded machine cannot trip a failsafe) sent two SIGTERMs 10 ms apart once its trace holds "
+    "200 kB.",
 )
 
 

@@ -275,21 +275,21 @@ def process_cases(*, quick: bool = False) -> list[Case]:
              triggers=(), detect=None, stop_by="emulator.watchdog_timeout_s", process=True,
              note="SIGKILL mid-path; the drives' watchdog stops the wheels; a new controller 1.5 s later"),
         Case("mission_auto", "40-waypoint mission uploaded in AUTO (ground station)", process=True,
-             expect="no failsafe (overruns or other), no drive watchdog trip; lateness max < 2T, skipped slots "
-                    "<= 1 %; the mission accepted, flown (within 0.15 m of items 2, 3, 39, 40), item 40 reached at "
-                    "the path's end",
+             expect="no failsafe (overruns or other), no drive watchdog trip; lateness p99 < 2T, max < the "
+                    "watchdog timeout, skipped slots <= 1 %; the mission accepted, flown (within 0.15 m of "
+                    "items 2, 3, 39, 40), item 40 reached at the path's end",
              note="`difftrack controller --mavlink`; the campaign is the ground station (pymavlink, UDP)"),
         Case("fragment_flood", "MAVLink fragment flood 20000/s for 3 s", process=True,
-             expect="no failsafe, no drive watchdog trip; lateness max < 2T, skipped slots <= 1 %; the endpoint's "
-                    "budget binds (rx_deferred); the path completes",
+             expect="no failsafe, no drive watchdog trip; lateness p99 < 2T, max < the watchdog timeout, skipped "
+                    "slots <= 1 %; the endpoint's budget binds (rx_deferred); the path completes",
              note="10-byte HEARTBEAT prefixes from a second socket while the robot follows the figure-eight"),
-        Case("run_killed", "`difftrack run --bus udp` killed (SIGKILL) mid-path", process=True,
+        Case("run_killed", "`difftrack run --bus udp` killed (SIGKILL) mid-run", process=True,
              expect="trace.csv keeps every row up to the kill, well formed; the emulator child ends by itself",
-             note="the bench's run with its emulator child; SIGKILL by pid at reference step 50"),
-        Case("run_two_sigterms", "two SIGTERMs 10 ms apart to `difftrack run --bus udp`", process=True,
+             note="the bench's run with its emulator child; SIGKILL by pid once 50 rows are in the trace"),
+        Case("run_two_sigterms", "two SIGTERMs 10 ms apart to a long `difftrack run`", process=True,
              expect="a whole report.json (outcome operator, stopped by SIGTERM, rows counted), no temporary "
-                    "file; exit 4; the emulator child ends",
-             note="the second signal lands while the run winds down and writes its report"),
+                    "file; exit 4 (or the second SIGTERM's once the report was out)",
+             note="lockstep, 600 s at T = 0.01 s; the second signal lands while the run winds down"),
     ]
 
 

@@ -1,18 +1,21 @@
-"""The wall-time cases of ``difftrack run --bus udp:PORT`` (the bench's own run, its emulator a child process).
+"""The process cases of ``difftrack run`` (the bench's own run) killed or signalled mid-run.
 
 ``run_killed``
-    SIGKILL (by pid) once the run's trace shows the robot following the
-    path. Rows are streamed as the cycles run, so ``trace.csv`` must keep
-    every row written up to the kill (well formed: steps contiguous, time
+    ``difftrack run --bus udp:PORT`` (its emulator a child process), killed
+    with SIGKILL (by pid) once its trace has :data:`SIGNAL_AT_ROWS` rows.
+    Rows are streamed as the cycles run, so ``trace.csv`` must keep every
+    row written up to the kill (well formed: steps contiguous, time
     increasing), and the emulator child, whose parent is gone, must end by
     itself (it writes its summary, ``emulator.json``) within
     :data:`CHILD_EXIT_S`.
 ``run_two_sigterms``
-    Two SIGTERMs 10 ms apart once the robot follows the path: the signal
-    handlers stay until ``report.json`` is written, so the report is whole
-    (valid JSON, outcome ``operator``, stopped by SIGTERM, the rows
-    counted), no temporary file is left, the exit status is 4 (or the
-    second SIGTERM's, once the report was out), and the emulator child ends.
+    A long lockstep ``difftrack run`` (600 s of path at T = 0.01 s: simulated
+    time, so a loaded machine cannot trip a failsafe in it) sent two SIGTERMs
+    :data:`SIGTERM_GAP_S` apart once its trace holds :data:`SIGNAL_AT_TRACE_BYTES`:
+    the signal handlers stay until ``report.json`` is written, so the report
+    is whole (valid JSON, outcome ``operator``, stopped by SIGTERM, the rows
+    counted), no temporary file is left, and the exit status is 4 (or the
+    second SIGTERM's, once the report was out).
 """
 
 from __future__ import annotations
@@ -28,23 +31,34 @@ from typing import Any
 from hil_sim.campaign.cases import Case
 from hil_sim.campaign.logcheck import check_trace, read_trace
 from hil_sim.campaign.process_cases import WALL_SETUP, base_row, count_tracebacks, finish_row
-from hil_sim.campaign.procs import Children, max_ref_k, wait_until
+from hil_sim.campaign.procs import Children, wait_until
 from hil_sim.config import load_config
 
-#: The reference step the robot must have reached before the signal (2.5 s of path at T = 0.05 s).
-SIGNAL_AT_REF_K = 50
+#: Trace rows before the kill (2.5 s of cycles at T = 0.05 s).
+SIGNAL_AT_ROWS = 50
+#: Trace size before the two SIGTERMs (about 1000 rows), and the long lockstep run they stop.
+SIGNAL_AT_TRACE_BYTES = 200_000
+LONG_RUN = ("scenario.duration_s=600", "controller.period_s=0.01")
 #: How long the emulator child may outlive its parent's end (s).
 CHILD_EXIT_S = 10.0
 #: Time between the two SIGTERMs (s).
 SIGTERM_GAP_S = 0.01
-#: The run's period T (the shipped default).
+#: The periods T of the two runs.
 _PERIOD_S = load_config(None, list(WALL_SETUP)).controller.period_s
+_LONG_PERIOD_S = load_config(None, list(LONG_RUN)).controller.period_s
 
 
-def run_argv(bus: str, out_dir: Path) -> list[str]:
-    """``difftrack run`` on ``bus`` with its emulator child, the wall-time staleness limits, no plot."""
-    sets = [arg for o in WALL_SETUP for arg in ("--set", o)]
-    return [sys.executable, "-m", "hil_sim.cli", "run", "--bus", bus, "--no-progress", "--no-plot",
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+def run_argv(where: list[str], out_dir: Path, overrides: tuple[str, ...]) -> list[str]:
+    """``difftrack run`` (``where``: ``--bus udp:PORT`` or ``--clock sim``) with ``overrides``, no plot."""
+    sets = [arg for o in overrides for arg in ("--set", o)]
+    return [sys.executable, "-m", "hil_sim.cli", "run", *where, "--no-progress", "--no-plot",
             "--out", str(out_dir), *sets]
 
 
@@ -82,8 +96,8 @@ def run_killed(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str
     """``difftrack run --bus udp`` killed with SIGKILL mid-path (see the module docstring)."""
     run_dir = out_dir / "run"
     with Children(out_dir) as kids:
-        run = kids.start("run", run_argv(f"udp:{port}", run_dir))
-        reached = wait_until(lambda: max_ref_k(run_dir / "trace.csv") >= SIGNAL_AT_REF_K, 60.0, alive=(run,))
+        run = kids.start("run", run_argv(["--bus", f"udp:{port}"], run_dir, WALL_SETUP))
+        reached = wait_until(lambda: _trace_rows(run_dir / "trace.csv") >= SIGNAL_AT_ROWS, 60.0, alive=(run,))
         child_seen = bool(processes_mentioning(str(run_dir / "run-config.toml")))
         rows_before = _trace_rows(run_dir / "trace.csv")
         kids.kill(run)
@@ -94,12 +108,13 @@ def run_killed(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str
     row = base_row(case, list(WALL_SETUP))
     row.update(crashed=False, error=None if reached else "the run never reached the kill point: "
                + run.stderr()[-1500:], log_check={"trace.csv (killed)": trace},
-               killed={"at_ref_k": SIGNAL_AT_REF_K, "exit_status": rc, "rows_seen_before": rows_before,
+               killed={"at_rows": SIGNAL_AT_ROWS, "exit_status": rc, "rows_seen_before": rows_before,
                        "rows_after": rows_after, "emulator_child_seen": child_seen,
                        "emulator_child_exit_after_s": exit_after,
                        "emulator_summary": (run_dir / "emulator.json").exists(),
                        "report_left": (run_dir / "report.json").exists()})
-    checks = {"the run reached the kill point (robot on the path)": reached and child_seen,
+    checks = {f"the run reached the kill point ({SIGNAL_AT_ROWS} rows, its emulator child up)": reached
+              and child_seen,
               "killed by SIGKILL": rc == -signal.SIGKILL,
               "trace.csv keeps its rows up to the kill": rows_after >= rows_before > 0,
               "logs intact (trace.csv: steps contiguous, time increasing)": bool(trace.get("ok")),
@@ -112,14 +127,13 @@ def run_two_sigterms(case: Case, out_dir: Path, *, quick: bool, port: int) -> di
     """Two SIGTERMs 10 ms apart to ``difftrack run --bus udp`` (see the module docstring)."""
     run_dir = out_dir / "run"
     with Children(out_dir) as kids:
-        run = kids.start("run", run_argv(f"udp:{port}", run_dir))
-        reached = wait_until(lambda: max_ref_k(run_dir / "trace.csv") >= SIGNAL_AT_REF_K, 60.0, alive=(run,))
+        run = kids.start("run", run_argv(["--clock", "sim"], run_dir, LONG_RUN))
+        reached = wait_until(lambda: _size(run_dir / "trace.csv") >= SIGNAL_AT_TRACE_BYTES, 60.0, alive=(run,))
         run.popen.send_signal(signal.SIGTERM)
         time.sleep(SIGTERM_GAP_S)
         run.popen.send_signal(signal.SIGTERM)
-        rc = kids.wait(run, 60.0)
+        rc = kids.wait(run, 120.0)
         stderr = run.stderr()
-    gone, exit_after = _child_gone(run_dir)
     report: dict[str, Any] | None
     try:
         report = json.loads((run_dir / "report.json").read_text(encoding="utf-8"))
@@ -129,22 +143,21 @@ def run_two_sigterms(case: Case, out_dir: Path, *, quick: bool, port: int) -> di
     rows = _trace_rows(run_dir / "trace.csv")
     temporaries = [p.name for p in run_dir.glob(".*.tmp")]
     cycles = ((report or {}).get("timing") or {}).get("cycles")
-    trace = check_trace(run_dir / "trace.csv", cycles=cycles, period_s=_PERIOD_S, sim=False).as_dict()
-    row = base_row(case, list(WALL_SETUP))
+    trace = check_trace(run_dir / "trace.csv", cycles=cycles, period_s=_LONG_PERIOD_S, sim=True).as_dict()
+    row = base_row(case, list(LONG_RUN))
     tracebacks = count_tracebacks(stderr)
     row.update(crashed=tracebacks > 0 or rc is None,
                error=None if reached and not tracebacks else stderr[-1500:],
                status=status, completed=bool((report or {}).get("completed")), log_check={"trace.csv": trace},
-               sigterms={"gap_s": SIGTERM_GAP_S, "at_ref_k": SIGNAL_AT_REF_K, "exit_status": rc,
+               sigterms={"gap_s": SIGTERM_GAP_S, "at_trace_bytes": SIGNAL_AT_TRACE_BYTES, "exit_status": rc,
                          "report_trace_rows": (report or {}).get("trace_rows"), "trace_rows": rows,
-                         "temporary_files": temporaries, "emulator_child_exit_after_s": exit_after})
-    checks = {"the run reached the signal point (robot on the path)": reached,
+                         "temporary_files": temporaries})
+    checks = {"the run reached the signal point (a 200 kB trace)": reached,
               "no crash (no traceback)": not row["crashed"],
               "exit 4 (operator), or the second SIGTERM's once the report was out": rc in (4, -signal.SIGTERM),
               "report.json whole: outcome operator, stopped by SIGTERM": status.get("outcome") == "operator"
               and status.get("reason") == "stopped by SIGTERM",
               "the report counts the trace's rows": report is not None and report.get("trace_rows") == rows > 0,
               "no temporary file left": not temporaries,
-              f"the emulator child ends within {CHILD_EXIT_S:g} s": gone,
               "logs intact (trace.csv: a row per cycle the report counts)": bool(trace.get("ok"))}
     return finish_row(row, checks)
