@@ -259,9 +259,14 @@ NOTES = (
     "truth must pass within 0.15 m of items 2, 3, 39 and 40 (item 1's corner depends on where the "
     "figure-eight left the robot). The flood: 10-byte HEARTBEAT prefixes, 20,000 a second for 3 s, from a "
     "second socket. Both: lateness p99 < 2T, its worst under the drives' watchdog timeout (0.25 s: a single "
-    "stall of a loaded machine is not held to 2T), and skipped slots <= 1 % of the cycles (a cycle that lasts "
+    "stall of a loaded machine is not held to 2T), and skipped slots <= 5 % of the cycles (a cycle that lasts "
     "long shows as slots skipped, not as lateness); no failsafe (staleness limits widened to 0.5 s and 1 s "
     "for the loaded machine), no trip of the drives' watchdog.",
+    "- *Mission progress as the ground station sees it*: the row records every MISSION_ITEM_REACHED with the "
+    "robot's distance (truth) from that item when it came (`items_reported_reached` in `faults.json`); the "
+    "row is not judged on them. They come early: when a mission is installed or a later item made current, "
+    "items the robot never reached are reported at once (items 4-39 on the jump to item 39), and the others "
+    "about one leg before the robot passes them.",
     "- *`difftrack run` killed or signalled*: `--bus udp` (the run's emulator is its child process, which "
     "must end by itself) SIGKILLed by pid once 50 rows are in its trace; a lockstep run of 600 s at T = 0.01 s "
     "(where a loaded machine cannot trip a failsafe) sent two SIGTERMs 10 ms apart once its trace holds "

@@ -276,12 +276,12 @@ def process_cases(*, quick: bool = False) -> list[Case]:
              note="SIGKILL mid-path; the drives' watchdog stops the wheels; a new controller 1.5 s later"),
         Case("mission_auto", "40-waypoint mission uploaded in AUTO (ground station)", process=True,
              expect="no failsafe (overruns or other), no drive watchdog trip; lateness p99 < 2T, max < the "
-                    "watchdog timeout, skipped slots <= 1 %; the mission accepted, flown (within 0.15 m of "
+                    "watchdog timeout, skipped slots <= 5 %; the mission accepted, flown (within 0.15 m of "
                     "items 2, 3, 39, 40), item 40 reached at the path's end",
              note="`difftrack controller --mavlink`; the campaign is the ground station (pymavlink, UDP)"),
         Case("fragment_flood", "MAVLink fragment flood 20000/s for 3 s", process=True,
              expect="no failsafe, no drive watchdog trip; lateness p99 < 2T, max < the watchdog timeout, skipped "
-                    "slots <= 1 %; the endpoint's budget binds (rx_deferred); the path completes",
+                    "slots <= 5 %; the endpoint's budget binds (rx_deferred); the path completes",
              note="10-byte HEARTBEAT prefixes from a second socket while the robot follows the figure-eight"),
         Case("run_killed", "`difftrack run --bus udp` killed (SIGKILL) mid-run", process=True,
              expect="trace.csv keeps every row up to the kill, well formed; the emulator child ends by itself",

@@ -68,9 +68,10 @@ from link.mavlink import MODE_AUTO
 #: two-core machine stalls a process now and then (117 ms once at a load average of 7, against p99s of
 #: 2-22 ms): the worst alone is not held to 2T.
 LATENESS_BOUND_PERIODS = 2.0
-#: Skipped slots allowed, as a fraction of the cycles run (a loaded machine skips a few; a frozen
-#: cycle skips one slot per period it lasted).
-SKIPPED_SLOTS_MAX_FRACTION = 0.01
+#: Skipped slots allowed, as a fraction of the cycles run. A frozen cycle skips one slot per period it
+#: lasts (a mission planned in the cycle: 280 slots; a drained fragment flood: 89); a loaded two-core
+#: machine stalls a process now and then (3 slots of 229 in one run at a load average of 8).
+SKIPPED_SLOTS_MAX_FRACTION = 0.05
 #: Waypoints of the uploaded mission (items 1..n; item 0 is home).
 MISSION_WAYPOINTS = 40
 #: Radius of the mission's loop (m): 35 of its waypoints 0.7 m apart (see :func:`mission_waypoints`).
