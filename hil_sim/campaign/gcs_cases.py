@@ -38,6 +38,7 @@ second after the vehicle said so (outcome ``completed``, exit 0); a
 from __future__ import annotations
 
 import math
+import signal
 import socket
 import sys
 import time
@@ -345,8 +346,6 @@ def run_with_gcs(case: Case, out_dir: Path, script_of: Callable[[UdpGcs], GcsScr
     end comes first in the outcomes); ``cap_s`` (its ``--duration``) ends a
     run that never gets there.
     """
-    import signal
-
     cfg_path, config = _emulator_config(out_dir, overrides)
     bus = f"udp:{port}"
     c_dir = out_dir / "controller"
