@@ -260,8 +260,9 @@ NOTES = (
     "figure-eight left the robot). The flood: 10-byte HEARTBEAT prefixes, 20,000 a second for 3 s, from a "
     "second socket. Both: lateness p99 < 2T, its worst under the drives' watchdog timeout (0.25 s: a single "
     "stall of a loaded machine is not held to 2T), and skipped slots <= 5 % of the cycles (a cycle that lasts "
-    "long shows as slots skipped, not as lateness); no failsafe (staleness limits widened to 0.5 s and 1 s "
-    "for the loaded machine), no trip of the drives' watchdog.",
+    "long shows as slots skipped, not as lateness); no failsafe (staleness limits widened to 0.5 s, 1 s and "
+    "0.5 s frozen for the loaded machine, and the emulator and controller at niceness -10: the emulator stands "
+    "for drives, which do not stall), no trip of the drives' watchdog.",
     "- *Mission progress as the ground station sees it*: the row records every MISSION_ITEM_REACHED with the "
     "robot's distance (truth) from that item when it came (`items_reported_reached` in `faults.json`); the "
     "row is not judged on them. They come early: when a mission is installed or a later item made current, "

@@ -29,7 +29,9 @@
     (``rx_deferred``).
 
 Both widen the staleness limits (:data:`GCS_CASE_SETUP`: encoder 0.5 s,
-heartbeat 1 s) for a shared, loaded machine. A ``--mavlink`` run
+heartbeat 1 s, frozen encoder 0.5 s) and run the emulator and the
+controller at niceness :data:`PROCESS_NICE` (where permitted) for a shared,
+loaded machine. A ``--mavlink`` run
 holds at its path's end until Ctrl-C: the campaign sends SIGINT half a
 second after the vehicle said so (outcome ``completed``, exit 0); a
 ``--duration`` cap ends a run that never gets there.
@@ -84,12 +86,17 @@ MISSION_PASS_M = 0.15
 #: the cycle too), and the robot flies the last items to the mission's end.
 JUMP_AFTER_ITEM = 3
 JUMP_TO_ITEM = 39
+#: Niceness added to the emulator and the controller: the emulator stands for drives, which do not stall
+#: when a shared machine is loaded, and a robot's controller has its core. At a load average of 7 the
+#: emulator was starved for over 0.5 s (encoder frames that old, the drives' watchdog tripped).
+PROCESS_NICE = -10
 #: Fragments a second, and how long the flood lasts (s).
 FLOOD_DATAGRAMS_PER_S = 20_000.0
 FLOOD_DURATION_S = 3.0
 #: The staleness limits of a shared, loaded machine (wider than the other process cases': a failsafe
 #: here would stop the mission, whatever its cause) and a shorter path for the flood.
-GCS_CASE_SETUP = ("failsafe.encoder_timeout_s=0.5", "failsafe.heartbeat_timeout_s=1.0")
+GCS_CASE_SETUP = ("failsafe.encoder_timeout_s=0.5", "failsafe.heartbeat_timeout_s=1.0",
+                  "failsafe.encoder_frozen_timeout_s=0.5")
 FLOOD_SETUP = ("scenario.duration_s=10.0",)
 _GCS = (255, 190)
 _ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
@@ -354,10 +361,10 @@ def run_with_gcs(case: Case, out_dir: Path, script_of: Callable[[UdpGcs], GcsScr
     t_done: float | None = None
     try:
         with Children(out_dir) as kids:
-            emu = kids.start("emulator", emulator_argv(bus, cfg_path, out_dir, "emulator"))
+            emu = kids.start("emulator", emulator_argv(bus, cfg_path, out_dir, "emulator"), nice=PROCESS_NICE)
             if not wait_until(lambda: (out_dir / "emulator.ready").exists(), 30.0, alive=(emu,)):
                 return _failed(case, list(overrides), "emulator did not start: " + emu.stderr()[-2000:])
-            ctl = kids.start("controller", controller_argv(bus, gcs.url, c_dir, cap_s, overrides))
+            ctl = kids.start("controller", controller_argv(bus, gcs.url, c_dir, cap_s, overrides), nice=PROCESS_NICE)
             said = _done_said(gcs, done_text)
             deadline = time.monotonic() + cap_s + 30.0
             while ctl.popen.poll() is None and time.monotonic() < deadline:
@@ -417,8 +424,8 @@ def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c
                                                   "lateness_p99_s", "lateness_max_s", "compute_p99_s")},
                bounds={"lateness_p99_s": LATENESS_BOUND_PERIODS * period, "lateness_max_s": watchdog_s,
                        "skipped_slots_max": SKIPPED_SLOTS_MAX_FRACTION * cycles},
-               status=status, mavlink={k: v for k, v in ((report or {}).get("mavlink") or {}).items()
-                                       if k != "parameter_log"})
+               status=status, niceness_added=PROCESS_NICE,
+               mavlink={k: v for k, v in ((report or {}).get("mavlink") or {}).items() if k != "parameter_log"})
     c_tx = [as_rx(k) for k, _ in tx_frames(read_frames(c_dir / "can.log"))]
     e_rx = [k for k, _ in rx_frames(read_frames(out_dir / "emulator.log"))]
     logs = {"controller can.log vs the emulator's log": {

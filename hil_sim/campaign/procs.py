@@ -25,6 +25,14 @@ from typing import Any
 from hil_sim.campaign.logcheck import read_trace
 
 
+def _renice(increment: int) -> None:
+    """In the child before exec: change its niceness, or keep it when not permitted."""
+    try:
+        os.nice(increment)
+    except OSError:
+        pass
+
+
 def free_udp_ports(n: int) -> list[int]:
     """``n`` distinct UDP ports free on IPv6 loopback a moment ago (each case its own).
 
@@ -72,11 +80,16 @@ class Children:
     out_dir: Path
     children: list[Child] = field(default_factory=list)
 
-    def start(self, name: str, argv: list[str]) -> Child:
-        """Start ``argv`` with stdin closed, stdout and stderr to ``<name>.stdout``/``.stderr``."""
+    def start(self, name: str, argv: list[str], *, nice: int = 0) -> Child:
+        """Start ``argv`` with stdin closed, stdout and stderr to ``<name>.stdout``/``.stderr``.
+
+        ``nice`` is added to the child's niceness (negative: more CPU share against
+        other work; needs the privilege, else the child runs at the usual niceness).
+        """
         err = self.out_dir / f"{name}.stderr"
         with open(self.out_dir / f"{name}.stdout", "wb") as out_fh, open(err, "wb") as err_fh:
-            popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out_fh, stderr=err_fh)
+            popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out_fh, stderr=err_fh,
+                                     preexec_fn=(lambda: _renice(nice)) if nice else None)
         child = Child(name, popen, err, time.monotonic())
         self.children.append(child)
         return child
