@@ -265,9 +265,10 @@ NOTES = (
     "for drives, which do not stall), no trip of the drives' watchdog.",
     "- *Mission progress as the ground station sees it*: the row records every MISSION_ITEM_REACHED with the "
     "robot's distance (truth) from that item when it came (`items_reported_reached` in `faults.json`); the "
-    "row is not judged on them. They come early: when a mission is installed or a later item made current, "
-    "items the robot never reached are reported at once (items 4-39 on the jump to item 39), and the others "
-    "about one leg before the robot passes them.",
+    "row is not judged on them. They come early: when a mission is installed or a later item is made "
+    "current, items the robot has not reached can be reported at once (items 1-2 at every installation here; "
+    "items 4-39 on the jump to item 39 in some runs), and the others about one leg before the robot passes "
+    "them.",
     "- *`difftrack run` killed or signalled*: `--bus udp` (the run's emulator is its child process, which "
     "must end by itself) SIGKILLed by pid once 50 rows are in its trace; a lockstep run of 600 s at T = 0.01 s "
     "(where a loaded machine cannot trip a failsafe) sent two SIGTERMs 10 ms apart once its trace holds "
