@@ -587,6 +587,8 @@ class FirmwareLoop:
         self.reference = mission.reference
         self.reference_done = False
         self.reference_time_capped = False
+        # Nothing of the new path is tracked yet: the old path's steps must not read as its progress.
+        self._ref_k, self._tracked_prev = -1, 0.0
         self._prev_state = State.DISARMED
         self._restart_path = True  # the next AUTO cycle starts the path at step 0
 
@@ -616,14 +618,19 @@ class FirmwareLoop:
         """Waypoint being approached in a running mission (None otherwise)."""
         if self.mission is None or self._ref_k < 0 or self.reference is not self.mission.reference:
             return None
-        return self.mission.current_index(self._ref_k)
+        return self.mission.current_index(int(self._tracked_prev))
 
     @property
     def mission_reached_index(self) -> int | None:
-        """Highest waypoint reached in the running mission (None otherwise)."""
+        """Highest waypoint reached in the running mission (None otherwise).
+
+        Judged by the tracked step (the controller's, re-timed when the path
+        is slowed), not the reference clock, which runs ahead of the robot
+        whenever time scaling slows it.
+        """
         if self.mission is None or self._ref_k < 0 or self.reference is not self.mission.reference:
             return None
-        return self.mission.reached_index(self._ref_k)
+        return self.mission.reached_index(int(self._tracked_prev))
 
     @property
     def cross_track_estimate(self) -> float | None:
