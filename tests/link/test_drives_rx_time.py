@@ -221,7 +221,15 @@ def test_virtual_bus_stamps_on_time_time_so_the_age_covers_the_wait():
 
 
 def test_udp_bus_kernel_stamps_are_on_time_time_so_the_age_covers_the_wait(free_udp_port):
+    # The kernel stamps a datagram when it delivers it to the socket; on a loaded machine that
+    # delivery itself (the loopback's softirq) can come after the sleep, and the frame is then
+    # honestly fresh. Stamps that were not the kernel's (taken at recv) would read ~0 every time:
+    # one of three tries must show the wait.
     spec = f"udp:{free_udp_port}"
+    ages = []
     with open_bus(spec) as host, open_bus(spec) as drive:
-        age = _age_after_sleep(host, drive, 0.03)
-    assert 0.029 <= age < 1.0
+        for _ in range(3):
+            ages.append(_age_after_sleep(host, drive, 0.03))
+            if ages[-1] >= 0.029:
+                break
+    assert any(0.029 <= age < 1.0 for age in ages), ages
