@@ -33,6 +33,9 @@ CONTROLLERS: Final[Mapping[str, str]] = MappingProxyType({
     "kanayama": "firmware_model.peers.kanayama:KanayamaController",
     "pure_pursuit": "firmware_model.peers.pure_pursuit:PurePursuitController",
     "dfl": "firmware_model.peers.dfl:DflController",
+    # Nav2's controllers (firmware_model.peers.rpp, firmware_model.peers.mppi).
+    "rpp": "firmware_model.peers.rpp:RppController",
+    "mppi": "firmware_model.peers.mppi:MppiController",
 })
 
 #: The allowed values of ``[controller] law``, in registry order.

@@ -11,6 +11,10 @@ from dataclasses import dataclass, field
 from firmware_model.config import Violations, check, finite_positive, in_range, raise_if
 from firmware_model.controllers import LAWS
 from firmware_model.gains import pole_violations
+from firmware_model.peer_params import MppiParams, RppParams, peer_violations
+
+_RPP = RppParams()
+_MPPI = MppiParams()
 
 SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv", "scurve", "mission_file")
 
@@ -64,8 +68,9 @@ class ControllerConfig:
         Control period T: the loop runs, and the reference is sampled, every ``period_s``.
     law
         The tracking law: ``paper`` (the seed paper's, Eqs. (11), (15), (17)),
-        ``kanayama``, ``pure_pursuit`` or ``dfl`` (the peers of
-        ``docs/controllers.md``).
+        ``kanayama``, ``pure_pursuit``, ``dfl``, ``rpp`` (Nav2's Regulated
+        Pure Pursuit) or ``mppi`` (MPPI after Nav2's): the peers of
+        ``docs/controllers.md``.
     poles_full_1, poles_full_2
         Closed-loop poles of the full linearising law (12): two for the
         first output, three for the second.
@@ -104,6 +109,52 @@ class ControllerConfig:
         dynamic feedback linearisation (``law = "dfl"``).
     dfl_min_speed_mps
         Speed below which the DFL's singular ``1 / v`` is held off.
+    rpp_lookahead_time_s
+        Regulated Pure Pursuit (``law = "rpp"``): look-ahead distance per unit speed.
+    rpp_min_lookahead_m, rpp_max_lookahead_m
+        Regulated Pure Pursuit: bounds of the speed-scaled look-ahead distance.
+    rpp_min_radius_m
+        Regulated Pure Pursuit: below this turning radius the speed is scaled by radius / this.
+    rpp_min_speed_mps
+        Regulated Pure Pursuit: the curvature regulation never slows below this.
+    rpp_approach_dist_m
+        Regulated Pure Pursuit: within this distance of the path's end the speed is scaled by distance / this.
+    rpp_min_approach_speed_mps
+        Regulated Pure Pursuit: the approach scaling never slows below this.
+    rpp_speed_gain
+        Regulated Pure Pursuit: gain on the along-track error added to the reference speed.
+    rpp_rotate_min_angle_rad
+        Regulated Pure Pursuit: rotate in place when the look-ahead point is this far off the heading.
+    rpp_rotate_speed_radps
+        Regulated Pure Pursuit: turn rate of that rotation in place.
+    mppi_batch_size
+        MPPI (``law = "mppi"``): rollouts sampled per step.
+    mppi_time_steps
+        MPPI: steps of each rollout.
+    mppi_model_dt_s
+        MPPI: time between two rollout steps (the horizon is time_steps x this).
+    mppi_iterations
+        MPPI: sample and re-weight iterations per control step.
+    mppi_v_std_mps, mppi_w_std_radps
+        MPPI: standard deviations of the Gaussian noise on the linear and angular speed.
+    mppi_temperature
+        MPPI: soft-max temperature of the re-weighting.
+    mppi_gamma
+        MPPI: weight of the control cost (u . eps / sigma^2).
+    mppi_seed
+        MPPI: seed of the noise generator (re-seeded at every reset: runs repeat bit for bit).
+    mppi_path_follow_weight
+        MPPI critic: distance of each rollout point from the timed reference point.
+    mppi_path_align_weight
+        MPPI critic: lateral distance of each rollout point from the reference's tangent.
+    mppi_path_angle_weight
+        MPPI critic: heading difference of each rollout point from the reference's.
+    mppi_goal_weight
+        MPPI critic: distance from the path's end, once the horizon reaches past it.
+    mppi_constraint_weight
+        MPPI critic: wheel speed and acceleration over the robot's limits.
+    mppi_smoothness_weight
+        MPPI critic: mean squared wheel acceleration over the limit's square (effort).
 
     Notes
     -----
@@ -142,6 +193,32 @@ class ControllerConfig:
     dfl_bandwidth_radps: float = 1.5
     dfl_damping: float = 0.7
     dfl_min_speed_mps: float = 0.05
+    # Nav2-style peers (firmware_model.peer_params; Nav2's defaults, then tuned).
+    rpp_lookahead_time_s: float = _RPP.lookahead_time_s
+    rpp_min_lookahead_m: float = _RPP.min_lookahead_m
+    rpp_max_lookahead_m: float = _RPP.max_lookahead_m
+    rpp_min_radius_m: float = _RPP.min_radius_m
+    rpp_min_speed_mps: float = _RPP.min_speed_mps
+    rpp_approach_dist_m: float = _RPP.approach_dist_m
+    rpp_min_approach_speed_mps: float = _RPP.min_approach_speed_mps
+    rpp_speed_gain: float = _RPP.speed_gain
+    rpp_rotate_min_angle_rad: float = _RPP.rotate_min_angle_rad
+    rpp_rotate_speed_radps: float = _RPP.rotate_speed_radps
+    mppi_batch_size: int = _MPPI.batch_size
+    mppi_time_steps: int = _MPPI.time_steps
+    mppi_model_dt_s: float = _MPPI.model_dt_s
+    mppi_iterations: int = _MPPI.iterations
+    mppi_v_std_mps: float = _MPPI.v_std_mps
+    mppi_w_std_radps: float = _MPPI.w_std_radps
+    mppi_temperature: float = _MPPI.temperature
+    mppi_gamma: float = _MPPI.gamma
+    mppi_seed: int = _MPPI.seed
+    mppi_path_follow_weight: float = _MPPI.path_follow_weight
+    mppi_path_align_weight: float = _MPPI.path_align_weight
+    mppi_path_angle_weight: float = _MPPI.path_angle_weight
+    mppi_goal_weight: float = _MPPI.goal_weight
+    mppi_constraint_weight: float = _MPPI.constraint_weight
+    mppi_smoothness_weight: float = _MPPI.smoothness_weight
 
     def __post_init__(self) -> None:
         v: Violations = []
@@ -170,6 +247,7 @@ class ControllerConfig:
         check(v, "kanayama_gains", isinstance(gains, tuple) and len(gains) == 3
               and all(in_range(g, 0.0, 1e6, lo_open=True) for g in gains),
               "must be three gains (kx, ky, ktheta), each in (0, 1e6]")
+        v += peer_violations(self)
         raise_if(v)
 
 

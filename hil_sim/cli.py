@@ -64,8 +64,10 @@ def _run_options(args: argparse.Namespace, *, auto: bool) -> object:
                       mavlink=args.mavlink)
 
 
-def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
-    """The argument parser of every sub-command (the benches' own only ``with_bench``)."""
+def build_parser(*, with_bench: bool = True, with_sweep: bool = True) -> argparse.ArgumentParser:
+    """The argument parser of every sub-command (the benches' own only ``with_bench``, the
+    sweep's only ``with_sweep``: its arguments import the sweep engine, which ``difftrack
+    controller`` must not load)."""
     parser = argparse.ArgumentParser(prog="difftrack", description=_DESCRIPTION,
                                      epilog="--debug anywhere on the line shows the traceback of a failure.")
     parser.add_argument("--version", action="version", version=f"difftrack {_version()}")
@@ -140,9 +142,10 @@ def build_parser(*, with_bench: bool = True) -> argparse.ArgumentParser:
     add_config_args(cfg)
 
     swp = sub.add_parser("sweep", help="a Monte-Carlo or grid campaign of runs on Dask (embedded or a cluster)")
-    from hil_sim.sweep.cli import add_sweep_arguments
+    if with_sweep:
+        from hil_sim.sweep.cli import add_sweep_arguments
 
-    add_sweep_arguments(swp)
+        add_sweep_arguments(swp)
 
     if with_bench:
         from hil_sim.bench import register
@@ -192,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str]) -> int:
-    parser = build_parser(with_bench=bool(argv) and argv[0] == "bench")
+    parser = build_parser(with_bench=bool(argv) and argv[0] == "bench",
+                          with_sweep=not argv or argv[0] != "controller")
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()

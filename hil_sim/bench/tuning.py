@@ -70,6 +70,15 @@ def grids() -> dict[str, list[tuple[str, ...]]]:
                                                                (0.5, 1.0, 2.0, 4.0))]
     out["dfl"] = [("controller.law=dfl", f"controller.dfl_bandwidth_radps={wn}", f"controller.dfl_damping={z}")
                   for wn, z in itertools.product((1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0), (0.7, 1.0, 1.5))]
+    out["rpp"] = [("controller.law=rpp", f"controller.rpp_lookahead_time_s={tl}",
+                   f"controller.rpp_min_lookahead_m={l0}", f"controller.rpp_min_radius_m={rmin}",
+                   f"controller.rpp_speed_gain={ks}")
+                  for tl, l0, rmin, ks in itertools.product((0.25, 0.5, 1.0, 1.5), (0.05, 0.1, 0.3),
+                                                            (0.3, 0.9), (0.5, 1.0, 2.0, 4.0))]
+    out["mppi"] = [("controller.law=mppi", f"controller.mppi_temperature={lam}", f"controller.mppi_v_std_mps={sv}",
+                    f"controller.mppi_w_std_radps={sw}", f"controller.mppi_gamma={g}")
+                   for lam, sv, sw, g in itertools.product((0.003, 0.01, 0.03, 0.1, 0.3), (0.005, 0.01, 0.02, 0.05),
+                                                           (0.1, 0.2, 0.4), (0.0, 0.015))]
     out["paper+improved"] = [(*_IMPROVED, f"controller.rejoin_lateral_accel_mps2={a}",
                               f"controller.rejoin_min_time_s={t}", f"controller.switch_epsilon={e}",
                               f"controller.time_scaling_margin={m}", *_poles(p))

@@ -42,7 +42,7 @@ def test_every_key_has_its_unit_default_and_allowed_values() -> None:
     # The range as the section's validator states it.
     assert keys["robot.wheel_radius_m"].unit == "m"
     assert keys["robot.wheel_radius_m"].allowed == "in [0.001, 10] m"
-    assert keys["controller.law"].allowed == 'one of "paper", "kanayama", "pure_pursuit", "dfl"'
+    assert keys["controller.law"].allowed == 'one of "paper", "kanayama", "pure_pursuit", "dfl", "rpp", "mppi"'
     assert keys["controller.local_origin"].default == "true"  # the robot's default, not ControllerConfig()'s
     assert keys["robot.max_wheel_speed_radps"].type_text == 'float or "none"'
 
