@@ -21,7 +21,10 @@ final position error, settling time (cross-track below 1 cm for good), RMS
 cross-track error after the first 5 s (the "steady state", free of the start
 transient),
 peak commanded / demanded / actual wheel speed, saturated steps (wheel
-speed or acceleration limit active). Results: ``tracking.json``,
+speed or acceleration limit active), the RMS wheel acceleration of the
+commands (the effort: a chattering controller pays for it here). Apart from
+the cells, :func:`compute_per_step` times every controller's step in this
+process (median, p99) on the exact plant. Results: ``tracking.json``,
 ``tracking.md`` and plots in ``--out`` (:mod:`hil_sim.bench.tracking_report`).
 Cells run on the sweep engine (:mod:`hil_sim.sweep.engine`): an embedded
 Dask cluster of ``--workers`` processes (default 2; 0: in this process), or
@@ -84,6 +87,8 @@ CONTROLLERS: dict[str, tuple[str, ...]] = {
     "kanayama": ("controller.law=kanayama",),
     "pure_pursuit": ("controller.law=pure_pursuit",),
     "dfl": ("controller.law=dfl",),
+    "rpp": ("controller.law=rpp",),
+    "mppi": ("controller.law=mppi",),
 }
 
 #: Scenario name -> overrides. Start offsets are the scenario defaults
@@ -194,6 +199,7 @@ def run_cell(cell: Cell, *, keep_xte: bool = False) -> dict[str, Any]:
         "saturated_steps": lim["saturated_steps"],
         "clock_lag_s": extra["clock_lag_s"],
         "rms_cross_track_after_5s_m": extra["rms_cross_track_after_5s_m"],
+        "rms_wheel_accel_radps2": extra["rms_wheel_accel_radps2"],
         "final_estimated_cross_track_error_m": extra["final_estimated_cross_track_error_m"],
         "steps_full": com["steps_full"], "steps_complementary": com["steps_complementary"],
         "fallbacks": com["fallbacks"],
@@ -220,14 +226,22 @@ def _xte_series(path: Path) -> XteSeries:
 def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
                    steady_after_s: float, reference: Reference) -> dict[str, float | None]:
     """From the trace: peak actual wheel speed, how far the reference clock lags
-    time at the end, the RMS cross-track error after ``steady_after_s``, and the
+    time at the end, the RMS cross-track error after ``steady_after_s``, the
     final cross-track error of the *estimated* pose (what the firmware sees:
-    the true error also holds the odometry's drift)."""
+    the true error also holds the odometry's drift) and the RMS wheel
+    acceleration of the commands sent (``(w[k] - w[k-1]) / T`` over both
+    wheels and every step, the effort)."""
     peak = 0.0
     last: dict[str, str] | None = None
     late: list[float] = []
+    accel_sq: list[float] = []
+    prev_cmd: tuple[float, float] | None = None
     with open(path, newline="", encoding="utf-8") as fh:
         for row in csv.DictReader(fh):
+            cmd = (float(row["wheel_left_cmd_radps"]), float(row["wheel_right_cmd_radps"]))
+            if prev_cmd is not None and all(math.isfinite(c) for c in (*cmd, *prev_cmd)):
+                accel_sq += [((cmd[0] - prev_cmd[0]) / period_s) ** 2, ((cmd[1] - prev_cmd[1]) / period_s) ** 2]
+            prev_cmd = cmd
             for key in ("wheel_left_actual_radps", "wheel_right_actual_radps"):
                 v = float(row[key])
                 if math.isfinite(v):
@@ -246,8 +260,62 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
     if last is not None:
         est = reference.cross_track_error(float(last["x1_est_m"]), float(last["x2_est_m"]),
                                           int(last["ref_k"]))
+    effort = math.sqrt(math.fsum(accel_sq) / len(accel_sq)) if accel_sq else None
     return {"peak_actual_wheel_speed_radps": peak, "clock_lag_s": lag,
-            "rms_cross_track_after_5s_m": steady, "final_estimated_cross_track_error_m": est}
+            "rms_cross_track_after_5s_m": steady, "final_estimated_cross_track_error_m": est,
+            "rms_wheel_accel_radps2": effort}
+
+
+#: :func:`compute_per_step`: the scenario, its length and the periods timed.
+COMPUTE_SCENARIO = "figure8"
+COMPUTE_DURATION_S = 10.0
+COMPUTE_PERIODS = (0.01, 0.05, 0.2)
+
+
+def compute_per_step(controllers: tuple[str, ...], periods: tuple[float, ...] = COMPUTE_PERIODS,
+                     duration_s: float = COMPUTE_DURATION_S) -> list[dict[str, Any]]:
+    """Time every controller's step (``step`` + ``applied``) in this process.
+
+    Each controller runs closed loop through the firmware's wheel limiter on
+    the exact plant (6), on :data:`COMPUTE_SCENARIO` at each period, one
+    after the other in this process (after the sweep: the workers are idle).
+    The time is ``time.perf_counter_ns`` around the calls of each step.
+
+    Returns
+    -------
+    list of dict
+        Per controller and period: ``median_us``, ``p99_us``, ``steps``.
+    """
+    from firmware_model.controller_api import make_controller
+    from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
+    from firmware_model.plant import exact_step
+    from firmware_model.reference import build_reference, initial_pose
+
+    out: list[dict[str, Any]] = []
+    for T in periods:
+        for name in controllers:
+            cfg = load_config(None, [*CONTROLLERS[name], *SCENARIOS[COMPUTE_SCENARIO],
+                                     f"controller.period_s={T}", f"scenario.duration_s={duration_s}"])
+            ref = build_reference(cfg.scenario, T)
+            ctrl = make_controller(cfg.controller, cfg.robot)
+            limiter = WheelLimiter.from_robot(cfg.robot)
+            pose = initial_pose(cfg.scenario, ref)
+            ctrl.reset(*pose)
+            times: list[int] = []
+            for k in range(ref.n_steps):
+                t0 = time.perf_counter_ns()
+                cmd = ctrl.step(k, *pose, ref)
+                left, right = body_to_wheels(cmd.u1_mps, cmd.u2_radps, cfg.robot)
+                lim = limiter.limit(left, right, T)
+                u1, u2 = wheels_to_body(lim.left_radps, lim.right_radps, cfg.robot)
+                ctrl.applied(u1, u2)
+                times.append(time.perf_counter_ns() - t0)
+                pose = exact_step(*pose, u1, u2, T)
+            times.sort()
+            out.append({"controller": name, "period_s": T, "steps": len(times),
+                        "median_us": 1e-3 * times[len(times) // 2],
+                        "p99_us": 1e-3 * times[min(len(times) - 1, math.ceil(0.99 * len(times)) - 1)]})
+    return out
 
 
 def _run_cell_safe(cell: Cell, keep_xte: bool = False) -> dict[str, Any]:
@@ -429,6 +497,8 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
     t0 = time.monotonic()
     results = run_sweep(cells, workers=workers, progress=progress, keep_xte=keep_xte, scheduler=scheduler)
     wall = time.monotonic() - t0
+    compute = compute_per_step(tuple(CONTROLLERS), (0.1,) if quick else COMPUTE_PERIODS,
+                               QUICK_DURATION_S if quick else COMPUTE_DURATION_S)
     data = plot_data(chosen, results)
     meta = {
         "command": "difftrack bench tracking" + (" --quick" if quick else ""),
@@ -438,9 +508,10 @@ def run_bench(out_dir: Path, *, quick: bool, workers: int, progress: bool,
         "scenarios": {k: list(v) for k, v in SCENARIOS.items()},
         "periods_s": list(QUICK_PERIODS if quick else PERIODS), "plants": list(PLANTS),
         "realistic_noise": list(NOISE), "seed": SEED,
+        "compute_scenario": COMPUTE_SCENARIO,
         "python": sys.version.split()[0],
     }
-    doc = {"meta": meta, "cells": results}
+    doc = {"meta": meta, "cells": results, "compute": compute}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(doc, out_dir / "tracking.json")
     plot_names: list[str] = []

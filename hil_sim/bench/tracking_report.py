@@ -1,7 +1,7 @@
 """Tables and plots of ``difftrack bench tracking`` (see :mod:`hil_sim.bench.tracking`).
 
 :func:`markdown` renders ``bench/tracking.md`` from the results: the targets
-of issue 7 checked against the numbers, a head-to-head table per plant
+checked against the numbers, a head-to-head table per plant
 (RMS cross-track error of every controller per scenario and period, the
 winner and the improved paper controller's ratio to the best peer), what
 each improvement changes, and every cell in full. :func:`make_plots` draws
@@ -21,8 +21,13 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple, TypedDict
 
-PEERS = ("kanayama", "pure_pursuit", "dfl")
+#: The curved scenarios the targets are counted on.
+CURVED = ("circle", "figure8", "square", "scurve")
+
+PEERS = ("kanayama", "pure_pursuit", "dfl", "rpp", "mppi")
+#: The rows of the fair table: the improved paper controller and every peer.
 IMPROVED = "paper+improved"
+FAIR_ROWS = (IMPROVED, *PEERS)
 PAPER_ROWS = ("paper", "paper+local_origin", "paper+rejoin", "paper+time_scaling", IMPROVED)
 
 
@@ -102,6 +107,8 @@ def targets(doc: dict[str, Any]) -> list[str]:
                    f"firmware's own (odometry) estimate {_mm(west.get('final_estimated_cross_track_error_m'))} mm "
                    f"(T = {west['period_s']} s, {west['plant']}). The difference is odometry drift under "
                    "encoder noise, the same for every controller (see the line rows below).")
+    out += _lead_targets(idx, periods, plants, "rms_cross_track_error_m", "whole run")
+    out += _lead_targets(idx, periods, plants, "rms_cross_track_after_5s_m", "after the start transient (t >= 5 s)")
     imp = [c for c in cells if c["controller"] == IMPROVED]
     if imp:
         limit = imp[0]["max_wheel_speed_radps"]
@@ -115,32 +122,126 @@ def targets(doc: dict[str, Any]) -> list[str]:
                    f"({dem['scenario']}, T = {dem['period_s']} s, {dem['plant']}), peak actual "
                    f"{act['peak_actual_wheel_speed_radps']:.2f} rad/s. The firmware's limiter changed the "
                    f"command (speed *or acceleration* limit) on {sat} steps in {sat_cells} of {len(imp)} cells.")
+    out += _ideal_target(idx, periods, plants)
+    out += _compute_target(doc.get("compute") or [])
+    return out
+
+
+def _lead_targets(idx: dict[tuple[str, str, float, str], dict[str, Any]], periods: Sequence[float],
+                  plants: Sequence[str], key: str, label: str) -> list[str]:
+    """Target: the improved controller has the lowest ``key`` in every curved realistic cell, T >= 0.05 s."""
     wins, losses = [], []
-    for sc in ("circle", "figure8", "square", "scurve"):
+    for sc in CURVED:
         for T in periods:
             if T < 0.05 or "realistic" not in plants:
                 continue
             row = {ctl: idx.get((ctl, sc, T, "realistic")) for ctl in (IMPROVED, "paper", *PEERS)}
-            if any(v is None for v in row.values()):
+            vals = {k: v[key] for k, v in row.items() if v is not None and v.get(key) is not None}
+            if IMPROVED not in vals or len(vals) < 2:
                 continue
-            best = min(row, key=lambda k: row[k]["rms_cross_track_error_m"])  # type: ignore[index]
-            mine = row[IMPROVED]["rms_cross_track_error_m"]  # type: ignore[index]
+            mine = vals[IMPROVED]
+            best = min(vals, key=lambda k: vals[k])
             if best == IMPROVED:
-                second = min((k for k in row if k != IMPROVED), key=lambda k: row[k]["rms_cross_track_error_m"])  # type: ignore[index]
-                wins.append(f"{sc} T={T}: {_mm(mine)} mm vs {second} {_mm(row[second]['rms_cross_track_error_m'])} mm")  # type: ignore[index]
+                second = min((k for k in vals if k != IMPROVED), key=lambda k: vals[k])
+                wins.append(f"{sc} T={T}: {_mm(mine)} mm vs {second} {_mm(vals[second])} mm")
             else:
-                b = row[best]["rms_cross_track_error_m"]  # type: ignore[index]
-                losses.append(f"{sc} T={T}: {best} {_mm(b)} mm vs {_mm(mine)} mm "
-                              f"({100.0 * (mine / b - 1.0):+.0f} %)")
-    if wins or losses:
-        n = len(wins) + len(losses)
-        out.append(f"- **Improved paper controller lowest RMS cross-track on curved scenarios, T >= 0.05 s, "
-                   f"realistic plant**: {'met' if not losses else 'MISSED'}: lowest in {len(wins)} of {n} cells.")
-        if losses:
-            out.append("  Lost: " + "; ".join(losses) + ".")
-        if wins:
-            out.append("  Won: " + "; ".join(wins) + ".")
+                losses.append(f"{sc} T={T}: {best} {_mm(vals[best])} mm vs {_mm(mine)} mm "
+                              f"({_ratio_text(mine, vals[best])})")
+    if not (wins or losses):
+        return []
+    n = len(wins) + len(losses)
+    out = [f"- **Improved paper controller lowest RMS cross-track, {label}, curved scenarios, T >= 0.05 s, "
+           f"realistic plant, against every peer**: {'met' if not losses else 'MISSED'}: lowest in "
+           f"{len(wins)} of {n} cells."]
+    if losses:
+        out.append("  Lost: " + "; ".join(losses) + ".")
+    if wins:
+        out.append("  Won: " + "; ".join(wins) + ".")
     return out
+
+
+def _ratio_text(mine: float, best: float) -> str:
+    if best > 0.0 and math.isfinite(best):
+        return f"{100.0 * (mine / best - 1.0):+.0f} %"
+    return "best is 0"
+
+
+def _ideal_target(idx: dict[tuple[str, str, float, str], dict[str, Any]], periods: Sequence[float],
+                  plants: Sequence[str]) -> list[str]:
+    """Target: on the ideal plant, after the transient, at most 1e-9 m (RMS) on every curved cell."""
+    if "ideal" not in plants:
+        return []
+    rows = [(sc, T, idx.get((IMPROVED, sc, T, "ideal"))) for sc in CURVED for T in periods]
+    got = [(sc, T, c) for sc, T, c in rows if c is not None and c.get("rms_cross_track_after_5s_m") is not None]
+    if not got:
+        return []
+    bad = [(sc, T, c) for sc, T, c in got if c["rms_cross_track_after_5s_m"] > 1e-9]
+    text = "; ".join(f"{sc} T={T}: {c['rms_cross_track_after_5s_m']:.2g} m ({c['saturated_steps']} limited steps "
+                     "in the run)" for sc, T, c in bad)
+    return [f"- **Ideal plant, after the transient, RMS cross-track at most 1e-9 m (improved paper controller, "
+            f"curved scenarios)**: {'met' if not bad else 'MISSED'} in {len(got) - len(bad)} of {len(got)} cells."
+            + (f" Over: {text}." if bad else "")]
+
+
+def _compute_target(compute: Sequence[dict[str, Any]]) -> list[str]:
+    """Target: the improved controller's median step at most 1 % of MPPI's at each period."""
+    by = {(c["controller"], c["period_s"]): c for c in compute}
+    lines = []
+    for T in sorted({c["period_s"] for c in compute}):
+        mine, mppi = by.get((IMPROVED, T)), by.get(("mppi", T))
+        if mine is None or mppi is None or mppi["median_us"] <= 0.0:
+            continue
+        ratio = mine["median_us"] / mppi["median_us"]
+        lines.append((ratio, f"T={T}: {mine['median_us']:.1f} us vs {mppi['median_us']:.0f} us "
+                             f"({100.0 * ratio:.2f} %)"))
+    if not lines:
+        return []
+    ok = all(r <= 0.01 for r, _ in lines)
+    return [f"- **Compute per step of the improved paper controller at most 1 % of MPPI's (median, equal "
+            f"period)**: {'met' if ok else 'MISSED'}: " + "; ".join(t for _, t in lines) + "."]
+
+
+def fair_table(doc: dict[str, Any], plant: str) -> list[str]:
+    """Every controller under the same limiter: the figures that make a fair comparison."""
+    idx = _index(doc["cells"])
+    head = ("scenario", "T (s)", "controller", "xte rms", "xte max", "settle to 1 cm (s)", "steady rms (t >= 5 s)",
+            "peak demanded - limit (rad/s)", "clipped steps", "rms wheel accel (rad/s^2)")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for sc in doc["meta"]["scenarios"]:
+        for T in doc["meta"]["periods_s"]:
+            for ctl in FAIR_ROWS:
+                c = idx.get((ctl, sc, T, plant))
+                if c is None:
+                    continue
+                over = c["peak_demanded_wheel_speed_radps"] - (c["max_wheel_speed_radps"] or math.inf)
+                over_text = f"**{over:+.2f}**" if over > 0 else f"{over:+.2f}"
+                effort = c.get("rms_wheel_accel_radps2")
+                lines.append(f"| {sc} | {T} | {ctl} | {_mm(c['rms_cross_track_error_m'])} | "
+                             f"{_mm(c['max_cross_track_error_m'])} | {_s(c['settling_time_s'])} | "
+                             f"{_mm(c.get('rms_cross_track_after_5s_m'))} | "
+                             f"{over_text} | {c['saturated_steps']} | "
+                             f"{'-' if effort is None else f'{effort:.1f}'} |")
+    return lines
+
+
+def compute_table(compute: Sequence[dict[str, Any]]) -> list[str]:
+    """Compute per step (us) of every controller per period, and its share of MPPI's."""
+    periods = sorted({c["period_s"] for c in compute})
+    by = {(c["controller"], c["period_s"]): c for c in compute}
+    names = list(dict.fromkeys(c["controller"] for c in compute))
+    lines = ["| controller | " + " | ".join(f"T = {T} s: median / p99 (us), of MPPI" for T in periods) + " |",
+             "|" + "---|" * (len(periods) + 1)]
+    for name in names:
+        cells = []
+        for T in periods:
+            c, m = by.get((name, T)), by.get(("mppi", T))
+            if c is None:
+                cells.append("-")
+                continue
+            share = f"{100.0 * c['median_us'] / m['median_us']:.2f} %" if m and m["median_us"] > 0 else "-"
+            cells.append(f"{c['median_us']:.1f} / {c['p99_us']:.1f}, {share}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def head_to_head(doc: dict[str, Any], plant: str, key: str = "rms_cross_track_error_m") -> list[str]:
@@ -220,7 +321,7 @@ def markdown(doc: dict[str, Any], plots: list[str]) -> str:
         f"{m['seed']}). Both plants have the firmware's wheel limits (12 rad/s, 60 rad/s^2). "
         "`sat`: steps on which the limiter changed the command (speed or acceleration).",
         "",
-        "## Targets (issue 7)",
+        "## Targets",
         "",
         *targets(doc),
         "",
@@ -232,6 +333,18 @@ def markdown(doc: dict[str, Any], plots: list[str]) -> str:
         out += [f"## Head to head after the start transient, {plant} plant: RMS cross-track "
                 f"error from t = 5 s on (mm)", "",
                 *head_to_head(doc, plant, "rms_cross_track_after_5s_m"), ""]
+    for plant in m["plants"]:
+        out += [f"## The fair table, {plant} plant", "",
+                "Every controller under the firmware's same wheel limiter (12 rad/s, 60 rad/s^2) and tuned the "
+                "same way (`python -m hil_sim.bench.tuning`). Errors in mm; *settle*: cross-track below 1 cm "
+                "for good; *peak demanded - limit*: what the law asked of the wheels above the speed limit "
+                "(bold: over); *clipped steps*: steps the limiter changed (speed or acceleration); *rms wheel "
+                "accel*: of the commands sent, the effort.", "", *fair_table(doc, plant), ""]
+    if doc.get("compute"):
+        out += [f"## Compute per step ({m.get('compute_scenario', 'figure8')}, exact plant, in one process)", "",
+                "`step` + the limiter + `applied`, timed with `time.perf_counter_ns`, each controller after the "
+                "other in the bench's own process once the cells are done.", "",
+                *compute_table(doc["compute"]), ""]
     for plant in m["plants"]:
         out += [f"## What each improvement changes, {plant} plant: RMS xte (mm) / saturated steps", "",
                 *improvements_table(doc, plant), ""]

@@ -84,12 +84,27 @@ def test_quick_bench_shows_the_line_offset_kept_by_the_paper_and_removed_by_the_
 def test_quick_bench_markdown_has_targets_tables_and_every_cell(quick: tuple[dict, Path]) -> None:
     _, out = quick
     md = (out / "tracking.md").read_text()
-    assert "## Targets (issue 7)" in md
+    assert "## Targets" in md
+    assert "## Compute per step" in md
     for plant in PLANTS:
+        assert f"## The fair table, {plant} plant" in md
         assert f"## Head to head, {plant} plant" in md
         assert f"## What each improvement changes, {plant} plant" in md
     rows = [line for line in md.splitlines() if line.startswith("| ideal |") or line.startswith("| realistic |")]
     assert len(rows) == len(CONTROLLERS) * len(QUICK_SCENARIOS) * len(QUICK_PERIODS) * len(PLANTS)
+
+
+def test_quick_bench_times_every_controller_and_measures_the_effort(quick: tuple[dict, Path]) -> None:
+    doc, _ = quick
+    # One compute row per controller at the quick period, p99 never below the median.
+    assert [c["controller"] for c in doc["compute"]] == list(CONTROLLERS)
+    for c in doc["compute"]:
+        assert 0.0 < c["median_us"] <= c["p99_us"] and c["steps"] == round(5.0 / 0.1)
+    # Effort: from 0.3 m and 0.1 m offsets every controller accelerates its wheels.
+    for c in doc["cells"]:
+        assert c["rms_wheel_accel_radps2"] > 0.0
+        # The firmware's limiter holds each command change to 60 rad/s^2 (+ rounding).
+        assert c["rms_wheel_accel_radps2"] <= 60.0 * (1 + 1e-9)
 
 
 def test_bench_tracking_cli_with_workers_writes_results_and_a_plot(tmp_path: Path) -> None:
