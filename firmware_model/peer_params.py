@@ -153,7 +153,7 @@ class MppiParams:
     iterations: int = 1
     v_std_mps: float = 0.02
     w_std_radps: float = 0.2
-    temperature: float = 0.03
+    temperature: float = 0.01
     gamma: float = 0.0
     seed: int = 0
     path_follow_weight: float = 5.0

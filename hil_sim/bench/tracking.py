@@ -200,6 +200,9 @@ def run_cell(cell: Cell, *, keep_xte: bool = False) -> dict[str, Any]:
         "clock_lag_s": extra["clock_lag_s"],
         "rms_cross_track_after_5s_m": extra["rms_cross_track_after_5s_m"],
         "rms_wheel_accel_radps2": extra["rms_wheel_accel_radps2"],
+        "steps_after_5s": extra["steps_after_5s"],
+        "steps_off_sample_after_5s": extra["steps_off_sample_after_5s"],
+        "rms_cross_track_after_5s_on_sample_m": extra["rms_cross_track_after_5s_on_sample_m"],
         "final_estimated_cross_track_error_m": extra["final_estimated_cross_track_error_m"],
         "steps_full": com["steps_full"], "steps_complementary": com["steps_complementary"],
         "fallbacks": com["fallbacks"],
@@ -228,12 +231,17 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
     """From the trace: peak actual wheel speed, how far the reference clock lags
     time at the end, the RMS cross-track error after ``steady_after_s``, the
     final cross-track error of the *estimated* pose (what the firmware sees:
-    the true error also holds the odometry's drift) and the RMS wheel
+    the true error also holds the odometry's drift), the RMS wheel
     acceleration of the commands sent (``(w[k] - w[k-1]) / T`` over both
-    wheels and every step, the effort)."""
+    wheels and every step, the effort), and after ``steady_after_s`` how many
+    steps read the reference between two samples (time scaling's clock
+    slowed by a limit) and the RMS cross-track error of the steps that read
+    it on a sample."""
     peak = 0.0
     last: dict[str, str] | None = None
     late: list[float] = []
+    late_on_sample: list[float] = []
+    samples = set(zip(reference.x1d, reference.x2d, strict=True))
     accel_sq: list[float] = []
     prev_cmd: tuple[float, float] | None = None
     with open(path, newline="", encoding="utf-8") as fh:
@@ -252,6 +260,10 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
                 if auto_start_s is not None and float(row["t_s"]) - auto_start_s >= steady_after_s \
                         and math.isfinite(xte):
                     late.append(xte)
+                    # The reference read on a sample (the trace's floats round-trip exactly), or
+                    # between two: time scaling's clock slowed by a limit.
+                    if (float(row["x1d_m"]), float(row["x2d_m"])) in samples:
+                        late_on_sample.append(xte)
     lag = 0.0
     if last is not None and auto_start_s is not None:
         lag = max(0.0, float(last["t_s"]) - auto_start_s - int(last["ref_k"]) * period_s)
@@ -261,9 +273,12 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
         est = reference.cross_track_error(float(last["x1_est_m"]), float(last["x2_est_m"]),
                                           int(last["ref_k"]))
     effort = math.sqrt(math.fsum(accel_sq) / len(accel_sq)) if accel_sq else None
+    on_sample = math.sqrt(math.fsum(x * x for x in late_on_sample) / len(late_on_sample)) if late_on_sample else None
     return {"peak_actual_wheel_speed_radps": peak, "clock_lag_s": lag,
             "rms_cross_track_after_5s_m": steady, "final_estimated_cross_track_error_m": est,
-            "rms_wheel_accel_radps2": effort}
+            "rms_wheel_accel_radps2": effort, "steps_after_5s": len(late),
+            "steps_off_sample_after_5s": len(late) - len(late_on_sample),
+            "rms_cross_track_after_5s_on_sample_m": on_sample}
 
 
 #: :func:`compute_per_step`: the scenario, its length and the periods timed.
