@@ -151,6 +151,7 @@ class MppiParams:
     time_steps: int = 56
     model_dt_s: float = 0.05
     iterations: int = 1
+    # Tuned by hil_sim.bench.tuning (docs/controllers.md); Nav2's: 0.2 m/s, 0.4 rad/s, 0.3, 0.015.
     v_std_mps: float = 0.02
     w_std_radps: float = 0.2
     temperature: float = 0.01
