@@ -194,7 +194,7 @@ def _ideal_target(idx: dict[tuple[str, str, float, str], dict[str, Any]], period
                       f"({c.get('steps_off_sample_after_5s', '?')} on a slowed clock)" for sc, T, c in got)
     return [f"- **Ideal plant, after the transient, cross-track at most 1e-9 m (RMS) where no limit acts "
             f"(improved paper controller, curved scenarios; the steps whose reference was read on a sample, "
-            f"time scaling's clock not slowed)**: {'met' if not bad else 'MISSED'} in {len(got) - len(bad)} "
+            f"time scaling's clock not slowed)**: {'met' if not bad else 'MISSED'}: met in {len(got) - len(bad)} "
             f"of {len(got)} cells. " + every + "."]
 
 
