@@ -28,15 +28,16 @@ one period):
 6. smooth ``U`` with Nav2's Savitzky-Golay filter and apply ``U[0]``,
    held to the wheel limits over one period (:meth:`MppiController._feasible`).
 
-Steps 1-5 repeat ``iterations`` times. Everything is vectorised over the
+Steps 1-5 and the smoothing repeat ``iterations`` times. Everything is vectorised over the
 batch with numpy; only the acceleration clip walks the horizon. The noise
 comes from ``numpy.random.default_rng(seed)``, re-seeded at every reset, so
 a run repeats bit for bit.
 
-The critics are Nav2's with one change: the bench scores position against a
-*time-parametrised* reference, so path follow and path align read the
-reference at the rollout step's time rather than at the nearest path point
-(Nav2's are path-only). Nav2's obstacle, prefer-forward and twirling
+The critics follow Nav2's with two changes: the bench scores position
+against a *time-parametrised* reference, so path follow and path align read
+the reference at the rollout step's time rather than at the nearest path
+point (Nav2's are path-only); and the smoothness critic is this module's
+(Nav2 smooths with the filter only). Nav2's obstacle, prefer-forward and twirling
 critics have nothing to act on here.
 
 Notes
