@@ -130,9 +130,10 @@ class ControllerConfig:
     mppi_batch_size
         MPPI (``law = "mppi"``): rollouts sampled per step.
     mppi_time_steps
-        MPPI: steps of each rollout.
+        MPPI: steps of each rollout at mppi_model_dt_s.
     mppi_model_dt_s
-        MPPI: time between two rollout steps (the horizon is time_steps x this).
+        MPPI: shortest time between two rollout steps (the horizon is time_steps x this; at a longer
+        period the step is the period and the horizon is kept).
     mppi_iterations
         MPPI: sample and re-weight iterations per control step.
     mppi_v_std_mps, mppi_w_std_radps

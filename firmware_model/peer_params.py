@@ -110,10 +110,12 @@ class MppiParams:
     batch_size
         Rollouts sampled per step (Nav2 ``batch_size``).
     time_steps
-        Steps of each rollout (Nav2 ``time_steps``).
+        Steps of each rollout at ``model_dt_s`` (Nav2 ``time_steps``).
     model_dt_s
-        Time between two rollout steps (Nav2 ``model_dt``); the horizon is
-        ``time_steps model_dt_s``.
+        Shortest time between two rollout steps (Nav2 ``model_dt``); the
+        horizon is ``time_steps model_dt_s``. At a longer control period the
+        rollout step is the period (as Nav2 recommends) and the same horizon
+        takes fewer steps.
     iterations
         Sample / re-weight iterations per control step (Nav2 ``iteration_count``).
     v_std_mps, w_std_radps

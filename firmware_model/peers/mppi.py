@@ -4,16 +4,20 @@ G. Williams, A. Aldrich, E. Theodorou, "Model Predictive Path Integral
 Control: From Theory to Applications", J. Guidance, Control, and Dynamics,
 2017; the Nav2 implementation by A. Budyakov and S. Macenski. Each period,
 from the measured pose and the previous period's control sequence ``U``
-(``time_steps x 2``: linear and angular speed over the horizon, shifted by
-one period):
+(``rollout_steps x 2``: linear and angular speed over the horizon, shifted
+by one period):
 
 1. sample ``batch_size`` sequences ``V = U + eps``, ``eps`` Gaussian with
    standard deviations ``(v_std_mps, w_std_radps)``;
 2. constrain them as the firmware would: wheel speeds scaled to the speed
    limit (curvature kept), then each wheel's change per rollout step held to
    the acceleration limit, from the wheel speeds applied last;
-3. roll the unicycle model out over ``time_steps`` of ``model_dt_s``
-   (midpoint heading: exact on arcs to second order);
+3. roll the unicycle model out over ``rollout_steps`` of ``rollout_step_s``
+   (midpoint heading: exact on arcs to second order); the rollout step is
+   ``max(T, model_dt_s)`` (Nav2 recommends ``model_dt`` equal to the control
+   period; below 0.05 s that would shorten the horizon or multiply the
+   work) and the horizon ``time_steps x model_dt_s`` is kept, so at
+   ``T = 0.2 s`` the rollouts are 14 steps of 0.2 s;
 4. score each rollout with the critics (:class:`~firmware_model.peer_params.MppiParams`):
    path follow (distance from the timed reference point at each rollout
    step's time), path align (lateral distance from the reference's tangent
@@ -91,6 +95,10 @@ class MppiController(PeerBase):
         super().__init__()
         self.params = MppiParams.from_controller(cfg)
         self.period_s = cfg.period_s
+        #: Rollout step (s): the period, or ``model_dt_s`` if that is longer.
+        self.rollout_step_s = max(cfg.period_s, self.params.model_dt_s)
+        #: Rollout steps: the horizon ``time_steps x model_dt_s`` in rollout steps.
+        self.rollout_steps = max(1, round(self.params.time_steps * self.params.model_dt_s / self.rollout_step_s))
         if robot is None:
             self._r_m, self._half_b_m = DEFAULT_GEOMETRY_M
             self._wmax: float | None = None
@@ -140,22 +148,23 @@ class MppiController(PeerBase):
         self._index(k, reference)                    # counts a clamp past the end
         xs, ys, ths, us, ws = self._arrays(reference)
         n = len(xs)
-        ratio = p.model_dt_s / self.period_s
+        ratio = self.rollout_step_s / self.period_s
+        steps = self.rollout_steps
         grid = np.arange(n, dtype=np.float64)
         f0 = float(k - reference.k_min)
         # Reference at the control times (j = 0..H-1) and at the rollout states (j = 1..H).
-        f_ctrl = np.clip(f0 + ratio * np.arange(p.time_steps), 0.0, n - 1.0)
-        f_state = np.clip(f0 + ratio * np.arange(1, p.time_steps + 1), 0.0, n - 1.0)
+        f_ctrl = np.clip(f0 + ratio * np.arange(steps), 0.0, n - 1.0)
+        f_state = np.clip(f0 + ratio * np.arange(1, steps + 1), 0.0, n - 1.0)
         if self._u is None:
             self._u = np.stack((np.interp(f_ctrl, grid, us), np.interp(f_ctrl, grid, ws)), axis=1)
         ref = (np.interp(f_state, grid, xs), np.interp(f_state, grid, ys), np.interp(f_state, grid, ths))
-        goal = (xs[-1], ys[-1]) if f0 + ratio * p.time_steps > n - 1.0 else None
+        goal = (xs[-1], ys[-1]) if f0 + ratio * steps > n - 1.0 else None
         for _ in range(p.iterations):
             self._u = self._smooth(self._iterate(self._u, (x1_m, x2_m, theta_rad), ref, goal))
         v, w = self._feasible(float(self._u[0, 0]), float(self._u[0, 1]))
         # Warm start: the sequence shifted by one period, its last control held.
-        shift = np.arange(p.time_steps, dtype=np.float64) + self.period_s / p.model_dt_s
-        idx = np.arange(p.time_steps, dtype=np.float64)
+        shift = np.arange(steps, dtype=np.float64) + self.period_s / self.rollout_step_s
+        idx = np.arange(steps, dtype=np.float64)
         self._u = np.stack((np.interp(shift, idx, self._u[:, 0]), np.interp(shift, idx, self._u[:, 1])), axis=1)
         return self._emit(k, v, w, x1_m, x2_m, theta_rad, reference)
 
@@ -164,7 +173,7 @@ class MppiController(PeerBase):
 
         The smoothing (negative filter taps) may leave the sequence's first
         control a little outside the limits, and the rollouts' acceleration
-        step is ``model_dt_s``, not the period: this makes the command one
+        step may be longer than the period: this makes the command one
         the firmware's limiter leaves unchanged (curvature kept for the speed
         limit, each wheel moved by at most ``a T``).
         """
@@ -190,7 +199,7 @@ class MppiController(PeerBase):
 
     def _constrain(self, v: Array, w: Array) -> tuple[Array, Array, Array, Array, Array]:
         """The samples limited: ``(v, w, left, right, excess)``, excess over the limits (rad/s) per step."""
-        r, hb, dt = self._r_m, self._half_b_m, self.params.model_dt_s
+        r, hb, dt = self._r_m, self._half_b_m, self.rollout_step_s
         left, right = (v - w * hb) / r, (v + w * hb) / r
         excess = np.zeros_like(v)
         if self._wmax is not None:
@@ -214,10 +223,10 @@ class MppiController(PeerBase):
 
     def _iterate(self, u: Array, pose: tuple[float, float, float], ref: tuple[Array, Array, Array],
                  goal: tuple[float, float] | None) -> Array:
-        """One sample / score / re-weight pass: the new control sequence (``time_steps x 2``)."""
+        """One sample / score / re-weight pass: the new control sequence (``rollout_steps x 2``)."""
         p = self.params
-        dt = p.model_dt_s
-        eps = self._rng.standard_normal((p.batch_size, p.time_steps, 2))
+        dt = self.rollout_step_s
+        eps = self._rng.standard_normal((p.batch_size, self.rollout_steps, 2))
         eps[:, :, 0] *= p.v_std_mps
         eps[:, :, 1] *= p.w_std_radps
         v, w, left, right, excess = self._constrain(u[None, :, 0] + eps[:, :, 0], u[None, :, 1] + eps[:, :, 1])

@@ -196,3 +196,13 @@ def test_nav2_peer_past_the_reference_end_is_clamped_and_counted(law: str, extra
     out = ctrl.step(ref.k_max + 10, *ref.pose(ref.k_max), ref)
     assert math.isfinite(out.u1_mps) and math.isfinite(out.u2_radps)
     assert ctrl.counters().reference_clamps == 1
+
+
+@pytest.mark.parametrize(("period_s", "step_s", "steps"), [(0.01, 0.05, 56), (0.05, 0.05, 56), (0.1, 0.1, 28),
+                                                           (0.2, 0.2, 14)])
+def test_mppi_rollout_step_is_the_period_when_longer_and_the_horizon_is_kept(
+        period_s: float, step_s: float, steps: int) -> None:
+    # Horizon 56 x 0.05 s = 2.8 s; rollout step max(T, 0.05 s): 2.8 / 0.1 = 28, 2.8 / 0.2 = 14.
+    ctrl = make_controller(ControllerConfig(period_s=period_s, law="mppi"), ROBOT)
+    assert isinstance(ctrl, MppiController)
+    assert (ctrl.rollout_step_s, ctrl.rollout_steps) == (step_s, steps)
