@@ -16,7 +16,7 @@ from pathlib import Path
 
 from hil_sim.config import RunConfig, load_config
 from hil_sim.trace_arrays import TraceArrays, read_trace_arrays
-from link.runtime.config import _toml_value
+from link.runtime.config import toml_value
 from link.runtime.report import RunReport
 
 #: Overrides as ``{"section.key": value}`` (values as Python: numbers, strings, lists, ``None``
@@ -67,10 +67,10 @@ def override_strings(overrides: Overrides = (), faults: Mapping[str, object] | N
     """``--set`` strings from overrides (a mapping or strings) and ``faults`` (keys of ``[faults]``)."""
     out: list[str] = []
     if isinstance(overrides, Mapping):
-        out += [f"{key}={_toml_value(value)}" for key, value in overrides.items()]
+        out += [f"{key}={toml_value(value)}" for key, value in overrides.items()]
     else:
         out += [str(text) for text in overrides]
-    out += [f"faults.{key}={_toml_value(value)}" for key, value in (faults or {}).items()]
+    out += [f"faults.{key}={toml_value(value)}" for key, value in (faults or {}).items()]
     return out
 
 

@@ -29,7 +29,7 @@ from hil_sim.config import RunConfig
 from hil_sim.errors import SimError
 from hil_sim.plants import EmulatedPlant, IdealPlant, ProcessEmulatedPlant
 from link.bus import parse_spec
-from link.runtime.gcs import GcsBridge, check_gcs_inputs
+from link.runtime.gcs import GcsBridge
 from link.runtime.main import run_in_dir
 from link.runtime.operator import START_REQUEST, Operator, ScriptedOperator
 from link.runtime.parts import build_loop, load_reference, start_pose
@@ -134,13 +134,12 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
             loop = build_loop(config, load_reference(config))
         if scheduler is None:
             scheduler = make_scheduler(config, options)
-        if gcs is None and options.mavlink is not None:
-            check_gcs_inputs(config)  # a bad signing key is refused before the plant is up
-        if port is None:
-            port = make_plant(config, options, start_pose(config, loop.reference), out_dir, scheduler)
+        # The ground station before the plant: a bad url or signing key is refused before it is up.
         if gcs is None and options.mavlink is not None:
             gcs = GcsBridge.open(config, loop, url=options.mavlink, tlog_path=out_dir / "telemetry.tlog",
                                  background_planning=options.clock == "wall")
+        if port is None:
+            port = make_plant(config, options, start_pose(config, loop.reference), out_dir, scheduler)
     except BaseException:
         for part in (port, gcs):
             if part is not None:

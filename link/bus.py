@@ -150,7 +150,7 @@ def open_bus(spec: str = DEFAULT_SPEC, *, bitrate: int | None = None) -> can.Bus
     check_bitrate(interface, bitrate)
     try:
         if interface == "udp_multicast":
-            return can.Bus(interface="udp_multicast", channel=channel, port=port,
+            return can.Bus(interface="udp_multicast", channel=UDP_GROUP, port=port,  # never another group
                            receive_own_messages=False)
         if interface == "virtual":
             return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)

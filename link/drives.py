@@ -481,8 +481,9 @@ class DrivePair:
             self._receive(msg, now_s, wall)
         return taken
 
-    def _rx_time(self, msg: can.Message, now_s: float, wall_s: float | None) -> float | None:
-        """``msg``'s receive time on the loop's time base (see :meth:`poll`); ``None``: too old to use.
+    def _rx_time(self, age_s: float, now_s: float, wall_s: float | None) -> float | None:
+        """A frame's receive time on the loop's time base from its age (see :meth:`poll`);
+        ``None``: too old to use.
 
         A timestamp in the future (beyond 1 ms) is taken for a step of the
         wall clock between the kernel's stamp and our read, not for old data:
@@ -492,8 +493,7 @@ class DrivePair:
         """
         if wall_s is None:
             return now_s
-        ts = msg.timestamp
-        age = wall_s - ts if isinstance(ts, (int, float)) else math.nan
+        age = age_s
         if 0.0 <= age <= self.max_rx_age_s:
             return now_s - age
         if -1e-3 <= age < 0.0:  # it arrived after the clock was read for this poll
@@ -506,15 +506,13 @@ class DrivePair:
         self.frames_stale += 1
         return None
 
-    def _rx_log_time(self, msg: can.Message, now_s: float, wall_s: float | None) -> float:
-        """The time ``msg``'s log record carries (see ``log_clock``); counts nothing."""
-        ts = msg.timestamp
-        age = wall_s - ts if wall_s is not None and isinstance(ts, (int, float)) else math.nan
-        plausible = -1e-3 <= age <= self.max_rx_age_s  # False for NaN
+    def _rx_log_time(self, ts: object, age_s: float, now_s: float) -> float:
+        """The time a received frame's log record carries (see ``log_clock``); counts nothing."""
+        plausible = -1e-3 <= age_s <= self.max_rx_age_s  # False for NaN
         if self.log_clock is None:
-            return now_s - age if plausible and age > 0.0 else now_s
+            return now_s - age_s if plausible and age_s > 0.0 else now_s
         if plausible and self.rx_clock is self.log_clock:
-            return float(ts)
+            return float(ts)  # type: ignore[arg-type]  # a number: its age is finite
         return self.log_clock()
 
     @staticmethod
@@ -543,8 +541,11 @@ class DrivePair:
                 return
         self.frames_rx += 1
         self.traffic.received(msg, now_s)
+        ts = msg.timestamp
+        # Its age on the bus's clock, once for the log and the feedback (NaN: no clock or no stamp).
+        age = wall_s - ts if wall_s is not None and isinstance(ts, (int, float)) else math.nan
         if self.logger is not None:
-            self.logger.write(msg, self._rx_log_time(msg, now_s, wall_s), is_rx=True)
+            self.logger.write(msg, self._rx_log_time(ts, age, now_s), is_rx=True)
         if msg.is_error_frame:
             self.error_frames += 1
             return
@@ -559,11 +560,11 @@ class DrivePair:
             # Another host's command or request: not feedback. A motion command to one of
             # our drives means a second master on the bus.
             if client is not None and decoded.cmd in MOTION_COMMANDS:
-                t = self._rx_time(msg, now_s, wall_s)
+                t = self._rx_time(age, now_s, wall_s)
                 client.foreign_command(now_s if t is None else t)
             return
         if client is not None:
-            t = now_s if wall_s is None else self._rx_time(msg, now_s, wall_s)
+            t = self._rx_time(age, now_s, wall_s)
             if t is not None:  # the payload is compared for heartbeats only (a frame delivered twice)
                 client.handle(decoded, t, bytes(msg.data) if decoded.cmd is Cmd.HEARTBEAT else b"")
 

@@ -404,11 +404,6 @@ class DriveAxis(SteppedAxis):
         self._update_target()
         return True
 
-    @property
-    def _overspeed_lim(self) -> float:
-        tol = self.cfg.overspeed_tolerance
-        return math.inf if tol is None else tol * self.vel_limit_turns_per_s
-
     def _update_target(self) -> None:
         self._dirty = True
         lim = self.vel_limit_turns_per_s
@@ -617,12 +612,9 @@ class DriveAxis(SteppedAxis):
         segments: list[Segment] = []
         self._ramp = None
         if self._state == AXIS_STATE_CLOSED_LOOP_CONTROL:
-            tol = cfg.overspeed_tolerance
-            lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
+            lim = self._overspeed_lim
             if v > lim or v < -lim:
-                if self.profile == PROFILE_056:
-                    self.controller_error |= CONTROLLER_ERROR_OVERSPEED
-                self.fault(self.errors.overspeed)
+                self._overspeed_fault()
             else:
                 self._ramp = wheel_motion.plan(
                     v, self.vel_setpoint_turns_per_s, self._target,

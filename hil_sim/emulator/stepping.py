@@ -59,6 +59,18 @@ class SteppedAxis:
     def fault(self, bits: int) -> None:  # pragma: no cover - DriveAxis's
         raise NotImplementedError
 
+    @property
+    def _overspeed_lim(self) -> float:
+        """The speed above which the drive faults with an overspeed (turns/s; inf: never)."""
+        tol = self.cfg.overspeed_tolerance
+        return math.inf if tol is None else tol * self.vel_limit_turns_per_s
+
+    def _overspeed_fault(self) -> None:
+        """The overspeed fault: the profile's error bits (0.5.6 also sets its controller error), disarm."""
+        if self.profile == PROFILE_056:
+            self.controller_error |= CONTROLLER_ERROR_OVERSPEED
+        self.fault(self.errors.overspeed)
+
     def _stepped(self, n: int) -> list[float]:
         """Advance the wheel by ``n`` sub-steps, stepping; return the mean velocity of each (turns/s).
 
@@ -93,8 +105,7 @@ class SteppedAxis:
             sp = self.vel_setpoint_turns_per_s
             alpha = self._alpha
             a = self._accel_step
-            tol = self.cfg.overspeed_tolerance
-            lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
+            lim = self._overspeed_lim
             tripped = False
             while i < n:
                 if v > lim or v < -lim:  # the speed the drive measures entering this sub-step
@@ -119,9 +130,7 @@ class SteppedAxis:
             if not self._supported:
                 self.unsupported_mode_steps += i
             if tripped:
-                if self.profile == PROFILE_056:
-                    self.controller_error |= CONTROLLER_ERROR_OVERSPEED
-                self.fault(self.errors.overspeed)
+                self._overspeed_fault()
         if i < n:
             d = self._decel_step
             while i < n:
@@ -159,8 +168,7 @@ class SteppedAxis:
         sp = self.vel_setpoint_turns_per_s
         alpha = self._alpha
         a = self._accel_step
-        tol = self.cfg.overspeed_tolerance
-        lim = math.inf if tol is None else tol * self.vel_limit_turns_per_s
+        lim = self._overspeed_lim
         i = 0
         while i < n:
             if v > lim or v < -lim:
@@ -185,8 +193,6 @@ class SteppedAxis:
         self.vel_turns_per_s = v
         self.accel_turns_per_s2 = dv / h
         if i < n:  # overspeed: fault, then coast the rest of the sub-steps
-            if self.profile == PROFILE_056:
-                self.controller_error |= CONTROLLER_ERROR_OVERSPEED
-            self.fault(self.errors.overspeed)
+            self._overspeed_fault()
             out[i:] = self._stepped(n - i)
         return out

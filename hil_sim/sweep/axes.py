@@ -16,6 +16,7 @@ from typing import Any
 
 from firmware_model.errors import ParameterError
 from hil_sim.config import RunConfig, load_config
+from link.runtime.config import toml_value
 
 __all__ = ["AXIS_KEYS", "DISTRIBUTIONS", "Axis", "base_value", "check_config", "is_number", "parse_axis",
            "render_value"]
@@ -89,27 +90,8 @@ class Axis:
         raise ValueError(f"axis {self.name!r} is a grid, not drawn")
 
 
-def _toml_char(c: str) -> str:
-    if c in ('"', "\\"):
-        return "\\" + c
-    if ord(c) < 0x20 or ord(c) == 0x7F:
-        return f"\\u{ord(c):04X}"
-    return c
-
-
-def render_value(value: Any) -> str:
-    """A value as TOML text, as ``--set key=VALUE`` parses it (``None`` -> ``"none"``, floats exact)."""
-    if value is None:
-        return '"none"'
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, str):
-        return '"' + "".join(_toml_char(c) for c in value) + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(render_value(v) for v in value) + "]"
-    raise TypeError(f"cannot render {value!r} as a configuration value")
+#: A value as TOML text, as ``--set key=VALUE`` parses it (the runtime's own writer).
+render_value = toml_value
 
 
 def check_config(overrides: list[str], where: str, problems: list[tuple[str, str]]) -> RunConfig | None:

@@ -254,12 +254,12 @@ def dump_toml(config: RuntimeConfig) -> str:
     lines: list[str] = ["# difftrack run configuration. \"none\" disables a limit or timeout."]
     plain = config.as_dict()
     for name in config.TOP_LEVEL:
-        lines.append(f"{name} = {_toml_value(plain[name])}")
+        lines.append(f"{name} = {toml_value(plain[name])}")
     lines.append("")
     for name in config.SECTIONS:
         lines.append(f"[{name}]")
         for key, value in plain[name].items():
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{key} = {toml_value(value)}")
         lines.append("")
     return "\n".join(lines)
 
@@ -273,7 +273,8 @@ def _toml_char(c: str) -> str:
     return c
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
+    """A value as TOML text, as ``--set key=VALUE`` parses it back (``None`` -> ``"none"``, floats exact)."""
     if value is None:
         return '"none"'
     if isinstance(value, bool):
@@ -282,6 +283,6 @@ def _toml_value(value: Any) -> str:
         return repr(value)
     if isinstance(value, str):
         return '"' + "".join(_toml_char(c) for c in value) + '"'
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot render {value!r}")
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot render {value!r} as a configuration value")

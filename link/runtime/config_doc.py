@@ -36,7 +36,7 @@ from typing import Any
 
 from firmware_model.config import section_from_mapping
 from firmware_model.errors import ParameterError
-from link.runtime.config import RUNTIME_SECTIONS, RuntimeConfig, _toml_value
+from link.runtime.config import RUNTIME_SECTIONS, RuntimeConfig, toml_value
 
 #: Name suffix -> unit, longest first (the first match wins).
 UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
@@ -296,7 +296,7 @@ def describe(schema: type[RuntimeConfig]) -> list[SectionDoc]:
     for name, check in schema.TOP_LEVEL.items():
         details = plain_text(top_docs.get(name, ""))
         top.append(KeyDoc(None, name, type_text(hints.get(name, object)), unit_of(name),
-                          _toml_value(getattr(defaults, name)), "; ".join(_top_level_range(check)) or "any",
+                          toml_value(getattr(defaults, name)), "; ".join(_top_level_range(check)) or "any",
                           first_sentence(details) if details else "", details))
     if top:
         out.append(SectionDoc(None, "Keys outside any section.", False, tuple(top)))
@@ -310,7 +310,7 @@ def describe(schema: type[RuntimeConfig]) -> list[SectionDoc]:
             hint = hints[name]
             default = _plain_default(getattr(instance, name))
             details = plain_text(docs.get(name, ""))
-            keys.append(KeyDoc(section, name, type_text(hint), unit_of(name), _toml_value(default),
+            keys.append(KeyDoc(section, name, type_text(hint), unit_of(name), toml_value(default),
                                _allowed(hint, validator_ranges(cls, name, hint, default)),
                                first_sentence(details) if details else "", details))
         summary = first_sentence(plain_text(inspect.cleandoc(cls.__doc__ or "").split("\n\n")[0]))
@@ -375,7 +375,7 @@ def commented_toml(config: RuntimeConfig, *, width: int = 100) -> str:
         doc = docs.get(dotted)
         text = _comment(doc) if doc is not None else "(undocumented)"
         wrapped = textwrap.wrap(text, width - 2) or [""]
-        return [f"# {w}" for w in wrapped] + [f"{key} = {_toml_value(value)}"]
+        return [f"# {w}" for w in wrapped] + [f"{key} = {toml_value(value)}"]
 
     for name in config.TOP_LEVEL:
         lines += key_lines(name, name, plain[name])

@@ -55,7 +55,6 @@ from link.mavlink import (
     Severity,
     StatusEvent,
     VehicleStatus,
-    load_signing_key,
 )
 from link.mavlink.transport import Transport
 from link.runtime.config import RuntimeConfig
@@ -106,21 +105,6 @@ class ParameterChange:
     def as_dict(self) -> dict[str, Any]:
         """The record as the report lists it under ``mavlink.parameter_log``."""
         return {"time_s": self.time_s, "name": self.name, "key": self.key, "old": self.old, "new": self.new}
-
-
-def check_gcs_inputs(config: RuntimeConfig) -> None:
-    """Read now what :meth:`GcsBridge.open` will read from files (the signing key).
-
-    Called before the drives' bus or anything else is opened, so that a bad
-    key is refused with nothing left behind.
-
-    Raises
-    ------
-    link.mavlink.SigningKeyError
-        The key file is missing, unreadable, malformed or all zero.
-    """
-    if config.mavlink.signing_key_path is not None:
-        load_signing_key(config.mavlink.signing_key_path)
 
 
 class GcsBridge:

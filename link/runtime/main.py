@@ -159,7 +159,7 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     from link.bus import resolve_bus
     from link.runtime.bus_drives import BusDrives
     from link.runtime.config import load_config
-    from link.runtime.gcs import GcsBridge, check_gcs_inputs
+    from link.runtime.gcs import GcsBridge
     from link.runtime.operator import START_REQUEST, ScriptedOperator
     from link.runtime.parts import build_loop, load_reference
     from link.runtime.runner import Runner, RunnerOptions
@@ -183,17 +183,16 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     out_dir = args.out or default_out_dir()
 
     def go() -> RunResult:
-        if args.mavlink is not None:
-            check_gcs_inputs(config)  # a bad signing key is refused before the drives' bus opens
-        port = BusDrives(bus_spec, config.drives, config.robot, out_dir / "can.log", bitrate=bitrate,
-                         preflight_period_s=config.controller.period_s if config.drives.preflight else None,
-                         notify=lambda line: print(f"pre-flight: {line}", file=sys.stderr))
-        gcs = None
+        # The ground station first: a bad url or signing key is refused before the drives' bus opens.
+        gcs = (GcsBridge.open(config, loop, url=args.mavlink, tlog_path=out_dir / "telemetry.tlog")
+               if args.mavlink is not None else None)
         try:
-            if args.mavlink is not None:
-                gcs = GcsBridge.open(config, loop, url=args.mavlink, tlog_path=out_dir / "telemetry.tlog")
+            port = BusDrives(bus_spec, config.drives, config.robot, out_dir / "can.log", bitrate=bitrate,
+                             preflight_period_s=config.controller.period_s if config.drives.preflight else None,
+                             notify=lambda line: print(f"pre-flight: {line}", file=sys.stderr))
         except BaseException:
-            port.close()
+            if gcs is not None:
+                gcs.close()
             raise
         runner = Runner(config, port, loop=loop, gcs=gcs,
                         scheduler=FixedRateScheduler(config.controller.period_s, config.loop),

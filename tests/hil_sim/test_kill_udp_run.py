@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -11,21 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from hil_sim.campaign.run_cases import processes_mentioning
+
 pytestmark = pytest.mark.wall
-
-
-def _processes_mentioning(text: str) -> list[int]:
-    pids = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if text in cmdline:
-            pids.append(int(entry))
-    return pids
 
 
 def _trace_rows(path: Path) -> int:
@@ -45,7 +32,7 @@ def test_sigkilled_udp_run_keeps_its_trace_rows_and_its_emulator_exits(tmp_path:
         deadline = time.monotonic() + 60
         while _trace_rows(out / "trace.csv") < 40 and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert _processes_mentioning(str(out / "run-config.toml")), "the emulator child did not start"
+        assert processes_mentioning(str(out / "run-config.toml")), "the emulator child did not start"
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
@@ -53,7 +40,7 @@ def test_sigkilled_udp_run_keeps_its_trace_rows_and_its_emulator_exits(tmp_path:
     # Rows are streamed as the cycles run (2 s at T = 0.05 s is 40), not kept until the end.
     assert rows >= 40
     deadline = time.monotonic() + 10
-    while _processes_mentioning(str(out / "run-config.toml")) and time.monotonic() < deadline:
+    while processes_mentioning(str(out / "run-config.toml")) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _processes_mentioning(str(out / "run-config.toml")) == [], "the emulator outlived its parent"
+    assert processes_mentioning(str(out / "run-config.toml")) == [], "the emulator outlived its parent"
     assert (out / "emulator.json").exists()  # it ended by itself and wrote its summary
