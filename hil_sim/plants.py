@@ -38,7 +38,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import can
-from can.interfaces.virtual import VirtualBus
 
 from firmware_model.feedback import AXIS_STATE_CLOSED_LOOP_CONTROL, AXIS_STATE_IDLE, DriveFeedback
 from firmware_model.kinematics import wheels_to_body
@@ -209,11 +208,7 @@ class EmulatedPlant:
                               bus=open_own() if in_process else None)
         try:
             emu_bus: can.BusABC | None = None
-            emu_bus = open_own()
-            if lockstep and isinstance(emu_bus, VirtualBus):
-                # The emulator stamps its frames with its simulated time: keep those stamps, so that
-                # the drive client's receive times are honest in simulated time too.
-                emu_bus.preserve_timestamps = True
+            emu_bus = open_own()  # in lockstep a LockstepBus: frames keep the emulator's simulated stamps
             self._emu_bus = wrap_emu_bus(emu_bus) if wrap_emu_bus is not None else emu_bus
             self.emulator = EmulatorNode(self._emu_bus, config.emulator, config.drives, config.robot,
                                          config.seed, fault_cfg=config.faults, initial_pose=start_pose)
