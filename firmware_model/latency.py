@@ -65,6 +65,9 @@ class EstimatorConfig:
     max_prediction_s
         Cap on the prediction horizon: a sample older than this (stale, the
         supervisor's business) is predicted over this much only.
+    actuator_lag_s
+        The drives' velocity lag time constant (s) the loop pre-compensates
+        in AUTO (:mod:`firmware_model.lag`); ``None`` (TOML ``"none"``): off.
     reorigin_silence_s
         Re-origin threshold of the odometry (s, finite, > 0): once a drive's
         newest heartbeat is older than this (or there is none), the drive
@@ -79,6 +82,7 @@ class EstimatorConfig:
     latency_compensation_s: float | str | None = None
     actuation_delay_s: float = 0.0
     max_prediction_s: float = 0.1
+    actuator_lag_s: float | None = None
     reorigin_silence_s: float = 0.35
 
     def __post_init__(self) -> None:
@@ -91,6 +95,9 @@ class EstimatorConfig:
               f"must be >= 0 s, got {self.actuation_delay_s!r}")
         mp = self.max_prediction_s
         check(v, "max_prediction_s", _non_negative(mp) and mp > 0.0, f"must be > 0 s, got {mp!r}")
+        lag = self.actuator_lag_s
+        check(v, "actuator_lag_s", lag is None or (_non_negative(lag) and 0.0 < lag <= 1.0),
+              f"must be \"none\" or a time constant in (0, 1] s, got {lag!r}")
         check(v, "reorigin_silence_s", finite_positive(self.reorigin_silence_s),
               f"must be finite and > 0 s, got {self.reorigin_silence_s!r}")
         if _non_negative(lc) and not isinstance(lc, str) and _non_negative(mp):

@@ -35,6 +35,7 @@ from firmware_model.controller_api import TrackingController, make_controller
 from firmware_model.errors import FirmwareModelError
 from firmware_model.feedback import DriveFeedback
 from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
+from firmware_model.lag import LagCompensator
 from firmware_model.latency import EstimatorConfig, LatencyCompensator
 from firmware_model.missions import Mission, mission_reference
 from firmware_model.odometry import EncoderOdometry
@@ -228,6 +229,8 @@ class FirmwareLoop:
         self.robot = robot
         self.period_s = controller_cfg.period_s
         self.reference = reference
+        lag = estimator_cfg.actuator_lag_s
+        self.lag = LagCompensator(lag, controller_cfg.period_s) if lag is not None else None
         self.controller: TrackingController = make_controller(controller_cfg, robot)
         self.supervisor = Supervisor(failsafe_cfg)
         self.limiter = WheelLimiter.from_robot(robot)
@@ -385,8 +388,14 @@ class FirmwareLoop:
         out = self.controller.step(self._ref_k, x1, x2, th, ref)
         # 6. limits; the controller is told what was applied.
         wl, wr = body_to_wheels(out.u1_mps, out.u2_radps, self.robot)
+        lag = self.lag
+        if lag is not None:  # what is sent makes the period's mean speed the law's (firmware_model.lag)
+            wl, wr = lag.command(wl, wr)
         lim = self.limiter.limit(wl, wr, dt)
-        u1, u2 = wheels_to_body(lim.left_radps, lim.right_radps, self.robot)
+        if lag is None:
+            u1, u2 = wheels_to_body(lim.left_radps, lim.right_radps, self.robot)
+        else:
+            u1, u2 = wheels_to_body(*lag.mean(lim.left_radps, lim.right_radps), self.robot)
         self.controller.applied(u1, u2)
         # The reference this step stood for: with time scaling the
         # path's pose at the controller's (slower) clock, not step k's.
@@ -407,6 +416,8 @@ class FirmwareLoop:
             sup = SupervisorOutput(sup.state, sup.drive_action, Motion.DECELERATE, sup.triggers, sup.events)
         cmd = wheel_command(sup, track.wheel_cmd_radps, self._prev_cmd, dt, self._stop_decel)
         self._prev_cmd = (0.0, 0.0) if cmd is None else cmd
+        if self.lag is not None:
+            self.lag.advance(*self._prev_cmd)
         return cmd
 
     def _status_record(self, now: float, state: State, pose: Pose, track: _Tracking,
