@@ -93,6 +93,11 @@ class ControllerConfig:
         Acceleration that sets a re-join plan's length.
     rejoin_min_time_s
         Shortest re-join plan.
+    rejoin_rollout
+        Plan a re-join from more than 2 cm off by rolling the exact model out
+        under the wheel limiter (the fastest of a grid of tracking gains),
+        then merge onto the path with the quintic plan; false: the quintic
+        plan alone (:mod:`firmware_model.improvements.rollout`).
     time_scaling
         Read the reference on a clock that slows down to keep the wheels within their limits.
     time_scaling_margin
@@ -181,6 +186,7 @@ class ControllerConfig:
     rejoin_threshold_m: float = 0.0005
     rejoin_lateral_accel_mps2: float = 0.8
     rejoin_min_time_s: float = 0.5
+    rejoin_rollout: bool = True
     time_scaling: bool = False
     # 10 % of each limit held back for what the model (6) does not predict
     # (the drives' lag, noise); the grid search preferred 1.0 by 3 % RMS at
@@ -231,7 +237,7 @@ class ControllerConfig:
         v += [("pole_comp_1", m) for _, m in pole_violations("pole_comp_1", (self.pole_comp_1,), 1)]
         check(v, "switch_epsilon", isinstance(self.switch_epsilon, float)
               and 0.0 <= self.switch_epsilon < 1.0, f"must be in [0, 1), got {self.switch_epsilon!r}")
-        for name in ("local_origin", "rejoin", "time_scaling"):
+        for name in ("local_origin", "rejoin", "rejoin_rollout", "time_scaling"):
             check(v, name, isinstance(getattr(self, name), bool), "must be true or false")
         # Bounds that keep a re-join plan or a peer's step bounded in time and size.
         for name, lo, hi in (("rejoin_threshold_m", 0.0, 100.0), ("rejoin_lateral_accel_mps2", 1e-3, 1e3),

@@ -26,7 +26,12 @@ hold with respect to it:
     pose, heading and committed turn rate and merges into the path over a
     planned time, so the offset is removed on straight segments (where
     w_tilde alone never would) and on curves without the per-step jump
-    w_bar would otherwise demand. A new plan is made when the robot leaves
+    w_bar would otherwise demand. With ``rejoin_rollout`` (and a robot's
+    limits) a plan from more than :data:`LARGE_OFFSET_M` off starts with a rollout of the exact
+    model under the wheel limiter (:mod:`firmware_model.improvements.rollout`),
+    which spends the governor's whole budget, and the clock follows the
+    plan's own sample clocks (rate 1, the rollout brings the robot up to
+    speed); the quintic plan then merges it onto the path. A new plan is made when the robot leaves
     the current one by more than :data:`REPLAN_DEVIATION_M` (a disturbance)
     or the plan has ended and the offset is still above the threshold.
 ``time_scaling``
@@ -65,6 +70,7 @@ from firmware_model.improvements.clock import (
 )
 from firmware_model.improvements.governor import budget_excess
 from firmware_model.improvements.rejoin import RejoinPlan, plan_rejoin
+from firmware_model.improvements.rollout import best_rollout, path_errors
 from firmware_model.paper_controller import PaperController
 from firmware_model.params import ControllerConfig, RobotConfig
 from firmware_model.reference import Reference
@@ -77,6 +83,10 @@ Clocks = tuple[float, float, float, float]
 LARGE_OFFSET_M = 0.02
 #: A new plan when the robot is this far (m) from the current one: a disturbance.
 REPLAN_DEVIATION_M = 0.02
+#: Largest eps of the commutation (17) per second of period (rad/s): see ``__init__``.
+MAX_EPS_RATE_RADPS = 0.1
+#: Share of the governor's budget a rollout plan may use (rounding room).
+ROLLOUT_MARGIN_SHARE = 0.999
 #: Largest change of rate (from 1) used to land the clock back on the samples.
 SNAP_RATE_STEP = 0.02
 _FORCE_TILDE_EPS = 2.0  # |sin| <= 1 < 2: (17) then always picks w_tilde
@@ -121,11 +131,23 @@ class ImprovedPaperController:
         self.rejoin_threshold_m = cfg.rejoin_threshold_m
         self.rejoin_lateral_accel_mps2 = cfg.rejoin_lateral_accel_mps2
         self.rejoin_min_time_s = cfg.rejoin_min_time_s
+        self.rejoin_rollout = cfg.rejoin_rollout
+        # The rollout plans up to the governor's margin (the budget the
+        # governor checks every command against), a hair under for rounding.
+        self.rollout_margin = cfg.time_scaling_margin * ROLLOUT_MARGIN_SHARE
         self.robot = robot
         self.time_scaling = cfg.time_scaling and robot is not None and (
             robot.max_wheel_speed_radps is not None or robot.max_wheel_accel_radps2 is not None)
         self.margin = cfg.time_scaling_margin
-        self._eps = cfg.switch_epsilon
+        # On a path tracked exactly (17) compares eps with |sin(T w)| ~ T |w|
+        # (th - vbar2 = thd[k] - thd[k+2]), so a fixed eps hands
+        # w_tilde every curve turning slower than eps / T (0.5 rad/s at
+        # T = 0.01 s, where the bench's 0.3 rad/s circle then never runs
+        # w_bar and a lateral offset stays); capped at MAX_EPS_RATE T it
+        # leaves w_bar on every path turning faster than 0.1 rad/s. At
+        # T >= 0.05 s the default 0.005 is below the cap and unchanged.
+        self._eps = min(cfg.switch_epsilon, MAX_EPS_RATE_RADPS * cfg.period_s)
+        self.inner.eps = self._eps
         self._ref: Reference | None = None
         self._caps: list[float] = [1.0]
         self._dr = 1.0
@@ -141,6 +163,7 @@ class ImprovedPaperController:
         self._s = 0.0                       # the clock at the last step
         self._plan: RejoinPlan | None = None
         self._plan_caps: list[float] = []
+        self._follow = False                # the clock follows the plan's sample clocks (a rollout)
         self._prev_pose: Pose | None = None
         self._wheels = (0.0, 0.0)           # applied wheel speeds of the last period
         self._cache: dict[float, Pose] = {}
@@ -226,6 +249,12 @@ class ImprovedPaperController:
             self._rate = 0.0
         while self._S_base + len(S) - 2 < upto:
             s = S[-1]
+            plan = self._plan
+            if self._follow and plan is not None and s < plan.end:
+                nxt = plan.sd[bisect.bisect_right(plan.sd, s)]
+                self._rate = min(1.0, nxt - s)
+                S.append(nxt)
+                continue
             r = next_rate(s, self._rate, self._cap(s, reference), self._dr, snap_step=SNAP_RATE_STEP)
             self._rate = r
             S.append(advance(s, r))
@@ -246,6 +275,7 @@ class ImprovedPaperController:
 
     def _prepare(self, reference: Reference) -> None:
         self._ref = reference
+        self._v_nominal = max((abs(u) for u in reference.u1d), default=0.0)
         robot = self.robot
         if self.time_scaling and robot is not None:
             self._caps, self._dr = feedforward_rate_caps(
@@ -298,6 +328,16 @@ class ImprovedPaperController:
         # The turn rate for this period was fixed one step ago (Eq. (8)).
         xi2 = self.inner._xi2  # noqa: SLF001 - the wrapped law's extension state
         prev = self._prev_pose if self._prev_pose is not None else (x1, x2, th)
+        self._follow = False
+        if self.rejoin_rollout and self.robot is not None:
+            new = self._rollout_plan(k, reference, s, (x1, x2, th), prev)
+            if new is not None:
+                self._plan = new
+                self._follow = True
+                self._cache.clear()
+                self.rejoins += 1
+                self._plan_caps = []
+                return True
         self._plan = new = plan_rejoin(
             reference, s, x1, x2, th, prev_pose=prev, next_theta_rad=th + self.period_s * xi2,
             s_prev=self._clock_at(k - 1), s_next=self._clock_at(k + 1),
@@ -306,6 +346,43 @@ class ImprovedPaperController:
         self.rejoins += new is not None
         self._plan_caps = self._caps_of(new) if (new is not None and self.time_scaling) else []
         return new is not None
+
+    def _rollout_plan(self, k: int, reference: Reference, s: float, pose: Pose,
+                      prev: Pose) -> RejoinPlan | None:
+        """A plan that rolls the exact model out under the wheel limits, then merges
+        (:mod:`firmware_model.improvements.rollout`); ``None`` when the robot is
+        within :data:`LARGE_OFFSET_M` of the path sideways (the quintic alone then)
+        or no candidate gets to the hand-over."""
+        robot = self.robot
+        assert robot is not None
+        _, lat, _ = path_errors(reference, s, *pose)
+        if abs(lat) <= LARGE_OFFSET_M:
+            return None   # a small correction: the quintic's gentle merge (a rollout spends the budget)
+        s_prev, s_next = self._clock_at(k - 1), self._clock_at(k + 1)
+        r = best_rollout(reference, s, max(s_next, s), pose, self._wheels, robot=robot,
+                         margin=self.rollout_margin, steer_speed_mps=self._v_nominal)
+        if r is None or r.handover is None or r.handover + 1 >= len(r.poses):
+            return None
+        J = r.handover
+        merge = plan_rejoin(
+            reference, r.clocks[J], *r.poses[J], prev_pose=r.poses[J - 1],
+            next_theta_rad=r.poses[J + 1][2], s_prev=r.clocks[J - 1], s_next=r.clocks[J + 1],
+            lateral_accel_mps2=self.rejoin_lateral_accel_mps2, min_time_s=self.rejoin_min_time_s)
+        if merge is None:
+            return None
+        head = [(min(s_prev, s), prev)] + [(r.clocks[i], r.poses[i]) for i in range(J - 1)]
+        sd = tuple(c for c, _ in head) + merge.sd
+        xs = tuple(p[0] for _, p in head) + merge.x1d
+        ys = tuple(p[1] for _, p in head) + merge.x2d
+        ts = [p[2] for _, p in head] + list(merge.thd)
+        for j in range(1, len(ts)):
+            m = round((ts[j] - ts[j - 1]) / (2.0 * math.pi))
+            if m:
+                ts[j] -= m * 2.0 * math.pi
+        # The extension state xi2 is the turn rate of this period (Eq. (8)); a
+        # plan's start re-initialises it to the rollout's, as a reset does to 0.
+        self.inner._xi2 = r.commands[0][1]  # noqa: SLF001
+        return RejoinPlan(s, merge.end - s, merge.a0, merge.d0, merge.d1, sd, xs, ys, tuple(ts))
 
     def _caps_of(self, plan: RejoinPlan) -> list[float]:
         """Rate caps along the plan's sample intervals from its own feed-forward.

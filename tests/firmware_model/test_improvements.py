@@ -240,3 +240,67 @@ def test_improved_controller_on_a_non_finite_pose_falls_back_and_carries_on(bad:
     assert (out.u1_mps, out.u2_radps, out.fallback) == (0.0, 0.0, True)
     out = ctrl.step(1, *ref.pose(1), ref)
     assert math.isfinite(out.u1_mps) and math.isfinite(out.u2_radps)
+
+
+# ------------------------------------------------------------------ rollout re-join
+
+def _settling_s(ref: Reference, poses: list, period_s: float, tol_m: float = 0.01) -> float:
+    """Time after which the cross-track error stays below ``tol_m``."""
+    last_out = -1
+    for k, (x, y, _) in enumerate(poses):
+        if abs(ref.cross_track_error(x, y, k)) >= tol_m:
+            last_out = k
+    return (last_out + 1) * period_s
+
+
+@pytest.mark.parametrize("period_s", [0.05, 0.2])
+def test_rollout_rejoin_is_faster_than_the_quintic_and_stays_within_the_wheel_limits(period_s: float) -> None:
+    # From rest 0.1 m off a circle: the rollout plan spends the governor's
+    # whole budget (0.9 of each limit), so the start transient is shorter,
+    # yet no command ever needs the limiter, and after it tracking is exact.
+    robot = RobotConfig()
+    sc = ScenarioConfig(kind="circle", duration_s=10.0)
+    ref, poses, outs, demands = run(ControllerConfig(period_s=period_s, **ALL), sc, robot)
+    _, poses_q, _, demands_q = run(ControllerConfig(period_s=period_s, rejoin_rollout=False, **ALL),
+                                   sc, robot)
+    fast, slow = _settling_s(ref, poses, period_s), _settling_s(ref, poses_q, period_s)
+    assert fast < 0.9 * slow, (fast, slow)
+    assert max(demands) <= 0.9 * robot.max_wheel_speed_radps + 1e-9
+    assert max(demands) > 0.85 * robot.max_wheel_speed_radps > max(demands_q)   # the budget is used
+    late = [abs(ref.cross_track_error(x, y, int(o.reference_step)))
+            for (x, y, _), o in zip(poses, outs, strict=True)][int(5.0 / period_s):]
+    assert max(late) < 1e-9
+
+
+def test_rollout_is_a_trajectory_of_the_exact_model_within_the_limits_from_rest() -> None:
+    from firmware_model.improvements.rollout import GAINS, roll_out, rollout_clocks
+
+    robot = RobotConfig()
+    T = 0.05
+    ref = build_reference(ScenarioConfig(kind="figure8", duration_s=10.0), T)
+    pose = (0.0, 0.1, 0.0)
+    r = roll_out(ref, GAINS[8], rollout_clocks(0.0, 0.4, 80), pose, (0.0, 0.0), step_s=T,
+                 robot=robot, margin=0.9, steer_speed_mps=0.3, stop_at_handover=False)
+    assert r.handover is not None
+    step = 0.9 * robot.max_wheel_accel_radps2 * T
+    prev = (0.0, 0.0)
+    for (u1, u2), p0, p1 in zip(r.commands, r.poses, r.poses[1:], strict=False):
+        assert exact_step(*p0, u1, u2, T) == p1
+        wl, wr = body_to_wheels(u1, u2, robot)
+        assert max(abs(wl), abs(wr)) <= 0.9 * robot.max_wheel_speed_radps + 1e-9
+        assert abs(wl - prev[0]) <= step + 1e-9 and abs(wr - prev[1]) <= step + 1e-9
+        prev = (wl, wr)
+    assert r.commands[0][1] != 0.0          # from rest it turns towards the path at once
+
+
+def test_a_robot_within_the_hand_over_distance_gets_the_quintic_plan_only() -> None:
+    robot = RobotConfig()
+    cfg = ControllerConfig(period_s=0.05, **ALL)
+    ref = build_reference(ScenarioConfig(kind="line", duration_s=5.0), 0.05)
+    ctrl = ImprovedPaperController(cfg, robot)
+    ctrl.reset(0.0, 0.0008, 0.0)
+    ctrl.step(0, 0.0, 0.0008, 0.0, ref)
+    assert ctrl._plan is not None and not ctrl._follow       # 0.8 mm on a straight: a quintic merge
+    ctrl.reset(0.0, 0.1, 0.0)
+    ctrl.step(0, 0.0, 0.1, 0.0, ref)
+    assert ctrl._plan is not None and ctrl._follow

@@ -16,7 +16,12 @@ instead of 1 ms steps with the speed held over each): the true pose moves by
 up to 2.5e-4 m (the default figure-eight), and every row from the fourth on
 differs. The stepped integration (``integration = "substeps"``)
 still writes the previous bytes, pinned here too: the lockstep bus and the
-batched logs changed nothing else.
+batched logs changed nothing else. Updated again when the re-join from a
+large offset began with a rollout of the exact model under the wheel
+limiter (``controller.rejoin_rollout``, the default; issue 17): the start
+transient differs, so every row from the first AUTO step does. With
+``controller.rejoin_rollout=false`` every run still writes the previous
+bytes, pinned here as well, so the change is that and nothing else.
 
 They hold for this platform's floating point (x86-64, CPython's ``math`` on
 glibc): a lockstep run is bit-for-bit repeatable on one machine, not across
@@ -33,14 +38,22 @@ import pytest
 from hil_sim.config import load_config
 from hil_sim.harness import RunOptions, run
 
+_QUINTIC = "controller.rejoin_rollout=false"
 PINNED = {
-    "figure8 (defaults)": ([], "dbe653b218caf3b7397e50f7f9551fc75ef2df1555588bcb8b9294cad94219ba"),
+    "figure8 (defaults)": ([], "239a2d667fd213a33210c8d49af69ebf197d922af55c9dfc6395803c93ffb13b"),
     "waypoints": (["scenario.kind=waypoints"],
-                  "1460aba1d45ae0b841a4e15d481d76facc0d8ce6118ef67d82ceab902759c841"),
+                  "17927259bfa9cd63c2b79e5daf998d0dc889fffe06456a94d63fce2333a828c6"),
     "figure8, stepped physics": (["emulator.integration=substeps"],
-                                 "e9ec8ad33d8a92eac299e98016861b2ff8da6599b8c92c23574da23198e3ffdd"),
+                                 "0ea000cde753920fd3838a5455981b22c71fd7aa3eac61409d68d20673600273"),
     "waypoints, stepped physics": (["scenario.kind=waypoints", "emulator.integration=substeps"],
-                                   "5667fe44a1710b1a472b4a430cbab789a473058ae91e5bed90c6d35bf7369114"),
+                                   "769f4359e3266f7a5c94db69a906500b7867e9fc945cfec9ea9d00226fc95ef6"),
+    # The quintic re-join alone: the bytes every run wrote before the rollout.
+    "figure8, quintic re-join": ([_QUINTIC], "dbe653b218caf3b7397e50f7f9551fc75ef2df1555588bcb8b9294cad94219ba"),
+    "waypoints, quintic re-join": (["scenario.kind=waypoints", _QUINTIC],
+                                   "1460aba1d45ae0b841a4e15d481d76facc0d8ce6118ef67d82ceab902759c841"),
+    "figure8, stepped physics, quintic re-join": (
+        ["emulator.integration=substeps", _QUINTIC],
+        "e9ec8ad33d8a92eac299e98016861b2ff8da6599b8c92c23574da23198e3ffdd"),
 }
 
 
@@ -56,9 +69,11 @@ def test_lockstep_trace_of_the_main_job_is_byte_identical_to_the_pinned_one(tmp_
 #: bytes are those every lockstep run wrote before the lockstep bus and the batched logs (the log
 #: records what the firmware sent and received, stamped with the cycle's simulated time).
 PINNED_CAN_LOG = {
-    "exact physics": ([], "552dd367844f1fefa752f0451d835c0ffbe7c935c00f4475c272b907f633e16b"),
+    "exact physics": ([], "3487ee9e74fc63fc66603c4451957b8f302ad0d0d5493b9d85d7464daf706685"),
     "stepped physics": (["emulator.integration=substeps"],
-                        "864be6c8445b414989d44b68657c81cddc97de4199ab322b9ef02a9ab64024f9"),
+                        "b16e3bf80905edc96080486e4f149a120e1aefa15b48d5fa091e194ca93c8c1f"),
+    "stepped physics, quintic re-join": (["emulator.integration=substeps", _QUINTIC],
+                                         "864be6c8445b414989d44b68657c81cddc97de4199ab322b9ef02a9ab64024f9"),
 }
 
 
