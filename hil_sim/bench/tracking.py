@@ -19,7 +19,8 @@ was given: with time scaling the re-timed one, its lag reported as
 ``clock_lag_s``), RMS / max / final cross-track error (against the path),
 final position error, settling time (cross-track below 1 cm for good), RMS
 cross-track error after the first 5 s (the "steady state", free of the start
-transient),
+transient; also of the firmware's own odometry estimate, free of the
+odometry's drift),
 peak commanded / demanded / actual wheel speed, saturated steps (wheel
 speed or acceleration limit active), the RMS wheel acceleration of the
 commands (the effort: a chattering controller pays for it here). Apart from
@@ -84,12 +85,22 @@ CONTROLLERS: dict[str, tuple[str, ...]] = {
     "paper+time_scaling": ("controller.law=paper", *_OFF, "controller.time_scaling=true"),
     "paper+improved": ("controller.law=paper", "controller.local_origin=true",
                        "controller.rejoin=true", "controller.time_scaling=true"),
+    "paper+improved/quintic": ("controller.law=paper", "controller.local_origin=true",
+                               "controller.rejoin=true", "controller.time_scaling=true",
+                               "controller.rejoin_rollout=false"),
+    "paper+improved+lag": ("controller.law=paper", "controller.local_origin=true",
+                           "controller.rejoin=true", "controller.time_scaling=true",
+                           "estimator.actuator_lag_s=0.01"),
     "kanayama": ("controller.law=kanayama",),
     "pure_pursuit": ("controller.law=pure_pursuit",),
     "dfl": ("controller.law=dfl",),
     "rpp": ("controller.law=rpp",),
     "mppi": ("controller.law=mppi",),
 }
+
+#: Rows run on the realistic plant only: the drives' lag they compensate is
+#: the emulator's (``vel_lag_tau_s``); the ideal plant has none.
+REALISTIC_ONLY = frozenset({"paper+improved+lag"})
 
 #: Scenario name -> overrides. Start offsets are the scenario defaults
 #: (0.1 m along +X2) except on the line (0.3 m, the issue's case).
@@ -199,6 +210,7 @@ def run_cell(cell: Cell, *, keep_xte: bool = False) -> dict[str, Any]:
         "saturated_steps": lim["saturated_steps"],
         "clock_lag_s": extra["clock_lag_s"],
         "rms_cross_track_after_5s_m": extra["rms_cross_track_after_5s_m"],
+        "rms_estimated_cross_track_after_5s_m": extra["rms_estimated_cross_track_after_5s_m"],
         "rms_wheel_accel_radps2": extra["rms_wheel_accel_radps2"],
         "steps_after_5s": extra["steps_after_5s"],
         "steps_off_sample_after_5s": extra["steps_off_sample_after_5s"],
@@ -240,6 +252,7 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
     peak = 0.0
     last: dict[str, str] | None = None
     late: list[float] = []
+    late_est: list[float] = []
     late_on_sample: list[float] = []
     samples = set(zip(reference.x1d, reference.x2d, strict=True))
     accel_sq: list[float] = []
@@ -260,6 +273,9 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
                 if auto_start_s is not None and float(row["t_s"]) - auto_start_s >= steady_after_s \
                         and math.isfinite(xte):
                     late.append(xte)
+                    est_xte = float(row["cross_track_error_est_m"])
+                    if math.isfinite(est_xte):
+                        late_est.append(est_xte)
                     # The reference read on a sample (the trace's floats round-trip exactly), or
                     # between two: time scaling's clock slowed by a limit.
                     if (float(row["x1d_m"]), float(row["x2d_m"])) in samples:
@@ -268,6 +284,7 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
     if last is not None and auto_start_s is not None:
         lag = max(0.0, float(last["t_s"]) - auto_start_s - int(last["ref_k"]) * period_s)
     steady = math.sqrt(math.fsum(x * x for x in late) / len(late)) if late else None
+    steady_est = math.sqrt(math.fsum(x * x for x in late_est) / len(late_est)) if late_est else None
     est = None
     if last is not None:
         est = reference.cross_track_error(float(last["x1_est_m"]), float(last["x2_est_m"]),
@@ -275,7 +292,8 @@ def _trace_figures(path: Path, period_s: float, auto_start_s: float | None,
     effort = math.sqrt(math.fsum(accel_sq) / len(accel_sq)) if accel_sq else None
     on_sample = math.sqrt(math.fsum(x * x for x in late_on_sample) / len(late_on_sample)) if late_on_sample else None
     return {"peak_actual_wheel_speed_radps": peak, "clock_lag_s": lag,
-            "rms_cross_track_after_5s_m": steady, "final_estimated_cross_track_error_m": est,
+            "rms_cross_track_after_5s_m": steady,
+            "rms_estimated_cross_track_after_5s_m": steady_est, "final_estimated_cross_track_error_m": est,
             "rms_wheel_accel_radps2": effort, "steps_after_5s": len(late),
             "steps_off_sample_after_5s": len(late) - len(late_on_sample),
             "rms_cross_track_after_5s_on_sample_m": on_sample}
@@ -349,7 +367,8 @@ def cells_for(*, quick: bool, controllers: tuple[str, ...] | None = None) -> lis
     scn = QUICK_SCENARIOS if quick else tuple(SCENARIOS)
     per = QUICK_PERIODS if quick else PERIODS
     dur = QUICK_DURATION_S if quick else DURATION_S
-    return [Cell(c, s, T, p, dur) for p in PLANTS for s in scn for T in per for c in ctl]
+    return [Cell(c, s, T, p, dur) for p in PLANTS for s in scn for T in per for c in ctl
+            if p == "realistic" or c not in REALISTIC_ONLY]
 
 
 def run_sweep(cells: list[Cell], *, workers: int, progress: bool,

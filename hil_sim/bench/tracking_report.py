@@ -28,7 +28,12 @@ PEERS = ("kanayama", "pure_pursuit", "dfl", "rpp", "mppi")
 #: The rows of the fair table: the improved paper controller and every peer.
 IMPROVED = "paper+improved"
 FAIR_ROWS = (IMPROVED, *PEERS)
-PAPER_ROWS = ("paper", "paper+local_origin", "paper+rejoin", "paper+time_scaling", IMPROVED)
+#: The improved controller with the drives' 10 ms lag pre-compensated (firmware_model.lag).
+IMPROVED_LAG = "paper+improved+lag"
+#: The improved controller with the quintic re-join alone (no rollout): how it was before.
+IMPROVED_QUINTIC = "paper+improved/quintic"
+PAPER_ROWS = ("paper", "paper+local_origin", "paper+rejoin", "paper+time_scaling", IMPROVED_QUINTIC,
+              IMPROVED, IMPROVED_LAG)
 
 
 class PlotCell(NamedTuple):
@@ -109,6 +114,11 @@ def targets(doc: dict[str, Any]) -> list[str]:
                    "encoder noise, the same for every controller (see the line rows below).")
     out += _lead_targets(idx, periods, plants, "rms_cross_track_error_m", "whole run")
     out += _lead_targets(idx, periods, plants, "rms_cross_track_after_5s_m", "after the start transient (t >= 5 s)")
+    est = _lead_targets(idx, periods, plants, "rms_estimated_cross_track_after_5s_m",
+                        "after the start transient, of the firmware's own (odometry) estimate")
+    if est:
+        est[0] = est[0].replace("- **", "- (Not a target; what the controller can act on.) **", 1)
+    out += est
     imp = [c for c in cells if c["controller"] == IMPROVED]
     if imp:
         limit = imp[0]["max_wheel_speed_radps"]
@@ -262,7 +272,7 @@ def compute_table(compute: Sequence[dict[str, Any]]) -> list[str]:
 def head_to_head(doc: dict[str, Any], plant: str, key: str = "rms_cross_track_error_m") -> list[str]:
     """RMS cross-track error (mm) of the main rows per scenario and period, winner, ratio."""
     idx = _index(doc["cells"])
-    rows = ("paper", IMPROVED, *PEERS)
+    rows = ("paper", IMPROVED, IMPROVED_LAG, *PEERS)
     lines = [f"| scenario | T (s) | {' | '.join(rows)} | best | improved / best peer |",
              "|" + "---|" * (len(rows) + 4)]
     for sc in doc["meta"]["scenarios"]:
@@ -348,6 +358,14 @@ def markdown(doc: dict[str, Any], plots: list[str]) -> str:
         out += [f"## Head to head after the start transient, {plant} plant: RMS cross-track "
                 f"error from t = 5 s on (mm)", "",
                 *head_to_head(doc, plant, "rms_cross_track_after_5s_m"), ""]
+    if "realistic" in m["plants"]:
+        out += ["## Head to head after the start transient, realistic plant, as the firmware sees it: "
+                "RMS cross-track error of the odometry estimate from t = 5 s on (mm)", "",
+                "The same runs as the table above, the error of the pose the controller is given "
+                "(its odometry) instead of the true one: what the controller can act on. The "
+                "difference between the two tables is the odometry's drift under encoder noise, "
+                "which no controller can see.", "",
+                *head_to_head(doc, "realistic", "rms_estimated_cross_track_after_5s_m"), ""]
     for plant in m["plants"]:
         out += [f"## The fair table, {plant} plant", "",
                 "Every controller under the firmware's same wheel limiter (12 rad/s, 60 rad/s^2) and tuned the "

@@ -18,6 +18,7 @@ from hil_sim.bench.tracking import (
     QUICK_OUT_DIR,
     QUICK_PERIODS,
     QUICK_SCENARIOS,
+    REALISTIC_ONLY,
     FullResultsError,
     out_dir_for,
     run_bench,
@@ -46,8 +47,9 @@ def cell(doc: dict, controller: str, scenario: str, plant: str) -> dict:
 
 def test_quick_bench_has_every_cell_with_every_figure(quick: tuple[dict, Path]) -> None:
     doc, out = quick
-    # controllers x scenarios x periods x plants, each once.
-    n = len(CONTROLLERS) * len(QUICK_SCENARIOS) * len(QUICK_PERIODS) * len(PLANTS)
+    # controllers x scenarios x periods x plants, each once (a row that
+    # compensates the emulated drives' lag on the realistic plant only).
+    n = (len(CONTROLLERS) * len(PLANTS) - len(REALISTIC_ONLY)) * len(QUICK_SCENARIOS) * len(QUICK_PERIODS)
     assert len(doc["cells"]) == n == doc["meta"]["cells"]
     assert len({(c["controller"], c["scenario"], c["period_s"], c["plant"]) for c in doc["cells"]}) == n
     for c in doc["cells"]:
@@ -91,7 +93,9 @@ def test_quick_bench_markdown_has_targets_tables_and_every_cell(quick: tuple[dic
         assert f"## Head to head, {plant} plant" in md
         assert f"## What each improvement changes, {plant} plant" in md
     rows = [line for line in md.splitlines() if line.startswith("| ideal |") or line.startswith("| realistic |")]
-    assert len(rows) == len(CONTROLLERS) * len(QUICK_SCENARIOS) * len(QUICK_PERIODS) * len(PLANTS)
+    assert len(rows) == ((len(CONTROLLERS) * len(PLANTS) - len(REALISTIC_ONLY))
+                         * len(QUICK_SCENARIOS) * len(QUICK_PERIODS))
+    assert "as the firmware sees it" in md
 
 
 def test_quick_bench_times_every_controller_and_measures_the_effort(quick: tuple[dict, Path]) -> None:
