@@ -34,6 +34,11 @@ class DriveFeedback:
         earlier one cannot confirm; ros_odrive#26).
     arm_request_time_s
         When the newest arming sequence was sent, ``None`` if never.
+    encoder_samples
+        The most recent Get_Encoder_Estimates as ``(receive time, wheel
+        angle rad)``, oldest first (a bounded window, the newest last): the
+        odometry integrates every one since its previous update, not only
+        the newest (:func:`firmware_model.odometry.paired_samples`).
     encoder_time_s, wheel_angle_rad, wheel_speed_radps
         Newest Get_Encoder_Estimates, converted to the wheel (gear ratio and
         direction sign applied): angle in rad (continuous, never wrapped),
@@ -63,6 +68,7 @@ class DriveFeedback:
     bus_current_a: float | None = None
     foreign_command_time_s: float | None = None
     duplicate_node_time_s: float | None = None
+    encoder_samples: tuple[tuple[float, float], ...] = ()
 
     @property
     def in_closed_loop(self) -> bool:

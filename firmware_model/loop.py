@@ -38,7 +38,7 @@ from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_bo
 from firmware_model.lag import LagCompensator
 from firmware_model.latency import EstimatorConfig, LatencyCompensator
 from firmware_model.missions import Mission, mission_reference
-from firmware_model.odometry import EncoderOdometry
+from firmware_model.odometry import EncoderOdometry, paired_samples
 from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
 from firmware_model.reference import Reference
 from firmware_model.supervisor import (
@@ -322,6 +322,8 @@ class FirmwareLoop:
                     self.odometry.reset(*self.odometry.pose)
                     self.odometry_reorigins += 1
                 self._reorigin_pending = False
+            else:
+                self._integrate_between(left, right)
             self._last_encoder_time = enc_t
             self._last_angles = angles
             self.odometry.update(*angles)
@@ -443,6 +445,30 @@ class FirmwareLoop:
             track.e1_full, track.e2_full, track.e1_comp, u1, u2, cmd_l, cmd_r, track.demanded_peak_radps,
             track.saturated, track.fallback, sensor_age)
 
+    def _integrate_between(self, left: DriveFeedback, right: DriveFeedback) -> None:
+        """Integrate the encoder samples both wheels took since the last update, before the newest.
+
+        Each wheel's speed is taken as constant between two updates (an
+        arc); at one update a period a hard acceleration within it bends
+        that arc, so every sample of the stream is integrated
+        (:func:`firmware_model.odometry.paired_samples`). The samples must
+        chain plausibly from the last update (as the newest must); if one
+        does not, none is used and the newest alone is integrated, as before.
+        """
+        last, t_last = self._last_angles, self._last_encoder_time
+        if last is None or t_last is None:
+            return
+        pairs = paired_samples(left.encoder_samples, right.encoder_samples, t_last)
+        if not pairs:
+            return
+        prev, t_prev = last, t_last
+        for t, a_l, a_r in pairs:
+            if not self._plausible_step(prev, t_prev, (a_l, a_r), t):
+                return
+            prev, t_prev = (a_l, a_r), t
+        for _, a_l, a_r in pairs:
+            self.odometry.update(a_l, a_r)
+
     def _plausible_increment(self, angles: tuple[float, float], enc_t: float) -> bool:
         """Whether the wheel angles moved no faster than the wheels can turn.
 
@@ -450,7 +476,11 @@ class FirmwareLoop:
         sample (at least 10 ms), plus 0.05 rad for quantisation and noise.
         Without a wheel speed limit every increment is plausible.
         """
-        last, t_last = self._last_angles, self._last_encoder_time
+        return self._plausible_step(self._last_angles, self._last_encoder_time, angles, enc_t)
+
+    def _plausible_step(self, last: tuple[float, float] | None, t_last: float | None,
+                        angles: tuple[float, float], enc_t: float) -> bool:
+        """:meth:`_plausible_increment` from a given earlier sample ``(last, t_last)``."""
         vmax = self.robot.max_wheel_speed_radps
         if last is None or t_last is None or vmax is None:
             return True

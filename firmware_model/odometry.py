@@ -19,6 +19,7 @@ one formula; heading stays continuous (not wrapped).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from firmware_model.plant import psi
 
@@ -125,3 +126,46 @@ class EncoderOdometry:
         x1, x2, th = self._pose
         self._pose = integrate_arc(x1, x2, th, dl, dr, self.wheel_radius_m, self.track_width_m)
         return self._pose
+
+
+Sample = tuple[float, float]
+
+
+def paired_samples(left: Sequence[Sample], right: Sequence[Sample],
+                   after_s: float) -> list[tuple[float, float, float]]:
+    """``(time, left angle, right angle)`` of the encoder samples both wheels took after ``after_s``.
+
+    ``left`` and ``right`` are ``(time, angle)`` samples, oldest first. A
+    left sample is paired with the right one nearest in time, when they are
+    closer than 0.4 of the smallest spacing between a wheel's samples (the
+    two drives stream on the same clock; their frames arrive a little
+    apart). Each wheel's newest sample is left out: the caller integrates it
+    last, so the odometry ends exactly where integrating the newest sample
+    alone would have. ``[]`` when the samples cannot be paired so.
+
+    Notes
+    -----
+    Between two updates the odometry takes each wheel's speed as constant
+    (the arc of :func:`integrate_arc`). Updated once per control period from
+    the newest sample only, a hard acceleration within the period (a re-join
+    from rest at T = 0.2 s) bends that arc: 4.4 mm of position error on the
+    emulated drives. Integrating every sample shortens the arcs to the
+    encoder stream's period.
+    """
+    ls = [s for s in left[:-1] if s[0] > after_s]
+    rs = [s for s in right[:-1] if s[0] > after_s]
+    if not ls or not rs:
+        return []
+    gaps = [b[0] - a[0] for seq in (left, right) for a, b in zip(seq, seq[1:], strict=False) if b[0] > a[0]]
+    if not gaps:
+        return []
+    tol = 0.4 * min(gaps)
+    out: list[tuple[float, float, float]] = []
+    j = 0
+    for t, a in ls:
+        while j < len(rs) and rs[j][0] < t - tol:
+            j += 1
+        if j < len(rs) and abs(rs[j][0] - t) <= tol:
+            out.append((min(t, rs[j][0]), a, rs[j][1]))
+            j += 1
+    return out

@@ -19,8 +19,9 @@ signs, into:
 A *cycle* is one setpoint to each drive: it begins with a Set_Input_Vel to a
 drive that already has one in the current cycle. The odometry is advanced
 at each cycle's start as the firmware's estimate phase does it
-(:meth:`firmware_model.loop.FirmwareLoop._estimate`): with the newest
-encoder sample of both wheels, when the older of the two is new; re-origined
+(:meth:`firmware_model.loop.FirmwareLoop._estimate`): with every encoder
+sample of both wheels since the last update, paired by time, when the older
+of the two newest is new; re-origined
 after a drive's heartbeat silence (``[estimator] reorigin_silence_s``) or an
 implausible jump. Times are the log's, from its first frame. On a log that
 ``difftrack run`` or ``difftrack controller`` wrote (frames stamped with the
@@ -31,14 +32,14 @@ float32, the frame's precision) and its odometry pose.
 from __future__ import annotations
 
 import math
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import can
 
-from firmware_model.odometry import EncoderOdometry
+from firmware_model.odometry import EncoderOdometry, paired_samples
 from firmware_model.reference import Pose
 from link.cansimple import AxisState, Cmd, Decoded, get_codec
 from link.drives import motor_to_wheel_radps
@@ -61,6 +62,7 @@ class _Drive:
     angle_rad: float = 0.0
     speed_radps: float = _NAN
     command_radps: float = 0.0
+    samples: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=64))
 
 
 @dataclass(slots=True)
@@ -150,6 +152,7 @@ class LogReplay:
             drive.encoder_time_s = t
             direction = self._direction[drive.node_id]
             drive.angle_rad = motor_to_wheel_radps(float(v["pos_estimate"]), gear, direction)
+            drive.samples.append((t, drive.angle_rad))
             drive.speed_radps = motor_to_wheel_radps(float(v["vel_estimate"]), gear, direction)
         elif decoded.cmd == Cmd.HEARTBEAT:
             drive.heartbeat_time_s = t
@@ -183,19 +186,30 @@ class LogReplay:
         if enc_t is None or enc_t == self._last_encoder_time:
             return
         angles = (self.left.angle_rad, self.right.angle_rad)
-        if self._reorigin_pending or not self._plausible(angles, enc_t):
+        before = self.odometry.pose
+        if self._reorigin_pending or not self._plausible(self._last_angles, self._last_encoder_time, angles, enc_t):
             if self._last_angles is not None:
                 self.odometry.reset(*self.odometry.pose)
                 self.reorigins += 1
             self._reorigin_pending = False
+        elif self._last_angles is not None and self._last_encoder_time is not None:
+            # Every sample since the last update, as the firmware integrates them.
+            pairs = paired_samples(tuple(self.left.samples), tuple(self.right.samples), self._last_encoder_time)
+            prev, t_prev = self._last_angles, self._last_encoder_time
+            ok = True
+            for t, a_l, a_r in pairs:
+                ok = ok and self._plausible(prev, t_prev, (a_l, a_r), t)
+                prev, t_prev = (a_l, a_r), t
+            if ok:
+                for _, a_l, a_r in pairs:
+                    self.odometry.update(a_l, a_r)
         self._last_encoder_time = enc_t
         self._last_angles = angles
-        before = self.odometry.pose
         after = self.odometry.update(*angles)
         self.distance_m += math.hypot(after[0] - before[0], after[1] - before[1])
 
-    def _plausible(self, angles: tuple[float, float], enc_t: float) -> bool:
-        last, t_last = self._last_angles, self._last_encoder_time
+    def _plausible(self, last: tuple[float, float] | None, t_last: float | None,
+                   angles: tuple[float, float], enc_t: float) -> bool:
         vmax = self.config.robot.max_wheel_speed_radps
         if last is None or t_last is None or vmax is None:
             return True

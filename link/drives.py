@@ -107,6 +107,9 @@ SAME_FRAME_S = 1e-3
 #: not a flood of error frames between good ones); what waits is read in the next poll.
 MAX_CONSECUTIVE_RX_ERRORS = 32
 _ARRIVALS_KEPT = 64  # encoder receive times kept per wheel between two drains
+#: Encoder samples kept per wheel for the odometry (DriveFeedback.encoder_samples):
+#: 0.64 s at the default 10 ms stream, more than a period at any T the loop allows.
+_ENCODER_SAMPLES_KEPT = 64
 
 
 class DriveFault(IntFlag):
@@ -186,6 +189,7 @@ class DriveClient:
         self._sdo_replies: deque[Decoded] = deque(maxlen=32)
         #: Receive times of the encoder frames since the last drain (the loop's phase lock reads them).
         self.encoder_arrivals: deque[float] = deque(maxlen=_ARRIVALS_KEPT)
+        self._encoder_samples: deque[tuple[float, float]] = deque(maxlen=_ENCODER_SAMPLES_KEPT)
 
     # ---------------------------------------------------------------- frames
     def arming_frames(self, *, input_mode: InputMode, vel_limit_turns_per_s: float | None,
@@ -255,6 +259,7 @@ class DriveClient:
             self.encoder_arrivals.append(now_s)
             self._angle_rad = motor_to_wheel_radps(float(v["pos_estimate"]), self.gear_ratio,
                                                    self.direction)
+            self._encoder_samples.append((now_s, self._angle_rad))
             self._speed_radps = motor_to_wheel_radps(float(v["vel_estimate"]), self.gear_ratio,
                                                      self.direction)
         elif decoded.cmd == Cmd.GET_BUS_VOLTAGE_CURRENT:
@@ -274,7 +279,8 @@ class DriveClient:
             arm_request_time_s=self._arm_time_s, encoder_time_s=self._enc_time_s,
             wheel_angle_rad=self._angle_rad, wheel_speed_radps=self._speed_radps,
             bus_time_s=self._bus_time_s, bus_voltage_v=self._bus_v, bus_current_a=self._bus_a,
-            foreign_command_time_s=self._foreign_time_s, duplicate_node_time_s=self._duplicate_time_s)
+            foreign_command_time_s=self._foreign_time_s, duplicate_node_time_s=self._duplicate_time_s,
+            encoder_samples=tuple(self._encoder_samples))
 
     def fault(self, now_s: float) -> DriveFault:
         """Faults at ``now_s`` (staleness is left to the caller, who has the times)."""

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_model.odometry import EncoderOdometry, integrate_arc, wrapped_delta
+from firmware_model.odometry import EncoderOdometry, integrate_arc, paired_samples, wrapped_delta
 
 R, B = 0.05, 0.30
 
@@ -119,3 +119,48 @@ def test_many_small_increments_equal_one_large_one(left: float, right: float, n:
     whole = integrate_arc(0.0, 0.0, th, left, right, R, B)
     for a, b in zip(pose, whole, strict=True):
         assert a == pytest.approx(b, abs=1e-11)
+
+
+# ------------------------------------------------------------------ every sample of the stream
+
+def test_paired_samples_pairs_both_wheels_by_time_and_leaves_out_each_newest() -> None:
+    left = [(0.00, 0.0), (0.01, 0.1), (0.02, 0.3), (0.03, 0.6)]
+    right = [(0.0002, 0.0), (0.0101, 0.2), (0.0203, 0.5), (0.0301, 0.9)]
+    assert paired_samples(left, right, 0.0) == [(0.01, 0.1, 0.2), (0.02, 0.3, 0.5)]
+    assert paired_samples(left, right, 0.015) == [(0.02, 0.3, 0.5)]
+    assert paired_samples(left, right, 0.03) == []
+    # A right sample lost: its left partner is left out, the others still pair.
+    assert paired_samples(left, [right[0], right[2], right[3]], 0.0) == [(0.02, 0.3, 0.5)]
+
+
+def test_integrating_every_sample_follows_a_hard_start_that_one_arc_per_period_misses() -> None:
+    # One wheel ramps from rest at 125 rad/s^2 for 86 ms and then holds, the
+    # other turns steadily: the curvature changes within the 0.2 s period, so
+    # the true path is no single arc.
+    r, b, dt = 0.05, 0.3, 0.001
+    x = y = th = 0.0
+    al = ar = 0.0
+    samples_l, samples_r = [(0.0, 0.0)], [(0.0, 0.0)]
+    for i in range(1, 201):
+        t = i * dt
+        wl = min(125.0 * t, 10.79)
+        wr = 3.0
+        x, y, th = integrate_arc(x, y, th, wl * dt, wr * dt, r, b)
+        al += wl * dt
+        ar += wr * dt
+        if i % 10 == 0:
+            samples_l.append((t, al))
+            samples_r.append((t, ar))
+    once = EncoderOdometry(r, b)
+    once.update(0.0, 0.0)
+    once.update(al, ar)
+    every = EncoderOdometry(r, b)
+    every.update(0.0, 0.0)
+    for _, a_l, a_r in paired_samples(samples_l, samples_r, 0.0):
+        every.update(a_l, a_r)
+    every.update(al, ar)
+    err_once = math.hypot(once.pose[0] - x, once.pose[1] - y)
+    err_every = math.hypot(every.pose[0] - x, every.pose[1] - y)
+    assert once.pose[2] == pytest.approx(th) and every.pose[2] == pytest.approx(th)   # heading: counts
+    assert err_once > 5e-4 and err_every < 0.01 * err_once   # 0.82 mm against 2.2 um
+

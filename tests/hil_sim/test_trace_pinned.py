@@ -22,6 +22,10 @@ limiter (``controller.rejoin_rollout``, the default; issue 17): the start
 transient differs, so every row from the first AUTO step does. With
 ``controller.rejoin_rollout=false`` every run still writes the previous
 bytes, pinned here as well, so the change is that and nothing else.
+Updated once more when the odometry began to integrate every encoder sample
+of the stream instead of the newest one per period (issue 17): the
+estimated pose, and so every row, differs; the quintic-re-join pins moved
+with them.
 
 They hold for this platform's floating point (x86-64, CPython's ``math`` on
 glibc): a lockstep run is bit-for-bit repeatable on one machine, not across
@@ -40,20 +44,20 @@ from hil_sim.harness import RunOptions, run
 
 _QUINTIC = "controller.rejoin_rollout=false"
 PINNED = {
-    "figure8 (defaults)": ([], "239a2d667fd213a33210c8d49af69ebf197d922af55c9dfc6395803c93ffb13b"),
+    "figure8 (defaults)": ([], "7a63fc5a81c69f45cdb4e17ff111439279b9ee769a081b99e0e464b769e40083"),
     "waypoints": (["scenario.kind=waypoints"],
-                  "17927259bfa9cd63c2b79e5daf998d0dc889fffe06456a94d63fce2333a828c6"),
+                  "7818817d4527efbb0f829b5a692f88ddbdbfa38d3e86155bba368229fafb2f84"),
     "figure8, stepped physics": (["emulator.integration=substeps"],
-                                 "0ea000cde753920fd3838a5455981b22c71fd7aa3eac61409d68d20673600273"),
+                                 "f31e075c3d0abcbc05514df4b912fc65f3677da28911c7d07d175af1c46c6011"),
     "waypoints, stepped physics": (["scenario.kind=waypoints", "emulator.integration=substeps"],
-                                   "769f4359e3266f7a5c94db69a906500b7867e9fc945cfec9ea9d00226fc95ef6"),
-    # The quintic re-join alone: the bytes every run wrote before the rollout.
-    "figure8, quintic re-join": ([_QUINTIC], "dbe653b218caf3b7397e50f7f9551fc75ef2df1555588bcb8b9294cad94219ba"),
+                                   "6534e8e9ad7a331ec1eac5814b7a581f1874a044e53a5e6884dff13fa9d36327"),
+    # The quintic re-join alone (the controller before the rollout).
+    "figure8, quintic re-join": ([_QUINTIC], "0368aea2347ea09f4d5181662e05b7299cba5d47ec7c490d1ba47d34f5018b70"),
     "waypoints, quintic re-join": (["scenario.kind=waypoints", _QUINTIC],
-                                   "1460aba1d45ae0b841a4e15d481d76facc0d8ce6118ef67d82ceab902759c841"),
+                                   "4af139134aa97543d3ef029a79710339c2d381570310832927cf241a055a21a8"),
     "figure8, stepped physics, quintic re-join": (
         ["emulator.integration=substeps", _QUINTIC],
-        "e9ec8ad33d8a92eac299e98016861b2ff8da6599b8c92c23574da23198e3ffdd"),
+        "ce5412d90d2889a8854f225d7999e6b8e776dcd6ca4cdcffd66a51e923c68ddb"),
 }
 
 
@@ -69,11 +73,11 @@ def test_lockstep_trace_of_the_main_job_is_byte_identical_to_the_pinned_one(tmp_
 #: bytes are those every lockstep run wrote before the lockstep bus and the batched logs (the log
 #: records what the firmware sent and received, stamped with the cycle's simulated time).
 PINNED_CAN_LOG = {
-    "exact physics": ([], "3487ee9e74fc63fc66603c4451957b8f302ad0d0d5493b9d85d7464daf706685"),
+    "exact physics": ([], "762ea131cd8a1a63f5c449c7dd61f7b410bb86a0d46f55bba84aa92108372069"),
     "stepped physics": (["emulator.integration=substeps"],
-                        "b16e3bf80905edc96080486e4f149a120e1aefa15b48d5fa091e194ca93c8c1f"),
+                        "678dc0ee22784ed9e9062a67e7c658663e63db31c8b45f922e946f26904b3b1f"),
     "stepped physics, quintic re-join": (["emulator.integration=substeps", _QUINTIC],
-                                         "864be6c8445b414989d44b68657c81cddc97de4199ab322b9ef02a9ab64024f9"),
+                                         "68badb6e1d4f387ac2e7fc14917e6317ee5a8d70565908ba34df1933c407b957"),
 }
 
 
