@@ -170,6 +170,7 @@ class ImprovedPaperController:
         self.rejoins = 0
         self.tilde_steps = 0
         self.unfit_steps = 0
+        self._governor_tilde = False        # the last step's w_bar was replaced by w_tilde
 
     def counters(self) -> ControllerCounters:
         """The wrapped law's counters."""
@@ -323,7 +324,13 @@ class ImprovedPaperController:
         self._plan = None
         px, py, pth = self._target(reference, s)   # the path's pose (no plan now)
         lateral = abs(-(x1 - px) * _sin(pth) + (x2 - py) * _cos(pth))
-        if lateral <= thr or (lateral <= LARGE_OFFSET_M and not self._straight(reference, s)):
+        # w_tilde leaves a lateral offset as it is (Theorem 4.7 case 1): where
+        # (17) would pick it on the path (a straight), or where the budget check
+        # has just put it in w_bar's place although the clock runs at full
+        # rate (no limit slows the path there, as at a sharp corner), a plan
+        # removes the offset instead.
+        tilde_here = self._straight(reference, s) or (self._governor_tilde and self._rate >= 1.0)
+        if lateral <= thr or (lateral <= LARGE_OFFSET_M and not tilde_here):
             return False
         # The turn rate for this period was fixed one step ago (Eq. (8)).
         xi2 = self.inner._xi2  # noqa: SLF001 - the wrapped law's extension state
@@ -452,6 +459,7 @@ class ImprovedPaperController:
         inner = self.inner
         robot = self.robot
         assert robot is not None
+        self._governor_tilde = False
         before = dict(inner.__dict__)
         out = self._trial(k, pose[0], pose[1], pose[2], reference, C)
         ex = budget_excess(out, inner._xi2, self._wheels, robot, self.margin,  # noqa: SLF001
@@ -468,6 +476,7 @@ class ImprovedPaperController:
                                    self.margin, self.period_s)
             if alt.law == LAW_COMPLEMENTARY and ex_alt < ex:
                 self.tilde_steps += 1
+                self._governor_tilde = True
                 out, ex = alt, ex_alt
             else:
                 inner.__dict__.update(after)
