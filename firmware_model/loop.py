@@ -38,7 +38,7 @@ from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_bo
 from firmware_model.lag import LagCompensator
 from firmware_model.latency import EstimatorConfig, LatencyCompensator
 from firmware_model.missions import Mission, mission_reference
-from firmware_model.odometry import EncoderOdometry, paired_samples
+from firmware_model.odometry import EncoderOdometry, plausible_increment, samples_between
 from firmware_model.params import ControllerConfig, RobotConfig, ScenarioConfig
 from firmware_model.reference import Reference
 from firmware_model.supervisor import (
@@ -451,42 +451,21 @@ class FirmwareLoop:
         Each wheel's speed is taken as constant between two updates (an
         arc); at one update a period a hard acceleration within it bends
         that arc, so every sample of the stream is integrated
-        (:func:`firmware_model.odometry.paired_samples`). The samples must
-        chain plausibly from the last update (as the newest must); if one
-        does not, none is used and the newest alone is integrated, as before.
+        (:func:`firmware_model.odometry.samples_between`): each must follow
+        plausibly from the one before, as the newest must, or none is used.
         """
         last, t_last = self._last_angles, self._last_encoder_time
         if last is None or t_last is None:
             return
-        pairs = paired_samples(left.encoder_samples, right.encoder_samples, t_last)
-        if not pairs:
-            return
-        prev, t_prev = last, t_last
-        for t, a_l, a_r in pairs:
-            if not self._plausible_step(prev, t_prev, (a_l, a_r), t):
-                return
-            prev, t_prev = (a_l, a_r), t
-        for _, a_l, a_r in pairs:
+        for a_l, a_r in samples_between(left.encoder_samples, right.encoder_samples, last, t_last,
+                                        self.robot.max_wheel_speed_radps):
             self.odometry.update(a_l, a_r)
 
     def _plausible_increment(self, angles: tuple[float, float], enc_t: float) -> bool:
-        """Whether the wheel angles moved no faster than the wheels can turn.
-
-        Allowed: twice the wheel speed limit over the time since the previous
-        sample (at least 10 ms), plus 0.05 rad for quantisation and noise.
-        Without a wheel speed limit every increment is plausible.
-        """
-        return self._plausible_step(self._last_angles, self._last_encoder_time, angles, enc_t)
-
-    def _plausible_step(self, last: tuple[float, float] | None, t_last: float | None,
-                        angles: tuple[float, float], enc_t: float) -> bool:
-        """:meth:`_plausible_increment` from a given earlier sample ``(last, t_last)``."""
-        vmax = self.robot.max_wheel_speed_radps
-        if last is None or t_last is None or vmax is None:
-            return True
-        allowed = 2.0 * vmax * max(enc_t - t_last, 0.01) + 0.05
-        d_l, d_r = angles[0] - last[0], angles[1] - last[1]
-        return abs(d_l) <= allowed and abs(d_r) <= allowed  # False for NaN too
+        """Whether the wheel angles moved no faster than the wheels can turn
+        (:func:`firmware_model.odometry.plausible_increment`)."""
+        return plausible_increment(self._last_angles, self._last_encoder_time, angles, enc_t,
+                                   self.robot.max_wheel_speed_radps)
 
     # -- GUIDED ----------------------------------------------------------------
 

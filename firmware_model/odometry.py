@@ -131,17 +131,42 @@ class EncoderOdometry:
 Sample = tuple[float, float]
 
 
+def plausible_increment(last: tuple[float, float] | None, t_last: float | None,
+                        angles: tuple[float, float], t: float, max_wheel_speed_radps: float | None) -> bool:
+    """Whether the wheel angles moved from ``last`` (at ``t_last``) no faster than the wheels can turn.
+
+    Allowed: twice the wheel speed limit over the time between the samples
+    (at least 10 ms), plus 0.05 rad for quantisation and noise. Without an
+    earlier sample or a wheel speed limit every increment is plausible;
+    NaN never is.
+    """
+    if last is None or t_last is None or max_wheel_speed_radps is None:
+        return True
+    allowed = 2.0 * max_wheel_speed_radps * max(t - t_last, 0.01) + 0.05
+    return abs(angles[0] - last[0]) <= allowed and abs(angles[1] - last[1]) <= allowed
+
+
+def _window(samples: Sequence[Sample], after_s: float) -> Sequence[Sample]:
+    """The samples after ``after_s`` with the one before them (the tail of ``samples``)."""
+    i = len(samples) - 1
+    while i > 0 and samples[i - 1][0] > after_s:
+        i -= 1
+    return samples[max(i - 1, 0):]
+
+
 def paired_samples(left: Sequence[Sample], right: Sequence[Sample],
                    after_s: float) -> list[tuple[float, float, float]]:
     """``(time, left angle, right angle)`` of the encoder samples both wheels took after ``after_s``.
 
     ``left`` and ``right`` are ``(time, angle)`` samples, oldest first. A
     left sample is paired with the right one nearest in time, when they are
-    closer than 0.4 of the smallest spacing between a wheel's samples (the
-    two drives stream on the same clock; their frames arrive a little
-    apart). Each wheel's newest sample is left out: the caller integrates it
-    last, so the odometry ends exactly where integrating the newest sample
-    alone would have. ``[]`` when the samples cannot be paired so.
+    closer than 0.4 of the smallest spacing between a wheel's samples since
+    ``after_s`` (the two drives stream on the same clock; their frames
+    arrive a little apart). Each wheel's newest sample is left out: the
+    caller integrates it last, so the odometry ends exactly where
+    integrating the newest sample alone would have. ``[]`` when the samples
+    cannot be paired so. The work is in the samples since ``after_s``, not
+    in the length of the history (this runs every cycle).
 
     Notes
     -----
@@ -152,11 +177,12 @@ def paired_samples(left: Sequence[Sample], right: Sequence[Sample],
     emulated drives. Integrating every sample shortens the arcs to the
     encoder stream's period.
     """
-    ls = [s for s in left[:-1] if s[0] > after_s]
-    rs = [s for s in right[:-1] if s[0] > after_s]
+    wl, wr = _window(left, after_s), _window(right, after_s)
+    ls = [s for s in wl[:-1] if s[0] > after_s]
+    rs = [s for s in wr[:-1] if s[0] > after_s]
     if not ls or not rs:
         return []
-    gaps = [b[0] - a[0] for seq in (left, right) for a, b in zip(seq, seq[1:], strict=False) if b[0] > a[0]]
+    gaps = [b[0] - a[0] for seq in (wl, wr) for a, b in zip(seq, seq[1:], strict=False) if b[0] > a[0]]
     if not gaps:
         return []
     tol = 0.4 * min(gaps)
@@ -169,3 +195,17 @@ def paired_samples(left: Sequence[Sample], right: Sequence[Sample],
             out.append((min(t, rs[j][0]), a, rs[j][1]))
             j += 1
     return out
+
+
+def samples_between(left: Sequence[Sample], right: Sequence[Sample], last: tuple[float, float],
+                    t_last: float, max_wheel_speed_radps: float | None) -> list[tuple[float, float]]:
+    """Wheel angles to integrate before the newest sample: :func:`paired_samples` after ``t_last``,
+    each a :func:`plausible_increment` from the one before (from ``last`` for the first); ``[]``
+    if one is not (a corrupt sample: the newest alone is integrated then)."""
+    pairs = paired_samples(left, right, t_last)
+    prev, t_prev = last, t_last
+    for t, a_l, a_r in pairs:
+        if not plausible_increment(prev, t_prev, (a_l, a_r), t, max_wheel_speed_radps):
+            return []
+        prev, t_prev = (a_l, a_r), t
+    return [(a_l, a_r) for _, a_l, a_r in pairs]

@@ -39,7 +39,7 @@ from typing import Any
 
 import can
 
-from firmware_model.odometry import EncoderOdometry, paired_samples
+from firmware_model.odometry import EncoderOdometry, plausible_increment, samples_between
 from firmware_model.reference import Pose
 from link.cansimple import AxisState, Cmd, Decoded, get_codec
 from link.drives import motor_to_wheel_radps
@@ -187,34 +187,22 @@ class LogReplay:
             return
         angles = (self.left.angle_rad, self.right.angle_rad)
         before = self.odometry.pose
-        if self._reorigin_pending or not self._plausible(self._last_angles, self._last_encoder_time, angles, enc_t):
+        vmax = self.config.robot.max_wheel_speed_radps
+        if self._reorigin_pending or not plausible_increment(self._last_angles, self._last_encoder_time,
+                                                             angles, enc_t, vmax):
             if self._last_angles is not None:
                 self.odometry.reset(*self.odometry.pose)
                 self.reorigins += 1
             self._reorigin_pending = False
         elif self._last_angles is not None and self._last_encoder_time is not None:
             # Every sample since the last update, as the firmware integrates them.
-            pairs = paired_samples(tuple(self.left.samples), tuple(self.right.samples), self._last_encoder_time)
-            prev, t_prev = self._last_angles, self._last_encoder_time
-            ok = True
-            for t, a_l, a_r in pairs:
-                ok = ok and self._plausible(prev, t_prev, (a_l, a_r), t)
-                prev, t_prev = (a_l, a_r), t
-            if ok:
-                for _, a_l, a_r in pairs:
-                    self.odometry.update(a_l, a_r)
+            for a_l, a_r in samples_between(tuple(self.left.samples), tuple(self.right.samples),
+                                            self._last_angles, self._last_encoder_time, vmax):
+                self.odometry.update(a_l, a_r)
         self._last_encoder_time = enc_t
         self._last_angles = angles
         after = self.odometry.update(*angles)
         self.distance_m += math.hypot(after[0] - before[0], after[1] - before[1])
-
-    def _plausible(self, last: tuple[float, float] | None, t_last: float | None,
-                   angles: tuple[float, float], enc_t: float) -> bool:
-        vmax = self.config.robot.max_wheel_speed_radps
-        if last is None or t_last is None or vmax is None:
-            return True
-        allowed = 2.0 * vmax * max(enc_t - t_last, 0.01) + 0.05
-        return abs(angles[0] - last[0]) <= allowed and abs(angles[1] - last[1]) <= allowed
 
     def _end_cycle(self) -> None:
         if self._cycle_t is None:

@@ -69,7 +69,7 @@ from firmware_model.improvements.clock import (
     wheel_rate_caps,
 )
 from firmware_model.improvements.governor import budget_excess
-from firmware_model.improvements.rejoin import RejoinPlan, plan_rejoin
+from firmware_model.improvements.rejoin import RejoinPlan, plan_rejoin, unwrap_headings
 from firmware_model.improvements.rollout import best_rollout, path_errors
 from firmware_model.paper_controller import PaperController
 from firmware_model.params import ControllerConfig, RobotConfig
@@ -163,7 +163,6 @@ class ImprovedPaperController:
         self._s = 0.0                       # the clock at the last step
         self._plan: RejoinPlan | None = None
         self._plan_caps: list[float] = []
-        self._follow = False                # the clock follows the plan's sample clocks (a rollout)
         self._prev_pose: Pose | None = None
         self._wheels = (0.0, 0.0)           # applied wheel speeds of the last period
         self._cache: dict[float, Pose] = {}
@@ -251,7 +250,7 @@ class ImprovedPaperController:
         while self._S_base + len(S) - 2 < upto:
             s = S[-1]
             plan = self._plan
-            if self._follow and plan is not None and s < plan.end:
+            if plan is not None and plan.clock_follows and s < plan.end:
                 nxt = plan.sd[bisect.bisect_right(plan.sd, s)]
                 self._rate = min(1.0, nxt - s)
                 S.append(nxt)
@@ -335,12 +334,10 @@ class ImprovedPaperController:
         # The turn rate for this period was fixed one step ago (Eq. (8)).
         xi2 = self.inner._xi2  # noqa: SLF001 - the wrapped law's extension state
         prev = self._prev_pose if self._prev_pose is not None else (x1, x2, th)
-        self._follow = False
         if self.rejoin_rollout and self.robot is not None:
             new = self._rollout_plan(k, reference, s, (x1, x2, th), prev)
             if new is not None:
                 self._plan = new
-                self._follow = True
                 self._cache.clear()
                 self.rejoins += 1
                 self._plan_caps = []
@@ -382,14 +379,12 @@ class ImprovedPaperController:
         xs = tuple(p[0] for _, p in head) + merge.x1d
         ys = tuple(p[1] for _, p in head) + merge.x2d
         ts = [p[2] for _, p in head] + list(merge.thd)
-        for j in range(1, len(ts)):
-            m = round((ts[j] - ts[j - 1]) / (2.0 * math.pi))
-            if m:
-                ts[j] -= m * 2.0 * math.pi
+        unwrap_headings(ts)
         # The extension state xi2 is the turn rate of this period (Eq. (8)); a
         # plan's start re-initialises it to the rollout's, as a reset does to 0.
         self.inner._xi2 = r.commands[0][1]  # noqa: SLF001
-        return RejoinPlan(s, merge.end - s, merge.a0, merge.d0, merge.d1, sd, xs, ys, tuple(ts))
+        return RejoinPlan(s, merge.end - s, merge.a0, merge.d0, merge.d1, sd, xs, ys, tuple(ts),
+                          clock_follows=True)
 
     def _caps_of(self, plan: RejoinPlan) -> list[float]:
         """Rate caps along the plan's sample intervals from its own feed-forward.

@@ -101,6 +101,12 @@ class RejoinPlan:
         :func:`firmware_model.reference.plant_consistent` does for the
         scenario's own shapes), so the plan hands over to the path exactly
         and starts within rounding-size drift of the robot.
+    clock_follows
+        True for a plan that begins with a rollout
+        (:mod:`firmware_model.improvements.rollout`): the reference clock
+        then takes the plan's own sample clocks until its end (rate 1; the
+        rollout brings the robot up to speed itself) instead of time
+        scaling's rate.
     """
 
     s0: float
@@ -112,6 +118,7 @@ class RejoinPlan:
     x1d: tuple[float, ...]
     x2d: tuple[float, ...]
     thd: tuple[float, ...]
+    clock_follows: bool = False
 
     @property
     def end(self) -> float:
@@ -152,6 +159,14 @@ def offset_pose(reference: Reference, s: float, a: float, da: float, d: float,
     lateral = dd + kappa * a * L
     head = th if (along == 0.0 and lateral == 0.0) else th + math.atan2(lateral, along)
     return x + a * c - d * sn, y + a * sn + d * c, head
+
+
+def unwrap_headings(ts: list[float]) -> None:
+    """Make a list of headings continuous in place: each on the 2 pi branch nearest the one before."""
+    for j in range(1, len(ts)):
+        m = round((ts[j] - ts[j - 1]) / (2.0 * math.pi))
+        if m:
+            ts[j] -= m * 2.0 * math.pi
 
 
 def plan_rejoin(reference: Reference, s0: float, x1_m: float, x2_m: float, theta_rad: float, *,
@@ -227,9 +242,6 @@ def plan_rejoin(reference: Reference, s0: float, x1_m: float, x2_m: float, theta
         ys.append(py)
         ts.append(pth)
     # Headings continuous (the robot's branch); positions re-integrated (Eq. (6)).
-    for j in range(1, len(ts)):
-        m = round((ts[j] - ts[j - 1]) / (2.0 * math.pi))
-        if m:
-            ts[j] -= m * 2.0 * math.pi
+    unwrap_headings(ts)
     qx, qy = plant_consistent(xs, ys, ts, anchor=len(ts) - 1)
     return RejoinPlan(s0, S, a0, d0, d1, tuple(sd), tuple(qx), tuple(qy), tuple(ts))

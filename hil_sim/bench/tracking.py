@@ -75,6 +75,8 @@ from hil_sim.harness import run as harness_run
 from link.runtime.report import write_json
 
 _OFF = ("controller.local_origin=false", "controller.rejoin=false", "controller.time_scaling=false")
+_IMPROVED = ("controller.law=paper", "controller.local_origin=true", "controller.rejoin=true",
+             "controller.time_scaling=true")
 
 #: Row name -> the overrides that make it (every switch set explicitly, so
 #: the table does not depend on the shipped defaults).
@@ -83,14 +85,9 @@ CONTROLLERS: dict[str, tuple[str, ...]] = {
     "paper+local_origin": ("controller.law=paper", *_OFF, "controller.local_origin=true"),
     "paper+rejoin": ("controller.law=paper", *_OFF, "controller.rejoin=true"),
     "paper+time_scaling": ("controller.law=paper", *_OFF, "controller.time_scaling=true"),
-    "paper+improved": ("controller.law=paper", "controller.local_origin=true",
-                       "controller.rejoin=true", "controller.time_scaling=true"),
-    "paper+improved/quintic": ("controller.law=paper", "controller.local_origin=true",
-                               "controller.rejoin=true", "controller.time_scaling=true",
-                               "controller.rejoin_rollout=false"),
-    "paper+improved+lag": ("controller.law=paper", "controller.local_origin=true",
-                           "controller.rejoin=true", "controller.time_scaling=true",
-                           "estimator.actuator_lag_s=0.01"),
+    "paper+improved": _IMPROVED,
+    "paper+improved/quintic": (*_IMPROVED, "controller.rejoin_rollout=false"),
+    "paper+improved+lag": (*_IMPROVED, "estimator.actuator_lag_s=0.01"),
     "kanayama": ("controller.law=kanayama",),
     "pure_pursuit": ("controller.law=pure_pursuit",),
     "dfl": ("controller.law=dfl",),

@@ -114,11 +114,9 @@ def targets(doc: dict[str, Any]) -> list[str]:
                    "encoder noise, the same for every controller (see the line rows below).")
     out += _lead_targets(idx, periods, plants, "rms_cross_track_error_m", "whole run")
     out += _lead_targets(idx, periods, plants, "rms_cross_track_after_5s_m", "after the start transient (t >= 5 s)")
-    est = _lead_targets(idx, periods, plants, "rms_estimated_cross_track_after_5s_m",
-                        "after the start transient, of the firmware's own (odometry) estimate")
-    if est:
-        est[0] = est[0].replace("- **", "- (Not a target; what the controller can act on.) **", 1)
-    out += est
+    out += _lead_targets(idx, periods, plants, "rms_estimated_cross_track_after_5s_m",
+                         "after the start transient, of the firmware's own (odometry) estimate",
+                         note="(Not a target; what the controller can act on.) ")
     imp = [c for c in cells if c["controller"] == IMPROVED]
     if imp:
         limit = imp[0]["max_wheel_speed_radps"]
@@ -138,8 +136,9 @@ def targets(doc: dict[str, Any]) -> list[str]:
 
 
 def _lead_targets(idx: dict[tuple[str, str, float, str], dict[str, Any]], periods: Sequence[float],
-                  plants: Sequence[str], key: str, label: str) -> list[str]:
-    """Target: the improved controller has the lowest ``key`` in every curved realistic cell, T >= 0.05 s."""
+                  plants: Sequence[str], key: str, label: str, note: str = "") -> list[str]:
+    """Target: the improved controller has the lowest ``key`` in every curved realistic cell, T >= 0.05 s
+    (``note`` goes before the line's bold title)."""
     wins, losses = [], []
     for sc in CURVED:
         for T in periods:
@@ -160,7 +159,7 @@ def _lead_targets(idx: dict[tuple[str, str, float, str], dict[str, Any]], period
     if not (wins or losses):
         return []
     n = len(wins) + len(losses)
-    out = [f"- **Improved paper controller lowest RMS cross-track, {label}, curved scenarios, T >= 0.05 s, "
+    out = [f"- {note}**Improved paper controller lowest RMS cross-track, {label}, curved scenarios, T >= 0.05 s, "
            f"realistic plant, against every peer**: {'met' if not losses else 'MISSED'}: lowest in "
            f"{len(wins)} of {n} cells."]
     if losses:

@@ -102,6 +102,27 @@ _GCS = (255, 190)
 _ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 
 
+def receive_mavlink(sock: socket.socket, mav: Any) -> tuple[list[Any], tuple[str, int] | None]:
+    """Every MAVLink message waiting on a non-blocking UDP socket, and the newest sender's address.
+
+    Each datagram goes through ``mav``'s parser (robust parsing: ``BAD_DATA``
+    is dropped); ``None`` for the address when nothing arrived.
+    """
+    new: list[Any] = []
+    peer: tuple[str, int] | None = None
+    while True:
+        try:
+            data, peer = sock.recvfrom(65535)
+        except BlockingIOError:
+            break
+        msg = mav.parse_char(data)
+        while msg is not None:
+            if msg.get_type() != "BAD_DATA":
+                new.append(msg)
+            msg = mav.parse_char(b"")
+    return new, peer
+
+
 class UdpGcs:
     """A ground station on a UDP socket of 127.0.0.1 (the endpoint runs ``udpout`` to it).
 
@@ -126,18 +147,9 @@ class UdpGcs:
 
     def poll(self) -> list[Any]:
         """Messages received since the last call (stamped on the monotonic clock in :attr:`received`)."""
-        new: list[Any] = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except BlockingIOError:
-                break
-            self.peer = addr
-            msg = self.mav.parse_char(data)
-            while msg is not None:
-                if msg.get_type() != "BAD_DATA":
-                    new.append(msg)
-                msg = self.mav.parse_char(b"")
+        new, peer = receive_mavlink(self.sock, self.mav)
+        if peer is not None:
+            self.peer = peer
         now = time.monotonic()
         self.received.extend((now, m) for m in new)
         return new

@@ -300,7 +300,7 @@ def test_a_robot_within_the_hand_over_distance_gets_the_quintic_plan_only() -> N
     ctrl = ImprovedPaperController(cfg, robot)
     ctrl.reset(0.0, 0.0008, 0.0)
     ctrl.step(0, 0.0, 0.0008, 0.0, ref)
-    assert ctrl._plan is not None and not ctrl._follow       # 0.8 mm on a straight: a quintic merge
+    assert ctrl._plan is not None and not ctrl._plan.clock_follows       # 0.8 mm on a straight: a quintic merge
     ctrl.reset(0.0, 0.1, 0.0)
     ctrl.step(0, 0.0, 0.1, 0.0, ref)
-    assert ctrl._plan is not None and ctrl._follow
+    assert ctrl._plan is not None and ctrl._plan.clock_follows

@@ -21,6 +21,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import all as mavlink2
 
+from hil_sim.campaign.gcs_cases import receive_mavlink
 from link.mavlink import MavlinkConfig, MavlinkEndpoint, ParameterTable, VehicleStatus
 from link.mavlink.params import ApplyFn
 
@@ -63,18 +64,9 @@ class LoopbackGcs:
         sig.allow_unsigned_callback = None
 
     def poll(self) -> list[Any]:
-        new: list[Any] = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except BlockingIOError:
-                break
-            self.peer = addr
-            msg = self.mav.parse_char(data)
-            while msg is not None:
-                if msg.get_type() != "BAD_DATA":
-                    new.append(msg)
-                msg = self.mav.parse_char(b"")
+        new, peer = receive_mavlink(self.sock, self.mav)
+        if peer is not None:
+            self.peer = peer
         self.received.extend(new)
         return new
 
