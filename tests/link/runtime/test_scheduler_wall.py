@@ -38,7 +38,11 @@ def test_wall_200_cycles_at_5ms_keep_grid_without_catch_up_burst():
     # the loop kept the grid: the last slot is N-1 plus the slots it skipped, counted honestly
     assert slots[-1] == N - 1 + log.skipped_slots
     assert log.overruns <= 20  # under 10 % even on a loaded two-core VM (typically 0)
-    assert elapsed == pytest.approx((slots[-1] + 1) * T, abs=0.25)  # no drift (naive sleep(T) drifts)
+    # no drift (naive sleep(T) drifts): the last wake is where its slot is on the grid. Measured
+    # from the grid's origin, not from before run(): the run's OS options come first (a full
+    # gc.collect() and mlockall() of the whole test process, 0.3 s late in a long session).
+    assert starts[-1] - start_s == pytest.approx(slots[-1] * T, abs=0.25)
+    assert elapsed >= (slots[-1] + 1) * T - 1e-3
     s = log.summary()
     assert s["lateness_p50_s"] is not None and 0.0 <= s["lateness_p50_s"] < 0.002
     assert sched.options_report["gc_freeze"]["applied"] is True
