@@ -250,9 +250,10 @@ class Runner:
         (out_dir / "run-config.toml").write_text(dump_toml(self.config), encoding="utf-8")
         if self._wall:
             self.port.start(time.monotonic())
-            cfg = self.config.drives
-            self.console.say("WAIT", f"up to {self.options.ready_timeout_s:g} s for drives {cfg.node_id_left} "
-                                     f"(left) and {cfg.node_id_right} (right) on {self.options.bus} ...")
+            ids = self.config.cia402 if self.config.drives.protocol == "cia402" else self.config.drives
+            left, right = ids.node_id_left, ids.node_id_right
+            self.console.say("WAIT", f"up to {self.options.ready_timeout_s:g} s for drives {left} "
+                                     f"(left) and {right} (right) on {self.options.bus} ...")
             t0 = time.monotonic()
             deadline = t0 + self.options.ready_timeout_s
             # In slices, so that SIGINT/SIGTERM end the wait at once.
