@@ -65,6 +65,8 @@ class Session:
 
     shell: Shell
     scratch: Path
+    #: The repository (the committed results the pages quote, ``bench/*.json``).
+    root: Path = Path(".")
     _runs: dict[str, CommandOutput] = field(default_factory=dict)
 
     def run(self, line: str, *, expect: int | None = 0) -> CommandOutput:
@@ -136,6 +138,7 @@ def render(page: str, text: str, figures: Mapping[str, Figure], session: Session
 def check_pages(root: Path, session: Session, pages: Mapping[str, Mapping[str, Figure]],
                 only: str | None = None) -> list[Difference]:
     """Every marked figure of ``pages`` (relative to ``root``) against its producer; the differences."""
+    session.root = root
     out: list[Difference] = []
     for page, figures in pages.items():
         if only is None or only == page:
@@ -146,6 +149,7 @@ def check_pages(root: Path, session: Session, pages: Mapping[str, Mapping[str, F
 def write_pages(root: Path, session: Session, pages: Mapping[str, Mapping[str, Figure]],
                 only: str | None = None) -> list[Difference]:
     """Rewrite every marked figure of ``pages``; the figures that changed."""
+    session.root = root
     out: list[Difference] = []
     for page, figures in pages.items():
         if only is not None and only != page:

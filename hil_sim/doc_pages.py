@@ -163,6 +163,56 @@ BENCHMARKS: dict[str, Figure] = {
                              lambda v: f"{float(f'{v:.2g}'):,.0f}"),
 }
 
+def _bench(page: str, path: str, fmt: str | Callable[[Any], str]) -> Figure:
+    """A figure of a committed bench result (``bench/NAME.json``, written by ``difftrack bench NAME --out bench``)."""
+    def produce(s: Session) -> str:
+        value: Any = json.loads((s.root / "bench" / f"{page}.json").read_text(encoding="utf-8"))
+        for key in path.split("."):
+            value = value[key]
+        return fmt(value) if callable(fmt) else format(value, fmt)
+    return produce
+
+
+def _sweep_growth(per_run: bool) -> Figure:
+    """The client's growth after its first 1,000 runs, as the bench computes it (its last sample less that)."""
+    def produce(s: Session) -> str:
+        mem = json.loads((s.root / "bench" / "sweep.json").read_text(encoding="utf-8"))["memory"]
+        growth_mb = mem["growth_after_first_1000_mb"]
+        return f"{1e3 * growth_mb / (mem['runs'] - 1000):.1f} KB" if per_run else f"{growth_mb:.1f} MB"
+    return produce
+
+
+def _sweep_verdict(s: Session) -> str:
+    """``met`` or ``missed``: the engine's overhead against its target, and the speed-up against its."""
+    sweep = json.loads((s.root / "bench" / "sweep.json").read_text(encoding="utf-8"))
+    over = "met" if sweep["overhead"]["overhead"] <= sweep["targets"]["overhead"] else "missed"
+    speed = "met" if sweep["overhead"]["speedup_2_over_1"] >= sweep["targets"]["speedup"] else "missed"
+    return f"{over}; {speed}"
+
+
+_PCT: Callable[[Any], str] = lambda v: f"{100 * v:.1f} %"  # noqa: E731 - a format, as the others
+BENCHMARKS.update({
+    "faults/passed": lambda s: "{passed} of {rows}".format(**json.loads(
+        (s.root / "bench" / "faults.json").read_text(encoding="utf-8"))["summary"]),
+    "faults/crashes": _bench("faults", "summary.crashes", "d"),
+    "faults/escaped": _bench("faults", "summary.escaped_exceptions", "d"),
+    "faults/lost": _bench("faults", "summary.log_records_lost_or_duplicated", "d"),
+    "faults/fuzz": _bench("faults", "summary.fuzz_inputs", ","),
+    "fuzz/cases": _bench("config_fuzz", "summary.cases", ","),
+    "fuzz/keys": _bench("config_fuzz", "summary.keys", "d"),
+    "fuzz/tracebacks": _bench("config_fuzz", "summary.tracebacks", "d"),
+    "fuzz/hangs": _bench("config_fuzz", "summary.hangs", "d"),
+    "sweep/overhead": _bench("sweep", "overhead.overhead", _PCT),
+    "sweep/overhead-ms": _bench("sweep", "overhead.overhead_per_run_s", lambda v: f"{1e3 * v:.1f} ms"),
+    "sweep/overhead-target": _bench("sweep", "targets.overhead", lambda v: f"{100 * v:g} %"),
+    "sweep/speedup": _bench("sweep", "overhead.speedup_2_over_1", lambda v: f"{v:.2f}x"),
+    "sweep/speedup-target": _bench("sweep", "targets.speedup", lambda v: f"{v:g}x"),
+    "sweep/verdict": _sweep_verdict,
+    "sweep/memory-runs": _bench("sweep", "memory.runs", ","),
+    "sweep/growth": _sweep_growth(per_run=False),
+    "sweep/per-run": _sweep_growth(per_run=True),
+})
+
 #: Every page with marked figures, and the producer of each of its figures.
 PAGES: Mapping[str, Mapping[str, Figure]] = {
     "README.md": README,
