@@ -57,3 +57,36 @@ def test_controller_tracks_the_emulator_in_another_process_and_plots_later(tmp_p
                            text=True, timeout=120)
     assert drawn.returncode == 0, drawn.stderr
     assert (out / "plot.png").stat().st_size > 10_000
+
+
+def test_a_failsafe_is_on_the_controllers_stderr_while_it_runs_stamped_with_the_cycle_that_tripped(
+        tmp_path: Path, free_udp_port: int) -> None:
+    # The emulator ends itself 3 s after it starts (as if its process died): the controller's drives
+    # fall silent, the supervisor trips, and the console says so at once, not when the process ends
+    # (it holds in FAILSAFE until --duration 4 ends it, several seconds later).
+    bus = f"udp:{free_udp_port}"
+    emu = subprocess.Popen([sys.executable, "-m", "hil_sim.cli", "emulator", "--bus", bus, "--duration", "3",
+                            *COMMON], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out = tmp_path / "robot"
+    ctl = subprocess.Popen([sys.executable, "-m", "hil_sim.cli", "controller", "--bus", bus, "--arm-auto",
+                            "--duration", "4", "--out", str(out), *COMMON],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    seen_running: list[str] = []
+    try:
+        assert ctl.stderr is not None
+        for line in ctl.stderr:
+            if " TRIGGER " in line and ctl.poll() is None:
+                seen_running.append(line.rstrip("\n"))
+        ctl.wait(timeout=60)
+    finally:
+        for p in (ctl, emu):
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=20)
+    report = json.loads((out / "report.json").read_text())
+    trip = next(e for e in report["events"] if e["to"] == "FAILSAFE")
+    assert report["status"]["outcome"] == "failsafe" and ctl.returncode == 1
+    # The first trigger line names the report's first trigger and carries the tripping cycle's run time.
+    assert seen_running, trip
+    assert f"t={trip['time_s']:8.3f} TRIGGER" in seen_running[0], (seen_running, trip)
+    assert f" {trip['triggers'][0]}: " in seen_running[0], (seen_running, trip)
