@@ -139,6 +139,16 @@ def test_binary_bytes_in_a_candump_log_are_refused_without_the_decoders_text(
     _refused(tmp_path / "binary.log", capsys, "bytes that are not text")
 
 
+def test_a_candump_log_with_a_broken_last_line_replays_what_came_before_and_says_where_it_stopped(
+        frames: list[can.Message], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # A line cut after its interface name (python-can's reader once let "not enough values to unpack" out).
+    log = _write(tmp_path / "broken.log", frames)
+    log.write_text(log.read_text() + "(1.0) can0\n")
+    summary = _flagged(log, capsys, "log_unreadable_after")
+    assert f"past frame {len(frames)}" in summary["problems"][0]["text"]
+    assert summary["cycles"] > 55  # every frame before the broken line replayed
+
+
 def test_a_log_of_other_node_ids_is_refused_naming_the_ones_it_has(
         frames: list[can.Message], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # Nodes 0 and 1 moved to 3 and 4 (CANSimple ids are node << 5 | command).
