@@ -33,3 +33,13 @@ def test_no_tracked_file_names_the_tree_beside_the_checkout() -> None:
     argv = ["git", "grep", "-n", "-I", "-F", "-e", sibling, "--", "."]
     tracked = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT)
     assert tracked.returncode == 1 and tracked.stdout == ""  # git grep: 1 = nothing found
+
+
+PACKAGES = ("firmware_model", "link", "hil_sim", "difftrack")
+ROOM_LINES = 500  # a room a maintainer can hold: the house's cap on a module's length
+
+
+def test_no_module_of_the_four_packages_is_longer_than_a_room() -> None:
+    long = {p.relative_to(ROOT).as_posix(): n for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > ROOM_LINES}
+    assert long == {}
