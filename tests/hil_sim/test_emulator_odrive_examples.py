@@ -57,6 +57,11 @@ def _flush(bus: can.BusABC) -> None:
         pass
 
 
+def _formats(args: list[dict[str, str]]) -> str:
+    """The struct format of a function's inputs or outputs, as their ``in_format`` / ``out_format``."""
+    return "".join(FORMATS[a["type"]] for a in args)
+
+
 def _heartbeat(m: can.Message) -> dict[str, Any]:
     return dict(ODRIVE_DBC.decode_message(m.arbitration_id, m.data, decode_choices=False))
 
@@ -117,13 +122,16 @@ def test_can_param_access_recipe_reads_writes_and_saves_endpoints_by_id_from_fla
         tmp_path: Path, free_udp_port: int) -> None:
     # can_param_access.py / can_restore_config.py: the version check (Get_Version as an empty data
     # frame), writes packed '<BHB' + type, reads of 4 bytes, TxSdo unpacked the same way, then
-    # Reboot(action 1 = save_configuration) and the values read back after the reboot (1 s).
+    # Reboot(action 1 = save_configuration) and the values read back after the reboot (1 s); then
+    # their "call with args" of a function taking a uint32 and returning a float.
     table = table_path(tmp_path)
     data = json.loads(table.read_text(encoding="utf-8"))
     endpoints = data["endpoints"]
     stored = next(p for p, e in endpoints.items()
                   if e["type"] == "float" and p.startswith(("synthetic.", "axis0.controller.config.vel_integrator")))
     wanted = {stored: 1.234, "axis0.controller.config.vel_limit": 3.5, "axis0.config.can.heartbeat_msg_rate_ms": 50}
+    call = next(e for e in endpoints.values() if e["type"] == "function"
+                and [a["type"] for a in e["inputs"]] == ["uint32"] and [o["type"] for o in e["outputs"]] == ["float"])
     node = 0
 
     def write(bus: can.BusABC, path: str, value: Any) -> None:
@@ -153,11 +161,19 @@ def test_can_param_access_recipe_reads_writes_and_saves_endpoints_by_id_from_fla
             bus.send(_msg(node, REBOOT, b"\x01"))  # save_configuration
             time.sleep(1.5)
             after = {p: read(bus, p) for p in wanted}
+            # "call with args": the inputs packed after '<BHB' by the types the JSON lists, the
+            # TxSdo's value field unpacked by the outputs' types (get_adc_voltage's shape).
+            _flush(bus)
+            bus.send(_msg(node, RX_SDO, struct.pack("<BHB" + _formats(call["inputs"]), 1, call["id"], 0, 1)))
+            m = _wait(bus, lambda m: m.arbitration_id == node << 5 | TX_SDO
+                      and struct.unpack_from("<H", m.data, 1)[0] == call["id"])
+            outputs = struct.unpack_from("<BHB" + _formats(call["outputs"]), bytes(m.data))[3:]
         finally:
             bus.shutdown()
     expect = {stored: struct.unpack("<f", struct.pack("<f", 1.234))[0], "axis0.controller.config.vel_limit": 3.5,
               "axis0.config.can.heartbeat_msg_rate_ms": 50}
     assert before == expect and after == expect
+    assert outputs == (0.0,)  # a function the emulator does not model answers its outputs as zeros
 
 
 def test_can_enumerate_recipe_discovers_both_drives_and_assigns_the_unaddressed_one_a_node_id(
