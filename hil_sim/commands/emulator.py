@@ -19,7 +19,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "the same as --set drives.protocol=... (default: the configuration's, odrive)")
     emu.add_argument("--duration", type=float, default=None, metavar="S",
                      help="stop after S seconds (default: until Ctrl-C / SIGTERM)")
-    emu.add_argument("--log", type=Path, default=None, metavar="FILE", help="log every frame the drives take or send (candump .log)")
+    emu.add_argument("--log", type=Path, default=None, metavar="FILE",
+                     help="log every frame the drives take or send (candump .log)")
     emu.add_argument("--truth", type=Path, default=None, metavar="FILE", help="write the true pose (CSV)")
     emu.add_argument("--summary", type=Path, default=None, metavar="FILE", help="write counters (JSON)")
     emu.add_argument("--ready", type=Path, default=None, help=argparse.SUPPRESS)
