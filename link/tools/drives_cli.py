@@ -32,7 +32,8 @@ With ``[drives] protocol = "cia402"`` the same sub-commands work on CANopen
 nodes (:mod:`link.tools.drives_cia402`: scan by heartbeat, SDO probe and node
 guarding, identity 0x1018, the 402 state; status; clear-errors by fault reset).
 
-``python -m link.tools.drives_cli`` is the same without the bench installed.
+``configure`` lives in :mod:`link.tools.drives_configure`, what the sub-commands share in
+:mod:`link.tools.drives_session`. ``python -m link.tools.drives_cli`` is the same without the bench installed.
 Exit status: 0 done, 1 a drive missing or a setting not confirmed, 2 bad input.
 """
 
@@ -41,19 +42,17 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from link.tools.drives_configure import DEFAULT_ENCODER_MS, configure
+from link.tools.drives_session import open_session, version_text
+
 if TYPE_CHECKING:
-    from link.drives_config import DrivesConfig
     from link.odrive.address import AddressReply
-    from link.odrive.sdo import EndpointTable, SdoClient, Value
     from link.runtime.runtime_config import RuntimeConfig
     from link.tools.monitor import BusMonitor
 
-#: Default encoder message period written by ``configure`` (ODrive's own default).
-DEFAULT_ENCODER_MS = 10
 #: How long ``scan`` waits for Address answers (an unaddressed drive answers after a random delay).
 ADDRESS_WAIT_S = 0.3
 TWO_PI = 6.283185307179586
@@ -106,55 +105,8 @@ def add_drives_arguments(p: argparse.ArgumentParser) -> None:
     common(clear)
 
 
-@dataclass
-class _Session:
-    """An open bus with a monitor on it, and the robot's configuration."""
-
-    config: RuntimeConfig
-    monitor: BusMonitor
-    spec: str
-
-    @property
-    def drives(self) -> DrivesConfig:
-        return self.config.drives
-
-    def close(self) -> None:
-        self.monitor.bus.shutdown()
-
-
-def _open(args: argparse.Namespace) -> _Session:
-    from link.bus import open_bus, parse_spec, resolve_bus, rx_clock_for
-    from link.runtime.runtime_config import load_config
-    from link.tools.monitor import BusMonitor
-
-    config = load_config(args.config, args.overrides)
-    spec, bitrate = resolve_bus(args.bus, fallback="udp", bitrate=args.bitrate)
-    bus = open_bus(spec, bitrate=bitrate)
-    monitor = BusMonitor(bus, config.drives, bus_echoes=parse_spec(spec)[0] == "udp_multicast",
-                         rx_clock=rx_clock_for(spec))
-    return _Session(config, monitor, spec)
-
-
-def _fmt(value: object) -> str:
-    """An endpoint value as a user reads it (float32 to 6 digits)."""
-    return f"{value:.6g}" if isinstance(value, float) else repr(value)
-
-
 def _ms(period_s: float | None) -> str:
     return "-" if period_s is None else f"{period_s * 1e3:.1f}"
-
-
-def _version_text(monitor: BusMonitor, node: int) -> tuple[str, str]:
-    from link.odrive import Cmd
-    from link.odrive.sdo import version_string
-
-    c = monitor.client(node)
-    d = None if c is None else c.latest(Cmd.GET_VERSION)
-    if d is None:
-        return ("n/a (0.5.6)" if monitor.codec.profile == "odrive-0.5.6" else "no reply"), "-"
-    v = {k: int(x) for k, x in d.values.items()}
-    return (version_string(v["fw_version_major"], v["fw_version_minor"], v["fw_version_revision"]),
-            version_string(v["hw_version_major"], v["hw_version_minor"], v["hw_version_variant"]))
 
 
 def _state_name(state: int) -> str:
@@ -181,7 +133,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
     """``difftrack drives scan``."""
     from link.odrive import Cmd
 
-    s = _open(args)
+    s = open_session(args)
     try:
         m = s.monitor
         m.listen(args.listen)
@@ -213,7 +165,7 @@ def _scan_row(m: BusMonitor, n: int, role: str, serials: list[str]) -> None:
     c = m.client(n)
     assert c is not None
     fb = c.feedback()
-    fw, hw = _version_text(m, n)
+    fw, hw = version_text(m, n)
     dup = "  TWO DRIVES ON THIS ID" if fb.duplicate_node_time_s is not None or len(serials) > 1 else ""
     print(f"{n:>4}  {role:<6} {_state_name(fb.axis_state):<22} 0x{fb.axis_error:08X}  "
           f"{fw:<12} {hw:<9} {_ms(c.stream_period_s(Cmd.HEARTBEAT)):>12} "
@@ -240,7 +192,7 @@ def cmd_status(args: argparse.Namespace) -> int:
     """``difftrack drives status``."""
     from link.odrive import Cmd
 
-    s = _open(args)
+    s = open_session(args)
     m = s.monitor
     end = None if args.duration is None else time.monotonic() + args.duration
     try:
@@ -272,164 +224,9 @@ def cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
-def _table(s: _Session, node: int, path: Path | None) -> EndpointTable:
-    """The endpoint table for ``node``'s firmware and hardware (asked by Get_Version)."""
-    from link.odrive import Cmd
-    from link.odrive.sdo import SdoError, find_table, load_endpoint_table
-
-    if s.drives.profile != "odrive-0.6":
-        raise SdoError("0.5.6 has no SDO over CAN: configure the drive over USB (odrivetool)")
-    s.monitor.request_all(Cmd.GET_VERSION, [node], wait_s=0.3)
-    fw, hw = _version_text(s.monitor, node)
-    if fw == "no reply":
-        raise SdoError(f"node {node}: no Get_Version reply")
-    extra = None
-    chosen = path if path is not None else (Path(s.drives.endpoints_path) if s.drives.endpoints_path else None)
-    if chosen is not None:
-        extra = load_endpoint_table(chosen)
-    table = find_table(fw, hw, extra=extra)
-    if table is None:
-        raise SdoError(f"node {node}: no endpoint table for firmware {fw} on hardware {hw}; give ODrive's "
-                       "flat_endpoints.json for it with --endpoints")
-    return table
-
-
-def _plan(args: argparse.Namespace, s: _Session) -> dict[str, Value]:
-    """Endpoint path -> value to write, from the options and the robot's configuration."""
-    from link.odrive import sdo
-
-    plan: dict[str, Value] = {}
-    if args.no_watchdog:
-        plan[sdo.WATCHDOG_ENABLE] = False
-    else:
-        timeout = args.watchdog if args.watchdog is not None else s.drives.watchdog_timeout_s
-        if timeout is not None:
-            plan[sdo.WATCHDOG_TIMEOUT] = float(timeout)
-            plan[sdo.WATCHDOG_ENABLE] = True
-    period_ms = int(s.config.controller.period_s * 1000)
-    plan[sdo.ENCODER_RATE_MS] = (args.encoder_ms if args.encoder_ms is not None
-                                 else max(1, min(DEFAULT_ENCODER_MS, period_ms)))
-    plan[sdo.HEARTBEAT_RATE_MS] = (args.heartbeat_ms if args.heartbeat_ms is not None
-                                   else round(s.drives.heartbeat_period_s * 1000))
-    if args.node_id is not None:
-        plan[sdo.NODE_ID] = args.node_id
-    return plan
-
-
-def _wait_reboot(m: BusMonitor, node: int, timeout_s: float) -> bool:
-    """After save_configuration: the heartbeat stops, then comes back; True once it is back."""
-    c = m.client(node)
-    period = m.config.heartbeat_period_s
-    deadline = time.monotonic() + timeout_s
-    silent_since = None
-    while time.monotonic() < deadline:
-        m.poll(time.monotonic())
-        t = None if c is None else c.feedback().heartbeat_time_s
-        now = time.monotonic()
-        if t is not None and now - t > 2.0 * period:
-            silent_since = silent_since or now
-        elif silent_since is not None and t is not None and t > silent_since:
-            m.listen(0.1)
-            return True
-        time.sleep(0.01)
-        c = m.client(node)
-    return False
-
-
 def cmd_configure(args: argparse.Namespace) -> int:
-    """``difftrack drives configure``."""
-    from link.odrive import sdo
-
-    s = _open(args)
-    try:
-        nodes = args.node or [s.drives.node_id_left, s.drives.node_id_right]
-        if args.node_id is not None and len(nodes) != 1:
-            print("difftrack drives configure: --node-id needs exactly one --node", file=sys.stderr)
-            return 2
-        plan = _plan(args, s)
-        s.monitor.listen(0.3)
-        ok = True
-        for node in nodes:
-            ok = _configure_node(args, s, node, plan) and ok
-        if args.dry_run:
-            print("(dry run: nothing written)")
-        return 0 if ok else 1
-    except sdo.SdoError as exc:
-        print(f"difftrack drives configure: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        s.close()
-
-
-def _configure_node(args: argparse.Namespace, s: _Session, node: int, plan: dict[str, Value]) -> bool:
-    """The plan for one drive: shown, then (unless a dry run) written, read back, saved if asked."""
-    from link.odrive import sdo
-
-    if s.monitor.client(node) is None:
-        print(f"node {node}: no heartbeat heard", file=sys.stderr)
-        return False
-    table = _table(s, node, args.endpoints)
-    client = sdo.SdoClient(s.monitor, table)
-    _show_plan(client, table, node, plan)
-    if args.dry_run:
-        return True
-    target = _write_plan(s, client, node, plan)
-    return _save_and_check(s, client, table, target, plan) if args.save else True
-
-
-def _as_written(table: EndpointTable, path: str, value: Value) -> Value:
-    """``value`` as the drive stores it (a float32 rounded, an int in its type)."""
-    from link.odrive import sdo
-
-    ep = table.get(path)
-    return sdo.unpack_value(ep, sdo.pack_value(ep, value))
-
-
-def _show_plan(client: SdoClient, table: EndpointTable, node: int, plan: dict[str, Value]) -> None:
-    """Each endpoint of the plan: its current value and the new one (or ``unchanged``)."""
-    current = {path: client.read(node, path) for path in plan}
-    print(f"node {node} (endpoints of firmware {table.fw_version} on hardware {table.hw_version}):")
-    for path, value in plan.items():
-        if current[path] == _as_written(table, path, value):
-            print(f"  {path}: {_fmt(current[path])} (unchanged)")
-        else:
-            print(f"  {path}: {_fmt(current[path])} -> {_fmt(value)}")
-
-
-def _write_plan(s: _Session, client: SdoClient, node: int, plan: dict[str, Value]) -> int:
-    """Write and read back every endpoint of the plan, the node id last; the drive's node id after."""
-    from link.odrive import sdo
-
-    target = node
-    for path in sorted(plan, key=lambda p: p == sdo.NODE_ID):  # the node id last
-        if path == sdo.NODE_ID:
-            client.write(target, path, plan[path], verify=False)
-            target = int(plan[path])
-            s.monitor.listen(0.3)
-            got = client.read(target, path)
-        else:
-            got = client.write(target, path, plan[path])
-        print(f"  read back {path} = {_fmt(got)}")
-    return target
-
-
-def _save_and_check(s: _Session, client: SdoClient, table: EndpointTable, target: int,
-                    plan: dict[str, Value]) -> bool:
-    """save_configuration, wait for the reboot, read the plan back; True if every value was kept."""
-    from link.odrive import sdo
-
-    client.call(target, sdo.SAVE_CONFIGURATION)
-    print(f"  save_configuration called on node {target}; waiting for it to reboot")
-    if not _wait_reboot(s.monitor, target, 10.0):
-        print(f"  node {target} did not come back within 10 s", file=sys.stderr)
-        return False
-    ok = True
-    for path, value in plan.items():
-        got = client.read(target, path)
-        kept = got == _as_written(table, path, value)
-        ok = ok and kept
-        print(f"  after the reboot {path} = {_fmt(got)}{'' if kept else '  NOT KEPT'}")
-    return ok
+    """``difftrack drives configure`` (:mod:`link.tools.drives_configure`)."""
+    return configure(args)
 
 
 def _error_word(m: BusMonitor, node: int) -> int | None:
@@ -439,7 +236,7 @@ def _error_word(m: BusMonitor, node: int) -> int | None:
 
 def cmd_clear_errors(args: argparse.Namespace) -> int:
     """``difftrack drives clear-errors``."""
-    s = _open(args)
+    s = open_session(args)
     try:
         m = s.monitor
         nodes = args.node or [s.drives.node_id_left, s.drives.node_id_right]
