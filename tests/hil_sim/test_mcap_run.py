@@ -146,6 +146,17 @@ def test_the_can_channel_holds_can_logs_records_in_order(recorded: Path) -> None
         assert frame["dlc"] == (record.dlc if not record.is_remote_frame else 8)
 
 
+def test_on_cia402_drives_the_can_channel_holds_can_logs_records_too(tmp_path: Path) -> None:
+    # The CAN tap rides the drive port's hooks, so the second family's port hands it can.log's frames as well
+    # (its SYNC, PDOs and SDOs): as many on the channel as records in the log, at the log's times.
+    out = _record(tmp_path / "cia402", [*OVERRIDES, 'drives.protocol="cia402"'])
+    logged = list(can.LogReader(str(out / "can.log")))
+    frames = _messages(out / "run.mcap")["/can"]
+    assert len(frames) == len(logged) > 0
+    assert all(abs(t_ns / 1e9 - record.timestamp) < 1e-6 and frame["id"] == record.arbitration_id
+               for (t_ns, frame), record in zip(frames, logged, strict=True))
+
+
 def test_the_driven_path_segments_join_into_the_true_path(recorded: Path) -> None:
     rows, messages = _trace(recorded), _messages(recorded / "run.mcap")
     points: list[tuple[float, float]] = []
