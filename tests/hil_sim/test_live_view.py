@@ -50,15 +50,19 @@ async def _connect(url: str, proc: subprocess.Popen[bytes]) -> websockets.Client
     raise AssertionError(f"no live view on {url} (run exit code {proc.poll()})")
 
 
-async def _watch(url: str, proc: subprocess.Popen[bytes]) -> tuple[dict[str, object], list[tuple[int, bool, bytes]]]:
-    """The advertised channel of TOPIC, and each message of it: (log time ns, run still going, JSON)."""
+async def _watch(url: str, proc: subprocess.Popen[bytes]
+                 ) -> tuple[dict[str, object], list[tuple[int, bool, bytes]], list[dict[str, object]]]:
+    """TOPIC's advertised channel, each message of it (log time ns, run still going, JSON), the statuses."""
     received: list[tuple[int, bool, bytes]] = []
+    statuses: list[dict[str, object]] = []
     channel: dict[str, object] = {}
     async with await _connect(url, proc) as ws:
         try:
             async for frame in ws:
                 if isinstance(frame, str):
                     op = json.loads(frame)
+                    if op["op"] == "status":
+                        statuses.append(op)
                     for ch in op.get("channels", []) if op["op"] == "advertise" else []:
                         if ch["topic"] == TOPIC:
                             channel = ch
@@ -70,7 +74,7 @@ async def _watch(url: str, proc: subprocess.Popen[bytes]) -> tuple[dict[str, obj
                     received.append((log_time, proc.poll() is None, bytes(frame[13:])))
         except websockets.ConnectionClosed:
             pass  # the run ended and stopped its server
-    return channel, received
+    return channel, received, statuses
 
 
 @pytest.mark.wall
@@ -82,11 +86,13 @@ def test_a_client_of_the_live_view_receives_the_pose_channel_at_the_advertised_r
          "--set", "scenario.duration_s=3.0", "--set", f"controller.period_s={PERIOD_S}"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        channel, received = asyncio.run(_watch(f"ws://127.0.0.1:{port}", proc))
+        channel, received, statuses = asyncio.run(_watch(f"ws://127.0.0.1:{port}", proc))
     finally:
         _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err.decode()
     assert f"live view on ws://127.0.0.1:{port}" in err.decode()
+    # The subscription was taken: no "Unknown channel ID" (every channel exists before the server listens).
+    assert statuses == []
     assert channel["schemaName"] == "foxglove.PoseInFrame" and channel["encoding"] == "json"
     rate_hz = float(channel["metadata"]["rate_hz"])  # type: ignore[index]
     assert rate_hz == 1.0 / PERIOD_S

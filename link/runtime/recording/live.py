@@ -2,8 +2,13 @@
 
 ``--live`` starts the SDK's server (``foxglove.start_server``, its own
 threads, in Rust) on 127.0.0.1 unless another address is given, in a
-context of its own, and advertises each channel as its first message
-comes. The recorder's thread publishes into it what it writes to
+context of its own that holds every channel of the table before the server
+listens: a client is sent them all when it connects. (A channel added while
+a client is connected races the SDK's bookkeeping of that client: with
+foxglove-sdk 0.30.3 the client's subscribe to a channel just advertised was
+answered "Unknown channel ID" in 2 of 5 wall-clock runs, and that client
+never got the channel's messages.) A channel the run has nothing for
+(``/pose/true`` on a robot) is advertised and stays empty. The recorder's thread publishes into it what it writes to
 ``run.mcap`` (the same JSON bytes, the same times), the per-cycle channels
 thinned to at most :data:`MAX_RATE_HZ` (every ``n``-th cycle; the rate is
 each channel's ``rate_hz`` metadata); the cycle itself only queues. The SDK
@@ -22,7 +27,7 @@ import logging
 import math
 from typing import Any
 
-from link.runtime.recording.channels import ChannelSpec
+from link.runtime.recording.channels import CHANNELS, ChannelSpec
 from link.runtime.recording.errors import RecordingError
 from link.runtime.recording.schemas import schema_bytes
 
@@ -100,15 +105,17 @@ class LiveSink:
         logging.getLogger("foxglove").setLevel(logging.WARNING)
         self._fox = fox
         self._context = fox.Context()
+        self.every = live_every(period_s)
+        self.rate_hz = 1.0 / (period_s * self.every)
+        # Every channel before the server listens (the module docstring says why).
+        self._channels: dict[str, Any] = {spec.topic: self._open(spec) for spec in CHANNELS}
+        self._sent: set[str] = set()
         try:
             self._server = fox.start_server(name=name, host=host, port=port, context=self._context)
         except Exception as exc:  # noqa: BLE001 - the SDK's error, in one line
             raise RecordingError(f"--live: cannot serve on {host}:{port}: {exc}") from exc
         self.host = host
         self.port: int = self._server.port
-        self.every = live_every(period_s)
-        self.rate_hz = 1.0 / (period_s * self.every)
-        self._channels: dict[str, Any] = {}
         self._closed = False
 
     @property
@@ -122,19 +129,15 @@ class LiveSink:
         if spec.per_cycle:
             meta["rate_hz"] = repr(self.rate_hz)
         schema = self._fox.Schema(name=spec.schema, encoding="jsonschema", data=schema_bytes(spec.schema))
-        channel = self._fox.Channel(spec.topic, schema=schema, message_encoding="json", context=self._context,
-                                    metadata=meta)
-        self._channels[spec.topic] = channel
-        return channel
+        return self._fox.Channel(spec.topic, schema=schema, message_encoding="json", context=self._context,
+                                 metadata=meta)
 
     def write(self, spec: ChannelSpec, t_ns: int, data: bytes, k: int) -> None:
         """Publish one message (a per-cycle one only every :attr:`every` cycles)."""
         if spec.per_cycle and k % self.every:
             return
-        channel = self._channels.get(spec.topic)
-        if channel is None:
-            channel = self._open(spec)
-        channel.log(data, log_time=t_ns)
+        self._channels[spec.topic].log(data, log_time=t_ns)
+        self._sent.add(spec.topic)
 
     def close(self) -> None:
         """Stop the server (its clients are disconnected). Idempotent."""
@@ -144,4 +147,4 @@ class LiveSink:
 
     def section(self) -> dict[str, object]:
         """The report's ``recording.live``."""
-        return {"url": self.url, "rate_hz": self.rate_hz, "topics": sorted(self._channels)}
+        return {"url": self.url, "rate_hz": self.rate_hz, "topics": sorted(self._sent)}
