@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from link.runtime.main import add_config_args, print_config_error
+from link.runtime.recording.options import add_recording_args
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -23,7 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
     rpl = argparse.ArgumentParser(prog="difftrack replay")
     rpl.add_argument("log", type=Path, metavar="CAN_LOG", help="a candump .log, .asc, .blf ... (python-can's readers)")
     rpl.add_argument("--out", type=Path, default=None, metavar="DIR",
-                     help="where trace.csv, replay.json and plot.png go (default: <log name>-replay/ beside the log)")
+                     help="where trace.csv, replay.json, run.mcap and plot.png go (default: <log name>-replay/ "
+                          "beside the log)")
     rpl.add_argument("--start", default=None, metavar="X1,X2,THETA",
                      help="the odometry's start pose in m, m, rad (default: the run's start when a run-config.toml "
                           "is beside the log, else 0,0,0)")
@@ -33,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default: each in session-N/)")
     rpl.add_argument("--session-gap", type=float, default=None, metavar="S",
                      help="setpoints stopped for longer than S seconds begin a new session (default 2)")
+    add_recording_args(rpl, live=False)
     add_config_args(rpl)
     return rpl
 
@@ -42,6 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     from firmware_model.errors import ParameterError
     from hil_sim.replay import SESSION_GAP_S, replay_log
     from hil_sim.replay_input import ReplayRefused
+    from hil_sim.replay_mcap import write_replay_mcap
     from hil_sim.replay_output import write_replay
     from hil_sim.run_config import load_config
     from link.runtime.parts import load_reference, start_pose
@@ -72,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
         result = replay_log(log, config, start=start, session_gap_s=args.session_gap or SESSION_GAP_S)
         written = write_replay(result, out, plot=not args.no_plot, session=args.session,
                                geographic=config.scenario.kind == "mission_file")
+        mcap = None if args.no_mcap else write_replay_mcap(result, log, config, out)
+        written += [mcap] if mcap is not None else []
     except ReplayRefused as exc:
         print(f"difftrack replay: {exc}", file=sys.stderr)
         return 2

@@ -113,7 +113,7 @@ class Cia402Drives:
             if hooks.wrap_bus is not None:
                 opened = hooks.wrap_bus(self.raw_bus)
             channel = log_channel(bus_spec) if Path(log_path).suffix == ".log" else None
-            self.logger = CanLogger(log_path, channel=channel, write_through=not lockstep)
+            self.logger = CanLogger(log_path, channel=channel, write_through=not lockstep, tap=hooks.frame_tap)
             rx_clock = hooks.sim_clock if lockstep else rx_clock_for(bus_spec)
             self.drives = Cia402Pair(opened, cfg, logger=self.logger, rx_clock=rx_clock,
                                      log_clock=None if lockstep else (rx_clock or time.time),

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import can
 
+from link.canlog import FrameTap
 from link.errors import LinkError
 
 if TYPE_CHECKING:
@@ -34,7 +35,8 @@ BusWrapper = Callable[[can.BusABC], can.BusABC]
 
 @dataclass(frozen=True, slots=True)
 class PortHooks:
-    """What the bench adds to a deployed drive port (every field ``None`` on a robot).
+    """What the bench, or the run's recording, adds to a deployed drive port (every field ``None`` on a robot
+    that records nothing).
 
     Attributes
     ----------
@@ -52,6 +54,9 @@ class PortHooks:
         answer a request of the master's (CiA 402: the SYNC, and the bring-up's
         SDO) calls it; one whose drives stream on their own (ODrive) does not
         need it.
+    frame_tap
+        Sees every frame ``can.log`` records (:data:`~link.canlog.FrameTap`): the
+        run's recording (``run.mcap``, on a robot too).
     """
 
     wrap_bus: BusWrapper | None = None
@@ -59,6 +64,7 @@ class PortHooks:
     sim_clock: Callable[[], float] | None = None
     extra_report: Callable[[], Mapping[str, object]] | None = None
     settle: Callable[[float], None] | None = None
+    frame_tap: FrameTap | None = None
 
 
 class PortFactory(Protocol):
@@ -120,7 +126,7 @@ def open_drive_port(config: RuntimeConfig, bus_spec: str, log_path: Path, *, loc
     notify
         Called with each pre-flight check's line.
     hooks
-        The bench's additions; ``None`` on a robot.
+        The bench's additions and the recording's tap; ``None``: none.
 
     Raises
     ------

@@ -1,0 +1,257 @@
+"""The recorder: a runner observer that queues each cycle; the queue is written off the cycle.
+
+:class:`Recorder` is a :class:`~link.runtime.observer.CycleObserver` and the
+tap of the run's two logs: :meth:`Recorder.can_frame` is ``can.log``'s
+(:class:`~link.canlog.CanLogger`'s ``tap``), :meth:`Recorder.mavlink_packet`
+``telemetry.tlog``'s (:class:`~link.mavlink.tlog.TlogWriter`'s ``tap``);
+the bench hands :meth:`Recorder.note_truth` to its truth recorder. On the
+cycle all of them only append a tuple of the cycle's own (frozen) objects to
+one queue, in the order they happen. The queue is turned, in that order,
+into messages (:class:`~link.runtime.recording.cycle_messages.CycleMessages`)
+handed to the sinks: ``run.mcap``
+(:class:`~link.runtime.recording.mcap_sink.McapSink`) and the live view
+(:class:`~link.runtime.recording.live.LiveSink`). When:
+
+- **wall time**: by a thread of its own, woken by :meth:`Recorder.on_cycle`.
+  It waits until half a period after the cycle that woke it started, when
+  the cycle sleeps until its next deadline, so that it does not take the
+  interpreter's lock from a running cycle (woken at once, it would take it
+  at the cycle's next system call, the trace's write, and the cycle would
+  wait for it), and it gives the lock back after each cycle's messages.
+  The thread is started with the recorder, before the loop's scheduling
+  policy (``[loop] sched_fifo_priority``) is applied, so it runs at the
+  ordinary policy. The queue is bounded (:data:`MAX_BACKLOG`): a writer that
+  cannot keep up (a stalled disk) loses records, counted, never the
+  cycle's time.
+- **simulated time** (lockstep): there is no sleep to work in, and a thread
+  would only take turns with the loop. The queue is written in the cycle
+  that fills it to :data:`LOCKSTEP_BATCH` records (one cycle in some
+  hundreds pays for the others), and at the end: the cycle's compute is
+  unchanged at the median, the run's time grows by the writing, and the
+  file depends on the queue's order only (the same bytes every run).
+
+A sink that fails (a full disk, the live view's server) is left out from
+there on, counted and logged; the other goes on. An error turning the queue
+into messages is counted and logged once, and ends the recording there. The
+run goes on either way.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import queue
+import sys
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import can
+
+from link.runtime.observer import CycleRecord
+from link.runtime.recording.channels import ChannelSpec
+from link.runtime.recording.cycle_messages import REFERENCE_EVERY_S, CycleItem, CycleMessages, Message
+from link.runtime.trace import TruthColumns
+
+log = logging.getLogger("difftrack.runtime")
+
+#: Wall time: at most this many records queued (about two minutes of a 100 Hz loop with its frames).
+MAX_BACKLOG = 200_000
+#: Simulated time: the queue is written when it holds this many records (a few hundred cycles and their frames).
+LOCKSTEP_BATCH = 5_000
+_NAN = math.nan
+_CYCLE, _CAN, _MAV = 0, 1, 2
+
+
+class Sink(Protocol):
+    """Where the recording's messages go (``run.mcap``, the live view)."""
+
+    def write(self, spec: ChannelSpec, t_ns: int, data: bytes, k: int) -> None:
+        """One message; ``k`` its cycle (-1: not a per-cycle message)."""
+        ...
+
+    def close(self) -> None:
+        """Finish. Idempotent."""
+        ...
+
+    def section(self) -> dict[str, object]:
+        """The sink's part of the report's ``recording`` section."""
+        ...
+
+
+class Recorder:
+    """Record a run's cycles, frames and packets into ``sinks``, off the cycle (see the module docstring).
+
+    Parameters
+    ----------
+    sinks
+        Named sinks (``"mcap"``, ``"live"``), owned and closed by the recorder.
+    wall
+        Wall time (the loop's clock is the monotonic one, the logs' Unix
+        time) or simulated time (one clock, from 0).
+    period_s
+        The controller's period.
+    own_system_id
+        The robot's MAVLink system id (a packet from another was received).
+    outputs
+        Files the sinks write into the run directory.
+    max_backlog
+        Wall time: at most this many records queued (the rest dropped, counted).
+    """
+
+    knows_truth = False
+
+    def __init__(self, sinks: Mapping[str, Sink], *, wall: bool, period_s: float, own_system_id: int = 1,
+                 outputs: tuple[str, ...] = (), max_backlog: int = MAX_BACKLOG) -> None:
+        self.outputs = outputs
+        self._sinks = dict(sinks)
+        self._active = dict(sinks)  # the sinks still written to (one that failed is left out)
+        #: Sinks that failed: name -> 1.
+        self.sink_errors: dict[str, int] = {}
+        self._half_period_s = 0.5 * period_s
+        self.offset_s = time.time() - time.monotonic() if wall else 0.0
+        self._encoder = CycleMessages(offset_s=self.offset_s, own_system_id=own_system_id,
+                                      reference_every_s=REFERENCE_EVERY_S if "live" in self._sinks else None)
+        self._items: collections.deque[tuple[Any, ...]] = collections.deque()
+        self._max = max_backlog if wall else sys.maxsize
+        self._wake: queue.SimpleQueue[float | None] = queue.SimpleQueue()
+        self._truth: TruthColumns | None = None
+        self._k = 0
+        self.dropped = 0
+        self.write_errors = 0
+        self.messages = 0
+        self._closed = False
+        self._thread: threading.Thread | None = None
+        if wall:
+            self._thread = threading.Thread(target=self._run, name="difftrack-recorder", daemon=True)
+            self._thread.start()
+
+    # -- on the cycle: queue only --------------------------------------------------------------------------------
+
+    def can_frame(self, msg: can.Message, timestamp_s: float, is_rx: bool) -> None:
+        """``can.log``'s tap: one frame as logged (its bytes copied: the caller may reuse ``msg``)."""
+        self._items.append((_CAN, timestamp_s, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
+                            msg.is_error_frame, msg.dlc, bytes(msg.data), is_rx))
+
+    def mavlink_packet(self, unix_s: float, packet: bytes) -> None:
+        """``telemetry.tlog``'s tap: one packet as logged."""
+        self._items.append((_MAV, unix_s, bytes(packet)))
+
+    def note_truth(self, truth: TruthColumns) -> None:
+        """The bench's truth of the cycle being recorded (called before :meth:`on_cycle`, each cycle)."""
+        self._truth = truth
+
+    def on_cycle(self, cycle: CycleRecord) -> TruthColumns | None:
+        """Queue the cycle and wake the writer; no truth of its own (``None``).
+
+        The queue's bound is kept here, once a cycle (the taps only append):
+        a queue the writer has let grow past it is emptied, its records
+        counted as dropped, and the recording goes on from this cycle.
+        """
+        truth, self._truth = self._truth, None
+        items = self._items
+        if len(items) >= self._max:
+            self.dropped += len(items)
+            items.clear()
+        left, right = cycle.feedback
+        items.append((_CYCLE, CycleItem(
+            cycle.status, cycle.outputs.events, cycle.t_run_s,
+            (left.wheel_speed_radps if left.encoder_time_s is not None else _NAN,
+             right.wheel_speed_radps if right.encoder_time_s is not None else _NAN),
+            (cycle.position_error_est_m, cycle.cross_track_error_est_m), truth, cycle.reference)))
+        if self._thread is not None:
+            self._wake.put(cycle.status.t_s + self._half_period_s)
+        elif len(items) >= LOCKSTEP_BATCH:
+            self._drain()
+        return None
+
+    def on_end(self, trace_path: Path) -> Mapping[str, object]:
+        """Write what is queued, finish the sinks; the report's ``recording`` section."""
+        self.close()
+        return {"recording": self.section()}
+
+    # -- the writer thread -------------------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        """The wall-time writer: each wake, half a period after its cycle, the queue written."""
+        wake = self._wake
+        while True:
+            due = wake.get()
+            if due is not None:
+                delay = due - time.monotonic()
+                if delay > 0.0:
+                    time.sleep(delay)
+            self._drain(yield_each_cycle=True)
+            if due is None:
+                return
+
+    def _drain(self, *, yield_each_cycle: bool = False) -> None:
+        items, encoder = self._items, self._encoder
+        while True:
+            try:
+                item = items.popleft()
+            except IndexError:  # empty (or emptied by a cycle that found it over its bound)
+                return
+            if self.write_errors:
+                continue  # the recording ended at its error; the queue is still emptied
+            try:
+                kind = item[0]
+                if kind == _CYCLE:
+                    self._write(encoder.cycle(item[1]), self._k)
+                    self._k += 1
+                    if yield_each_cycle:
+                        time.sleep(0)  # the interpreter's lock to a cycle that woke meanwhile
+                elif kind == _CAN:
+                    self._write((encoder.can_frame(*item[1:]),), -1)
+                else:
+                    self._write((encoder.mavlink_packet(item[1], item[2]),), -1)
+            except Exception:  # noqa: BLE001 - off the cycle: counted and logged, the run goes on
+                self.write_errors += 1
+                log.exception("run.mcap / live view: cannot record (the recording stops here; the run goes on)")
+
+    def _write(self, messages: Sequence[Message], k: int) -> None:
+        """Each message to each working sink; a sink that fails is dropped (counted, logged), the others go on."""
+        for name, sink in tuple(self._active.items()):
+            try:
+                for spec, t_ns, data in messages:
+                    sink.write(spec, t_ns, data, k if spec.per_cycle else -1)
+            except Exception:  # noqa: BLE001 - off the cycle: the live view failing leaves run.mcap, and back
+                del self._active[name]
+                self.sink_errors[name] = self.sink_errors.get(name, 0) + 1
+                log.exception("%s: cannot record (it stops here; the run and the other recording go on)",
+                              "the live view" if name == "live" else "run.mcap")
+        self.messages += len(messages)
+
+    # -- the end -------------------------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Write what is queued, then finish and close the sinks. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._thread is not None:
+            self._wake.put(None)
+            self._thread.join()
+        else:
+            self._drain()
+        try:
+            if not self.write_errors:
+                self._write(self._encoder.finish(), -1)
+        except Exception:  # noqa: BLE001 - as in the thread
+            self.write_errors += 1
+            log.exception("run.mcap / live view: cannot record the run's end")
+        finally:
+            for sink in self._sinks.values():
+                try:
+                    sink.close()
+                except Exception:  # noqa: BLE001 - the other sinks are still closed
+                    self.write_errors += 1
+                    log.exception("run.mcap / live view: cannot close")
+
+    def section(self) -> dict[str, object]:
+        """The report's ``recording`` section: each sink's, and what was lost."""
+        return {**{name: sink.section() for name, sink in self._sinks.items()}, "messages": self.messages,
+                "dropped": self.dropped, "write_errors": self.write_errors, "sink_errors": dict(self.sink_errors)}
