@@ -68,7 +68,9 @@ def test_a_failsafe_that_stops_the_robot_is_named_in_the_summary_exit_1(
     assert rc == 1
     status = _report(out)["status"]
     assert status["outcome"] == "failsafe" and "left drive reports error" in status["reason"]
-    assert "stopped by a failsafe: left drive reports error" in capsys.readouterr().out
+    # The summary's status names the triggers by their stable names, then says what each saw.
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.lstrip().startswith("status"))
+    assert "stopped by a failsafe [drive_error_left" in line and "]: left drive reports error" in line
 
 
 def test_the_firmwares_own_view_is_in_every_trace_row_and_report(tmp_path: Path) -> None:
