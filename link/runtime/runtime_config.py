@@ -2,8 +2,8 @@
 
 A robot has these sections and no others: ``robot``, ``controller``,
 ``estimator``, ``localisation``, ``scenario``, ``failsafe``, ``loop``,
-``drives``, ``mavlink``, ``gnss`` (GPS through gpsd), ``imu`` (a gyro on a
-flight-controller board): the fields of :class:`RuntimeConfig`
+``drives``, ``cia402``, ``mavlink``, ``gnss`` (GPS through gpsd), ``imu``
+(a gyro on a flight-controller board): the fields of :class:`RuntimeConfig`
 (:data:`RUNTIME_SECTIONS`).
 The bench adds its own (the emulator, fault injection, a seed) in
 :mod:`hil_sim.run_config`, through the same loader: :func:`load_sections`
@@ -47,6 +47,7 @@ from firmware_model.schema import (
     value_violations,
 )
 from firmware_model.schema_toml import from_toml, nearest, section_from_mapping, unknown
+from link.cia402.config import Cia402Config
 from link.drives_config import DrivesConfig
 from link.gnss.gnss_config import GnssConfig
 from link.imu.imu_config import ImuConfig
@@ -66,6 +67,7 @@ class RuntimeConfig(Section):
     failsafe: FailsafeConfig = section(FailsafeConfig)
     loop: LoopTimingConfig = section(LoopTimingConfig)
     drives: DrivesConfig = section(DrivesConfig)
+    cia402: Cia402Config = section(Cia402Config)
     mavlink: MavlinkConfig = section(MavlinkConfig)
     gnss: GnssConfig = section(GnssConfig)
     imu: ImuConfig = section(ImuConfig)
