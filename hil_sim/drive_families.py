@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Protocol
 import can
 
 from hil_sim.emulator import EmulatorNode
-from hil_sim.emulator.core import FrameHook
+from hil_sim.emulator.core import FrameHook, Sensor
 from hil_sim.faults import ODRIVE_WIRE, WireFamily
 from link.errors import DecodeError
 from link.runtime.drive_port import FamilyUnavailable
@@ -59,6 +59,9 @@ class EmulatedDrives(Protocol):
 
     def summary(self) -> dict[str, object]:
         """The counters for the run report."""
+
+    def attach(self, sensor: Sensor) -> None:
+        """Run ``sensor`` (a GNSS receiver, a gyro) on the emulator's time grid."""
 
 
 @dataclass(frozen=True, slots=True)
