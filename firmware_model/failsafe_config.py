@@ -68,6 +68,14 @@ class FailsafeConfig(Section):
         mavlink=mavlink("FS_GUIDED_TMO", lo=0.05, hi=60.0, none_value=0.0),
         doc="In GUIDED, a velocity or turn-rate setpoint not renewed for this long stops the robot, which stays in "
             "GUIDED (ArduPilot Rover's behaviour: a stop, not a failsafe); a position target never times out.")
+    # Off by default: a robot with no external source has none to lose. A 5 Hz GPS misses 5 fixes in 1 s.
+    pose_timeout_s: float | None = setting(
+        None, unit="s", lo=0.0, lo_open=True, none_means="off",
+        doc="An external pose source (GPS through gpsd, a MAVLink pose) that has sent nothing for this long triggers "
+            "`pose_source_stale`.",
+        details="Counted from the newest external pose handed to the cycle, fused or not (a source whose poses are "
+                "all refused is in report.json's localisation counts, not here); before the first pose the trigger "
+                "waits, so arming does not wait for a GPS fix. Needs `[localisation] enabled`.")
     failsafe_action: str = setting(
         "hold", choices=FAILSAFE_ACTIONS, mavlink=mavlink("FS_ACTION"),
         doc="`hold` (enter FAILSAFE: decelerate to zero within the wheel limits while streaming setpoints), "

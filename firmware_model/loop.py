@@ -251,7 +251,7 @@ class FirmwareLoop:
         return self.supervisor.step(SupervisorInput(
             inp.now_s, inp.drives, inp.consecutive_overruns, inp.gcs_heartbeat_time_s,
             inp.guided_setpoint_time_s, inp.requests, self._prev_cmd,
-            guided is not None and guided.position_m is not None))
+            guided is not None and guided.position_m is not None, self.estimate.last_received_s))
 
     def _track(self, state: State, guided: GuidedCommand | None, pose: Pose, dt: float) -> _Tracking:
         """4.-6. Reference, control law and limits, only while following (AUTO, GUIDED)."""

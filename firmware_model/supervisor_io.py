@@ -150,10 +150,15 @@ class SupervisorInput(CycleInputs):
         The newest guided setpoint is a position target: it stands until
         reached or replaced and never times out (as in ArduPilot Rover); a
         velocity or turn-rate setpoint times out after ``guided_timeout_s``.
+    pose_time_s
+        The cycle time at which the newest external pose was handed in
+        (:attr:`~firmware_model.estimate.EncoderEstimate.last_received_s`),
+        ``None`` before the first: ``pose_source_stale`` reads it.
     """
 
     commanded_radps: tuple[float, float] | None = None
     guided_position_target: bool = False
+    pose_time_s: float | None = None
 
 
 @dataclass(frozen=True, slots=True)

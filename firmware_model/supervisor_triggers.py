@@ -9,6 +9,7 @@ pairs, evaluated in their order: :data:`DRIVE_CHECKS` per drive,
 :data:`BUS_CHECKS` (a second master, a duplicate node id) and
 :data:`ROBOT_CHECKS` (overruns, battery, GCS link); :func:`failsafe_triggers`
 runs them all, :func:`prearm_failures` adds what arming needs besides.
+``pose_source_stale`` watches the external pose sources (GPS, a MAVLink pose).
 :class:`FrozenEncoderWatch` keeps the history behind ``encoder_frozen_<side>``.
 Pure: time is an argument. The table of triggers is in ``docs/supervisor.md``.
 """
@@ -234,11 +235,20 @@ def _gcs_lost(config: FailsafeConfig, inp: SupervisorInput) -> str | None:
     return f"GCS heartbeat {_age(inp.now_s, t)} (limit {config.gcs_timeout_s} s)"
 
 
+def _pose_source_stale(config: FailsafeConfig, inp: SupervisorInput) -> str | None:
+    """Before the first external pose it waits (a source that never came is counted, not a failsafe)."""
+    limit, t = config.pose_timeout_s, inp.pose_time_s
+    if limit is None or t is None or not stale(inp.now_s, t, limit):
+        return None
+    return f"external pose {_age(inp.now_s, t)} (limit {limit} s)"
+
+
 #: Triggers of the whole robot, in the order reported (after the drives' and the bus's).
 ROBOT_CHECKS: tuple[tuple[str, RobotCheck], ...] = (
     ("overruns", _overruns),
     ("battery_low", _battery_low),
     ("gcs_lost", _gcs_lost),
+    ("pose_source_stale", _pose_source_stale),
 )
 
 
@@ -273,7 +283,7 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
     list of Trigger
         Active triggers in a fixed order: :data:`DRIVE_CHECKS` per drive,
         left first; then :data:`BUS_CHECKS` (:func:`bus_integrity_triggers`);
-        then :data:`ROBOT_CHECKS` (overruns, battery, GCS). Empty when all
+        then :data:`ROBOT_CHECKS` (overruns, battery, GCS, external poses). Empty when all
         is well.
 
     Notes

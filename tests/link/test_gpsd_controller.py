@@ -25,8 +25,6 @@ import pytest
 from gpsd_util import free_port, gpsd_udp, require
 from pymavlink import mavutil  # type: ignore[import-untyped]
 
-import firmware_model
-from firmware_model.failsafe_config import FailsafeConfig
 from hil_sim.truth_file import true_tracking
 
 pytestmark = pytest.mark.wall
@@ -111,29 +109,14 @@ def test_the_controller_fuses_gpsd_fixes_and_the_gyro_and_reports_gps_raw_int(tm
     assert truth["rms_cross_track_error_m"] < 0.04
 
 
-def _pose_trigger() -> tuple[str, str] | None:
-    """Issue 26's ``pose_source_stale`` and its ``[failsafe]`` timeout key, once they exist (``None`` before)."""
-    root = Path(firmware_model.__file__).parent
-    if not any("pose_source_stale" in f.read_text(encoding="utf-8") for f in root.rglob("*.py")):
-        return None
-    keys = [f.name for f in dataclasses.fields(FailsafeConfig) if "pose" in f.name]
-    return ("pose_source_stale", keys[0]) if keys else None
-
-
-@pytest.mark.skipif(_pose_trigger() is None,
-                    reason="depends on the supervisor trigger pose_source_stale (issue 26, the 'loc' helper's); "
-                           "runs once it is merged")
 def test_gpsd_killed_mid_run_fires_the_pose_failsafe_and_the_outputs_stay_whole(tmp_path: Path,
                                                                                free_udp_port: int) -> None:
     require("gpsd")
-    trigger = _pose_trigger()
-    assert trigger is not None
-    name, key = trigger
     p = _ports(free_udp_port)
     out = tmp_path / "robot"
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{p.gcs}", source_system=255)
     # The gyro off: the GPS is the run's only external source, so when gpsd dies nothing comes.
-    args = [a for a in _controller_args(p, out, "--duration", "14", "--set", f"failsafe.{key}=1.0")
+    args = [a for a in _controller_args(p, out, "--duration", "14", "--set", "failsafe.pose_timeout_s=1.0")
             if a != "localisation.gyro=true"]
     with gpsd_udp(p.gpsd, p.nmea, tmp_path) as gpsd:
         emu = _emulator(p, tmp_path, 90.0)
@@ -150,7 +133,7 @@ def test_gpsd_killed_mid_run_fires_the_pose_failsafe_and_the_outputs_stay_whole(
             gcs.close()
     report = json.loads((out / "report.json").read_text())
     fired = [t for e in report["events"] for t in e.get("triggers", [])]
-    assert any(name in str(t) for t in fired), log
+    assert "pose_source_stale" in fired, log
     assert report["localisation"]["sources"]["gpsd"]["events"]["closed"] + \
         report["localisation"]["sources"]["gpsd"]["events"]["refused"] >= 1
     # The outputs whole: every file the report lists is there, the trace has its rows.
