@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import shutil
 import tomllib
 from pathlib import Path
@@ -22,7 +23,7 @@ TRUE = {"wheel_radius_left_m": R0 * 1.005, "wheel_radius_right_m": R0, "track_wi
 
 #: The robot's own estimator on during the run, fed by the emulated RTK GPS (5 Hz, 2 cm, 100 ms):
 #: the run's calibration.toml is its online estimate of the same geometry.
-ONLINE = ["localisation.enabled=true", "gnss.enabled=true", "emulator_gnss.enabled=true"]
+ONLINE = ["localisation.enabled=true", "gnss.enabled=true", "emulator_gnss.enabled=true", "calibration_fit=true"]
 
 
 @pytest.fixture(scope="module")
@@ -82,6 +83,13 @@ def test_the_runs_own_online_estimate_agrees_with_the_offline_fit(umbmark_run: P
     for key, tolerance in (("wheel_radius_left_m", 2e-3), ("wheel_radius_right_m", 2e-3), ("track_width_m", 5e-3)):
         assert abs(online["robot"][key] - fit[key]) < 3 * online["uncertainty"][key]
         assert online["robot"][key] == pytest.approx(TRUE[key], rel=tolerance)
+    # The bench's own check (calibration_fit) in report.json says the same: the fit's relative error
+    # against the truth as the command's, the fusion's as its calibration.toml's.
+    check = json.loads((umbmark_run / "report.json").read_text())["calibration"]
+    assert check["fit_left_error"] == pytest.approx(fit["wheel_radius_left_m"] / TRUE["wheel_radius_left_m"] - 1,
+                                                    abs=1e-9)
+    assert check["online_track_error"] == pytest.approx(
+        online["robot"]["track_width_m"] / TRUE["track_width_m"] - 1, abs=1e-9)
 
 
 @pytest.mark.slow
