@@ -50,7 +50,7 @@ import math
 import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -164,8 +164,13 @@ class SweepSpec:
         raise KeyError(name)
 
 
+#: The bench's settings outside any section besides ``seed`` (``calibration_fit``): set in ``[base]`` itself.
+_TOP_LEVEL_SETTINGS = frozenset(f.name for f in fields(RunConfig)
+                                if f.name != "seed" and not is_dataclass(getattr(RunConfig(), f.name)))
+
+
 def _flatten(table: Mapping[str, Any], where: str, problems: list[tuple[str, str]]) -> list[tuple[str, Any]]:
-    """``{"scenario": {"kind": "x"}}`` -> ``[("scenario.kind", "x")]`` (top-level ``seed`` refused)."""
+    """``{"scenario": {"kind": "x"}}`` -> ``[("scenario.kind", "x")]``; a top-level setting as is (not ``seed``)."""
     out: list[tuple[str, Any]] = []
     for name, value in table.items():
         if isinstance(value, Mapping):
@@ -177,6 +182,8 @@ def _flatten(table: Mapping[str, Any], where: str, problems: list[tuple[str, str
         elif name == "seed":
             problems.append((f"{where}seed", "each run's seed is derived from the sweep's seed; "
                                             "an axis with key = \"seed\" sets it instead"))
+        elif name in _TOP_LEVEL_SETTINGS:
+            out.append((name, value))
         else:
             problems.append((f"{where}{name}", "expected a section table (e.g. [base.scenario])"))
     return out

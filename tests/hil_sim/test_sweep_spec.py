@@ -85,6 +85,15 @@ def test_base_keys_are_checked_and_the_seed_is_derived_not_set() -> None:
     assert "base.seed" in keys and any(k.startswith("base.scenario.knd") for k in keys)
 
 
+def test_a_top_level_bench_setting_in_base_reaches_every_run_and_an_unknown_one_is_refused() -> None:
+    # calibration_fit is a RunConfig setting outside any section (sweeps/calibration.toml sets it).
+    task = next(iter(Plan(spec(base={"calibration_fit": True, "scenario": {"duration_s": 1.0}})).tasks()))
+    assert load_config(None, task.overrides).calibration_fit is True
+    with pytest.raises(SweepSpecError) as exc:
+        spec(base={"calibration_fitt": True})
+    assert keys_of(exc) == ["base.calibration_fitt"]
+
+
 def test_criteria_and_worst_by_fields_are_collected_after_the_listed_ones() -> None:
     s = spec(fields=["status.outcome"], keep_worst=1, worst_by="limits.saturated_steps",
              **{"pass": ["tracking.rms_cross_track_error_m <= 0.1"]})
