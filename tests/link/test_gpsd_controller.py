@@ -50,10 +50,10 @@ def _ports(bus: int) -> Ports:
                  free_port(socket.SOCK_DGRAM))
 
 
-def _controller_args(p: Ports, out: Path, *extra: str) -> list[str]:
+def _controller_args(p: Ports, out: Path, *extra: str, gyro: bool = True) -> list[str]:
     return [sys.executable, "-m", "hil_sim.cli", "controller", "--bus", f"udp:{p.bus}", "--arm-auto",
             "--no-progress", "--out", str(out), "--mavlink", f"udpout:127.0.0.1:{p.gcs}", *LENIENT,
-            "--set", "localisation.enabled=true", "--set", "localisation.gyro=true",
+            "--set", "localisation.enabled=true", "--set", f"localisation.gyro={str(gyro).lower()}",
             "--set", "gnss.enabled=true", "--set", f"gnss.port={p.gpsd}",
             "--set", f"imu.url=udpin:127.0.0.1:{p.imu}", *extra]
 
@@ -116,8 +116,7 @@ def test_gpsd_killed_mid_run_fires_the_pose_failsafe_and_the_outputs_stay_whole(
     out = tmp_path / "robot"
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{p.gcs}", source_system=255)
     # The gyro off: the GPS is the run's only external source, so when gpsd dies nothing comes.
-    args = [a for a in _controller_args(p, out, "--duration", "14", "--set", "failsafe.pose_timeout_s=1.0")
-            if a != "localisation.gyro=true"]
+    args = _controller_args(p, out, "--duration", "14", "--set", "failsafe.pose_timeout_s=1.0", gyro=False)
     with gpsd_udp(p.gpsd, p.nmea, tmp_path) as gpsd:
         emu = _emulator(p, tmp_path, 90.0)
         try:
@@ -131,6 +130,7 @@ def test_gpsd_killed_mid_run_fires_the_pose_failsafe_and_the_outputs_stay_whole(
         finally:
             _stop(emu)
             gcs.close()
+    assert (out / "report.json").exists(), log[-3000:]
     report = json.loads((out / "report.json").read_text())
     fired = [t for e in report["events"] for t in e.get("triggers", [])]
     assert "pose_source_stale" in fired, log
