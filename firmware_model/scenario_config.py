@@ -11,7 +11,7 @@ from typing import ClassVar
 
 from firmware_model.schema import Rule, Section, rule, setting
 
-SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv", "scurve", "mission_file")
+SCENARIO_KINDS = ("line", "circle", "figure8", "waypoints", "csv", "scurve", "mission_file", "umbmark")
 
 
 @dataclass(frozen=True, slots=True)
@@ -21,7 +21,8 @@ class ScenarioConfig(Section):
     kind: str = setting(
         "figure8", choices=SCENARIO_KINDS,
         doc="The reference's shape: `line`, `circle`, `figure8`, `waypoints`, `scurve`, `csv` (poses or a path from "
-            "a CSV file) or `mission_file` (waypoints from a QGroundControl `.waypoints` file).")
+            "a CSV file), `mission_file` (waypoints from a QGroundControl `.waypoints` file) or `umbmark` (a square "
+            "both ways round, for calibration).")
     duration_s: float = setting(
         20.0, unit="s", lo=0.0, lo_open=True,
         doc="Length of the reference in time (a path that ends, waypoints, scurve, a CSV path or a mission, goes on "

@@ -30,9 +30,11 @@ from typing import TYPE_CHECKING
 from firmware_model.loop import FirmwareLoop
 from firmware_model.reference import Pose
 from firmware_model.supervisor_io import OperatorRequests
+from hil_sim.calibration_observer import CalibrationCheck
 from hil_sim.errors import SimError
 from hil_sim.plants import EmulatedPlant, IdealPlant, ProcessEmulatedPlant
 from hil_sim.run_config import RunConfig
+from hil_sim.sensors import emulated_sensors
 from hil_sim.truth import TruthRecorder, TruthSource
 from link.bus import parse_spec
 from link.canlog import FrameTap
@@ -47,6 +49,7 @@ from link.runtime.recording.options import NO_RECORDING, RecordingOptions, open_
 from link.runtime.report import write_report
 from link.runtime.runner import Runner, RunnerOptions, RunResult
 from link.runtime.scheduler import FixedRateScheduler, LockstepScheduler, Scheduler
+from link.runtime.sensors import Sensors, open_sensors
 
 if TYPE_CHECKING:
     from link.runtime.recording.recorder import Recorder
@@ -139,6 +142,22 @@ def _observers(config: RunConfig, port: DriveIO, recorder: Recorder | None) -> t
     return (*truth, *((recorder,) if recorder is not None else ()))
 
 
+def make_sensors(config: RunConfig, port: DriveIO) -> Sensors:
+    """The sensor doors of a bench run: the emulator's own in this process, the robot's readers otherwise.
+
+    With the emulator in this process its receiver and gyro are attached to
+    it (:func:`hil_sim.sensors.emulated_sensors`); with it in another process
+    the robot's own readers are opened (gpsd, the board's MAVLink link), as
+    ``difftrack controller`` opens them, and the emulator process sends
+    them what ``[emulator_gnss] udp_port`` and ``[emulator_imu] url`` say.
+    """
+    if isinstance(port, EmulatedPlant):
+        return emulated_sensors(config, port.emulator)
+    if isinstance(port, ProcessEmulatedPlant):
+        return open_sensors(config)
+    return Sensors()
+
+
 def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
         scheduler: Scheduler | None = None, loop: FirmwareLoop | None = None,
         operator: Operator | None = None, gcs: GcsBridge | None = None,
@@ -184,16 +203,22 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
         if port is None:
             port = make_plant(config, options, start_pose(config, loop.reference), out_dir, scheduler,
                               frame_tap=recorder.can_frame if recorder is not None else None)
+        sensors = make_sensors(config, port)
+        if gcs is not None and sensors.gps is not None:
+            gcs.endpoint.set_gps(sensors.gps)
     except BaseException:
         for part in (port, gcs, recorder):
             if part is not None:
                 part.close()
         raise
+    observers = _observers(config, port, recorder)
+    if config.calibration_fit:   # after the truth: it fits the trace the truth was filled into
+        observers += (CalibrationCheck(config, loop.estimate),)
     try:
         runner = Runner(
             config, port, loop=loop, scheduler=scheduler, gcs=gcs,
             operator=operator if operator is not None else ScriptedOperator(options.operator_script),
-            observers=_observers(config, port, recorder),
+            observers=observers, pose_sources=sensors.pose_sources, yaw_rate_sources=sensors.yaw_rate_sources,
             options=RunnerOptions(out_dir=out_dir, plant=options.plant,
                                   bus=options.bus if options.plant != "ideal" else None, seed=config.seed,
                                   progress=options.progress, events=options.events,

@@ -211,6 +211,7 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     from link.runtime.runner import Runner, RunnerOptions
     from link.runtime.runtime_config import load_config
     from link.runtime.scheduler import FixedRateScheduler
+    from link.runtime.sensors import open_sensors
 
     if not args.arm_auto and args.mavlink is None:
         print("difftrack controller: nothing would arm the robot; give --mavlink (a ground "
@@ -257,6 +258,9 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
         gcs = (GcsBridge.open(config, loop, url=args.mavlink, tlog_path=out_dir / "telemetry.tlog",
                               packet_tap=recorder.mavlink_packet if recorder is not None else None)
                if args.mavlink is not None else None)
+        sensors = open_sensors(config)
+        if gcs is not None and sensors.gps is not None:
+            gcs.endpoint.set_gps(sensors.gps)
         try:
             port = open_drive_port(config, bus_spec, out_dir / "can.log", bitrate=bitrate,
                                    preflight_period_s=config.controller.period_s if config.drives.preflight else None,
@@ -264,11 +268,14 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
                                                                    warning=not line.startswith("ok ")),
                                    hooks=PortHooks(frame_tap=recorder.can_frame if recorder is not None else None))
         except BaseException:
+            sensors.close()
             if gcs is not None:
                 gcs.close()
             raise
         runner = Runner(config, port, loop=loop, gcs=gcs, console=console,
                         observers=(recorder,) if recorder is not None else (),
+                        pose_sources=sensors.pose_sources,
+                        yaw_rate_sources=sensors.yaw_rate_sources,
                         scheduler=FixedRateScheduler(config.controller.period_s, config.loop),
                         operator=ScriptedOperator([(0.0, START_REQUEST)] if args.arm_auto else []),
                         options=RunnerOptions(out_dir=out_dir, plant="robot", bus=bus_spec,

@@ -196,6 +196,18 @@ class GeometrySection(TypedDict):
     sigma_track_m: float
 
 
+class GyroSection(TypedDict):
+    """``localisation.gyro``: the yaw-rate gyro's samples and heading increments, and the bias learnt."""
+
+    samples: int
+    fused: int
+    rejected: int
+    restarts: int
+    nis_mean: float | None
+    bias_radps: float
+    bias_sigma_radps: float
+
+
 class LocalisationSection(TypedDict):
     """``report.json``'s ``localisation``: what the fusion did (:mod:`link.runtime.localisation_report`)."""
 
@@ -213,7 +225,27 @@ class LocalisationSection(TypedDict):
     heading_sigma_rad: float
     geometry_start: GeometrySection
     geometry: GeometrySection
+    gyro: NotRequired[GyroSection]
     sources: NotRequired[dict[str, dict[str, object]]]
+
+
+class CalibrationSection(TypedDict):
+    """``calibration``: the bench's check of a run's geometry estimates against the emulated robot's truth.
+
+    Written by the bench (``calibration_fit = true``, :mod:`hil_sim.calibration_observer`):
+    ``difftrack calibrate``'s fit of the run's CAN log and true pose, the
+    fusion's own estimate when it learnt one, and each one's relative error
+    against the true geometry (estimate / true - 1).
+    """
+
+    true: GeometrySection
+    fit: GeometrySection
+    fit_left_error: float
+    fit_right_error: float
+    fit_track_error: float
+    online_left_error: float | None
+    online_right_error: float | None
+    online_track_error: float | None
 
 
 class RunReport(TypedDict):
@@ -249,6 +281,7 @@ class RunReport(TypedDict):
     mavlink: NotRequired[dict[str, Any]]
     localisation: NotRequired[LocalisationSection]
     recording: NotRequired[dict[str, Any]]
+    calibration: NotRequired[CalibrationSection]
     config: dict[str, Any]
     outputs: list[str]
 

@@ -18,7 +18,7 @@ def test_the_loaded_defaults_are_the_defaults_in_code() -> None:
 
 def test_a_robot_has_no_emulator_no_faults_and_no_seed() -> None:
     assert set(RUNTIME_SECTIONS) == {"robot", "controller", "estimator", "localisation", "scenario", "failsafe",
-                                     "loop", "drives", "cia402", "mavlink"}
+                                     "loop", "drives", "cia402", "mavlink", "gnss", "imu"}
     assert "[faults]" not in dump_toml(load_config())
 
 
@@ -55,7 +55,8 @@ def test_an_unknown_key_with_nothing_near_lists_the_known_ones() -> None:
     with pytest.raises(ParameterError) as info:
         load_config(None, ["faults.drop_rate=0.3"])
     assert info.value.violations == (("faults.drop_rate", "unknown section (known: cia402, controller, drives, "
-                                                          "estimator, failsafe, localisation, loop, mavlink, "
+                                                          "estimator, failsafe, gnss, imu, localisation, loop, "
+                                                          "mavlink, "
                                                           "robot, scenario)"),)
 
 
@@ -79,7 +80,7 @@ def test_the_benchs_configuration_is_the_robots_plus_its_own_sections() -> None:
     from hil_sim.run_config import SECTIONS, RunConfig
     from hil_sim.run_config import load_config as load_bench
 
-    assert set(SECTIONS) == set(RUNTIME_SECTIONS) | {"emulator", "faults"}
+    assert set(SECTIONS) == set(RUNTIME_SECTIONS) | {"emulator", "emulator_gnss", "emulator_imu", "faults"}
     bench = load_bench(None, ["faults.drop_rate=0.3", "seed=4"])
     assert isinstance(bench, RuntimeConfig) and isinstance(bench, RunConfig)
     assert (bench.faults.drop_rate, bench.seed) == (0.3, 4)
