@@ -9,7 +9,8 @@ closes it before it returns.
 - :func:`scan`: every CANopen node on the bus, found by its heartbeat or
   boot-up, by an SDO probe of 0x1000 on every id (canopen's
   ``NodeScanner.search``), and by node guarding; for each, its NMT state,
-  identity (0x1018) and, for a CiA 402 device, its 402 state.
+  identity (0x1018) and, for a CiA 402 device, its 402 state (and, in
+  FAULT, its error code 0x603F).
 - :func:`status`: the configured drives in detail (NMT and 402 state, mode,
   error code, error register, position, velocity, DC link voltage).
 - :func:`clear_errors`: the fault reset (controlword 0x0000 then 0x0080, bit
@@ -115,8 +116,10 @@ def _info(network: canopen.Network, node: canopen.RemoteNode, *, guard_s: float)
     vendor, product, revision, serial = (_read(node, p.IDENTITY, s) for s in (1, 2, 3, 4))
     sw = _read(node, p.STATUSWORD) if dt is not None and dt & 0xFFFF == 0x0192 else None
     state = p.state_of(sw) if sw is not None else None
+    # A faulted drive's error code (0x603F) is what a scan is run for.
+    error = _read(node, p.ERROR_CODE) if state in p.FAULT_STATES else None
     return NodeInfo(int(node.id or 0), nmt, dt, vendor, product, revision, serial,
-                    state=None if state is None else state.value, statusword=sw)
+                    state=None if state is None else state.value, statusword=sw, error_code=error)
 
 
 def _open(bus_spec: str, bitrate: int | None) -> canopen.Network:

@@ -71,6 +71,10 @@ def test_status_shows_a_fault_and_clear_errors_resets_it(drives: tuple[str, Cia4
     assert (left.state, left.error_code) == ("SWITCH ON DISABLED", 0)
     assert (right.state, right.error_code, right.error_register) == ("FAULT", 0x2310, 1)
     assert right.dc_link_v == pytest.approx(24.0, abs=0.5) and right.mode == 0 and right.position == 0
+    # scan reads 0x603F of a faulted node only: the healthy left one shows none
+    scanned = tools.scan(spec, listen_s=0.3, probe=False)
+    assert [(n.state, n.error_code) for n in scanned] == [("SWITCH ON DISABLED", None), ("FAULT", 0x2310)]
+    assert tools.lines(scanned)[1].endswith("402 FAULT (statusword 0x1208) error 0x2310")
     left, right = tools.clear_errors(spec, Cia402Setup())
     assert (right.state, right.error_code, right.detail) == ("SWITCH ON DISABLED", 0, "")
 
