@@ -197,9 +197,10 @@ def sim_cases(*, quick: bool = False) -> list[Case]:
              triggers=("drive_not_closed_loop_", "drive_error_", "encoder_", "heartbeat_lost_"),
              note="one flipped bit; a heartbeat whose state byte still decodes trips the drive checks"),
         Case("garbage_1e4", "10^4 random garbage frames",
-             (f"faults.garbage_frames_per_s={garbage_rate:.1f}", "faults.garbage_exclude_nodes=[0, 1]"),
+             # 63: the broadcast id 0x3F, which every 0.6 drive takes frames on as its own
+             (f"faults.garbage_frames_per_s={garbage_rate:.1f}", "faults.garbage_exclude_nodes=[0, 1, 63]"),
              identical=True, counted=("garbage", 10_000),
-             note="random ids, lengths, payloads; not on the drives' node ids"),
+             note="random ids, lengths, payloads; not on the drives' node ids (nor the 0.6 broadcast id)"),
         Case("bus_off_1s", "bus-off 1 s", (f"faults.bus_off_start_s={tf:g}", "faults.bus_off_duration_s=1.0"),
              start_s=tf, duration_s=1.0, response="stop", triggers=("encoder_stale_",),
              detect="failsafe.encoder_timeout_s", stop_by="emulator.watchdog_timeout_s",
