@@ -104,6 +104,16 @@ def test_run_checks_takes_another_table_and_fills_in_the_counted_minimum(config:
     assert run_checks(context, checks=table) == {"counted at least 10000 times": True}
 
 
+def test_the_garbage_row_keeps_off_every_id_the_shipped_odrives_take_frames_on() -> None:
+    # The drives' own node ids (0, 1), and 0x3F = 63, the broadcast id a 0.6 drive also takes as its own
+    # (firmware 0.6, the shipped profile): garbage there would command both drives, and the row expects a
+    # trace identical to its baseline.
+    case = next(c for c in sim_cases() if c.name == "garbage_1e4")
+    config = load_config(None, [*case.setup, *case.fault])
+    assert config.drives.profile == "odrive-0.6"
+    assert {*config.drives.node_ids, 0x3F} <= set(config.faults.garbage_exclude_nodes)
+
+
 def test_check_names_in_the_table_are_unique() -> None:
     names = [name for name, _ in CHECKS]
     assert len(names) == len(set(names))
