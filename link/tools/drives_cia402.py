@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from link.cia402.tools import NodeInfo
     from link.runtime.runtime_config import RuntimeConfig
 
-__all__ = ["COMMANDS"]
+__all__ = ["COMMANDS", "run_family"]
 
 
 def _bus(args: argparse.Namespace) -> tuple[str, int | None]:
@@ -115,3 +115,14 @@ def cmd_configure(args: argparse.Namespace, config: RuntimeConfig) -> int:
 #: Sub-command -> what it does on CANopen.
 COMMANDS: dict[str, Callable[[argparse.Namespace, RuntimeConfig], int]] = {
     "scan": cmd_scan, "status": cmd_status, "configure": cmd_configure, "clear-errors": cmd_clear_errors}
+
+
+def run_family(args: argparse.Namespace, config: RuntimeConfig) -> int:
+    """The sub-command on CANopen; without canopen installed, the extra to install in one line (exit 2)."""
+    try:
+        import canopen  # noqa: F401 - the family's client, imported here to name the extra if it is missing
+    except ModuleNotFoundError as exc:
+        print(f"difftrack drives: [drives] protocol = {config.drives.protocol!r} needs {exc.name}: "
+              f"pip install 'difftrack[{config.drives.protocol}]'", file=sys.stderr)
+        return 2
+    return COMMANDS[args.drives_command](args, config)

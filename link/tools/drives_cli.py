@@ -28,9 +28,7 @@ controller``, and ``--config``/``--set`` for the robot's ``[drives]``):
 ``clear-errors``
     Clear_Errors to the drives, then their error word from the next heartbeat.
 
-With ``[drives] protocol = "cia402"`` the same sub-commands work on CANopen
-nodes (:mod:`link.tools.drives_cia402`: scan by heartbeat, SDO probe and node
-guarding, identity 0x1018, the 402 state; status; clear-errors by fault reset).
+With ``[drives] protocol = "cia402"``: the same on CANopen nodes (:mod:`link.tools.drives_cia402`).
 
 ``python -m link.tools.drives_cli`` is the same without the bench installed.
 Exit status: 0 done, 1 a drive missing or a setting not confirmed, 2 bad input.
@@ -479,7 +477,8 @@ def run_drives(args: argparse.Namespace) -> int:
     try:
         config = load_config(args.config, args.overrides)
         if config.drives.protocol != "odrive":
-            return _other_family(args, config)
+            from link.tools.drives_cia402 import run_family  # no canopen import until it runs
+            return run_family(args, config)
         return _COMMANDS[args.drives_command](args)
     except ParameterError as exc:
         print_config_error(exc)
@@ -487,19 +486,6 @@ def run_drives(args: argparse.Namespace) -> int:
     except BusSpecError as exc:
         print(f"difftrack drives: {exc}", file=sys.stderr)
         return 2
-
-
-def _other_family(args: argparse.Namespace, config: RuntimeConfig) -> int:
-    """The sub-command for the CiA 402 family (its tools need canopen: said in one line when it is missing)."""
-    try:
-        import canopen  # noqa: F401 - the family's client, imported here to name the extra if it is missing
-
-        from link.tools.drives_cia402 import COMMANDS
-    except ModuleNotFoundError as exc:
-        print(f"difftrack drives: [drives] protocol = {config.drives.protocol!r} needs {exc.name}: "
-              f"pip install 'difftrack[{config.drives.protocol}]'", file=sys.stderr)
-        return 2
-    return COMMANDS[args.drives_command](args, config)
 
 
 def main(argv: list[str] | None = None) -> int:

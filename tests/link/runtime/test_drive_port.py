@@ -33,3 +33,13 @@ def test_a_family_whose_package_is_missing_is_refused_in_one_line_naming_the_ext
     assert done.returncode == 2
     assert done.stderr.strip().splitlines()[-1] == (
         "difftrack controller: [drives] protocol = 'cia402' needs canopen: pip install 'difftrack[cia402]'")
+
+
+def test_the_drive_tools_without_the_familys_package_name_the_extra_in_one_line() -> None:
+    # As above, for `difftrack drives scan` (link.tools.drives_cli): exit 2, the last stderr line names the extra.
+    code = ("import sys\nsys.modules['canopen'] = None\nfrom link.tools.drives_cli import main\n"
+            "sys.exit(main(['scan', '--bus', 'virtual:no-canopen-tools', '--set', 'drives.protocol=cia402']))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines()[-1] == (
+        "difftrack drives: [drives] protocol = 'cia402' needs canopen: pip install 'difftrack[cia402]'")
