@@ -263,9 +263,24 @@ def run_campaign(out: Path, runs: Path, *, quick: bool, jobs: int, only: list[st
     wall = {"sim_and_fuzz": t_sim - t_start, "process": t_proc - t_sim, "total": time.monotonic() - t_start}
     data = {"summary": _summary(rows, fuzz, quick=quick, wall_time_s=wall), "cases": rows, "fuzz": fuzz}
     out.mkdir(parents=True, exist_ok=True)
+    data = {k: _relative_to(v, Path.cwd().resolve()) for k, v in data.items()}
     (out / "faults.json").write_text(json.dumps(data, indent=1, default=str) + "\n", encoding="utf-8")
     (out / "faults.md").write_text(markdown(data), encoding="utf-8")
     return data
+
+
+def _relative_to(value: Any, base: Path) -> Any:
+    """``value`` with every path string under ``base`` (the working directory) written relative to it.
+
+    Results committed to a repository name no directory of the machine that ran them.
+    """
+    if isinstance(value, dict):
+        return {k: _relative_to(v, base) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_relative_to(v, base) for v in value]
+    if isinstance(value, str) and value.startswith(f"{base}/"):
+        return value[len(str(base)) + 1:]
+    return value
 
 
 def _log_faults(row: dict[str, Any]) -> int:
