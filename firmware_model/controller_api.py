@@ -29,7 +29,7 @@ from firmware_model.controllers import CONTROLLERS
 from firmware_model.errors import ParameterError
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
-    from collections.abc import Callable
+    from collections.abc import Callable, Hashable
 
     from firmware_model.controller_config import ControllerConfig
     from firmware_model.reference import Reference
@@ -126,6 +126,99 @@ class TrackingController(Protocol):
     def counters(self) -> ControllerCounters:
         """Counters since the last reset."""
         ...
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PreparedReference:
+    """What a controller derives from a whole reference, made off the cycle and adopted at O(1).
+
+    Some controllers read more of a reference than a few samples per step:
+    time scaling caps the clock's rate from the feed-forward of every sample
+    (with a backward pass), MPPI copies it into arrays. That costs time that
+    grows with the reference (0.24 s for a 160,000-step mission), so a caller
+    with a deadline makes it beside the loop (:meth:`PreparesReferences.prepare`,
+    which reads nothing a cycle changes) and hands it over between two cycles
+    (:meth:`PreparesReferences.adopt`).
+
+    Attributes
+    ----------
+    reference
+        The reference it was derived from.
+    key
+        The controller settings it depends on: any controller whose key is
+        equal may adopt it (new gains keep it; new wheel limits do not).
+    data
+        The controller's own, opaque to everyone else.
+    """
+
+    reference: Reference
+    key: Hashable
+    data: object
+
+
+@runtime_checkable
+class PreparesReferences(Protocol):
+    """A controller that derives something from a whole reference before its first step on it.
+
+    Without :meth:`adopt` it derives it at that first step, in the cycle.
+    """
+
+    @property
+    def prepare_key(self) -> Hashable:
+        """The settings what it derives depends on (:attr:`PreparedReference.key`)."""
+        ...
+
+    @property
+    def prepared(self) -> PreparedReference | None:
+        """What it holds now (the reference it last stepped on or adopted), ``None`` before any."""
+        ...
+
+    def prepare(self, reference: Reference) -> PreparedReference:
+        """Derive it: possibly slow; reads only the controller's settings (safe beside the loop)."""
+        ...
+
+    def adopt(self, prepared: PreparedReference) -> bool:
+        """Take ``prepared`` at O(1); ``False`` when it was derived with other settings (``key``)."""
+        ...
+
+
+def prepare_reference(controller: TrackingController, reference: Reference) -> PreparedReference | None:
+    """What ``controller`` derives from ``reference`` (``None``: it derives nothing)."""
+    return controller.prepare(reference) if isinstance(controller, PreparesReferences) else None
+
+
+@runtime_checkable
+class TakesOver(Protocol):
+    """A controller that can continue another's running state with its own gains (a gain change on the move)."""
+
+    def take_over(self, previous: object) -> bool:
+        """Continue from ``previous`` at O(1); ``False`` (nothing taken) when it cannot."""
+        ...
+
+
+def take_over(controller: TrackingController, previous: TrackingController) -> bool:
+    """``controller`` continues ``previous``'s running state (:class:`TakesOver`); ``False``: reset it instead."""
+    return isinstance(controller, TakesOver) and controller.take_over(previous)
+
+
+def held_reference(controller: TrackingController) -> PreparedReference | None:
+    """What ``controller`` holds derived now (:attr:`PreparesReferences.prepared`), ``None`` for none."""
+    return controller.prepared if isinstance(controller, PreparesReferences) else None
+
+
+def fits(controller: TrackingController, prepared: PreparedReference | None) -> bool:
+    """Whether ``controller`` could adopt ``prepared`` (one that derives nothing needs nothing)."""
+    if not isinstance(controller, PreparesReferences):
+        return True
+    return prepared is not None and prepared.key == controller.prepare_key
+
+
+def adopt_reference(controller: TrackingController, prepared: PreparedReference | None) -> bool:
+    """Hand ``prepared`` to ``controller`` (:meth:`PreparesReferences.adopt`); ``True`` when nothing is left
+    for its first step to derive."""
+    if not isinstance(controller, PreparesReferences):
+        return True
+    return prepared is not None and controller.adopt(prepared)
 
 
 def paper_output_errors(k: int, x1_m: float, x2_m: float, theta_rad: float,

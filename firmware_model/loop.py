@@ -30,14 +30,14 @@ simulated time and on the monotonic clock. Nothing here does I/O.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from firmware_model.controller_api import TrackingController, make_controller
+from firmware_model.controller_api import TrackingController, adopt_reference, fits, make_controller, take_over
 from firmware_model.controller_config import ControllerConfig
-from firmware_model.errors import FirmwareModelError
 from firmware_model.estimate import EncoderEstimate, newest_encoder_time
 from firmware_model.failsafe_config import FailsafeConfig
 from firmware_model.fusion.config import LocalisationConfig
@@ -46,7 +46,7 @@ from firmware_model.guided import GuidedCommand, GuidedFollower
 from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
 from firmware_model.lag import LagCompensator
 from firmware_model.latency import EstimatorConfig
-from firmware_model.missions import Mission, mission_reference
+from firmware_model.missions import Mission
 from firmware_model.odometry import EncoderOdometry
 from firmware_model.reference import Reference
 from firmware_model.robot_config import RobotConfig
@@ -63,6 +63,13 @@ from firmware_model.supervisor_io import (
     SupervisorOutput,
 )
 from firmware_model.supervisor_motion import wheel_command
+from firmware_model.switch_in import (
+    PlannedMission,
+    Reconfiguration,
+    build_reconfiguration,
+    plan_mission,
+    prepare_mission,
+)
 
 _NAN = math.nan
 Pose = tuple[float, float, float]
@@ -374,48 +381,48 @@ class FirmwareLoop:
         """A mission was uploaded (and not cleared)."""
         return self.mission is not None
 
-    def plan_mission(self, waypoints: tuple[tuple[float, float], ...], *,
-                     start_xy: tuple[float, float] | None = None) -> Mission | str:
-        """The mission through ``waypoints`` from ``start_xy`` (default: the robot's position now),
-        or why it cannot be built.
-
-        Possibly slow (its cost grows with the mission's length) and reading
-        nothing that a cycle changes once ``start_xy`` is given: a caller with
-        a deadline takes the pose between two cycles, plans off the cycle (see
-        :class:`link.runtime.planner.MissionPlanner`) and hands the result to
-        :meth:`install_mission` between two cycles.
-        """
+    def mission_job(self, waypoints: tuple[tuple[float, float], ...], *,
+                    start_xy: tuple[float, float] | None = None) -> Callable[[], PlannedMission | str]:
+        """Planning the mission through ``waypoints`` from ``start_xy`` (default: the robot's position), as
+        a call that may run beside the loop (it holds what it needs, taken now, between two cycles); it
+        returns the :class:`PlannedMission`, prepared for this controller, or why not. Slow: a caller with a
+        deadline runs it off the cycle (``link.runtime.planner``), then :meth:`install_mission`."""
         x1, x2 = start_xy if start_xy is not None else self.estimate.pose[:2]
-        try:
-            return mission_reference((x1, x2), waypoints, speed_mps=self.cruise_speed_mps,
-                                     corner_radius_m=self.corner_radius_m, period_s=self.period_s)
-        except FirmwareModelError as exc:
-            return str(exc)
+        return functools.partial(plan_mission, waypoints, (x1, x2), speed_mps=self.cruise_speed_mps,
+                                 corner_radius_m=self.corner_radius_m, period_s=self.period_s,
+                                 controller=self.controller)
+
+    def preparation_job(self, mission: Mission) -> Callable[[], PlannedMission]:
+        """:meth:`mission_job` for a mission planned already, whose controller was replaced meanwhile."""
+        return functools.partial(prepare_mission, mission, self.controller)
 
     def expect_mission(self) -> None:
-        """A mission is being planned: AUTO holds the robot still until :meth:`install_mission`.
-
-        (So that AUTO entered meanwhile does not drive the old reference.)
-        :meth:`install_mission` or :meth:`mission_refused` ends the wait.
-        """
+        """A mission is being planned: AUTO holds the robot still (never drives the old reference) until
+        :meth:`install_mission` or :meth:`mission_refused`."""
         self.mission_pending = True
 
     def mission_refused(self) -> None:
         """The mission being planned could not be built: AUTO follows what it had."""
         self.mission_pending = False
 
-    def install_mission(self, mission: Mission | None) -> None:
-        """Follow ``mission`` in AUTO (``None`` clears it); cheap, between two cycles.
+    def fits(self, planned: PlannedMission) -> bool:
+        """Whether ``planned`` was prepared for the controller in use (else: :meth:`preparation_job`)."""
+        return fits(self.controller, planned.prepared)
+
+    def install_mission(self, planned: PlannedMission | None) -> None:
+        """Follow ``planned`` in AUTO (``None`` clears it) at O(1), between two cycles.
 
         In AUTO the new path starts at once, at its step 0 (from where the
-        robot is: a path planned a moment ago is joined like any other).
-        """
+        robot is: a path planned a moment ago is joined like any other). The
+        controller adopts what was prepared for it (if it no longer
+        :meth:`fits`, it derives it at its first step, in the cycle)."""
         self.mission_pending = False
-        if mission is None:
+        if planned is None:
             self.mission = None
             return
-        self.mission = mission
+        self.mission = mission = planned.mission
         self.reference = mission.reference
+        adopt_reference(self.controller, planned.prepared)
         self.reference_done = False
         self.reference_time_capped = False
         # Nothing of the new path is tracked yet: the old path's steps must not read as its progress.
@@ -424,18 +431,12 @@ class FirmwareLoop:
         self._restart_path = True  # the next AUTO cycle starts the path at step 0
 
     def set_mission(self, waypoints: tuple[tuple[float, float], ...]) -> str | None:
-        """Plan and install at once (:meth:`plan_mission`, :meth:`install_mission`); ``()`` clears.
-
-        Returns the reason when the mission cannot be built (the previous
-        reference is kept), else ``None``.
-        """
-        if not waypoints:
-            self.install_mission(None)
-            return None
-        mission = self.plan_mission(waypoints)
-        if isinstance(mission, str):
-            return mission
-        self.install_mission(mission)
+        """Plan and install at once (:meth:`mission_job`, :meth:`install_mission`); ``()`` clears. Returns
+        why the mission cannot be built (the previous reference is kept), else ``None``."""
+        planned = self.mission_job(waypoints)() if waypoints else None
+        if isinstance(planned, str):
+            return planned
+        self.install_mission(planned)
         return None
 
     @property
@@ -457,28 +458,39 @@ class FirmwareLoop:
             return None
         return self.mission.reached_index(int(self._tracked_prev))
 
-    def reconfigure(self, sections: Mapping[str, object]) -> None:
-        """Install new ``robot`` / ``controller`` / ``failsafe`` sections between cycles.
+    def reconfiguration_job(self, sections: Mapping[str, object]) -> Callable[[], Reconfiguration]:
+        """Building the parts of new ``robot`` / ``controller`` / ``failsafe`` sections, as a call that may
+        run beside the loop (it holds what it needs, taken now: call between two cycles); the result goes
+        to :meth:`switch_in` (:func:`~firmware_model.switch_in.build_reconfiguration`)."""
+        return functools.partial(build_reconfiguration, sections, robot=self.robot, period_s=self.period_s,
+                                 controller=self.controller, reference=self.reference)
 
-        Notes
-        -----
-        New gains take effect by a fresh controller reset at the current
-        pose (the dynamic extension restarts from rest); the wheel limiter
-        keeps its last output; the period cannot change at run time.
+    def switch_in(self, new: Reconfiguration) -> bool:
+        """Install new sections' parts between cycles at O(1); ``False`` (nothing changed) when built for
+        another reference than the one followed now (build them again).
+
+        New gains take effect at once: the new controller takes over the old one's running state
+        (:class:`~firmware_model.controller_api.TakesOver`: its clock, plan, dynamic extension), or else
+        starts from rest at the pose; the wheel limiter keeps its last output; the period cannot change.
         """
-        robot = sections.get("robot", self.robot)
-        ctl = sections.get("controller")
-        fs = sections.get("failsafe")
-        if isinstance(robot, RobotConfig):
-            self.robot = robot
+        if not new.fits(self.reference):
+            return False
+        if new.robot is not None:
+            self.robot = new.robot
             prev = self.limiter.previous
-            self.limiter = WheelLimiter.from_robot(robot)
+            self.limiter = WheelLimiter.from_robot(new.robot)
             self.limiter.reset(*prev)
-        if isinstance(ctl, ControllerConfig) and ctl.period_s == self.period_s:
-            self.controller = make_controller(ctl, self.robot)
-            self.controller.reset(*self.estimate.pose)
-        if isinstance(fs, FailsafeConfig):
+        if new.controller is not None:
+            if not take_over(new.controller, self.controller):
+                new.controller.reset(*self.estimate.pose)
+            self.controller = new.controller
+        fs = new.failsafe
+        if fs is not None:
             self.supervisor.reconfigure(fs)
             self._stop_decel = (fs.stop_decel_radps2 if fs.stop_decel_radps2 is not None
                                 else self.robot.max_wheel_accel_radps2)
+        return True
 
+    def reconfigure(self, sections: Mapping[str, object]) -> None:
+        """Build and install new sections at once (:meth:`reconfiguration_job`, :meth:`switch_in`)."""
+        self.switch_in(self.reconfiguration_job(sections)())

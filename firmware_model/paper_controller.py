@@ -137,6 +137,21 @@ class PaperController:
         self._fallbacks = 0
         self._clamps = 0
 
+    #: What :meth:`reset` sets: the law's running state (the extension ``xi1``, ``xi2``; counters).
+    RUNNING_STATE = ("_fresh", "_reset_theta", "_th_prev", "_xi2", "_v2", "_u2_out", "_last_law", "_switches",
+                     "_steps_full", "_steps_comp", "_fallbacks", "_clamps")
+
+    def take_over(self, previous: object) -> bool:
+        """Continue from ``previous``'s running state (its extension ``xi1``, ``xi2``, counters) with
+        these gains and eps: a gain change while moving, without a restart from rest. O(1);
+        ``False`` (nothing taken) for another kind of controller or another period."""
+        if (not isinstance(previous, PaperController) or type(previous) is not type(self)
+                or previous.period_s != self.period_s):
+            return False
+        for name in self.RUNNING_STATE:
+            setattr(self, name, getattr(previous, name))
+        return True
+
     def counters(self) -> ControllerCounters:
         """Counters since the last reset."""
         return ControllerCounters(self._switches, self._steps_full, self._steps_comp,

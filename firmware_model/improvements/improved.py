@@ -59,8 +59,15 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Hashable
+from typing import cast
 
-from firmware_model.controller_api import LAW_COMPLEMENTARY, ControllerCounters, ControlOutput
+from firmware_model.controller_api import (
+    LAW_COMPLEMENTARY,
+    ControllerCounters,
+    ControlOutput,
+    PreparedReference,
+)
 from firmware_model.controller_config import ControllerConfig
 from firmware_model.improvements.clock import (
     advance,
@@ -154,6 +161,8 @@ class ImprovedPaperController:
         self._eps = min(cfg.switch_epsilon, MAX_EPS_RATE_RADPS * cfg.period_s)
         self.inner.eps = self._eps
         self._ref: Reference | None = None
+        self._prepared: PreparedReference | None = None
+        self._v_nominal = 0.0
         self._caps: list[float] = [1.0]
         self._dr = 1.0
         self.reset(0.0, 0.0, 0.0)
@@ -172,6 +181,30 @@ class ImprovedPaperController:
         self._wheels = (0.0, 0.0)           # applied wheel speeds of the last period
         self._cache: dict[float, Pose] = {}
         self._governor_tilde = False        # the last step's w_bar was replaced by w_tilde
+
+    #: What :meth:`reset` sets: the clock, the re-join plan, the last pose and wheel speeds.
+    RUNNING_STATE = ("_S", "_S_base", "_rate", "_s", "_plan", "_plan_caps", "_prev_pose", "_wheels",
+                     "_governor_tilde")
+
+    def take_over(self, previous: object) -> bool:
+        """Continue from ``previous``'s running state with these gains (and limits): the reference clock
+        where it was, the re-join plan under way, the wrapped law's extension (``xi1``, ``xi2``). O(1).
+
+        A gain change while moving thus changes the gains and nothing else: a restart from rest set the
+        clock back to rest at the loop's step, which put the path a ramp-up ahead of the robot (30 cm at
+        0.3 m/s, T = 10 ms) and made a re-join rollout in that cycle. ``False`` (nothing taken) for
+        another kind of controller, another period, or other switches on. A plan under way keeps the rate
+        caps it was made with until it ends; the path's are the new limits' from the next step.
+        """
+        if (type(previous) is not type(self) or not isinstance(previous, ImprovedPaperController)
+                or (previous.period_s, previous.local_origin, previous.rejoin, previous.time_scaling)
+                != (self.period_s, self.local_origin, self.rejoin, self.time_scaling)
+                or not self.inner.take_over(previous.inner)):
+            return False
+        for name in self.RUNNING_STATE:
+            setattr(self, name, getattr(previous, name))
+        self._cache.clear()
+        return True
 
     def counters(self) -> ControllerCounters:
         """The wrapped law's counters."""
@@ -278,14 +311,48 @@ class ImprovedPaperController:
             cap = min(cap, self._plan_caps[min(i, len(self._plan_caps) - 1)])
         return cap
 
-    def _prepare(self, reference: Reference) -> None:
-        self._ref = reference
-        self._v_nominal = max((abs(u) for u in reference.u1d), default=0.0)
+    # ------------------------------------------------------------ a new reference (PreparesReferences)
+    @property
+    def prepare_key(self) -> Hashable:
+        """What :meth:`prepare` depends on: time scaling, the margin, the robot's geometry and limits."""
         robot = self.robot
+        if not self.time_scaling or robot is None:
+            return ("nominal speed",)
+        return ("rate caps", self.margin, robot.wheel_radius_m, robot.track_width_m, robot.max_wheel_speed_radps,
+                robot.max_wheel_accel_radps2)
+
+    def prepare(self, reference: Reference) -> PreparedReference:
+        """The reference's nominal speed and, with time scaling, its rate caps: O(n), reads only settings.
+
+        (0.24 s for a 160,000-step mission at T = 0.05 s: made beside the
+        loop, then :meth:`adopt`-ed between two cycles.)
+        """
+        v_nominal = max((abs(u) for u in reference.u1d), default=0.0)
+        robot = self.robot
+        caps, dr = [1.0], 1.0
         if self.time_scaling and robot is not None:
-            self._caps, self._dr = feedforward_rate_caps(
+            caps, dr = feedforward_rate_caps(
                 reference, robot.wheel_radius_m, robot.track_width_m, robot.max_wheel_speed_radps,
                 robot.max_wheel_accel_radps2, self.margin)
+        return PreparedReference(reference, self.prepare_key, (v_nominal, caps, dr))
+
+    @property
+    def prepared(self) -> PreparedReference | None:
+        """What it holds derived now."""
+        return self._prepared
+
+    def adopt(self, prepared: PreparedReference) -> bool:
+        """Take what :meth:`prepare` derived (from this controller or one of equal key), at O(1)."""
+        if prepared.key != self.prepare_key:
+            return False
+        self._prepared = prepared
+        self._ref = prepared.reference
+        self._v_nominal, self._caps, self._dr = cast("tuple[float, list[float], float]", prepared.data)
+        return True
+
+    def _prepare(self, reference: Reference) -> None:
+        """A reference nobody prepared: derived in this cycle (O(n); the loop's callers prepare it beside it)."""
+        self.adopt(self.prepare(reference))
 
     def _tag(self, out: ControlOutput, reference: Reference, s: float) -> ControlOutput:
         """The law's output with the *path's* pose at the clock (not the plan's)."""

@@ -56,11 +56,13 @@ cost, the smoothness cost is the plain mean squared wheel acceleration.
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
 
-from firmware_model.controller_api import ControlOutput
+from firmware_model.controller_api import ControlOutput, PreparedReference
 from firmware_model.controller_config import ControllerConfig
 from firmware_model.peer_params import MppiParams
 from firmware_model.peers import PeerBase
@@ -112,6 +114,7 @@ class MppiController(PeerBase):
         self._last = (0.0, 0.0)
         self._history = np.zeros((4, 2))
         self._ref: tuple[Reference, Array, Array, Array, Array, Array] | None = None
+        self._prepared: PreparedReference | None = None
 
     def reset(self, x1_m: float, x2_m: float, theta_rad: float) -> None:
         """Start afresh at rest: re-seed the noise, drop the control sequence."""
@@ -128,14 +131,38 @@ class MppiController(PeerBase):
             self._history = np.roll(self._history, -1, axis=0)
             self._history[-1] = (u1_mps, u2_radps)
 
+    @property
+    def prepare_key(self) -> Hashable:
+        """The arrays depend on the reference alone."""
+        return "arrays"
+
+    def prepare(self, reference: Reference) -> PreparedReference:
+        """The reference's samples as arrays (O(n): made beside the loop for a new mission)."""
+        def arr(a: tuple[float, ...]) -> Array:
+            return np.asarray(a, dtype=np.float64)
+
+        return PreparedReference(reference, self.prepare_key, (reference, arr(reference.x1d), arr(reference.x2d),
+                                                               arr(reference.thd), arr(reference.u1d),
+                                                               arr(reference.u2d)))
+
+    @property
+    def prepared(self) -> PreparedReference | None:
+        """The arrays it holds now."""
+        return self._prepared
+
+    def adopt(self, prepared: PreparedReference) -> bool:
+        """Take the arrays :meth:`prepare` made, at O(1)."""
+        if prepared.key != self.prepare_key:
+            return False
+        self._prepared = prepared
+        self._ref = cast("tuple[Reference, Array, Array, Array, Array, Array]", prepared.data)
+        return True
+
     def _arrays(self, reference: Reference) -> tuple[Array, Array, Array, Array, Array]:
         """The reference's samples as arrays ``(x1d, x2d, thd, u1d, u2d)``, cached per reference."""
         if self._ref is None or self._ref[0] is not reference:
-            def arr(a: tuple[float, ...]) -> Array:
-                return np.asarray(a, dtype=np.float64)
-
-            self._ref = (reference, arr(reference.x1d), arr(reference.x2d), arr(reference.thd),
-                         arr(reference.u1d), arr(reference.u2d))
+            self.adopt(self.prepare(reference))
+        assert self._ref is not None
         _, xs, ys, ths, us, ws = self._ref
         return xs, ys, ths, us, ws
 

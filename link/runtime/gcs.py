@@ -55,11 +55,15 @@ from link.mavlink import (
     ParameterTable,
     SectionStore,
     SetMode,
+    Severity,
+    StatusEvent,
     VehicleStatus,
 )
 from link.mavlink.transport import Transport
 from link.runtime.gcs_mission import GcsMission
+from link.runtime.gcs_params import ParameterSwitch
 from link.runtime.gcs_status import CycleAnnouncer, StatusBuilder
+from link.runtime.offcycle import OffCycle
 from link.runtime.runtime_config import RuntimeConfig
 
 #: Parameter changes kept in :attr:`GcsBridge.parameter_log` (the oldest go first; counted).
@@ -152,8 +156,14 @@ class GcsBridge:
         self.endpoint = endpoint
         self.store = store
         self.loop = loop
-        #: Missions are planned off the cycle (in lockstep: at once) and installed between cycles.
-        self.mission = GcsMission(loop, endpoint.announce, background_planning=background_planning)
+        #: The worker beside the loop for missions and parameter changes (in lockstep: none, at once).
+        self.offcycle = OffCycle(background=background_planning)
+        #: Missions are planned off the cycle and installed between cycles.
+        self.mission = GcsMission(loop, endpoint.announce, background_planning=background_planning,
+                                  offcycle=self.offcycle)
+        #: Parameter changes: the loop's new parts built off the cycle, switched in between cycles.
+        self.parameters = ParameterSwitch(loop, self.offcycle)
+        self._changes: list[tuple[int, list[tuple[str, Any, Any]]]] = []
         self._status_builder = StatusBuilder(loop)
         self._announcer = CycleAnnouncer(loop)
         self._on_cost = on_cost
@@ -172,6 +182,7 @@ class GcsBridge:
         self.parameter_log_dropped = 0
         self.requests_seen = 0
         self.param_changes = 0
+        self.param_build_failures = 0
         self._follow_failsafe(store.sections)
 
     @classmethod
@@ -205,12 +216,14 @@ class GcsBridge:
         """The report's ``mavlink`` section: the endpoint's counters, the bridge's, the parameter log."""
         return {"url": self.endpoint.cfg.url, "signing": self.endpoint.signing_enabled,
                 **self.endpoint.counters, "requests": self.requests_seen, "param_changes": self.param_changes,
+                "param_builds": self.parameters.builds, "param_build_failures": self.param_build_failures,
                 "parameter_log": [change.as_dict() for change in self._log],
                 "parameter_log_dropped": self.parameter_log_dropped}
 
     def close(self) -> None:
-        """Close the endpoint (and its tlog) and the mission planner."""
+        """Close the endpoint (and its tlog) and the worker beside the loop."""
         self.mission.close()
+        self.offcycle.close()
         self.endpoint.close()
 
     @property
@@ -265,9 +278,11 @@ class GcsBridge:
         if self._first_s is None:
             self._first_s = now_s
         self.mission.poll()
+        if self.parameters.pending:
+            self._switch_in_parameters(now_s)
         requests = self.endpoint.service(now_s, self.vehicle_status)
         if self.store.generation != self._generation:
-            self._apply_parameters(now_s)
+            self._request_parameters(now_s)
         hold = self.mission.take_hold()
         if not requests and not hold:
             return NO_REQUESTS
@@ -369,15 +384,32 @@ class GcsBridge:
         self.endpoint.complete_command(req, CommandResult.FAILED,
                                        reasons[-1] if reasons else f"not armed ({state.value})")
 
-    def _apply_parameters(self, now_s: float) -> None:
-        """Install the sections the endpoint's parameter sets changed, and log each change."""
-        self._generation = self.store.generation
-        sections = self.store.sections
-        self.loop.reconfigure(sections)
-        self._follow_failsafe(sections)
+    def _request_parameters(self, now_s: float) -> None:
+        """The endpoint's parameter sets changed the sections: have the loop's parts built for them."""
+        self._generation = generation = self.store.generation
+        self._changes.append((generation, self.store.take_changes()))
+        del self._changes[:-PARAMETER_LOG_MAX]  # (a build that never succeeds keeps no more than a log)
+        self.parameters.request(self.store.sections, generation)
+        if not self.offcycle.background:
+            self._switch_in_parameters(now_s)  # lockstep: built at once, in effect from the next step
+
+    def _switch_in_parameters(self, now_s: float) -> None:
+        """Switch in the parts built for new sections (O(1)), and log each change that took effect."""
+        done = self.parameters.poll()
+        if done is None:
+            return
+        generation, built = done
+        taken = [change for gen, changes in self._changes if gen <= generation for change in changes]
+        self._changes = [(gen, changes) for gen, changes in self._changes if gen > generation]
+        if isinstance(built, str):
+            self.param_build_failures += 1
+            self.endpoint.announce((StatusEvent(f"Parameters not applied: {built}"[:200], Severity.WARNING),))
+            return
+        if built.failsafe is not None:
+            self._follow_failsafe({"failsafe": built.failsafe})
         self.param_changes += 1
         t_s = now_s - (self._first_s if self._first_s is not None else now_s)
-        for key, old, new in self.store.take_changes():
+        for key, old, new in taken:
             if len(self._log) == self._log.maxlen:
                 self.parameter_log_dropped += 1
             self._log.append(ParameterChange(t_s, self._names.get(key, key), key, old, new))

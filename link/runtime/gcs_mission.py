@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterable
 
 from firmware_model.loop import FirmwareLoop
 from link.mavlink import Severity, StatusEvent
+from link.runtime.offcycle import OffCycle
 from link.runtime.planner import MissionPlanner
 
 Waypoints = tuple[tuple[float, float], ...]
@@ -30,14 +31,16 @@ class GcsMission:
     announce
         Queues STATUSTEXTs (the endpoint's ``announce``).
     background_planning
-        Plan in a thread (wall clock) or at once (lockstep).
+        Plan in a thread (wall clock) or at once (lockstep); ignored when ``offcycle`` is given.
+    offcycle
+        The worker to plan on (the bridge's, shared with parameter changes).
     """
 
     def __init__(self, loop: FirmwareLoop, announce: Callable[[Iterable[StatusEvent]], None], *,
-                 background_planning: bool) -> None:
+                 background_planning: bool, offcycle: OffCycle | None = None) -> None:
         self.loop = loop
         self._announce = announce
-        self.planner = MissionPlanner(loop, background=background_planning)
+        self.planner = MissionPlanner(loop, background=background_planning, offcycle=offcycle)
         self._planning: Waypoints | None = None
         self._planning_offset = 0
         self._hold_next = False
@@ -103,9 +106,14 @@ class GcsMission:
         self._install_planned()  # in lockstep the plan is ready at once
 
     def _install_planned(self) -> None:
-        """Install the mission the planner finished, or say why it was refused."""
+        """Install the mission the planner finished (at O(1)), or say why it was refused."""
         planned = self.planner.poll()
         if planned is None:
+            return
+        if not isinstance(planned, str) and not self.loop.fits(planned):
+            # New gains or limits were switched in while it was planned: what the controller derives
+            # from it is made again beside the loop, never in a cycle (AUTO holds still meanwhile).
+            self.planner.prepare_again(planned.mission)
             return
         self._planning = None
         if isinstance(planned, str):

@@ -9,63 +9,15 @@ current mission item, the battery, GUIDED end to end.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
-from dataclasses import replace
-from typing import Any
+from collections.abc import Iterator
 
 import pytest
-from mavproxy_util import LoopbackGcs
+from gcs_rig import Rig, upload
 from pymavlink.dialects.v20 import all as M
 
-from firmware_model.loop import LoopInputs
 from firmware_model.supervisor_io import State
-from hil_sim.plants import IdealPlant
-from hil_sim.run_config import load_config
 from link.mavlink import MODE_GUIDED
-from link.runtime.gcs import GcsBridge, ParameterChange
-from link.runtime.parts import build_loop, load_reference, start_pose
-
-
-class Rig:
-    """Ground station, bridge, loop and plant, one cycle per :meth:`step` as the runner orders them."""
-
-    def __init__(self, *overrides: str, background_planning: bool = False,
-                 on_cost: Callable[[float], None] | None = None) -> None:
-        self.gcs = LoopbackGcs()
-        self.config = load_config(None, [f'mavlink.url="{self.gcs.url}"', *overrides])
-        self.loop = build_loop(self.config, load_reference(self.config))
-        # Stepped in simulated time: missions planned at once, as in lockstep (the default of a wall run
-        # is a worker thread; see the test of that below).
-        self.bridge = GcsBridge.open(self.config, self.loop, wall_clock=lambda: 1.7e9 + self.now_s,
-                                     background_planning=background_planning, on_cost=on_cost)
-        self.plant = IdealPlant(self.config.robot, start_pose(self.config, self.loop.reference))
-        self.now_s = 100.0  # nothing may depend on time starting at 0
-        self.volts: float | None = None
-
-    def step(self, n: int = 1) -> None:
-        for _ in range(n):
-            fb = self.plant.sense(self.now_s)
-            if self.volts is not None:
-                fb = (replace(fb[0], bus_voltage_v=self.volts), fb[1])
-            requests = self.bridge.before_step(self.now_s)
-            out = self.loop.step(LoopInputs(self.now_s, fb, 0, self.bridge.gcs_heartbeat_time_s,
-                                            self.bridge.guided_time_s, requests, self.bridge.guided))
-            self.bridge.after_step(out, fb)
-            self.plant.act(self.now_s, out.drive_action, out.wheel_cmd_radps)
-            self.now_s += self.config.controller.period_s
-            self.gcs.poll()
-
-    def command(self, cmd: int, *params: float) -> None:
-        p = list(params) + [0.0] * (7 - len(params))
-        self.gcs.send(M.MAVLink_command_long_message(1, 1, cmd, 0, *p))
-
-    def last(self, kind: str) -> Any:
-        got = self.gcs.of_type(kind)
-        return got[-1] if got else None
-
-    def close(self) -> None:
-        self.bridge.close()
-        self.gcs.close()
+from link.runtime.gcs import ParameterChange
 
 
 @pytest.fixture
@@ -105,25 +57,9 @@ def test_parameter_log_keeps_each_change_with_time_name_key_old_and_new(rig: Rig
     assert report["param_changes"] == 1 and report["parameter_log_dropped"] == 0
 
 
-def _upload(rig: Rig, points: list[tuple[float, float]]) -> None:
-    origin = rig.bridge.endpoint.origin
-    rig.gcs.send(M.MAVLink_mission_count_message(1, 1, len(points) + 1, 0))
-    for seq, (north, east) in enumerate([(0.0, 0.0), *points]):
-        for _ in range(5):
-            rig.step(1)
-            if rig.gcs.of_type("MISSION_REQUEST_INT") and rig.gcs.of_type("MISSION_REQUEST_INT")[-1].seq == seq:
-                break
-        lat, lon = origin.to_global(north, east)
-        rig.gcs.send(M.MAVLink_mission_item_int_message(
-            1, 1, seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, int(seq == 0), 1, 0, 0, 0, 0,
-            int(round(lat * 1e7)), int(round(lon * 1e7)), 0.0, 0))
-    rig.step(2)
-    assert rig.last("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
-
-
 def test_set_current_mission_item_runs_the_mission_from_that_waypoint(rig: Rig) -> None:
     points = [(0.5, 0.1), (1.0, 0.1), (1.5, 0.1)]
-    _upload(rig, points)
+    upload(rig, points)
     rig.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 3)  # item 3: the last waypoint (index 2)
     rig.step(6)
     assert [a.result for a in rig.gcs.of_type("COMMAND_ACK") if a.command == 224] == [M.MAV_RESULT_ACCEPTED]
@@ -178,7 +114,7 @@ def test_a_long_mission_uploaded_in_auto_is_planned_off_the_cycle_and_the_loop_g
         rig.step(20)
         assert rig.loop.supervisor.state is State.AUTO
         # 40 legs of about 10 m: over 100,000 steps at T = 0.01 s; planning it takes most of a second.
-        _upload(rig, [(10.0 if i % 2 else -10.0, 2.0 * i) for i in range(1, 41)])
+        upload(rig, [(10.0 if i % 2 else -10.0, 2.0 * i) for i in range(1, 41)])
         cycle_s: list[float] = []
         t0 = time.perf_counter()
         while rig.loop.mission is None or rig.loop.mission_pending:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from firmware_model.missions import Mission
+from firmware_model.switch_in import PlannedMission
 from link.runtime.parts import build_loop, load_reference
 from link.runtime.planner import PLANNING_SWITCH_INTERVAL_S, MissionPlanner
 from link.runtime.runtime_config import load_config
@@ -36,7 +36,7 @@ def test_a_long_mission_is_planned_in_the_background_and_handed_over_once() -> N
         while result is None and time.monotonic() < deadline:
             time.sleep(0.01)
             result = planner.poll()
-        assert isinstance(result, Mission) and result.reference.n_steps > 100_000
+        assert isinstance(result, PlannedMission) and result.mission.reference.n_steps > 100_000
         assert planner.poll() is None  # handed over once
         assert sys.getswitchinterval() == before
         # The request itself did no planning (a 180,000-step plan takes about a second here).
@@ -50,7 +50,7 @@ def test_in_lockstep_the_plan_is_ready_at_the_next_poll_and_a_bad_one_says_why()
     loop = _loop()
     planner = MissionPlanner(loop, background=False)
     planner.request(((1.0, 0.0), (1.0, 1.0)))
-    assert isinstance(planner.poll(), Mission)
+    assert isinstance(planner.poll(), PlannedMission)
     planner.request(((float("nan"), 0.0),))
     reason = planner.poll()
     assert isinstance(reason, str) and "finite" in reason
@@ -68,7 +68,7 @@ def test_a_newer_request_supersedes_one_still_being_planned() -> None:
         while result is None and time.monotonic() < deadline:
             time.sleep(0.01)
             result = planner.poll()
-        assert isinstance(result, Mission) and result.waypoints == ((1.0, 0.0),)
+        assert isinstance(result, PlannedMission) and result.mission.waypoints == ((1.0, 0.0),)
         assert planner.superseded == 1
     finally:
         planner.close()
