@@ -229,6 +229,7 @@ class MavlinkEndpoint:
             out["tx_packets"] = out.get("tx_packets", 0) + self._out.tx_frames
         out.update(self._v.mission.counters)
         texts = self._texts
+        out["rx_backlog"] = self._inbox.backlog
         out.update(tx_dropped=self._transport.dropped, statustext_sent=texts.sent,
                    statustext_dropped=texts.dropped, statustext_repeats=texts.repeats)
         sig = self.mav.signing

@@ -7,11 +7,22 @@ message ids, messages for another system or component), counting each, logs
 the rest to the tlog and hands it on with its type name. Input is polled on
 a grid of ``input_rate_hz`` (:meth:`Inbox.advance_grid`), so a cycle with
 nothing due costs no system call.
+
+On a datagram link every call first drains the socket into a backlog of at
+most ``rx_backlog`` datagrams (a ``recvfrom`` each, no parsing), sorted by the
+message id in the first packet's header: bulk traffic (parameters, missions:
+:data:`BULK_MESSAGE_IDS`) waits in its own queue and at most ``max_rx_bulk``
+of it is handled per call, everything else (heartbeats, arming, mode, stop,
+guided targets) first. A flood of PARAM_SETs thus neither fills the socket
+buffer, where the kernel would drop the station's heartbeats with it, nor
+costs a cycle more than its share; what waits is answered later, what
+overflows the backlog is counted (``rx_bulk_dropped``).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -22,6 +33,26 @@ from link.mavlink.tlog import TlogWriter
 from link.mavlink.transport import Transport
 
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1: ground stations only adopt vehicles with it
+#: Message ids of bulk traffic: parameter and mission protocols (handled at most ``max_rx_bulk`` per call).
+BULK_MESSAGE_IDS = frozenset((
+    mavlink2.MAVLINK_MSG_ID_PARAM_REQUEST_READ, mavlink2.MAVLINK_MSG_ID_PARAM_REQUEST_LIST,
+    mavlink2.MAVLINK_MSG_ID_PARAM_SET, mavlink2.MAVLINK_MSG_ID_MISSION_ITEM,
+    mavlink2.MAVLINK_MSG_ID_MISSION_REQUEST, mavlink2.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
+    mavlink2.MAVLINK_MSG_ID_MISSION_REQUEST_LIST, mavlink2.MAVLINK_MSG_ID_MISSION_COUNT,
+    mavlink2.MAVLINK_MSG_ID_MISSION_CLEAR_ALL, mavlink2.MAVLINK_MSG_ID_MISSION_ACK,
+    mavlink2.MAVLINK_MSG_ID_MISSION_REQUEST_INT, mavlink2.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+))
+
+
+def message_id(datagram: bytes) -> int | None:
+    """The message id in the header of the packet ``datagram`` starts with (``None``: not a packet start)."""
+    if len(datagram) >= 10 and datagram[0] == mavlink2.PROTOCOL_MARKER_V2:
+        return datagram[7] | datagram[8] << 8 | datagram[9] << 16
+    if len(datagram) >= 6 and datagram[0] == mavlink2.PROTOCOL_MARKER_V1:
+        return datagram[5]
+    return None
+
+
 #: Receives each accepted message: ``(type name, message, now_s)``.
 Deliver = Callable[[str, Any, float], None]
 
@@ -58,11 +89,20 @@ class Inbox:
         self.next_rx_s = -math.inf
         #: The last call left input for the next one (its budget ran out).
         self.deferred = False
+        #: Datagrams drained from the socket, not handled yet: everything but bulk traffic, and bulk traffic.
+        self._urgent: deque[bytes] = deque()
+        self._bulk: deque[bytes] = deque()
+        self._bulk_left = cfg.max_rx_bulk
+
+    @property
+    def backlog(self) -> int:
+        """Datagrams read and waiting to be handled."""
+        return len(self._urgent) + len(self._bulk)
 
     @property
     def busy(self) -> bool:
         """Input is waiting in the parser, or the parser must start afresh: the next call has work."""
-        return self._mav.buf_len() > 0 or self._transport.reset_parser or self.deferred
+        return self._mav.buf_len() > 0 or self._transport.reset_parser or self.deferred or self.backlog > 0
 
     def advance_grid(self, now_s: float) -> None:
         """Move the next input poll to the first slot of the ``input_rate_hz`` grid after ``now_s``."""
@@ -85,13 +125,16 @@ class Inbox:
         if transport.reset_parser:
             transport.reset_parser = False
             self._reset_parser()
-        elif not mav.buf and not transport.readable():
+        elif not mav.buf and not self.backlog and not transport.readable():
             return  # nothing waiting: the common case, one poll()
+        if transport.datagrams:
+            self._drain()
+        self._bulk_left = self._cfg.max_rx_bulk
         units, taken = self._cfg.max_rx_messages, 0
         byte_budget = self._cfg.max_rx_bytes
         while True:
             if units <= 0 or taken >= byte_budget:
-                if mav.buf_len() > 0 or transport.readable():
+                if mav.buf_len() > 0 or self.backlog or transport.readable():
                     self._counters["rx_deferred"] += 1
                     self.deferred = True  # the rest in the next call, not the next poll
                 return
@@ -99,6 +142,9 @@ class Inbox:
             if msg is None:
                 chunk = self._next_chunk()
                 if chunk is None:
+                    if self.backlog:  # bulk traffic past this call's share
+                        self._counters["rx_deferred"] += 1
+                        self.deferred = True
                     return
                 taken += len(chunk)
                 msg = self._parse(chunk)
@@ -108,16 +154,61 @@ class Inbox:
             units -= 1
             self.accept(msg, now_s)
 
+    def _drain(self) -> None:
+        """Read what waits in the socket (at most twice ``rx_backlog`` datagrams a call) into the backlog."""
+        transport, counters = self._transport, self._counters
+        cap = self._cfg.rx_backlog
+        reads = 2 * cap
+        while reads > 0 and transport.readable():
+            chunks = transport.receive(min(reads, cap))
+            if not chunks:
+                break
+            reads -= len(chunks)
+            for chunk in chunks:
+                counters["rx_bytes"] += len(chunk)
+                self._hold(chunk)
+
+    def _hold(self, chunk: bytes) -> None:
+        """Queue a datagram read; with the backlog full, bulk traffic gives way (the oldest goes), counted.
+
+        On a signed link everything waits in one queue in arrival order (a
+        signature's timestamp must grow per stream: a command handled before
+        the parameter set sent ahead of it would make that set a replay);
+        the bulk budget still holds, the drain still keeps the heartbeats out
+        of the kernel's drops, but a command waits behind the bulk ahead of it.
+        """
+        bulk = message_id(chunk) in BULK_MESSAGE_IDS
+        ordered = self._mav.signing.secret_key is not None
+        if self.backlog >= self._cfg.rx_backlog:
+            if bulk or ordered or not self._bulk:
+                self._counters["rx_bulk_dropped" if bulk else "rx_backlog_dropped"] += 1
+                return
+            self._bulk.popleft()
+            self._counters["rx_bulk_dropped"] += 1
+        (self._bulk if bulk or ordered else self._urgent).append(chunk)
+
     def _next_chunk(self) -> bytes | None:
-        """The next datagram (or TCP chunk), ``None`` when nothing waits."""
+        """The next datagram (or TCP chunk), ``None`` when nothing waits (or only bulk past its budget)."""
         transport = self._transport
-        if not transport.readable():
-            return None
-        chunks = transport.receive(1)
-        if not chunks:
-            return None
-        chunk = chunks[0]
-        self._counters["rx_bytes"] += len(chunk)
+        if transport.datagrams:
+            if self._urgent:
+                chunk = self._urgent.popleft()
+            elif self._bulk:
+                if message_id(self._bulk[0]) in BULK_MESSAGE_IDS:  # (on a signed link, not all of it is)
+                    if self._bulk_left <= 0:
+                        return None
+                    self._bulk_left -= 1
+                chunk = self._bulk.popleft()
+            else:
+                return None
+        else:
+            if not transport.readable():
+                return None
+            chunks = transport.receive(1)
+            if not chunks:
+                return None
+            chunk = chunks[0]
+            self._counters["rx_bytes"] += len(chunk)
         if transport.datagrams and self._mav.buf_len() > 0:
             # the previous datagram ended inside a packet: those bytes are
             # garbage, and must not swallow the start of this datagram

@@ -114,6 +114,16 @@ class MavlinkConfig(Section):
         8192, unit="B", lo=280,
         doc="Incoming bytes taken per service() call (at most one datagram more); the rest wait. With "
             "`max_rx_messages` this bounds the work any input can cause in one cycle.")
+    max_rx_bulk: int = setting(
+        8, lo=1,
+        doc="Parameter and mission messages (PARAM_SET, PARAM_REQUEST_*, MISSION_*) handled per service() call, "
+            "within `max_rx_messages`; the rest wait in the backlog, behind nothing: heartbeats, commands and "
+            "mode changes are handled first.")
+    rx_backlog: int = setting(
+        1024, lo=1,
+        doc="Datagrams held read but not yet handled (udpout): each call drains the socket into it (up to twice "
+            "this many reads), so a flood of bulk messages never fills the socket buffer and hides the station's "
+            "heartbeats; when it is full the oldest bulk datagram makes room, counted (`rx_bulk_dropped`).")
     input_rate_hz: float = setting(
         10.0, unit="Hz", lo=0.0, hi=1000.0, lo_open=True,
         doc="How often the link is polled for input when nothing else is due (every round with other work polls "

@@ -141,32 +141,33 @@ def test_control_released_when_its_gcs_is_lost(bench: Bench) -> None:
 # --- bounded input ---------------------------------------------------------------
 
 
-def test_flood_of_packet_fragments_is_taken_max_rx_messages_datagrams_per_call(bench: Bench) -> None:
+def test_flood_of_packet_fragments_is_handled_max_rx_messages_datagrams_per_call(bench: Bench) -> None:
     # 200 datagrams of the first 10 bytes of a heartbeat: none completes a packet. Before the
-    # budget counted them, one service() call drained them all.
+    # budget counted them, one service() call handled them all. The socket is drained at once
+    # (into the backlog); 64 units are handled per call: 200 - 64 = 136 wait.
     fragment = bench.gcs.pack(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))[:10]
     for _ in range(200):
         bench.gcs.send_raw(fragment)
     before = bench.endpoint.counters.get("rx_bytes", 0)
     bench.step(1)
-    taken = bench.endpoint.counters["rx_bytes"] - before
-    assert taken == bench.cfg.max_rx_messages * len(fragment)  # 64 units: 640 of the 2000 bytes
+    assert bench.endpoint.counters["rx_bytes"] - before == 200 * len(fragment)
+    assert bench.endpoint.counters["rx_backlog"] == 200 - bench.cfg.max_rx_messages
     assert bench.endpoint.counters["rx_deferred"] >= 1
     bench.step(4)  # the rest on the next calls
-    assert bench.endpoint.counters["rx_bytes"] - before == 200 * len(fragment)
+    assert bench.endpoint.counters["rx_backlog"] == 0
 
 
-def test_flood_of_whole_packets_is_taken_max_rx_bytes_per_call(store: SectionStore) -> None:
+def test_flood_of_whole_packets_is_handled_max_rx_bytes_per_call(store: SectionStore) -> None:
     b = _bench(store, max_rx_messages=10_000, max_rx_bytes=1024)
     try:
         packet = b.gcs.pack(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
         for _ in range(300):
             b.gcs.send_raw(packet)
-        before = b.endpoint.counters.get("rx_bytes", 0)
+        before = b.endpoint.counters.get("rx_packets", 0)
         b.step(1)
-        taken = b.endpoint.counters["rx_bytes"] - before
+        handled = b.endpoint.counters["rx_packets"] - before
         # the budget is checked before each datagram: at most one datagram beyond 1024 bytes
-        assert 1024 <= taken < 1024 + len(packet) and taken < 300 * len(packet)
+        assert 1024 <= handled * len(packet) < 1024 + len(packet)
     finally:
         b.close()
 
