@@ -290,6 +290,11 @@ def process_cases(*, quick: bool = False) -> list[Case]:
              expect="a whole report.json (outcome operator, stopped by SIGTERM, rows counted), no temporary "
                     "file; exit 4 (or the second SIGTERM's once the report was out)",
              note="lockstep, 600 s at T = 0.01 s; the second signal lands while the run winds down"),
+        Case("param_flood", "PARAM_SET flood 500/s for 10 s in AUTO at T = 10 ms (ground station)", process=True,
+             expect="no failsafe (GCS lost, overruns or other), no drive watchdog trip; lateness p99 < 2T, max < "
+                    "the watchdog timeout, skipped slots <= 5 %; every set answered or counted dropped; the path "
+                    "completes",
+             note="`difftrack controller --mavlink`; a gain 1 % off and back, each set a new controller"),
     ]
 
 

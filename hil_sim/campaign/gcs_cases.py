@@ -31,6 +31,14 @@
     watchdog trip, the path completed, and the budget seen to bind
     (``rx_deferred``).
 
+``param_flood``
+    The same processes at T = 10 ms; once the robot follows the figure-eight,
+    the station writes a gain (:data:`~hil_sim.campaign.gcs_scripts.PARAM_FLOOD_NAME`,
+    1 % off and back) :data:`~hil_sim.campaign.gcs_scripts.PARAM_FLOOD_PER_S`
+    times a second for :data:`~hil_sim.campaign.gcs_scripts.PARAM_FLOOD_DURATION_S`,
+    heartbeats going on: the same timing bounds, no failsafe (the GCS-lost
+    one among them), every set answered or counted dropped, the path completed.
+
 Both widen the staleness limits (:data:`GCS_CASE_SETUP`: encoder 0.5 s,
 heartbeat 1 s, frozen encoder 0.5 s) and run the emulator and the
 controller at niceness :data:`PROCESS_NICE` (where permitted) for a shared,
@@ -61,6 +69,7 @@ from hil_sim.campaign.gcs_scripts import (
     FloodScript,
     GcsScript,
     MissionScript,
+    ParamFloodScript,
     mission_waypoints,
 )
 from hil_sim.campaign.gcs_station import UdpGcs
@@ -91,6 +100,8 @@ PROCESS_NICE = -10
 GCS_CASE_SETUP = ("failsafe.encoder_timeout_s=0.5", "failsafe.heartbeat_timeout_s=1.0",
                   "failsafe.encoder_frozen_timeout_s=0.5")
 FLOOD_SETUP = ("scenario.duration_s=10.0",)
+#: The PARAM_SET flood at T = 10 ms, on a path that outlasts it (the flood starts 1 s into AUTO, lasts 10 s).
+PARAM_FLOOD_SETUP = ("controller.period_s=0.01", "scenario.duration_s=12.0")
 
 
 def controller_argv(bus: str, gcs_url: str, out_dir: Path, duration_s: float, overrides: tuple[str, ...]) -> list[str]:
@@ -249,6 +260,8 @@ def _own_findings(script: GcsScript, report: dict[str, Any] | None,
         return _mission_findings(script, report, read_truth(str(out_dir / "emulator-truth.csv")))
     if isinstance(script, FloodScript):
         return _flood_findings(script, report)
+    if isinstance(script, ParamFloodScript):
+        return _param_flood_findings(script, report)
     return {}, {}
 
 
@@ -316,6 +329,31 @@ def _flood_findings(script: FloodScript, report: dict[str, Any] | None) -> tuple
               "fault counted (rx_deferred >= 1)": int(mav.get("rx_deferred") or 0) >= 1,
               "the path's end reached": progress >= 1.0}
     return figures, checks
+
+
+def _param_flood_findings(script: ParamFloodScript,
+                          report: dict[str, Any] | None) -> tuple[dict[str, Any], dict[str, bool]]:
+    """The flood was sent; each set answered with a PARAM_VALUE, or counted dropped; the path completed."""
+    mav = (report or {}).get("mavlink") or {}
+    progress = float(((report or {}).get("status") or {}).get("progress") or 0.0)
+    wanted = int(script.rate_per_s * script.duration_s)
+    answers, dropped = script.answers(), int(mav.get("rx_bulk_dropped") or 0)
+    figures = {"param_flood": {"param_sets_sent": script.sent, "param_values_received": answers,
+                               "rx_bulk_dropped": dropped, "rx_deferred": mav.get("rx_deferred"),
+                               "param_changes": mav.get("param_changes"), "param_builds": mav.get("param_builds"),
+                               "rate_per_s": script.rate_per_s, "duration_s": script.duration_s,
+                               "progress": progress},
+               "fault_count": int(mav.get("rx_deferred") or 0)}
+    checks = {f"flood sent ({wanted} PARAM_SETs)": script.sent >= wanted and script.t_start_s is not None,
+              "every set answered (PARAM_VALUE) or counted dropped": answers + dropped >= script.sent,
+              "the path's end reached": progress >= 1.0}
+    return figures, checks
+
+
+def run_param_flood(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:
+    """PARAM_SETs of a changed gain at 500/s for 10 s in AUTO at T = 10 ms (see the module docstring)."""
+    return run_with_gcs(case, out_dir, ParamFloodScript, port=port, overrides=(*GCS_CASE_SETUP, *PARAM_FLOOD_SETUP),
+                        done_text="path complete", cap_s=30.0)
 
 
 def run_mission_auto(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:

@@ -3,7 +3,8 @@
 :class:`GcsScript` arms the robot and selects AUTO (until the vehicle shows
 it); :class:`MissionScript` then uploads :func:`mission_waypoints` and jumps
 from item :data:`JUMP_AFTER_ITEM` to :data:`JUMP_TO_ITEM`;
-:class:`FloodScript` floods the endpoint with packet fragments. The cases and
+:class:`FloodScript` floods the endpoint with packet fragments;
+:class:`ParamFloodScript` with PARAM_SETs of a changed gain. The cases and
 their checks: :mod:`hil_sim.campaign.gcs_cases`.
 """
 
@@ -28,6 +29,12 @@ JUMP_TO_ITEM = 39
 #: Fragments a second, and how long the flood lasts (s).
 FLOOD_DATAGRAMS_PER_S = 20_000.0
 FLOOD_DURATION_S = 3.0
+#: PARAM_SETs a second, and how long that flood lasts (s): a station writing a gain as fast as it can.
+PARAM_FLOOD_PER_S = 500.0
+PARAM_FLOOD_DURATION_S = 10.0
+#: The gain the PARAM_SET flood writes, and the values it alternates (its default, and 1 % off).
+PARAM_FLOOD_NAME = "CTL_POLE_C1"
+PARAM_FLOOD_VALUES = (0.7, 0.707)
 
 
 def mission_items(waypoints: list[tuple[float, float]]) -> list[Any]:
@@ -169,3 +176,34 @@ class FloodScript(GcsScript):
     def close(self) -> None:
         """Close the flooding socket."""
         self.sock.close()
+
+
+class ParamFloodScript(GcsScript):
+    """``delay_s`` after AUTO, PARAM_SETs of :data:`PARAM_FLOOD_NAME` at ``rate_per_s`` for ``duration_s``,
+    alternating :data:`PARAM_FLOOD_VALUES` (each one a change: a new controller each time), while the
+    station's heartbeats go on once a second. The PARAM_VALUE answers are counted from what it received."""
+
+    def __init__(self, gcs: UdpGcs, *, delay_s: float = 1.0, rate_per_s: float = PARAM_FLOOD_PER_S,
+                 duration_s: float = PARAM_FLOOD_DURATION_S) -> None:
+        super().__init__(gcs)
+        self.delay_s, self.rate_per_s, self.duration_s = delay_s, rate_per_s, duration_s
+        self.t_start_s: float | None = None
+        self.sent = 0
+
+    def act(self, now_s: float, new: list[Any]) -> None:
+        """Send the PARAM_SETs due by ``now_s`` (while the flood lasts)."""
+        assert self.t_auto_s is not None
+        if self.t_start_s is None:
+            if now_s - self.t_auto_s < self.delay_s:
+                return
+            self.t_start_s = now_s
+        elapsed = min(now_s - self.t_start_s, self.duration_s)
+        for _ in range(max(0, int(elapsed * self.rate_per_s) - self.sent)):
+            value = PARAM_FLOOD_VALUES[self.sent % 2]
+            self.gcs.send(mavlink2.MAVLink_param_set_message(1, 1, PARAM_FLOOD_NAME.encode(), value,
+                                                             mavlink2.MAV_PARAM_TYPE_REAL32))
+            self.sent += 1
+
+    def answers(self) -> int:
+        """PARAM_VALUEs of :data:`PARAM_FLOOD_NAME` received."""
+        return sum(1 for _, m in self.gcs.of_type("PARAM_VALUE") if m.param_id == PARAM_FLOOD_NAME)

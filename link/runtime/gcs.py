@@ -389,13 +389,13 @@ class GcsBridge:
         self._generation = generation = self.store.generation
         self._changes.append((generation, self.store.take_changes()))
         del self._changes[:-PARAMETER_LOG_MAX]  # (a build that never succeeds keeps no more than a log)
-        self.parameters.request(self.store.sections, generation)
+        self.parameters.request(self.store.sections, generation, now_s)
         if not self.offcycle.background:
             self._switch_in_parameters(now_s)  # lockstep: built at once, in effect from the next step
 
     def _switch_in_parameters(self, now_s: float) -> None:
         """Switch in the parts built for new sections (O(1)), and log each change that took effect."""
-        done = self.parameters.poll()
+        done = self.parameters.poll(now_s)
         if done is None:
             return
         generation, built = done
