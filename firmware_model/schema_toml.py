@@ -102,7 +102,20 @@ def section_from_mapping(cls: type[T], mapping: Mapping[str, Any], section: str)
 
 
 def replace_checked(obj: T, section: str, changes: Mapping[str, Any]) -> T:
-    """A copy of section ``obj`` with ``changes`` (TOML values) applied and validated."""
-    merged = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}  # type: ignore[arg-type]
-    merged.update(changes)
-    return section_from_mapping(type(obj), merged, section)
+    """A copy of section ``obj`` with ``changes`` (TOML values) applied and validated.
+
+    Only the changed values are converted (the others are ``obj``'s, valid
+    already); the copy is validated whole, as any section is built. (A
+    ground station's PARAM_SET is one call: converting every field again
+    made it 3 ms for ``[controller]`` on a loaded machine.)
+    """
+    keys = {k.name: k for k in keys_of(type(obj))}
+    unknown_names = [name for name in changes if name not in keys]
+    if unknown_names:
+        return section_from_mapping(type(obj), changes, section)  # (raises, naming each)
+    try:
+        return dataclasses.replace(obj, **{name: from_toml(keys[name], value)  # type: ignore[type-var]
+                                           for name, value in changes.items()})
+    except ParameterError as exc:
+        raise ParameterError((key if key.startswith(section + ".") else f"{section}.{key}", message)
+                             for key, message in exc.violations) from None
