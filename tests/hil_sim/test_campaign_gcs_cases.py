@@ -12,13 +12,17 @@ from typing import Any
 from pymavlink.dialects.v20 import all as mavlink2
 
 from firmware_model.missions import mission_reference
-from hil_sim.campaign.gcs_cases import MISSION_PASS_M, _mission_findings
+from hil_sim.campaign.gcs_cases import MISSION_PASS_M, _mission_findings, _param_flood_findings
 from hil_sim.campaign.gcs_scripts import (
     JUMP_AFTER_ITEM,
     JUMP_TO_ITEM,
     MISSION_WAYPOINTS,
+    PARAM_FLOOD_DURATION_S,
+    PARAM_FLOOD_NAME,
+    PARAM_FLOOD_PER_S,
     FloodScript,
     MissionScript,
+    ParamFloodScript,
     mission_items,
     mission_waypoints,
 )
@@ -96,3 +100,25 @@ def test_mission_checks_fail_on_a_refused_upload_an_unreached_end_or_no_upload_c
     short = _script()
     short.reached, short.reached_at_s = [1, 2, 3, 39], [13.0, 14.0, 15.0, 16.0]
     assert not _mission_findings(short, _report(), through)[1][end]
+
+
+def _param_flood(sent: int, answers: int) -> ParamFloodScript:
+    gcs = UdpGcs()
+    gcs.close()
+    script = ParamFloodScript(gcs)
+    script.t_start_s, script.sent = 1.0, sent
+    # PARAM_VALUE answers of the flooded gain as the station would have received them
+    value = mavlink2.MAVLink_param_value_message(PARAM_FLOOD_NAME.encode(), 0.7, mavlink2.MAV_PARAM_TYPE_REAL32, 26, 0)
+    gcs.received = [(2.0, value)] * answers
+    return script
+
+
+def test_param_flood_checks_count_every_set_answered_or_dropped_and_fail_on_a_set_lost_unseen() -> None:
+    wanted = int(PARAM_FLOOD_PER_S * PARAM_FLOOD_DURATION_S)
+    report = {"mavlink": {"rx_bulk_dropped": 200, "rx_deferred": 5}, "status": {"progress": 1.0}}
+    _, checks = _param_flood_findings(_param_flood(wanted, wanted - 200), report)
+    assert all(checks.values()), checks  # 4800 answered + 200 counted dropped = 5000 sent
+    _, checks = _param_flood_findings(_param_flood(wanted, wanted - 201), report)
+    assert not checks["every set answered (PARAM_VALUE) or counted dropped"]  # one set neither answered nor counted
+    _, checks = _param_flood_findings(_param_flood(wanted - 1, wanted), report)
+    assert not checks[f"flood sent ({wanted} PARAM_SETs)"]
