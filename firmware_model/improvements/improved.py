@@ -59,8 +59,6 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Hashable
-from typing import cast
 
 from firmware_model.controller_api import (
     LAW_COMPLEMENTARY,
@@ -71,12 +69,12 @@ from firmware_model.controller_api import (
 from firmware_model.controller_config import ControllerConfig
 from firmware_model.improvements.clock import (
     advance,
-    feedforward_rate_caps,
     next_rate,
     pose_at,
     wheel_rate_caps,
 )
 from firmware_model.improvements.governor import budget_excess
+from firmware_model.improvements.prepared import RateCapsPreparation
 from firmware_model.improvements.rejoin import RejoinPlan, plan_rejoin, unwrap_headings
 from firmware_model.improvements.rollout import best_rollout, path_errors
 from firmware_model.paper_controller import PaperController
@@ -108,7 +106,7 @@ _cos = math.cos
 _isfinite = math.isfinite
 
 
-class ImprovedPaperController:
+class ImprovedPaperController(RateCapsPreparation):
     """The paper's controller with a local origin, re-join and time scaling.
 
     Parameters
@@ -187,15 +185,10 @@ class ImprovedPaperController:
                      "_governor_tilde")
 
     def take_over(self, previous: object) -> bool:
-        """Continue from ``previous``'s running state with these gains (and limits): the reference clock
-        where it was, the re-join plan under way, the wrapped law's extension (``xi1``, ``xi2``). O(1).
-
-        A gain change while moving thus changes the gains and nothing else: a restart from rest set the
-        clock back to rest at the loop's step, which put the path a ramp-up ahead of the robot (30 cm at
-        0.3 m/s, T = 10 ms) and made a re-join rollout in that cycle. ``False`` (nothing taken) for
-        another kind of controller, another period, or other switches on. A plan under way keeps the rate
-        caps it was made with until it ends; the path's are the new limits' from the next step.
-        """
+        """Continue ``previous``'s clock, re-join plan and the law's extension (``xi1``, ``xi2``) with these
+        gains and limits, at O(1) (a restart from rest put the path a ramp-up ahead of the robot: 30 cm at
+        0.3 m/s, T = 10 ms). ``False`` (nothing taken) for another kind, period or switches. A plan under
+        way keeps the rate caps it was made with; the path's are the new limits' from the next step."""
         if (type(previous) is not type(self) or not isinstance(previous, ImprovedPaperController)
                 or (previous.period_s, previous.local_origin, previous.rejoin, previous.time_scaling)
                 != (self.period_s, self.local_origin, self.rejoin, self.time_scaling)
@@ -310,49 +303,6 @@ class ImprovedPaperController:
             i = bisect.bisect_right(plan.sd, s) - 1
             cap = min(cap, self._plan_caps[min(i, len(self._plan_caps) - 1)])
         return cap
-
-    # ------------------------------------------------------------ a new reference (PreparesReferences)
-    @property
-    def prepare_key(self) -> Hashable:
-        """What :meth:`prepare` depends on: time scaling, the margin, the robot's geometry and limits."""
-        robot = self.robot
-        if not self.time_scaling or robot is None:
-            return ("nominal speed",)
-        return ("rate caps", self.margin, robot.wheel_radius_m, robot.track_width_m, robot.max_wheel_speed_radps,
-                robot.max_wheel_accel_radps2)
-
-    def prepare(self, reference: Reference) -> PreparedReference:
-        """The reference's nominal speed and, with time scaling, its rate caps: O(n), reads only settings.
-
-        (0.24 s for a 160,000-step mission at T = 0.05 s: made beside the
-        loop, then :meth:`adopt`-ed between two cycles.)
-        """
-        v_nominal = max((abs(u) for u in reference.u1d), default=0.0)
-        robot = self.robot
-        caps, dr = [1.0], 1.0
-        if self.time_scaling and robot is not None:
-            caps, dr = feedforward_rate_caps(
-                reference, robot.wheel_radius_m, robot.track_width_m, robot.max_wheel_speed_radps,
-                robot.max_wheel_accel_radps2, self.margin)
-        return PreparedReference(reference, self.prepare_key, (v_nominal, caps, dr))
-
-    @property
-    def prepared(self) -> PreparedReference | None:
-        """What it holds derived now."""
-        return self._prepared
-
-    def adopt(self, prepared: PreparedReference) -> bool:
-        """Take what :meth:`prepare` derived (from this controller or one of equal key), at O(1)."""
-        if prepared.key != self.prepare_key:
-            return False
-        self._prepared = prepared
-        self._ref = prepared.reference
-        self._v_nominal, self._caps, self._dr = cast("tuple[float, list[float], float]", prepared.data)
-        return True
-
-    def _prepare(self, reference: Reference) -> None:
-        """A reference nobody prepared: derived in this cycle (O(n); the loop's callers prepare it beside it)."""
-        self.adopt(self.prepare(reference))
 
     def _tag(self, out: ControlOutput, reference: Reference, s: float) -> ControlOutput:
         """The law's output with the *path's* pose at the clock (not the plan's)."""
