@@ -295,6 +295,12 @@ def process_cases(*, quick: bool = False) -> list[Case]:
                     "the watchdog timeout, skipped slots <= 5 %; every set answered or counted dropped; the path "
                     "completes",
              note="`difftrack controller --mavlink`; a gain 1 % off and back, each set a new controller"),
+        Case("survey_auto", "8-waypoint survey (600 m legs) uploaded in AUTO (ground station)", process=True,
+             expect="no failsafe, no drive watchdog trip; lateness p99 < 2T, max < the watchdog timeout, skipped "
+                    "slots <= 5 %; the survey accepted, installed (over 100,000 steps) and tracked (progress > 0); "
+                    "the run ends at its --duration",
+             note="`difftrack controller --mavlink`, T = 50 ms; about 165,000 steps planned and prepared off the "
+                  "cycle"),
     ]
 
 

@@ -31,6 +31,15 @@
     watchdog trip, the path completed, and the budget seen to bind
     (``rx_deferred``).
 
+``survey_auto``
+    The same processes (default T = 50 ms); once the robot follows the
+    figure-eight the station uploads an 8-waypoint survey of 600 m legs
+    (:func:`~hil_sim.campaign.gcs_scripts.survey_waypoints`, about 165,000
+    steps: its planning and what the controller derives from it, time
+    scaling's rate caps, once cost a 239 ms cycle when it was switched in).
+    The run ends at its ``--duration`` (outcome ``duration``, exit 3): the
+    same timing bounds, no failsafe, no watchdog trip, the survey accepted,
+    installed and tracked.
 ``param_flood``
     The same processes at T = 10 ms; once the robot follows the figure-eight,
     the station writes a gain (:data:`~hil_sim.campaign.gcs_scripts.PARAM_FLOOD_NAME`,
@@ -70,6 +79,7 @@ from hil_sim.campaign.gcs_scripts import (
     GcsScript,
     MissionScript,
     ParamFloodScript,
+    SurveyScript,
     mission_waypoints,
 )
 from hil_sim.campaign.gcs_station import UdpGcs
@@ -102,6 +112,9 @@ GCS_CASE_SETUP = ("failsafe.encoder_timeout_s=0.5", "failsafe.heartbeat_timeout_
 FLOOD_SETUP = ("scenario.duration_s=10.0",)
 #: The PARAM_SET flood at T = 10 ms, on a path that outlasts it (the flood starts 1 s into AUTO, lasts 10 s).
 PARAM_FLOOD_SETUP = ("controller.period_s=0.01", "scenario.duration_s=12.0")
+#: The survey run's length (s): it ends there, far from the survey's end; its reference's least length (steps).
+SURVEY_CAP_S = 20.0
+SURVEY_MIN_STEPS = 100_000
 
 
 def controller_argv(bus: str, gcs_url: str, out_dir: Path, duration_s: float, overrides: tuple[str, ...]) -> list[str]:
@@ -127,14 +140,15 @@ def _done_said(gcs: UdpGcs, words: str) -> Callable[[], bool]:
 
 
 def run_with_gcs(case: Case, out_dir: Path, script_of: Callable[[UdpGcs], GcsScript], *, port: int,
-                 overrides: tuple[str, ...], done_text: str, cap_s: float) -> dict[str, Any]:
+                 overrides: tuple[str, ...], done_text: str | None, cap_s: float) -> dict[str, Any]:
     """Emulator + ``difftrack controller --mavlink`` + the ground station ``script_of(gcs)``; the case's row.
 
     A ``--mavlink`` run holds at the end of its path until Ctrl-C: half a
     second after the vehicle says ``done_text`` (STATUSTEXT) the campaign
     sends SIGINT, as a user would (outcome ``completed``, exit 0: the path's
     end comes first in the outcomes); ``cap_s`` (its ``--duration``) ends a
-    run that never gets there.
+    run that never gets there. ``done_text`` ``None``: the run is meant to end at ``cap_s`` (outcome
+    ``duration``, exit 3), a path too long to fly in a bench run.
     """
     cfg_path, config = _emulator_config(out_dir, overrides)
     bus = f"udp:{port}"
@@ -148,7 +162,7 @@ def run_with_gcs(case: Case, out_dir: Path, script_of: Callable[[UdpGcs], GcsScr
             if not wait_until(lambda: (out_dir / "emulator.ready").exists(), 30.0, alive=(emu,)):
                 return failed_row(case, list(overrides), "emulator did not start: " + emu.stderr()[-2000:])
             ctl = kids.start("controller", controller_argv(bus, gcs.url, c_dir, cap_s, overrides), nice=PROCESS_NICE)
-            said = _done_said(gcs, done_text)
+            said = _done_said(gcs, done_text) if done_text is not None else (lambda: False)
             deadline = time.monotonic() + cap_s + 30.0
             while ctl.popen.poll() is None and time.monotonic() < deadline:
                 new = gcs.poll()
@@ -168,11 +182,13 @@ def run_with_gcs(case: Case, out_dir: Path, script_of: Callable[[UdpGcs], GcsScr
         gcs.close()
         if isinstance(script, FloodScript):
             script.close()
-    return _judge(case, config, list(overrides), out_dir, c_dir, script, rc_ctl, rc_emu, stderr, t_done)
+    return _judge(case, config, list(overrides), out_dir, c_dir, script, rc_ctl, rc_emu, stderr, t_done,
+                  until_cap=done_text is None)
 
 
 def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c_dir: Path, script: GcsScript,
-           rc_ctl: int | None, rc_emu: int, stderr: tuple[str, ...], t_done: float | None) -> dict[str, Any]:
+           rc_ctl: int | None, rc_emu: int, stderr: tuple[str, ...], t_done: float | None, *,
+           until_cap: bool = False) -> dict[str, Any]:
     """The row: what every ground-station case checks (exit, timing, no failsafe, logs), then the case's own."""
     report = load_json(c_dir / "report.json")
     rep = report or {}
@@ -193,14 +209,17 @@ def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c
                mavlink={k: v for k, v in (rep.get("mavlink") or {}).items() if k != "parameter_log"})
     logs = _log_check(out_dir, c_dir)
     row["log_check"] = logs
-    checks = {"no crash (a whole report, no traceback)": not crashed,
-              "completes (outcome completed, exit 0)": rc_ctl == 0 and status.get("outcome") == "completed",
+    ending = (("ends at its --duration (outcome duration, exit 3)", rc_ctl == 3 and status.get("outcome") == "duration")
+              if until_cap else
+              ("completes (outcome completed, exit 0)", rc_ctl == 0 and status.get("outcome") == "completed"))
+    checks = {"no crash (a whole report, no traceback)": not crashed, ending[0]: ending[1],
               "no failsafe": not failsafes, "no drive watchdog trip": watchdog_trips == 0,
               **_timing_checks(rep, config)}
     own_figures, own_checks = _own_findings(script, report, out_dir)
     row.update(own_figures)
     checks.update(own_checks)
-    checks["done said by the vehicle"] = t_done is not None
+    if not until_cap:
+        checks["done said by the vehicle"] = t_done is not None
     checks["logs intact"] = all(v["ok"] for v in logs.values())
     return finish_row(row, checks)
 
@@ -262,6 +281,8 @@ def _own_findings(script: GcsScript, report: dict[str, Any] | None,
         return _flood_findings(script, report)
     if isinstance(script, ParamFloodScript):
         return _param_flood_findings(script, report)
+    if isinstance(script, SurveyScript):
+        return _survey_findings(script, report)
     return {}, {}
 
 
@@ -348,6 +369,30 @@ def _param_flood_findings(script: ParamFloodScript,
               "every set answered (PARAM_VALUE) or counted dropped": answers + dropped >= script.sent,
               "the path's end reached": progress >= 1.0}
     return figures, checks
+
+
+def _survey_findings(script: SurveyScript,
+                     report: dict[str, Any] | None) -> tuple[dict[str, Any], dict[str, bool]]:
+    """The survey accepted, installed (the reference followed is its) and tracked from its start."""
+    rep = report or {}
+    status = rep.get("status") or {}
+    steps, progress = int(status.get("reference_steps") or 0), float(status.get("progress") or 0.0)
+    uploads = int((rep.get("mavlink") or {}).get("mission_uploads") or 0)
+    figures = {"survey": {"items": len(script.items), "ack_type": script.ack_type, "items_sent": script.items_sent,
+                          "ack_after_upload_s": None if script.t_ack_s is None or script.t_upload_s is None
+                          else round(script.t_ack_s - script.t_upload_s, 3),
+                          "reference_steps": steps, "progress": progress}}
+    checks = {"survey accepted (MISSION_ACK ACCEPTED, counted)": script.ack_type == mavlink2.MAV_MISSION_ACCEPTED
+              and uploads == 1,
+              f"survey installed and tracked (over {SURVEY_MIN_STEPS} steps, progress > 0)": steps > SURVEY_MIN_STEPS
+              and progress > 0.0}
+    return figures, checks
+
+
+def run_survey_auto(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:
+    """An 8-waypoint survey of 600 m legs uploaded in AUTO at T = 50 ms (see the module docstring)."""
+    return run_with_gcs(case, out_dir, SurveyScript, port=port, overrides=GCS_CASE_SETUP, done_text=None,
+                        cap_s=SURVEY_CAP_S)
 
 
 def run_param_flood(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:

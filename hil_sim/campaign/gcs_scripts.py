@@ -4,7 +4,8 @@
 it); :class:`MissionScript` then uploads :func:`mission_waypoints` and jumps
 from item :data:`JUMP_AFTER_ITEM` to :data:`JUMP_TO_ITEM`;
 :class:`FloodScript` floods the endpoint with packet fragments;
-:class:`ParamFloodScript` with PARAM_SETs of a changed gain. The cases and
+:class:`ParamFloodScript` with PARAM_SETs of a changed gain; :class:`SurveyScript`
+uploads a long survey (:func:`survey_waypoints`). The cases and
 their checks: :mod:`hil_sim.campaign.gcs_cases`.
 """
 
@@ -64,6 +65,11 @@ def mission_waypoints() -> list[tuple[float, float]]:
     loop = [(cx + MISSION_RADIUS_M * math.cos(math.radians(-90.0 + 360.0 * (j + 1) / (n + 1))),
              cy + MISSION_RADIUS_M * math.sin(math.radians(-90.0 + 360.0 * (j + 1) / (n + 1)))) for j in range(n)]
     return [*line, *loop, (2.4, 0.0), (3.0, 0.0)]
+
+
+def survey_waypoints(leg_m: float = 600.0) -> list[tuple[float, float]]:
+    """A lawnmower survey of 8 waypoints: legs of ``leg_m`` along x1 (north), 4 m apart along x2 (east)."""
+    return [(leg_m if i % 4 in (0, 3) else 0.0, 4.0 * ((i + 1) // 2)) for i in range(8)]
 
 
 class GcsScript:
@@ -207,3 +213,30 @@ class ParamFloodScript(GcsScript):
     def answers(self) -> int:
         """PARAM_VALUEs of :data:`PARAM_FLOOD_NAME` received."""
         return sum(1 for _, m in self.gcs.of_type("PARAM_VALUE") if m.param_id == PARAM_FLOOD_NAME)
+
+
+class SurveyScript(GcsScript):
+    """Uploads :func:`survey_waypoints` ``delay_s`` after AUTO; answers the item requests; notes the ACK."""
+
+    def __init__(self, gcs: UdpGcs, *, delay_s: float = 2.0) -> None:
+        super().__init__(gcs)
+        self.items = mission_items(survey_waypoints())
+        self.delay_s = delay_s
+        self.t_upload_s: float | None = None
+        self.t_ack_s: float | None = None
+        self.ack_type: int | None = None
+        self.items_sent = 0
+
+    def act(self, now_s: float, new: list[Any]) -> None:
+        """Start the upload once; answer item requests; note the MISSION_ACK."""
+        assert self.t_auto_s is not None
+        if self.t_upload_s is None and now_s - self.t_auto_s >= self.delay_s:
+            self.gcs.send(mavlink2.MAVLink_mission_count_message(1, 1, len(self.items), 0))
+            self.t_upload_s = now_s
+        for msg in new:
+            kind = msg.get_type()
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and 0 <= msg.seq < len(self.items):
+                self.gcs.send(self.items[msg.seq])
+                self.items_sent += 1
+            elif kind == "MISSION_ACK" and self.t_upload_s is not None and self.ack_type is None:
+                self.t_ack_s, self.ack_type = now_s, int(msg.type)

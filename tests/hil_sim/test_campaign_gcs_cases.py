@@ -12,7 +12,13 @@ from typing import Any
 from pymavlink.dialects.v20 import all as mavlink2
 
 from firmware_model.missions import mission_reference
-from hil_sim.campaign.gcs_cases import MISSION_PASS_M, _mission_findings, _param_flood_findings
+from hil_sim.campaign.gcs_cases import (
+    MISSION_PASS_M,
+    SURVEY_MIN_STEPS,
+    _mission_findings,
+    _param_flood_findings,
+    _survey_findings,
+)
 from hil_sim.campaign.gcs_scripts import (
     JUMP_AFTER_ITEM,
     JUMP_TO_ITEM,
@@ -23,8 +29,10 @@ from hil_sim.campaign.gcs_scripts import (
     FloodScript,
     MissionScript,
     ParamFloodScript,
+    SurveyScript,
     mission_items,
     mission_waypoints,
+    survey_waypoints,
 )
 from hil_sim.campaign.gcs_station import UdpGcs
 
@@ -122,3 +130,23 @@ def test_param_flood_checks_count_every_set_answered_or_dropped_and_fail_on_a_se
     assert not checks["every set answered (PARAM_VALUE) or counted dropped"]  # one set neither answered nor counted
     _, checks = _param_flood_findings(_param_flood(wanted - 1, wanted), report)
     assert not checks[f"flood sent ({wanted} PARAM_SETs)"]
+
+
+def test_the_survey_is_8_waypoints_with_600_m_legs_and_its_checks_need_it_installed_and_tracked() -> None:
+    points = survey_waypoints()
+    assert len(points) == 8 and max(x for x, _ in points) == 600.0
+    gcs = UdpGcs()
+    gcs.close()
+    script = SurveyScript(gcs)
+    script.t_upload_s, script.t_ack_s, script.ack_type = 1.0, 1.5, mavlink2.MAV_MISSION_ACCEPTED
+
+    def report(steps: int, progress: float, uploads: int = 1) -> dict[str, Any]:
+        return {"mavlink": {"mission_uploads": uploads},
+                "status": {"reference_steps": steps, "progress": progress}}
+
+    installed = f"survey installed and tracked (over {SURVEY_MIN_STEPS} steps, progress > 0)"
+    assert all(_survey_findings(script, report(165_000, 0.001))[1].values())
+    assert not _survey_findings(script, report(2_000, 0.5))[1][installed]  # still the figure-eight
+    assert not _survey_findings(script, report(165_000, 0.0))[1][installed]  # installed, never tracked
+    assert not _survey_findings(script, report(165_000, 0.001, uploads=0))[1][
+        "survey accepted (MISSION_ACK ACCEPTED, counted)"]
