@@ -114,8 +114,11 @@ class MavlinkConfig(Section):
         8192, unit="B", lo=280,
         doc="Incoming bytes taken per service() call (at most one datagram more); the rest wait. With "
             "`max_rx_messages` this bounds the work any input can cause in one cycle.")
+    # 4: 8 PARAM_SETs a cycle made cycles of about 9 ms (p90, the bridge stepped on a loaded two-core machine;
+    # each validates its whole section), over T/2 at T = 10 ms; 4 a cycle at 100 Hz (400/s) and a 1024-datagram
+    # backlog still absorb a 500/s flood of 10 s (1000 waiting at its end).
     max_rx_bulk: int = setting(
-        8, lo=1,
+        4, lo=1,
         doc="Parameter and mission messages (PARAM_SET, PARAM_REQUEST_*, MISSION_*) handled per service() call, "
             "within `max_rx_messages`; the rest wait in the backlog, behind nothing: heartbeats, commands and "
             "mode changes are handled first.")

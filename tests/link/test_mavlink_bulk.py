@@ -63,9 +63,9 @@ def test_a_command_behind_200_param_sets_is_handled_in_the_first_call_and_every_
     answers_before = len(bench.gcs.of_type("PARAM_VALUE"))
     # before: 64 messages a call in arrival order, the command in the fifth call
     assert [type(r) for r in bench.step(1)] == [SetMode]
-    assert bench.endpoint.counters["rx_backlog"] == 200 - bench.cfg.max_rx_bulk  # 8 sets handled: 192 wait
-    # 192 / 8 = 24 calls more handle the rest; each accepted set is answered with a PARAM_VALUE
-    bench.step(40)
+    assert bench.endpoint.counters["rx_backlog"] == 200 - bench.cfg.max_rx_bulk  # 4 sets handled: 196 wait
+    # 196 / 4 = 49 calls more handle the rest; each accepted set is answered with a PARAM_VALUE
+    bench.step(70)
     assert bench.endpoint.counters["rx_backlog"] == 0
     assert len(bench.gcs.of_type("PARAM_VALUE")) - answers_before >= 200
     assert bench.endpoint.counters.get("rx_bulk_dropped", 0) == 0
