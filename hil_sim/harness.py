@@ -23,6 +23,7 @@ on a simulated link.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -88,6 +89,10 @@ class RunOptions:
     #: ``run.mcap`` and the live view (:mod:`link.runtime.recording`): ``difftrack run`` records by
     #: default; the library does not (sweeps, campaigns, benches, a robot's own HIL tests).
     recording: RecordingOptions = NO_RECORDING
+
+
+def _say(line: str) -> None:
+    print(f"difftrack: {line}", file=sys.stderr, flush=True)
 
 
 def _check(options: RunOptions) -> None:
@@ -188,7 +193,7 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
         out_dir = Path(options.out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         if loop is None:
-            loop = build_loop(config, load_reference(config))
+            loop = build_loop(config, load_reference(config, notify=_say))
         if scheduler is None:
             scheduler = make_scheduler(config, options)
         # The recording first (a live view's address in use is refused before anything is up), then the

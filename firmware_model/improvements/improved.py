@@ -60,16 +60,21 @@ from __future__ import annotations
 import bisect
 import math
 
-from firmware_model.controller_api import LAW_COMPLEMENTARY, ControllerCounters, ControlOutput
+from firmware_model.controller_api import (
+    LAW_COMPLEMENTARY,
+    ControllerCounters,
+    ControlOutput,
+    PreparedReference,
+)
 from firmware_model.controller_config import ControllerConfig
 from firmware_model.improvements.clock import (
     advance,
-    feedforward_rate_caps,
     next_rate,
     pose_at,
     wheel_rate_caps,
 )
 from firmware_model.improvements.governor import budget_excess
+from firmware_model.improvements.prepared import RateCapsPreparation
 from firmware_model.improvements.rejoin import RejoinPlan, plan_rejoin, unwrap_headings
 from firmware_model.improvements.rollout import best_rollout, path_errors
 from firmware_model.paper_controller import PaperController
@@ -91,13 +96,17 @@ ROLLOUT_MARGIN_SHARE = 0.999
 #: Largest change of rate (from 1) used to land the clock back on the samples.
 SNAP_RATE_STEP = 0.02
 _FORCE_TILDE_EPS = 2.0  # |sin| <= 1 < 2: (17) then always picks w_tilde
+#: A pose coordinate beyond this (m, rad) is no robot's: the law alone is given it (its fallback is the
+#: safe command), never a re-join, a rollout or the time-scaled window, whose sums of such numbers
+#: overflow (a heading of -1e308 made cos(-inf) raise; 1e300 m planned a re-join without bound).
+MAX_POSE_MAGNITUDE = 1e9
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
 _sin = math.sin
 _cos = math.cos
 _isfinite = math.isfinite
 
 
-class ImprovedPaperController:
+class ImprovedPaperController(RateCapsPreparation):
     """The paper's controller with a local origin, re-join and time scaling.
 
     Parameters
@@ -150,6 +159,8 @@ class ImprovedPaperController:
         self._eps = min(cfg.switch_epsilon, MAX_EPS_RATE_RADPS * cfg.period_s)
         self.inner.eps = self._eps
         self._ref: Reference | None = None
+        self._prepared: PreparedReference | None = None
+        self._v_nominal = 0.0
         self._caps: list[float] = [1.0]
         self._dr = 1.0
         self.reset(0.0, 0.0, 0.0)
@@ -169,6 +180,25 @@ class ImprovedPaperController:
         self._cache: dict[float, Pose] = {}
         self._governor_tilde = False        # the last step's w_bar was replaced by w_tilde
 
+    #: What :meth:`reset` sets: the clock, the re-join plan, the last pose and wheel speeds.
+    RUNNING_STATE = ("_S", "_S_base", "_rate", "_s", "_plan", "_plan_caps", "_prev_pose", "_wheels",
+                     "_governor_tilde")
+
+    def take_over(self, previous: object) -> bool:
+        """Continue ``previous``'s clock, re-join plan and the law's extension (``xi1``, ``xi2``) with these
+        gains and limits, at O(1) (a restart from rest put the path a ramp-up ahead of the robot: 30 cm at
+        0.3 m/s, T = 10 ms). ``False`` (nothing taken) for another kind, period or switches. A plan under
+        way keeps the rate caps it was made with; the path's are the new limits' from the next step."""
+        if (type(previous) is not type(self) or not isinstance(previous, ImprovedPaperController)
+                or (previous.period_s, previous.local_origin, previous.rejoin, previous.time_scaling)
+                != (self.period_s, self.local_origin, self.rejoin, self.time_scaling)
+                or not self.inner.take_over(previous.inner)):
+            return False
+        for name in self.RUNNING_STATE:
+            setattr(self, name, getattr(previous, name))
+        self._cache.clear()
+        return True
+
     def counters(self) -> ControllerCounters:
         """The wrapped law's counters."""
         return self.inner.counters()
@@ -177,7 +207,9 @@ class ImprovedPaperController:
         """Note the applied command (for the acceleration budget) and pass it on."""
         self.inner.applied(u1_mps, u2_radps)
         if self.robot is not None and _isfinite(u1_mps) and _isfinite(u2_radps):
-            self._wheels = self._to_wheels(u1_mps, u2_radps)
+            wheels = self._to_wheels(u1_mps, u2_radps)
+            if _isfinite(wheels[0]) and _isfinite(wheels[1]):  # (1e308 rad/s is finite, its wheel speed not)
+                self._wheels = wheels
 
     @property
     def clock(self) -> float:
@@ -190,7 +222,8 @@ class ImprovedPaperController:
         if reference is not self._ref:
             self._prepare(reference)
         self._cache.clear()
-        finite = _isfinite(x1_m) and _isfinite(x2_m) and _isfinite(theta_rad)
+        big = MAX_POSE_MAGNITUDE  # (NaN compares false: not finite either)
+        finite = abs(x1_m) <= big and abs(x2_m) <= big and abs(theta_rad) <= big
         if self.time_scaling:
             self._extend(k, k + 2, reference)
         if finite and self.rejoin and self._update_plan(k, reference, self._clock_at(k),
@@ -241,7 +274,7 @@ class ImprovedPaperController:
         the skipped steps.
         """
         S = self._S
-        if not S:
+        if not S or k < self._S_base:  # from rest, or k went back without a reset: the clock starts again
             self._S = S = [float(k), float(k)]
             self._S_base = k
             self._rate = 0.0
@@ -270,15 +303,6 @@ class ImprovedPaperController:
             i = bisect.bisect_right(plan.sd, s) - 1
             cap = min(cap, self._plan_caps[min(i, len(self._plan_caps) - 1)])
         return cap
-
-    def _prepare(self, reference: Reference) -> None:
-        self._ref = reference
-        self._v_nominal = max((abs(u) for u in reference.u1d), default=0.0)
-        robot = self.robot
-        if self.time_scaling and robot is not None:
-            self._caps, self._dr = feedforward_rate_caps(
-                reference, robot.wheel_radius_m, robot.track_width_m, robot.max_wheel_speed_radps,
-                robot.max_wheel_accel_radps2, self.margin)
 
     def _tag(self, out: ControlOutput, reference: Reference, s: float) -> ControlOutput:
         """The law's output with the *path's* pose at the clock (not the plan's)."""

@@ -7,7 +7,14 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from link.runtime.main import add_config_args, add_console_args, add_gcs_args, default_out_dir, print_config_error
+from link.runtime.main import (
+    add_config_args,
+    add_console_args,
+    add_gcs_args,
+    default_out_dir,
+    print_config_error,
+    read_durations,
+)
 from link.runtime.recording.options import RecordingOptions, add_recording_args, recording_options
 
 if TYPE_CHECKING:
@@ -65,6 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     from link.errors import LinkError
 
     args = build_parser().parse_args(argv)
+    problem = read_durations(args, "duration")
+    if problem is not None:
+        print(f"difftrack run: {problem}", file=sys.stderr)
+        return 2
     try:
         config = load_config(args.config, args.overrides)
     except ParameterError as exc:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import logging
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -58,8 +59,9 @@ def add_gcs_args(p: argparse.ArgumentParser) -> None:
                    help="serve a MAVLink ground station: udpout:127.0.0.1:PORT (default port 14550) or "
                         "tcpin:127.0.0.1:PORT. The ground station then arms and picks modes; the run "
                         "goes on until Ctrl-C or --duration")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="end the run after S seconds (default: at the reference's end, or with "
+    # Read as text and checked by read_durations (one line, exit 2): argparse's own error is a usage block.
+    p.add_argument("--duration", default=None, metavar="S",
+                   help="end the run after S seconds, a number > 0 (default: at the reference's end, or with "
                         "--mavlink at Ctrl-C)")
 
 
@@ -90,7 +92,7 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
                    help="run directory (default: ./runs/<timestamp>/)")
     p.add_argument("--arm-auto", action="store_true",
                    help="arm the drives and follow the scenario at once (else the ground station arms)")
-    p.add_argument("--ready-timeout", type=float, default=20.0, metavar="S",
+    p.add_argument("--ready-timeout", default=20.0, metavar="S",
                    help="how long to wait for both drives' heartbeats before giving up (default 20 s)")
     add_console_args(p)
     p.add_argument("--plot", action="store_true",
@@ -100,6 +102,29 @@ def add_controller_arguments(p: argparse.ArgumentParser) -> None:
     add_recording_args(p)
     add_gcs_args(p)
     add_config_args(p)
+
+
+def read_durations(args: argparse.Namespace, *names: str) -> str | None:
+    """Turn the duration options ``names`` of ``args`` (``"duration"``, ...) into seconds, in place.
+
+    Each must be a finite number of seconds above zero, or absent (``None``).
+    NaN, infinities, zero, negative numbers and text are bad input: the one
+    line to print is returned (the caller exits 2 before anything is
+    opened or written), else ``None``.
+    """
+    for name in names:
+        value = getattr(args, name)
+        if value is None:
+            continue
+        try:
+            seconds = float(value)
+        except (TypeError, ValueError):
+            seconds = math.nan
+        if not (math.isfinite(seconds) and seconds > 0.0):
+            option = "--" + name.replace("_", "-")
+            return f"{option} must be a number of seconds above 0, got {value!r}"
+        setattr(args, name, seconds)
+    return None
 
 
 def default_out_dir() -> Path:
@@ -213,6 +238,10 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     from link.runtime.scheduler import FixedRateScheduler
     from link.runtime.sensors import open_sensors
 
+    problem = read_durations(args, "duration", "ready_timeout")
+    if problem is not None:
+        print(f"difftrack controller: {problem}", file=sys.stderr)
+        return 2
     if not args.arm_auto and args.mavlink is None:
         print("difftrack controller: nothing would arm the robot; give --mavlink (a ground "
               "station arms it) or --arm-auto (arm at start and follow the scenario)", file=sys.stderr)
@@ -230,7 +259,7 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
         return 2
     try:
         config = load_config(args.config, args.overrides)
-        loop = build_loop(config, load_reference(config))
+        loop = build_loop(config, load_reference(config, notify=_say))
     except ParameterError as exc:
         print_config_error(exc)
         return 2
@@ -286,6 +315,10 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
         return runner.run()
 
     return run_in_dir(out_dir, go, command="difftrack controller", after=after)
+
+
+def _say(line: str) -> None:
+    print(f"difftrack: {line}", file=sys.stderr, flush=True)
 
 
 #: Libraries whose INFO records are chatter on a terminal (canopen logs every PDO map and NMT command).
