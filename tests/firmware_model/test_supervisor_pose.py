@@ -19,7 +19,7 @@ def test_a_pose_older_than_the_timeout_triggers_pose_source_stale_and_one_at_the
     beyond = dataclasses.replace(armed_inp(now), pose_time_s=now - 1.0 - DT)    # one period more
     assert [n for n, _ in failsafe_triggers(POSE_1S, at_limit, require_closed_loop=True)] == []
     ((name, detail),) = failsafe_triggers(POSE_1S, beyond, require_closed_loop=True)
-    assert name == "pose_source_stale" and "limit 1.0 s" in detail
+    assert name == "pose_source_stale" and "over the 1 s limit" in detail
 
 
 def test_pose_source_stale_waits_for_the_first_pose_and_is_off_by_default() -> None:
