@@ -13,8 +13,8 @@ Adding a message handler
 ------------------------
 One small function plus one table entry. Write ``on_<message>(v, msg,
 now_s)`` in the room of its concern (a new ``<concern>_handlers.py`` for a
-new concern: an external pose from ODOMETRY or VISION_POSITION_ESTIMATE
-would be ``pose_handlers.py``), and add ``"<MESSAGE>": on_<message>`` below.
+new concern, as :mod:`~link.mavlink.pose_handlers` is for ODOMETRY and
+VISION_POSITION_ESTIMATE), and add ``"<MESSAGE>": on_<message>`` below.
 The handler sees the :class:`~link.mavlink.vehicle.Vehicle`: ``v.status()``
 (this round's status), ``v.may_command(src, now_s)`` (refuse a station not
 in control), ``v.send`` / ``v.out.ack`` (replies), ``v.texts`` (STATUSTEXT),
@@ -36,6 +36,7 @@ The rooms
 - :mod:`~link.mavlink.mission_handlers`: the MISSION_* protocol;
 - :mod:`~link.mavlink.param_handlers`: the PARAM_* protocol;
 - :mod:`~link.mavlink.guided_handlers`: SET_POSITION_TARGET_LOCAL_NED;
+- :mod:`~link.mavlink.pose_handlers`: ODOMETRY, VISION_POSITION_ESTIMATE (external poses);
 - :mod:`~link.mavlink.stream_handlers`: telemetry streams and the commands about them
   (a REQUEST_DATA_STREAM handler for ArduPilot's stream groups would go there).
 """
@@ -49,6 +50,7 @@ from link.mavlink import guided_handlers as guided
 from link.mavlink import link_handlers as link
 from link.mavlink import mission_handlers as mission
 from link.mavlink import param_handlers as param
+from link.mavlink import pose_handlers as pose
 from link.mavlink import stream_handlers as stream
 from link.mavlink.vehicle import Answer, Handler
 
@@ -80,6 +82,9 @@ HANDLERS: dict[str, Handler] = {
     "PARAM_SET": param.on_param_set,
     # guided setpoints
     "SET_POSITION_TARGET_LOCAL_NED": guided.on_set_position_target,
+    # external poses (a companion computer's visual odometry, motion capture)
+    "ODOMETRY": pose.on_odometry,
+    "VISION_POSITION_ESTIMATE": pose.on_vision_position_estimate,
 }
 
 ANSWERS: dict[int, Answer] = {

@@ -74,6 +74,7 @@ from link.mavlink.records import (
     MODE_HOLD,
     CommandRequest,
     CommandResult,
+    ExternalPose,
     GcsRequest,
     StatusEvent,
 )
@@ -122,6 +123,10 @@ class MavlinkEndpoint:
     gcs_timeout_s
         A ground station in control is lost after this long without its
         heartbeat (the loop keeps it equal to ``failsafe.gcs_timeout_s``).
+    poses
+        Keep the external poses received (ODOMETRY, VISION_POSITION_ESTIMATE)
+        for :meth:`take_poses` (a pose source drains them); false: counted and
+        dropped.
 
     Raises
     ------
@@ -137,7 +142,7 @@ class MavlinkEndpoint:
                  tlog_path: str | Path | None = None,
                  wall_clock: Callable[[], float] = time.time,
                  transport: Transport | None = None,
-                 gcs_timeout_s: float = 3.0) -> None:
+                 gcs_timeout_s: float = 3.0, poses: bool = False) -> None:
         self.cfg = cfg
         self.params = params
         key = load_signing_key(cfg.signing_key_path) if cfg.signing_key_path is not None else None
@@ -154,7 +159,7 @@ class MavlinkEndpoint:
                                      rate_hz=cfg.param_rate_hz, counters=self._counters)
         self._v = v = Vehicle(cfg, self._out, self._params, modes=modes, version=_version(),
                               gcs_timeout_s=gcs_timeout_s, handlers=HANDLERS, answers=ANSWERS,
-                              counters=self._counters, texts=self._texts)
+                              counters=self._counters, texts=self._texts, poses=poses)
         self._inbox = Inbox(cfg, self.mav, self._transport, v.handle, counters=self._counters, tlog=tlog,
                             wall_clock=wall_clock)
         self._next_work_s = -math.inf  # the next call that has anything to do (see service)
@@ -295,6 +300,11 @@ class MavlinkEndpoint:
             self._next_other_s = min(v.streams.next_due_s - st.DUE_EPSILON_S, v.next_poll_s,
                                      self._texts.next_send_s(now_s))
             self._next_work_s = min(self._inbox.next_rx_s, self._next_other_s)
+
+    def take_poses(self) -> list[ExternalPose]:
+        """The external poses received since the last call (oldest first); none when not kept."""
+        inbox = self._v.pose_inbox
+        return inbox.take() if inbox is not None else []
 
     def status_changed(self) -> None:
         """The armed state, mode or system state changed: look at the status in the next call."""

@@ -53,6 +53,20 @@ def _url_problem(cfg: Any) -> str | None:
     return None
 
 
+def _companion_url_problem(cfg: Any) -> str | None:
+    if cfg.companion_url is None:
+        return None
+    try:
+        parse_url(cfg.companion_url)
+    except ParameterError as exc:
+        return "; ".join(message for _, message in exc.violations)
+    return None
+
+
+#: What ``pose_frame`` may say the source's first frame is.
+POSE_FRAMES = ("world", "own")
+
+
 def _rate(default: float, doc: str) -> Any:
     """A stream rate: at most 1000 Hz, ``None`` for off (until a ground station asks)."""
     return setting(default, unit="Hz", lo=0.0, hi=1000.0, lo_open=True, none_means="off", doc=doc)
@@ -119,8 +133,40 @@ class MavlinkConfig(Section):
         doc="How often the link is polled for input when nothing else is due (every round with other work polls "
             "too): a command waits at most 1 / rate.")
 
+    # The external pose (ODOMETRY, VISION_POSITION_ESTIMATE), fused with [localisation] on: docs/mavlink.md.
+    companion_url: str | None = setting(
+        None, none_means="the companion's poses come over the ground-station link only",
+        doc="A link of its own for a companion computer (visual odometry, motion capture): `udpout:HOST:PORT` "
+            "(the vehicle's HEARTBEAT goes there once a second and the companion answers to the port it came "
+            "from, as pymavlink's `udpin` does) or `tcpin:HOST:PORT`; it takes ODOMETRY and "
+            "VISION_POSITION_ESTIMATE, as the ground-station link does.")
+    pose_system_id: int | None = setting(
+        None, lo=1, hi=254, none_means="the vehicle's own `system_id` (a companion computer's usual one)",
+        doc="The system id external poses must come from; poses from any other are refused and counted.")
+    pose_component_id: int | None = setting(
+        197, lo=1, hi=255, none_means="any component of that system",
+        doc="The component id external poses must come from (197: MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY; 191: "
+            "ONBOARD_COMPUTER); others refused and counted.")
+    pose_min_quality: int = setting(
+        0, lo=0, hi=100,
+        doc="ODOMETRY whose `quality` is below this is refused (0: unknown quality accepted; -1, a failed "
+            "odometry, is always refused), as ArduPilot's VISO_QUALITY_MIN.")
+    pose_clock_offset_s: float | None = setting(
+        None, unit="s", none_means="estimated from the arrival times (ArduPilot's jitter correction)",
+        doc="Robot time minus the source's time stamp, for clocks kept in step (one computer, PTP, chrony).")
+    pose_delay_s: float = setting(
+        0.0, unit="s", lo=0.0, hi=1.0,
+        doc="The source's lag beyond its fastest delivery (its processing before the message leaves; ArduPilot's "
+            "VISO_DELAY_MS), taken off the estimated clock offset.")
+    pose_frame: str = setting(
+        "world", choices=POSE_FRAMES,
+        doc="`world`: the source's first frame is the robot's (motion capture, a map); `own`: it is the source's "
+            "own (a visual odometry started where the robot stood) and is aligned onto the estimate on its first "
+            "poses. Either way a new frame (`reset_counter` changed) is re-aligned, not fused.")
+
     RULES: ClassVar[tuple[Rule, ...]] = (
         Rule("url", "must be udpout:HOST[:PORT] or tcpin:HOST[:PORT] (port 1..65535; tcpin 0: any free port)",
              _url_problem),
+        Rule("companion_url", "must be udpout:HOST[:PORT] or tcpin:HOST[:PORT]", _companion_url_problem),
         rule("signing_key_path", "must be a file path, not empty", lambda c: c.signing_key_path != ""),
     )

@@ -140,6 +140,47 @@ class VehicleStatus(NamedTuple):
     prearm_ok: bool | None = None
 
 
+class ExternalPose(NamedTuple):
+    """An external pose as a link received it (ODOMETRY, VISION_POSITION_ESTIMATE), in the paper's frame.
+
+    Decoded by :mod:`link.mavlink.pose_handlers`: the message's frame is
+    converted (``x1`` north, ``x2`` east, ``theta`` from north towards east),
+    its clock is not (that is the runtime pose source's, which knows how the
+    source's clock relates to the robot's).
+
+    Attributes
+    ----------
+    received_s
+        Loop time of receipt.
+    time_usec
+        The source's stamp (its own clock), 0: none.
+    x1_m, x2_m, theta_rad
+        The pose; ``theta_rad`` ``None`` when the message carries no heading.
+    var_x1_m2, cov_x1x2_m2, var_x2_m2, var_theta_rad2
+        The covariance; NaN: unknown (the fusion then takes its configured one).
+    reset_counter
+        The source's frame number (MAVLink's ``reset_counter``; it changes when
+        the source restarts in a new frame).
+    quality
+        ODOMETRY's 0..100 quality (0 unknown); 0 for VISION_POSITION_ESTIMATE.
+    source
+        ``(system id, component id)`` of the sender.
+    """
+
+    received_s: float
+    time_usec: int
+    x1_m: float
+    x2_m: float
+    theta_rad: float | None
+    var_x1_m2: float
+    cov_x1x2_m2: float
+    var_x2_m2: float
+    var_theta_rad2: float
+    reset_counter: int
+    quality: int
+    source: tuple[int, int]
+
+
 # --- requests that need an answer (complete_command) ----------------------
 
 

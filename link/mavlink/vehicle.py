@@ -24,6 +24,7 @@ from link.mavlink.mission import LocalOrigin, MissionProtocol
 from link.mavlink.mission_handlers import MissionProgress, track_mission
 from link.mavlink.outbox import Outbox
 from link.mavlink.param_protocol import ParamProtocol
+from link.mavlink.pose_handlers import PoseInbox
 from link.mavlink.records import GcsRequest, Severity, VehicleStatus
 from link.mavlink.statustext import StatusTexts
 
@@ -65,11 +66,16 @@ class Vehicle:
         The endpoint's counters, shared with the inbox and the outbox.
     texts
         The STATUSTEXT queue (shared with the parameter protocol).
+    poses
+        Keep the external poses received (ODOMETRY, VISION_POSITION_ESTIMATE)
+        for a pose source to drain (:attr:`pose_inbox`); false: they are
+        counted (``pose_unused``) and dropped.
     """
 
     def __init__(self, cfg: MavlinkConfig, out: Outbox, params: ParamProtocol, *, modes: Sequence[int],
                  version: tuple[int, int, int], gcs_timeout_s: float, handlers: Mapping[str, Handler],
-                 answers: Mapping[int, Answer], counters: dict[str, int], texts: StatusTexts) -> None:
+                 answers: Mapping[int, Answer], counters: dict[str, int], texts: StatusTexts,
+                 poses: bool = False) -> None:
         self.cfg: MavlinkConfig = cfg
         self.mav: Any = out.mav
         self.out: Outbox = out
@@ -94,6 +100,8 @@ class Vehicle:
         self.control: ControlGate = ControlGate(gcs_timeout_s, say_refused=self._say_refused, say_lost=self._say_lost)
         #: This round's requests for the loop (a new list each round with work).
         self.requests: list[GcsRequest] = []
+        #: The external poses received, until the runtime's pose source takes them (``None``: not wanted).
+        self.pose_inbox: PoseInbox | None = PoseInbox(cfg, counters) if poses else None
         #: The guided setpoint in effect, echoed as POSITION_TARGET_LOCAL_NED.
         self.guided_echo: Any = None
         #: ``(armed, mode, MAV_STATE)`` of the last HEARTBEAT sent.

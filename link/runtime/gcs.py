@@ -183,9 +183,11 @@ class GcsBridge:
 
         The ground station's parameter sets change the ``controller``,
         ``robot`` and ``failsafe`` sections, applied to the loop between two
-        cycles. ``transport`` replaces the url's socket (the bench's
-        simulated ground station); ``tlog_path`` records every message;
-        ``on_cost`` is the bench's timing hook (see the class).
+        cycles. With ``[localisation]`` on, the endpoint keeps the external
+        poses it receives for the pose source (:mod:`link.runtime.mavlink_pose`).
+        ``transport`` replaces the url's socket (the bench's simulated ground
+        station); ``tlog_path`` records every message; ``on_cost`` is the
+        bench's timing hook (see the class).
 
         Raises
         ------
@@ -197,7 +199,8 @@ class GcsBridge:
                               "failsafe": config.failsafe})
         endpoint = MavlinkEndpoint(cfg, ParameterTable.from_sections(store.sections), apply_params=store.apply,
                                    tlog_path=tlog_path, transport=transport, wall_clock=wall_clock,
-                                   gcs_timeout_s=config.failsafe.gcs_timeout_s)
+                                   gcs_timeout_s=config.failsafe.gcs_timeout_s,
+                                   poses=config.localisation.enabled)
         return cls(endpoint, store, loop, outputs=(tlog_path.name,) if tlog_path is not None else (),
                    background_planning=background_planning, on_cost=on_cost)
 

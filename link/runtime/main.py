@@ -190,8 +190,10 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     from link.bus import resolve_bus
     from link.runtime.bus_drives import BusDrives
     from link.runtime.gcs import GcsBridge
+    from link.runtime.mavlink_pose import open_pose_sources
     from link.runtime.operator import START_REQUEST, ScriptedOperator
     from link.runtime.parts import build_loop, load_reference
+    from link.runtime.ports import PoseSource
     from link.runtime.runner import Runner, RunnerOptions
     from link.runtime.runtime_config import load_config
     from link.runtime.scheduler import FixedRateScheduler
@@ -223,15 +225,18 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
         # The ground station first: a bad url or signing key is refused before the drives' bus opens.
         gcs = (GcsBridge.open(config, loop, url=args.mavlink, tlog_path=out_dir / "telemetry.tlog")
                if args.mavlink is not None else None)
+        poses: tuple[PoseSource, ...] = ()
         try:
+            poses = open_pose_sources(config, gcs)   # with [localisation] on: the ground station's, the companion's
             port = BusDrives(bus_spec, config.drives, config.robot, out_dir / "can.log", bitrate=bitrate,
                              preflight_period_s=config.controller.period_s if config.drives.preflight else None,
                              notify=lambda line: print(f"pre-flight: {line}", file=sys.stderr))
         except BaseException:
-            if gcs is not None:
-                gcs.close()
+            for part in (*poses, gcs):
+                if part is not None:
+                    part.close()
             raise
-        runner = Runner(config, port, loop=loop, gcs=gcs,
+        runner = Runner(config, port, loop=loop, gcs=gcs, pose_sources=poses,
                         scheduler=FixedRateScheduler(config.controller.period_s, config.loop),
                         operator=ScriptedOperator([(0.0, START_REQUEST)] if args.arm_auto else []),
                         options=RunnerOptions(out_dir=out_dir, plant="robot", bus=bus_spec,
