@@ -11,7 +11,12 @@ until SIGINT/SIGTERM or ``--duration`` and then writes, when asked:
   wheel_right_radps``), stamped on the monotonic clock (system-wide, so the
   controller's process can align its cycles to it);
 - ``--summary FILE``: a JSON of its counters, command intervals and watchdog
-  trips.
+  trips (and the emulated pose source's counts);
+- ``--pose-url udpin:HOST:PORT``: with ``[emulated_pose]`` on, the true pose
+  published as a companion computer would (:class:`hil_sim.pose_link.UdpPoseSender`):
+  to the vehicle whose heartbeat arrives on that port (its companion link,
+  ``[mavlink] companion_url = "udpout:HOST:PORT"``, or its ground-station
+  link), stamped on the emulator's clock.
 
 ``--ready FILE`` is created once the node is on the bus (a start-up
 handshake for harnesses).
@@ -34,6 +39,7 @@ import can
 from firmware_model.reference import initial_pose
 from hil_sim.emulator import EmulatorNode
 from hil_sim.faults import FaultyBus
+from hil_sim.pose_link import UdpPoseSender, publisher_of
 from link.bus import log_channel, open_bus
 from link.canlog import CanLogger
 
@@ -46,7 +52,7 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
                  summary_path: Path | None = None, ready_path: Path | None = None,
                  on_ready: Callable[[str], None] | None = None,
                  stop_event: threading.Event | None = None,
-                 exit_with_parent: bool = False) -> dict[str, object]:
+                 exit_with_parent: bool = False, pose_url: str | None = None) -> dict[str, object]:
     """Run the emulator on ``bus_spec`` in wall time; see the module docstring.
 
     The robot starts at the scenario's start pose (the reference's first pose
@@ -63,6 +69,7 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
     stop = stop_event if stop_event is not None else threading.Event()
     if exit_with_parent:
         _stop_when_orphaned(stop)
+    poses: UdpPoseSender | None = None
     with _stop_on_signals(stop):
         bus: can.BusABC = open_bus(bus_spec)
         recorder = _Recorder(log_path, bus_spec)
@@ -74,14 +81,22 @@ def run_emulator(config: object, bus_spec: str, *, duration_s: float | None = No
             node = EmulatorNode(bus, config.emulator, config.drives, config.robot, config.seed,
                                 fault_cfg=config.faults, initial_pose=start, frame_hook=recorder.hook)
             recorder.node = node
+            poses = _pose_sender(config, pose_url, node, recorder)
             if ready_path is not None:
                 Path(ready_path).write_text("ready\n", encoding="utf-8")
             if on_ready is not None:
                 on_ready(_serving(config, bus_spec, duration_s))
             recorder.start()
+            if poses is not None:
+                poses.start()
             node.run_realtime(stop, clock=time.monotonic, duration_s=duration_s)
             summary = _summary(node, recorder, faulty)
+            if poses is not None:
+                poses.close()
+                summary["emulated_pose"] = poses.summary()
         finally:
+            if poses is not None:
+                poses.close()
             recorder.close()
             bus.shutdown()
     if truth_path is not None:
@@ -134,6 +149,15 @@ class _Recorder:
         """Close the log."""
         if self.logger is not None:
             self.logger.close()
+
+
+def _pose_sender(config: RunConfig, pose_url: str | None, node: EmulatorNode, recorder: _Recorder
+                 ) -> UdpPoseSender | None:
+    """With ``[emulated_pose]`` on and ``--pose-url``: the source over UDP, on the node's clock (not started)."""
+    if pose_url is None or not config.emulated_pose.enabled:
+        return None
+    return UdpPoseSender(pose_url, publisher_of(config), lambda: node.pose,
+                         lambda: time.monotonic() - recorder.t_start_s)
 
 
 def _serving(config: RunConfig, bus_spec: str, duration_s: float | None) -> str:

@@ -29,6 +29,7 @@ from firmware_model.reference import Pose
 from firmware_model.supervisor_io import OperatorRequests
 from hil_sim.errors import SimError
 from hil_sim.plants import EmulatedPlant, IdealPlant, ProcessEmulatedPlant
+from hil_sim.pose_link import emulated_pose_sources
 from hil_sim.run_config import RunConfig
 from hil_sim.truth import TruthRecorder, TruthSource
 from link.bus import parse_spec
@@ -144,6 +145,8 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
                                  background_planning=options.clock == "wall")
         if port is None:
             port = make_plant(config, options, start_pose(config, loop.reference), out_dir, scheduler)
+        # The external pose (with [localisation] on): the emulated source's, or a real companion's.
+        poses, pose_observers = emulated_pose_sources(config, port, scheduler.now_s, gcs)
     except BaseException:
         for part in (port, gcs):
             if part is not None:
@@ -153,9 +156,9 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
     observers: tuple[CycleObserver, ...] = (
         (TruthRecorder(port, config.controller.period_s),) if isinstance(port, TruthSource) else ())
     runner = Runner(
-        config, port, loop=loop, scheduler=scheduler, gcs=gcs,
+        config, port, loop=loop, scheduler=scheduler, gcs=gcs, pose_sources=poses,
         operator=operator if operator is not None else ScriptedOperator(options.operator_script),
-        observers=observers,
+        observers=observers + pose_observers,
         options=RunnerOptions(out_dir=out_dir, plant=options.plant,
                               bus=options.bus if options.plant != "ideal" else None, seed=config.seed,
                               progress=options.progress, stop_on_disarm=options.stop_on_disarm,

@@ -48,6 +48,7 @@ from firmware_model.robot_config import RobotConfig
 from firmware_model.supervisor_io import DriveAction
 from hil_sim.emulator import EmulatorNode
 from hil_sim.emulator.lockstep_bus import LockstepBus
+from hil_sim.errors import SimError
 from hil_sim.faults import FaultyBus
 from hil_sim.latency_probe import measure_delay
 from hil_sim.run_config import RunConfig, dump_toml
@@ -295,6 +296,23 @@ class EmulatedPlant:
             pass
 
 
+def _pose_args(config: RunConfig) -> list[str]:
+    """``--pose-url udpin:HOST:PORT`` of the companion link, when the emulated pose is on (else none).
+
+    Raises
+    ------
+    SimError
+        The emulated pose is on with no ``[mavlink] companion_url`` (where would it go?).
+    """
+    if not (config.emulated_pose.enabled and config.localisation.enabled):
+        return []
+    url = config.mavlink.companion_url
+    if url is None or not url.startswith("udpout:"):
+        raise SimError("[emulated_pose] with the emulator in another process needs [mavlink] companion_url = "
+                       f"'udpout:127.0.0.1:PORT' (where its process sends the poses), got {url!r}")
+    return ["--pose-url", "udpin:" + url.removeprefix("udpout:")]
+
+
 class ProcessEmulatedPlant:
     """The robot's drive port here, the emulator in another process (``difftrack emulator``).
 
@@ -310,6 +328,7 @@ class ProcessEmulatedPlant:
     def __init__(self, config: RunConfig, bus_spec: str, out_dir: Path, *, clock: Callable[[], float],
                  wrap_bus: BusWrapper | None = None) -> None:
         out_dir = Path(out_dir)
+        pose_args = _pose_args(config)   # refused before anything starts
         cfg_path = out_dir / "run-config.toml"
         cfg_path.write_text(dump_toml(config), encoding="utf-8")
         self._ready = out_dir / "emulator.ready"
@@ -320,7 +339,8 @@ class ProcessEmulatedPlant:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "hil_sim.cli", "emulator", "--bus", bus_spec, "--config", str(cfg_path),
              "--log", str(out_dir / "emulator.log"), "--truth", str(self._truth_path),
-             "--summary", str(self._summary_path), "--ready", str(self._ready), "--exit-with-parent"],
+             "--summary", str(self._summary_path), "--ready", str(self._ready), "--exit-with-parent",
+             *pose_args],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._stderr)
         self._faults = FaultInjection(config, clock, wrap_bus)
         try:

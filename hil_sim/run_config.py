@@ -1,9 +1,10 @@
 """The bench's configuration: the robot's sections plus the emulator's, the faults' and a seed.
 
 :class:`RunConfig` is a :class:`~link.runtime.runtime_config.RuntimeConfig`
-(what the robot runs with) with three more keys that only the bench has:
+(what the robot runs with) with more keys that only the bench has:
 ``[emulator]`` (the emulated drives and robot), ``[faults]`` (fault
-injection) and the top-level ``seed``. It is loaded by the robot's loader
+injection), ``[emulated_pose]`` (the true pose published as an external
+pose source) and the top-level ``seed``. It is loaded by the robot's loader
 (:func:`link.runtime.runtime_config.load_sections`): the defaults in code,
 then the user file and ``--set`` overrides; unknown keys are refused naming
 the key.
@@ -18,6 +19,7 @@ from pathlib import Path
 from firmware_model.schema import section, sections_of, setting
 from hil_sim.emulator.emulator_config import EmulatorConfig
 from hil_sim.emulator.fault_config import FaultConfig
+from hil_sim.emulator.pose_config import EmulatedPoseConfig
 from link.runtime.runtime_config import RuntimeConfig, dump_toml, load_sections, parse_override
 
 __all__ = ["SECTIONS", "RunConfig", "dump_toml", "load_config", "parse_override"]
@@ -29,6 +31,7 @@ class RunConfig(RuntimeConfig):
 
     emulator: EmulatorConfig = section(EmulatorConfig)
     faults: FaultConfig = section(FaultConfig)
+    emulated_pose: EmulatedPoseConfig = section(EmulatedPoseConfig)
     seed: int = setting(
         1, lo=0, doc="Seeds the emulator's noise and the fault injection: a run with the same seed and "
                      "configuration is the same run.")

@@ -18,6 +18,10 @@ def build_parser() -> argparse.ArgumentParser:
     emu.add_argument("--log", type=Path, default=None, metavar="FILE", help="log every frame (candump .log)")
     emu.add_argument("--truth", type=Path, default=None, metavar="FILE", help="write the true pose (CSV)")
     emu.add_argument("--summary", type=Path, default=None, metavar="FILE", help="write counters (JSON)")
+    emu.add_argument("--pose-url", default=None, metavar="udpin:HOST:PORT",
+                     help="with [emulated_pose] enabled: publish the true pose over MAVLink (ODOMETRY) as a "
+                          "companion computer would, to the vehicle whose heartbeat arrives there (its "
+                          "[mavlink] companion_url udpout:HOST:PORT, or its --mavlink link)")
     emu.add_argument("--ready", type=Path, default=None, help=argparse.SUPPRESS)
     emu.add_argument("--exit-with-parent", action="store_true", help=argparse.SUPPRESS)
     add_config_args(emu)
@@ -39,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary = run_emulator(config, args.bus, duration_s=args.duration, log_path=args.log,
                                truth_path=args.truth, summary_path=args.summary, ready_path=args.ready,
-                               exit_with_parent=args.exit_with_parent,
+                               exit_with_parent=args.exit_with_parent, pose_url=args.pose_url,
                                on_ready=lambda text: print(f"difftrack emulator: {text}", file=sys.stderr,
                                                            flush=True))
     except Exception as exc:  # noqa: BLE001 - a bus that cannot be opened, said plainly
