@@ -90,7 +90,8 @@ class MavlinkConfig(Section):
     nav_rate_hz: float | None = _rate(5.0, "Rate of NAV_CONTROLLER_OUTPUT, and POSITION_TARGET_LOCAL_NED in GUIDED.")
     wheel_rate_hz: float | None = _rate(5.0, "Rate of WHEEL_DISTANCE.")
     status_rate_hz: float | None = _rate(
-        1.0, "Rate of SYS_STATUS, SYSTEM_TIME and MISSION_CURRENT (HEARTBEAT is always 1 Hz).")
+        1.0, "Rate of SYS_STATUS, SYSTEM_TIME, MISSION_CURRENT and, with `[localisation]` on, EKF_STATUS_REPORT "
+             "(HEARTBEAT is always 1 Hz).")
     param_rate_hz: float = setting(
         200.0, unit="Hz", lo=0.0, lo_open=True, doc="PARAM_VALUE messages per second while answering "
                                                        "PARAM_REQUEST_LIST.")

@@ -70,6 +70,32 @@ class StatusEvent:
     severity: Severity = Severity.INFO
 
 
+class EstimatorHealth(NamedTuple):
+    """The fusion's health as a ground station is shown it (EKF_STATUS_REPORT, SYS_STATUS's vision bit).
+
+    Attributes
+    ----------
+    position_sigma_m, heading_sigma_rad
+        The fused pose's standard deviations (the position's along its worst direction).
+    test_ratio
+        ``sqrt(NIS / gate)`` of the newest external pose judged: below 1 it
+        passed the gate (ArduPilot's innovation test ratio, which ground
+        stations colour green below 0.5 and red above 1); 0 before any.
+    absolute
+        An external pose was fused within the pose timeout: the position is
+        tied to the world, not only to the start (``POS_HORIZ_ABS``).
+    rejecting
+        Every external pose since some time was refused (``GPS_GLITCHING``,
+        ArduPilot's flag for a rejected position source).
+    """
+
+    position_sigma_m: float
+    heading_sigma_rad: float
+    test_ratio: float
+    absolute: bool
+    rejecting: bool
+
+
 class VehicleStatus(NamedTuple):
     """What the loop knows this cycle, as the endpoint reports it.
 
@@ -114,6 +140,8 @@ class VehicleStatus(NamedTuple):
     prearm_ok
         The pre-arm checks pass now (SYS_STATUS PREARM_CHECK health bit, what
         MAVSDK's ``is_armable`` reads); ``None`` when not known.
+    estimator
+        The fusion's health (``[localisation]`` on), ``None`` without fusion.
     """
 
     armed: bool = False
@@ -138,6 +166,7 @@ class VehicleStatus(NamedTuple):
     mission_reached_index: int | None = None
     events: tuple[StatusEvent, ...] = ()
     prearm_ok: bool | None = None
+    estimator: EstimatorHealth | None = None
 
 
 class ExternalPose(NamedTuple):

@@ -59,6 +59,7 @@ BUILDERS: dict[int, Builder] = {
     st.HOME_POSITION: lambda v, t: v.telemetry.home_position(t),
     st.CURRENT_MODE: lambda v, t: v.telemetry.current_mode(t, v.status()),
     st.AUTOPILOT_VERSION: lambda v, t: v.telemetry.autopilot_version(t),
+    st.EKF_STATUS_REPORT: lambda v, t: v.telemetry.ekf_status(t, v.status()),
 }
 
 

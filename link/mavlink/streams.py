@@ -22,10 +22,11 @@ HEARTBEAT, SYS_STATUS, SYSTEM_TIME = 0, 1, 2
 ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, MISSION_CURRENT = 30, 32, 33, 42
 NAV_CONTROLLER_OUTPUT, POSITION_TARGET_LOCAL_NED = 62, 85
 HOME_POSITION, CURRENT_MODE, WHEEL_DISTANCE = 242, 436, 9000
+EKF_STATUS_REPORT = 193  # ArduPilot's (ardupilotmega.xml); sent with [localisation] on
 AUTOPILOT_VERSION, AVAILABLE_MODES = 148, 435  # on request only
 HEARTBEAT_PERIOD_S = 1.0
 #: The status messages, shifted off the grid of the others.
-_STATUS_GROUP = (HEARTBEAT, SYS_STATUS, SYSTEM_TIME, MISSION_CURRENT)
+_STATUS_GROUP = (HEARTBEAT, SYS_STATUS, SYSTEM_TIME, MISSION_CURRENT, EKF_STATUS_REPORT)
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED = 0, 2, 3
 #: A slot this close ahead counts as due now: cycle times and the grid are sums of
 #: different float steps, and a slot one rounding error late must not split a group.
@@ -56,6 +57,7 @@ class StreamTable:
             SYS_STATUS: _every(cfg.status_rate_hz),
             SYSTEM_TIME: _every(cfg.status_rate_hz),
             MISSION_CURRENT: _every(cfg.status_rate_hz),
+            EKF_STATUS_REPORT: _every(cfg.status_rate_hz),
             LOCAL_POSITION_NED: _every(cfg.position_rate_hz),
             GLOBAL_POSITION_INT: _every(cfg.position_rate_hz),
             ATTITUDE: _every(cfg.position_rate_hz),

@@ -24,6 +24,13 @@ theta):
   MAVLink has no field of its own for it); ``nav_bearing`` is the reference
   heading, ``target_bearing``/``wp_dist`` point at the current waypoint.
 * WHEEL_DISTANCE: two wheels, (left, right), cumulative metres.
+* EKF_STATUS_REPORT (ArduPilot's, with ``[localisation]`` on): the flags of
+  a solution from the wheels (attitude, horizontal velocity, relative
+  position), absolute position while external poses are fused, GPS_GLITCHING
+  while they are refused; ``pos_horiz_variance`` the newest pose's
+  innovation test ratio (ArduPilot's meaning of its "variances"), the rest
+  0 (not measured). SYS_STATUS then also carries VISION_POSITION: present
+  and enabled, healthy while absolute and not refusing.
 """
 
 from __future__ import annotations
@@ -54,6 +61,11 @@ _BATTERY = M.MAV_SYS_STATUS_SENSOR_BATTERY
 _FENCE = M.MAV_SYS_STATUS_GEOFENCE
 _PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
 _MAVLINK_VERSION = 3  # HEARTBEAT.mavlink_version, as pymavlink's heartbeat_encode fills it in
+_VISION = M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
+#: EKF_STATUS_REPORT's flags of a solution from the wheels alone; with fused poses, and refusing them.
+_EKF_RELATIVE = (M.EKF_ATTITUDE | M.EKF_VELOCITY_HORIZ | M.EKF_POS_HORIZ_REL | M.EKF_PRED_POS_HORIZ_REL)
+_EKF_ABSOLUTE = M.EKF_POS_HORIZ_ABS | M.EKF_PRED_POS_HORIZ_ABS
+_EKF_GLITCH = M.EKF_GPS_GLITCHING
 
 
 def system_state(status: VehicleStatus) -> int:
@@ -139,6 +151,12 @@ class Telemetry:
             health |= _MOTORS
         if status.prearm_ok:
             health |= _PREARM
+        est = status.estimator
+        if est is not None:
+            present |= _VISION
+            enabled |= _VISION
+            if est.absolute and not est.rejecting:
+                health |= _VISION
         volts, amps = status.battery_voltage_v, status.battery_current_a
         if volts is not None and math.isfinite(volts):
             present |= _BATTERY
@@ -199,6 +217,18 @@ class Telemetry:
         """WHEEL_DISTANCE of (left, right); ``time_usec`` from the boot time in milliseconds."""
         left, right = status.wheel_distance_m
         return M.MAVLink_wheel_distance_message, (t_ms * 1000, 2, [_f(left), _f(right), *_ZEROS14])
+
+    def ekf_status(self, t_ms: int, status: VehicleStatus) -> Frame | None:
+        """EKF_STATUS_REPORT of the fusion (see the module notes); ``None`` without fusion."""
+        est = status.estimator
+        if est is None:
+            return None
+        flags = _EKF_RELATIVE
+        if est.absolute:
+            flags |= _EKF_ABSOLUTE
+        if est.rejecting:
+            flags |= _EKF_GLITCH
+        return M.MAVLink_ekf_status_report_message, (flags, 0.0, _f(est.test_ratio), 0.0, 0.0, 0.0, 0.0)
 
     def home_position(self, t_ms: int, status: VehicleStatus | None = None) -> Frame:
         """HOME_POSITION: the local origin."""

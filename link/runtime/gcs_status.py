@@ -17,9 +17,12 @@ from firmware_model.status import StatusRecord
 from firmware_model.supervisor_io import ARMED_STATES, Mode, State, SupervisorInput
 from firmware_model.supervisor_triggers import prearm_failures
 from link.mavlink import MODE_AUTO, MODE_GUIDED, MODE_HOLD, Severity, StatusEvent, VehicleStatus
+from link.mavlink.records import EstimatorHealth
 
 #: Shortest time between two evaluations of the pre-arm checks for SYS_STATUS (s).
 PREARM_REFRESH_S = 0.5
+#: The test ratio's denominator without a gate: 4 sigma on the pose's three components.
+_GATE_4_SIGMA = 16.0
 
 MODE_OF_STATE = {State.AUTO: MODE_AUTO, State.GUIDED: MODE_GUIDED, State.HOLD: MODE_HOLD,
                  State.FAILSAFE: MODE_HOLD, State.ESTOP: MODE_HOLD}
@@ -67,13 +70,31 @@ class StatusBuilder:
             wheel_distance_m=((left.wheel_angle_rad - a0[0]) * r, (right.wheel_angle_rad - a0[1]) * r),
             battery_voltage_v=_battery_voltage(left, right), battery_current_a=_sum_current(left, right),
             mission_index=index, mission_reached_index=reached,
-            prearm_ok=self._prearm_ok(st.t_s, drives, gcs_heartbeat_time_s))
+            prearm_ok=self._prearm_ok(st.t_s, drives, gcs_heartbeat_time_s),
+            estimator=self._estimator(st.t_s))
+
+    def _estimator(self, t_s: float) -> EstimatorHealth | None:
+        """The fusion's health (``None`` without fusion): EKF_STATUS_REPORT and SYS_STATUS's vision bit."""
+        est = self.loop.estimate
+        fusion = est.fusion
+        if fusion is None:
+            return None
+        sigma_pos, sigma_th = est.uncertainty()
+        gate = est.localisation.gate_chi2
+        nis = est.last_nis
+        ratio = math.sqrt(nis / (gate if gate is not None else _GATE_4_SIGMA)) if nis >= 0.0 else 0.0
+        timeout = self.loop.supervisor.config.pose_timeout_s
+        last = fusion.last_fused_s
+        absolute = last is not None and (timeout is None or t_s - last <= timeout + est.localisation.horizon_s)
+        return EstimatorHealth(sigma_pos, sigma_th, ratio, absolute, est.rejecting_since_s is not None)
 
     def _prearm_ok(self, t_s: float, drives: tuple[DriveFeedback, DriveFeedback],
                    gcs_heartbeat_time_s: float | None) -> bool:
         """The pre-arm checks as they stand (SYS_STATUS PREARM_CHECK), refreshed at most every 0.5 s."""
         if t_s - self._prearm_time_s >= PREARM_REFRESH_S or self._prearm is None:
-            probe = SupervisorInput(t_s, drives, 0, gcs_heartbeat_time_s)
+            pose_time_s, rejecting_since_s = self.loop.estimate.pose_watch()
+            probe = SupervisorInput(t_s, drives, 0, gcs_heartbeat_time_s, pose_time_s=pose_time_s,
+                                    pose_rejecting_since_s=rejecting_since_s)
             self._prearm = not prearm_failures(self.loop.supervisor.config, probe)
             self._prearm_time_s = t_s
         return self._prearm
