@@ -34,6 +34,11 @@ from hil_sim.run_config import RunConfig
 ZERO_RADPS = 0.05
 #: Tolerated faults must keep the robot within this cross-track error (a 1 m lane), chosen, not fitted.
 LANE_HALF_WIDTH_M = 0.5
+#: A ``smooth`` case's wheel commands after the fault: largest second difference at most this times the
+#: baseline's (issue 26's smoothness target, 1.5x, on the largest rather than the 99th percentile).
+SMOOTH_FACTOR = 1.5
+#: The external pose's cases: the emulated source fused ([localisation] on), its clock offset estimated.
+POSE_SETUP = ("localisation.enabled=true", "emulated_pose.enabled=true", "mavlink.pose_delay_s=0.05")
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,6 +94,13 @@ class Case:
         The expectation in words, where the case states its own (a process case).
     note
         What the row shows, in a sentence (for the Markdown table).
+    warns
+        Triggers that must be announced as warnings (``[failsafe] pose_action
+        = "continue"``: an event naming them, no failsafe).
+    smooth
+        The wheel commands after the fault must be as smooth as the
+        baseline's (their largest second difference at most
+        :data:`SMOOTH_FACTOR` times the baseline's over the same time).
     """
 
     name: str
@@ -111,6 +123,8 @@ class Case:
     second_gcs: tuple[float, float] | None = None
     expect: str = ""
     note: str = ""
+    warns: tuple[str, ...] = ()
+    smooth: bool = False
 
     @property
     def gcs(self) -> bool:
@@ -140,7 +154,10 @@ class Case:
         if self.response == "tolerate":
             if self.identical:
                 return "no failsafe; trace identical to the baseline"
-            return f"no failsafe; completes within the {LANE_HALF_WIDTH_M:g} m lane"
+            extra = "".join((f"; warns {' and '.join(f'`{w}`' for w in self.warns)}" if self.warns else "",
+                             f"; wheel commands as smooth as the baseline's (x{SMOOTH_FACTOR:g})" if self.smooth
+                             else ""))
+            return f"no failsafe; completes within the {LANE_HALF_WIDTH_M:g} m lane" + extra
         if self.response == "may_stop":
             return (f"no failsafe, or only {trig} (data really stale/wrong), then a stop within bound "
                     "and resume on command")
@@ -257,12 +274,46 @@ def sim_cases(*, quick: bool = False) -> list[Case]:
              note="system 254 sends disarm, HOLD, GUIDED and RBT_SPD_MAX=0 at 5 Hz while 255 (which armed) "
                   "commands"),
     ]
+    cases += pose_cases(tf)
     if quick:
         keep = {"loss_5pct", "burst_0.5s", "duplicate_10pct", "heartbeat_stop_1s", "silent_idle", "gcs_lost",
                 "overruns", "error_frames_1000", "second_master", "duplicate_node", "disk_full",
-                "second_gcs"}
+                "second_gcs", "pose_lost", "pose_reset"}
         cases = [c for c in cases if c.name in keep]
     return cases
+
+
+def pose_cases(tf: float) -> list[Case]:
+    """The external pose's cases (issue 26): the emulated source lost, frozen, jumping, reset, delayed."""
+    return [
+        # pose_action "hold" is part of the fault: before it, nothing triggers, so the baseline is the others'.
+        Case("pose_lost", "external pose lost 2 s (pose_action hold)",
+             (f"emulated_pose.lost_start_s={tf:g}", "emulated_pose.lost_duration_s=2.0",
+              "failsafe.pose_action=hold"), setup=POSE_SETUP,
+             start_s=tf, duration_s=2.0, response="stop", triggers=("pose_source_stale",),
+             detect="failsafe.pose_timeout_s", counted=("pose_lost", 1),
+             note="the companion computer stops sending; the robot holds, and resumes once poses come again"),
+        Case("pose_frozen", "external pose frozen 4 s",
+             (f"emulated_pose.frozen_start_s={tf:g}", "emulated_pose.frozen_duration_s=4.0"), setup=POSE_SETUP,
+             start_s=tf, duration_s=4.0, warns=("pose_rejected",), counted=("pose_frozen", 1),
+             note="fresh stamps, the pose of the freeze: refused by the gate once the robot has moved on; it goes "
+                  "on on its wheels, warned"),
+        Case("pose_jump_1m", "external pose jumps 1 m (no reset)", (f"emulated_pose.jump_at_s={tf:g}",),
+             setup=POSE_SETUP, start_s=tf, warns=("pose_rejected",), counted=("pose_jumped", 1),
+             note="every pose from then on 1 m off along x1: refused, never fused; the wheels and the learnt "
+                  "geometry to the end"),
+        Case("pose_reset", "external pose reset (new frame 0.8 m, 29 deg away)",
+             (f"emulated_pose.reset_at_s={tf:g}", "localisation.gate_chi2=none"), setup=POSE_SETUP, start_s=tf,
+             smooth=True, counted=("pose_resets", 1),
+             note="reset_counter + 1 and a new frame: re-aligned on its first poses, nothing jumps (the gate off: "
+                  "the re-alignment alone keeps the new frame from the wheels)"),
+        Case("pose_delay_0.5s", "external pose 0.5 s late for 0.5 s",
+             (f"emulated_pose.delay_burst_start_s={tf:g}", "emulated_pose.delay_burst_duration_s=0.5",
+              "emulated_pose.delay_burst_s=0.5"), setup=POSE_SETUP, start_s=tf, duration_s=0.5,
+             counted=("pose_delayed", 1),
+             note="arrivals 0.55 s after the pose was true: older than the fusion's 0.5 s horizon, dropped "
+                  "(too old); the wheels bridge the gap"),
+    ]
 
 
 def process_cases(*, quick: bool = False) -> list[Case]:

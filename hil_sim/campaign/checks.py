@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from hil_sim.campaign.cases import LANE_HALF_WIDTH_M
+from hil_sim.campaign.cases import LANE_HALF_WIDTH_M, SMOOTH_FACTOR
 from hil_sim.campaign.context import CaseContext
 
 Check = Callable[[CaseContext], bool | None]
@@ -140,6 +140,19 @@ def _within_lane(c: CaseContext) -> bool | None:
     return xte is not None and xte <= LANE_HALF_WIDTH_M
 
 
+def _warned(c: CaseContext) -> bool | None:
+    """Cases with ``Case.warns``: each was announced as a warning (an event that changed no state)."""
+    if c.warned is None or c.case is None:
+        return None
+    return all(w in c.warned for w in c.case.warns)
+
+
+def _smooth(c: CaseContext) -> bool | None:
+    """``smooth`` cases: the wheel commands after the fault as smooth as the baseline's."""
+    rough = c.command_roughness
+    return None if rough is None else rough[0] <= SMOOTH_FACTOR * rough[1] + 1e-9
+
+
 #: The checks of a row, in the order they are reported. ``{minimum}`` in a name is the case's
 #: ``Case.counted`` minimum. A check returns ``None`` when it does not apply to the case.
 CHECKS: tuple[tuple[str, Check], ...] = (
@@ -161,6 +174,8 @@ CHECKS: tuple[tuple[str, Check], ...] = (
     ("the station that armed keeps control", _first_station_kept_control),
     ("wheel limit holds (peak <= limit, limit unchanged)", _wheel_limit_held),
     (f"within the {LANE_HALF_WIDTH_M:g} m lane", _within_lane),
+    ("warned, continuing on the wheels", _warned),
+    (f"wheel commands as smooth as the baseline's (x{SMOOTH_FACTOR:g})", _smooth),
 )
 
 

@@ -22,6 +22,7 @@ from hil_sim.campaign.outputs import (
     fault_count,
     first_auto_entry,
     motion_requests,
+    peak_second_difference,
     self_resumes,
     stop_decel_radps2,
     stop_time,
@@ -235,6 +236,8 @@ class CaseContext:
                   "emulator_faults": self.emulator.get("faults_injected"),
                   "emulator_frames_rejected": self.emulator.get("frames_rejected"),
                   "trace_write_errors": report.get("trace_write_errors")}
+        if "emulated_pose" in report:
+            counts["emulated_pose"] = report["emulated_pose"]
         counts.update({key: self.result[key] for key in ("gcs", "injected_overruns") if key in self.result})
         return counts
 
@@ -301,6 +304,21 @@ class CaseContext:
         before = [r for r in self.trace if float(r["t_s"]) < t_fault]
         base_before = [r for r in self.baseline.get("trace", []) if float(r["t_s"]) < t_fault]
         return _rows_equal(before, base_before)
+
+    @cached_property
+    def warned(self) -> list[str] | None:
+        """The triggers announced as warnings (events that changed no state); ``None`` unless the case names some."""
+        if self.case is None or not self.case.warns:
+            return None
+        return sorted({t for e in self.events if e["from"] == e["to"] for t in e.get("triggers", [])})
+
+    @cached_property
+    def command_roughness(self) -> tuple[float, float] | None:
+        """Largest wheel-command second difference after the fault: ``(case, baseline)``; ``None`` unless judged."""
+        if self.baseline is None or self.case is None or not self.case.smooth or self.t_fault_s is None:
+            return None
+        return (peak_second_difference(self.trace, self.t_fault_s),
+                peak_second_difference(self.baseline.get("trace", []), self.t_fault_s))
 
     @cached_property
     def identical(self) -> bool | None:

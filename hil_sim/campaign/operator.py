@@ -148,8 +148,10 @@ class Operator:
         The triggers are those the supervisor would see on this input
         (its frozen-encoder history is the last cycle's view).
         """
+        pose_time_s, rejecting_since_s = loop.estimate.pose_watch()
         probe = SupervisorInput(inputs.now_s, inputs.drives, inputs.consecutive_overruns,
-                                inputs.gcs_heartbeat_time_s, inputs.guided_setpoint_time_s, NO_REQUESTS)
+                                inputs.gcs_heartbeat_time_s, inputs.guided_setpoint_time_s, NO_REQUESTS,
+                                pose_time_s=pose_time_s, pose_rejecting_since_s=rejecting_since_s)
         sup = loop.supervisor
         triggers = tuple(name for name, _ in failsafe_triggers(sup.config, probe, require_closed_loop=True,
                                                                 encoder_frozen_s=sup.encoder_frozen_s))

@@ -97,6 +97,8 @@ def fault_count(name: str, counts: dict[str, Any]) -> int:
         return min(int(can.get("log_write_errors", 0)), int(counts.get("trace_write_errors") or 0))
     if name == "commands_not_in_control":
         return int(((counts.get("gcs") or {}).get("second_station") or {}).get(name, 0))
+    if name.startswith("pose_"):  # the emulated pose source's own counts
+        return int((counts.get("emulated_pose") or {}).get(name.removeprefix("pose_"), 0))
     emu = counts.get("emulator_faults") or {}
     if name in emu:
         return int(emu[name])
@@ -117,3 +119,18 @@ def read_truth(path: str) -> list[tuple[float, ...]]:
         if len(parts) == 6:
             out.append(tuple(float(p) for p in parts))
     return out
+
+
+def peak_second_difference(trace: Sequence[dict[str, str]], after_s: float) -> float:
+    """The largest ``|c[k+1] - 2 c[k] + c[k-1]|`` of either wheel command (rad/s) in the rows from ``after_s``.
+
+    Rows without a command (NaN) break the sequence; 0 when there is none.
+    """
+    peak = 0.0
+    for side in ("wheel_left_cmd_radps", "wheel_right_cmd_radps"):
+        values = [float(r[side]) for r in trace if float(r["t_s"]) >= after_s - 1e-9]
+        for a, b, c in zip(values, values[1:], values[2:], strict=False):
+            d = abs(a - 2.0 * b + c)
+            if math.isfinite(d):
+                peak = max(peak, d)
+    return peak

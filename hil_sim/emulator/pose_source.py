@@ -70,11 +70,13 @@ class PoseCounts:
     outliers: int = 0
     delayed: int = 0
     resets: int = 0
+    jumped: int = 0
 
     def as_dict(self) -> dict[str, int]:
         """The counts by name."""
         return {"sampled": self.sampled, "sent": self.sent, "dropped": self.dropped, "lost": self.lost,
-                "frozen": self.frozen, "outliers": self.outliers, "delayed": self.delayed, "resets": self.resets}
+                "frozen": self.frozen, "outliers": self.outliers, "delayed": self.delayed, "resets": self.resets,
+                "jumped": self.jumped}
 
 
 class PosePublisher:
@@ -168,6 +170,7 @@ class PosePublisher:
         else:
             self._frozen = None
         if cfg.jump_at_s is not None and t_s >= cfg.jump_at_s:
+            self.counts.jumped += 1
             truth = (truth[0] + cfg.jump_m, truth[1], truth[2])
         return truth
 

@@ -2,7 +2,8 @@
 
 Present when ``[localisation]`` is on: how many external poses came, how many
 were fused, rejected by the innovation gate, fused late (at their stamp, in
-the past) or too late to be fused, or invalid; the innovations' statistics
+the past) or too late to be fused, or invalid; how many new frames of a
+source (a reset) were re-aligned; the innovations' statistics
 (the normalised innovation squared averages the measurement's dimension, 3
 for a pose with heading, when the noise model is right); the uncertainty at
 the end; and the geometry the fusion started from and learnt.
@@ -35,7 +36,7 @@ def localisation_section(estimate: EncoderEstimate, robot: RobotConfig) -> Local
     sigma_pos, sigma_th = estimate.uncertainty()
     return LocalisationSection(
         received=estimate.poses_received, fused=c.fused, rejected=c.rejected, late=c.late, too_old=c.too_old,
-        invalid=c.invalid, nis_mean=c.nis_sum / c.fused if c.fused else None,
+        invalid=c.invalid, frames_aligned=estimate.frames.aligned, nis_mean=c.nis_sum / c.fused if c.fused else None,
         innovation_rms_m=math.sqrt(c.innovation_sq_sum_m2 / c.fused) if c.fused else None,
         max_innovation_m=c.max_innovation_m, last_fused_s=fusion.last_fused_s,
         position_sigma_m=sigma_pos, heading_sigma_rad=sigma_th,

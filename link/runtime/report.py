@@ -202,6 +202,7 @@ class LocalisationSection(TypedDict):
     late: int
     too_old: int
     invalid: int
+    frames_aligned: int
     nis_mean: float | None
     innovation_rms_m: float | None
     max_innovation_m: float

@@ -28,6 +28,7 @@ from hil_sim.cli import main
 from hil_sim.run_config import load_config
 
 QUICK = [c.name for c in sim_cases(quick=True)]
+BASELINES = ["baseline_gcs_required", "baseline_enabled_enabled_pose_delay_s"]
 
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, dict[str, Any], Path]:
@@ -45,8 +46,8 @@ def _row(data: dict[str, Any], name: str) -> dict[str, Any]:
 def test_quick_campaign_writes_json_and_a_table_row_per_case(campaign: tuple[int, dict[str, Any], Path]) -> None:
     rc, data, out = campaign
     names = [r["name"] for r in data["cases"]]
-    # Baselines: the default setup and the ground-station case's (the only quick case with a setup).
-    assert sorted(names) == sorted({"baseline", "baseline_gcs_required", *QUICK})
+    # Baselines: the default setup, the ground-station case's and the external pose's.
+    assert sorted(names) == sorted({"baseline", *BASELINES, *QUICK})
     table = (out / "faults.md").read_text()
     for r in data["cases"]:
         assert f"| {r['title']} |" in table
@@ -54,7 +55,7 @@ def test_quick_campaign_writes_json_and_a_table_row_per_case(campaign: tuple[int
                   and all(f["ok"] for f in data["fuzz"]) else 1)
 
 
-@pytest.mark.parametrize("name", ["baseline", "baseline_gcs_required", *QUICK])
+@pytest.mark.parametrize("name", ["baseline", *BASELINES, *QUICK])
 def test_case_passes_its_expectation(campaign: tuple[int, dict[str, Any], Path], name: str) -> None:
     row = _row(campaign[1], name)
     assert row["pass"], {k: v for k, v in row["checks"].items() if not v}
@@ -70,7 +71,7 @@ def test_no_crash_and_no_exception_escaped_anywhere(campaign: tuple[int, dict[st
 def test_every_stop_case_has_its_latency_and_both_bounds(campaign: tuple[int, dict[str, Any], Path]) -> None:
     stops = [r for r in campaign[1]["cases"] if r["response"] == "stop"]
     assert {r["name"] for r in stops} == {"burst_0.5s", "heartbeat_stop_1s", "silent_idle", "gcs_lost", "overruns",
-                                          "second_master", "duplicate_node"}
+                                          "second_master", "duplicate_node", "pose_lost"}
     for r in stops:
         st = r["stop"]
         assert st["latency_s"] is not None and st["latency_s"] > 0.0
