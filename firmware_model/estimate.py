@@ -260,7 +260,9 @@ class EncoderEstimate:
     def _fuse(self, fusion: PoseFusion, increments: list[Increment], external: Sequence[PoseMeasurement],
               now: float, dt: float) -> None:
         """Predict over this cycle's increments, fuse what arrived, let the corrections in."""
+        before = fusion.pose
         fusion.predict(increments)
+        self.blend.move(before, fusion.pose)
         cfg = self.localisation
         for m in external:
             self.poses_received += 1

@@ -111,7 +111,12 @@ def _path_panel(ax: Any, rows: list[dict[str, str]], reference: Reference) -> No
     est_x, est_y = _col(rows, "x1_est_m"), _col(rows, "x2_est_m")
     if _any_finite(true_x):
         ax.plot(true_x, true_y, color="C0", lw=1.3, label="robot (true)", zorder=3)
-    ax.plot(est_x, est_y, color="C1", lw=0.9, ls="--", label="robot (estimated: odometry)", zorder=4)
+    fused = _any_finite(_col(rows, "position_sigma_m"))  # [localisation] on: the fused estimate, and the wheels'
+    ax.plot(est_x, est_y, color="C1", lw=0.9, ls="--", label=f"robot (estimated: {'fused' if fused else 'odometry'})",
+            zorder=4)
+    if fused:
+        ax.plot(_col(rows, "x1_odom_m"), _col(rows, "x2_odom_m"), color="C2", lw=0.8, ls=":",
+                label="robot (wheel odometry alone)", zorder=3)
     start = next(((x, y) for x, y in zip(true_x, true_y, strict=True) if math.isfinite(x)),
                  next(((x, y) for x, y in zip(est_x, est_y, strict=True) if math.isfinite(x)), None))
     if start is not None:

@@ -55,7 +55,7 @@ class LocalisationConfig(Section):
         doc="How late a measurement may arrive and still be fused at its own time stamp (the state history "
             "kept); an older one is dropped and counted.")
     blend_tau_s: float | None = setting(
-        0.3, unit="s", lo=0.0, hi=10.0, lo_open=True, none_means="each correction reaches the controller at once",
+        3.0, unit="s", lo=0.0, hi=30.0, lo_open=True, none_means="each correction reaches the controller at once",
         doc="Time constant with which a fusion's correction of the pose is let into the pose the controller "
             "tracks, so a correction is no step in the wheel commands.")
     default_position_sigma_m: float = setting(

@@ -43,7 +43,7 @@ Transform = tuple[float, float, float]
 IDENTITY: Transform = (0.0, 0.0, 0.0)
 #: Poses of a new frame compared with the estimate before its transform is used (none of them fused):
 #: 1 s of a 10 Hz source, 5 s of a 2 Hz one (10 rather than 5: 1.11x the RMS of no reset rather than 1.22x,
-#: six seeds of tests/firmware_model/test_loop_fusion.py).
+#: six seeds of tests/firmware_model/test_loop_fusion.py, measured with the blend's first time constant).
 ALIGN_POSES = 10
 
 

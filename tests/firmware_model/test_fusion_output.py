@@ -18,13 +18,34 @@ def test_a_correction_does_not_move_the_controllers_pose_at_once() -> None:
     assert after == pytest.approx(before, abs=1e-15)
 
 
-def test_the_correction_comes_in_with_the_time_constant() -> None:
-    # First order: after one tau, exp(-1) of the step is still pending.
+def test_the_correction_comes_in_critically_damped_with_the_time_constant() -> None:
+    # o(t) = o0 (1 + t / tau) exp(-t / tau) from rest: after one tau, 2 / e of the step is still pending.
     b = BlendedPose(0.5)
     b.correct((0.1, 0.0, 0.0))
     for _ in range(10):
         b.advance(0.05)
-    assert b.offset[0] == pytest.approx(0.1 * math.exp(-1.0), rel=1e-12)
+    assert b.offset[0] == pytest.approx(0.1 * 2.0 * math.exp(-1.0), rel=1e-12)
+
+
+def test_the_rate_of_the_controllers_pose_does_not_step_at_a_correction() -> None:
+    # First differences of the pending offset: the one across the correction equals the one before
+    # it (both 0 from rest) to first order in dt, where a first-order lag would step by o0 dt / tau.
+    b = BlendedPose(1.0)
+    b.correct((0.01, 0.0, 0.0))
+    seen = [b.offset[0]]
+    for _ in range(3):
+        b.advance(0.05)
+        seen.append(b.offset[0])
+    first_step = seen[1] - seen[0]
+    assert abs(first_step) < 0.1 * 0.01 * 0.05 / 1.0   # ~ o0 (dt / tau)^2 / 2, not o0 dt / tau
+
+
+def test_a_heading_correction_does_not_turn_the_direction_the_controllers_pose_moves_in() -> None:
+    b = BlendedPose(1.0)
+    b.correct((0.0, 0.0, 0.1))   # the estimate's heading jumped by 0.1 rad: the controller's did not
+    before, after = (0.0, 0.0, 0.1), (math.cos(0.1), math.sin(0.1), 0.1)   # then the estimate went 1 m on
+    b.move(before, after)
+    assert b.pose(after) == pytest.approx((1.0, 0.0, 0.0), abs=1e-12)   # the controller went 1 m along its own
 
 
 def test_without_a_time_constant_the_estimate_is_handed_over_as_it_is() -> None:

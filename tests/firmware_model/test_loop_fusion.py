@@ -100,8 +100,9 @@ def _drive(localisation: LocalisationConfig, *, seed: int = 5, reset_at_s: float
 def test_fused_the_robot_tracks_the_world_where_odometry_alone_drifts() -> None:
     odometry_only, _ = _drive(LocalisationConfig(enabled=False))
     fused, loop = _drive(LocalisationConfig(enabled=True))
-    # Measured (these seeds): 0.139 m on odometry alone, 0.022 m fused (0.012 m with blend_tau_s = "none":
-    # the blend trades accuracy for smooth commands); the claim is a factor of 4 at least.
+    # Measured (these seeds): 0.139 m on odometry alone, 0.027 m fused (0.012 m with blend_tau_s = "none":
+    # the 3 s blend trades accuracy for smooth commands, here mostly while the geometry is learnt in
+    # the first seconds); the claim is a factor of 4 at least.
     assert fused < 0.25 * odometry_only
     assert fused < 0.03
     g = loop.estimate.geometry()
@@ -158,7 +159,7 @@ def test_a_source_reset_is_re_aligned_no_jump_in_the_wheel_commands_and_the_worl
     assert _peak_second_difference(reset, 300) <= 1.5 * _peak_second_difference(steady, 300)
     assert loop.estimate.fusion is not None and loop.estimate.fusion.counts.rejected <= 1   # as without reset
     # The world is still tracked: what the estimate got wrong at the reset stays (the new frame says
-    # nothing about the old), so a little worse; measured 1.17x here, 0.94x..1.28x over six seeds.
+    # nothing about the old), so a little worse; measured 1.10x here, 1.06x..1.31x over six seeds.
     assert rms_reset < 1.5 * rms_steady
 
 

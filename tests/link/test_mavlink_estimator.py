@@ -38,7 +38,8 @@ def _odometry(mav: Any, t_s: float, x1: float, x2: float) -> Any:
 def test_the_ground_station_sees_the_fused_pose_and_the_estimators_health() -> None:
     gcs = LoopbackGcs()
     config = load_config(None, [f'mavlink.url="{gcs.url}"', "localisation.enabled=true", "mavlink.input_rate_hz=50",
-                                "mavlink.position_rate_hz=10", "mavlink.status_rate_hz=10"])
+                                "mavlink.position_rate_hz=10", "mavlink.status_rate_hz=10",
+                                "localisation.blend_tau_s=0.3"])
     loop = build_loop(config, load_reference(config))
     bridge = GcsBridge.open(config, loop, wall_clock=lambda: 1.7e9, background_planning=False)
     (source,) = open_pose_sources(config, bridge)
@@ -63,7 +64,7 @@ def test_the_ground_station_sees_the_fused_pose_and_the_estimators_health() -> N
     fused = loop.estimate.fusion
     assert fused is not None and fused.counts.fused >= 25 and fused.counts.rejected == 0
     # LOCAL_POSITION_NED is the pose the controller tracks: the fused one, 3 cm north of the odometry
-    # (the correction blended in with tau = 0.3 s: all but e^-8 of it after 2.5 s).
+    # (the correction blended in with tau = 0.3 s: all but (1 + 8.3) e^-8.3 = 0.2 % of it after 2.5 s).
     local = gcs.of_type("LOCAL_POSITION_NED")[-1]
     assert abs((local.x - loop.odometry.pose[0]) - 0.03) < 0.002 and abs(local.y - loop.odometry.pose[1]) < 0.002
     ekf = gcs.of_type("EKF_STATUS_REPORT")[-1]
