@@ -324,7 +324,14 @@ def summary_table(report: RunReport) -> str:
     else:
         if report["tracking"] is not None:
             rows += _tracking_rows(report["tracking"], "")
-        rows += _tracking_rows(report["estimated_tracking"], " (estimated: odometry)")
+        loc = report.get("localisation")
+        rows += _tracking_rows(report["estimated_tracking"], f" (estimated: {'fused' if loc else 'odometry'})")
+        if loc:
+            g = loc["geometry"]
+            rows.append(("external poses fused / rejected / too late / received",
+                         f"{loc['fused']} / {loc['rejected']} / {loc['too_old']} / {loc['received']}; geometry "
+                         f"learnt r {g['wheel_radius_left_m']:.5g} / {g['wheel_radius_right_m']:.5g} m, "
+                         f"b {g['track_width_m']:.5g} m"))
     com, lim = report["commutation"], report["limits"]
     rows += [
         ("law switches (full / comp steps)",

@@ -20,6 +20,7 @@ from hil_sim.emulator.pose_config import EmulatedPoseConfig
 from hil_sim.emulator.pose_source import PosePublisher
 from hil_sim.harness import RunOptions, run
 from hil_sim.run_config import load_config
+from link.runtime.report import summary_table
 
 M = mavlink2
 QUIET = EmulatedPoseConfig(enabled=True, position_noise_m=0.0, heading_noise_rad=0.0)
@@ -128,3 +129,17 @@ def test_without_jitter_the_estimated_clock_offset_is_the_latency_and_nothing_is
     # the robot minus the source is -1000 + 0.05, which pose_delay_s = 0.05 takes back to the true time.
     assert sender["clock_offset_s"] == pytest.approx(-1000.0 + 0.05, abs=1e-6)
     assert loc["rejected"] == 0 and loc["fused"] == loc["received"] > 70
+
+
+def test_the_shipped_example_turns_the_emulated_source_and_the_fusion_on(tmp_path: Path) -> None:
+    example = Path(__file__).resolve().parents[2] / "examples" / "configs" / "external-pose.toml"
+    config = load_config(example, ["scenario.duration_s=4"])
+    assert config.localisation.enabled and config.emulated_pose.enabled
+    run(config, RunOptions(plant="realistic", clock="sim", out_dir=tmp_path, progress=False, plot=False))
+    report = json.loads((tmp_path / "report.json").read_text())
+    loc = report["localisation"]
+    assert loc["fused"] > 30 and loc["rejected"] == 0
+    # Its source's clock is 1000 s ahead, each pose 50 ms late: estimated, less the configured 50 ms.
+    (sender,) = loc["sources"]["mavlink"]["senders"].values()
+    assert sender["clock_offset_s"] == pytest.approx(-1000.0 + 0.05, abs=1e-6)
+    assert "external poses fused" in summary_table(report)
