@@ -31,6 +31,7 @@ from hil_sim.errors import SimError
 from hil_sim.plants import EmulatedPlant, IdealPlant, ProcessEmulatedPlant
 from hil_sim.pose_link import emulated_pose_sources
 from hil_sim.run_config import RunConfig
+from hil_sim.study_figures import CommandFigures, GeometryError
 from hil_sim.truth import TruthRecorder, TruthSource
 from link.bus import parse_spec
 from link.runtime.gcs import GcsBridge
@@ -155,6 +156,8 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
     # The bench's truth, where the plant has one, through the runner's observer hook.
     observers: tuple[CycleObserver, ...] = (
         (TruthRecorder(port, config.controller.period_s),) if isinstance(port, TruthSource) else ())
+    # The bench's own figures of the run: its commands' roughness, the learnt geometry against the true.
+    observers += (CommandFigures(), GeometryError(config, loop.estimate, emulated=options.plant != "ideal"))
     runner = Runner(
         config, port, loop=loop, scheduler=scheduler, gcs=gcs, pose_sources=poses,
         operator=operator if operator is not None else ScriptedOperator(options.operator_script),

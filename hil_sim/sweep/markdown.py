@@ -101,17 +101,24 @@ def _groups(doc: dict[str, Any]) -> list[str]:
 
 
 def _paired(doc: dict[str, Any]) -> list[str]:
-    """Per field: the ratios of each run to its baseline twin."""
+    """Per field: the ratios of each run to its baseline twin (per baseline, when there are several)."""
     if not doc["paired"]:
         return []
-    lines = ["## Against the baseline, run by run", "",
-             "Each run's field over the same sample's run at the baseline value (the same seed and the same "
-             "other grid values): 1 is no change.", ""]
-    names = list(doc["paired"][0]["values"])
-    for f in doc["paired"][0]["ratios"]:
-        rows = [[*(format_value(p["values"][n]) for n in names),
-                 *(_g(p["ratios"][f][k]) for k in ("n", "p5", "p50", "p95", "max"))] for p in doc["paired"]]
-        lines += [f"### `{f}` ratio", "", *_table([*names, "pairs", "p5", "p50", "p95", "max"], rows), ""]
+    by_baseline: dict[str, list[dict[str, Any]]] = {}
+    for p in doc["paired"]:
+        b = p.get("baseline")
+        by_baseline.setdefault("" if b is None else f" `{b['axis']} = {format_value(b['value'])}`", []).append(p)
+    lines: list[str] = []
+    for label, entries in by_baseline.items():
+        lines += [f"## Against the baseline{label}, run by run", "",
+                  "Each run's field over the same sample's run at the baseline value (the same seed and the same "
+                  "other grid values): 1 is no change.", ""]
+        names = list(entries[0]["values"])
+        for f in entries[0]["ratios"]:
+            rows = [[*(format_value(p["values"][n]) for n in names),
+                     *(_g(p["ratios"][f][k]) for k in ("n", "p5", "p50", "p95", "max"))] for p in entries]
+            lines += [f"### `{f}` ratio{label}", "", *_table([*names, "pairs", "p5", "p50", "p95", "max"], rows),
+                      ""]
     return lines
 
 

@@ -36,7 +36,8 @@ with its key, before anything runs (:class:`SweepSpecError`). The format::
 
     [summary]
     group_by = ["controller", "controller.period_s"]   # field percentiles per combination
-    baseline = { axis = "model", value = "nominal" }   # paired ratios against these runs
+    baseline = { axis = "model", value = "nominal" }   # paired ratios against these runs (or a list of
+                                                       # such tables: ratios against each in turn)
 
 Runs are every combination of the grid axes, ``samples`` times; sample
 ``i`` draws the same values (and the same run seed) at every grid point,
@@ -141,6 +142,8 @@ class SweepSpec:
     group_by: tuple[str, ...] = ()
     baseline: tuple[str, Any] | None = None
     source: Path | None = None
+    #: Every baseline (``[summary] baseline`` may list several); ``baseline`` is the first.
+    baselines: tuple[tuple[str, Any], ...] = ()
 
     def base_overrides(self) -> list[str]:
         """The base as ``key=value`` overrides (what :func:`hil_sim.run_config.load_config` takes)."""
@@ -368,18 +371,19 @@ def spec_from_table(table: Mapping[str, Any], *, name: str, source: Path | None 
     for f in fields:
         if f in names or f in RESERVED_COLUMNS:
             problems.append(("fields", f"{f!r} is also an axis or a column of results.csv"))
-    group_by, baseline = _parse_summary(_get(table, "summary", dict, {}, problems, "a table"), axes, problems)
+    group_by, baselines = _parse_summary(_get(table, "summary", dict, {}, problems, "a table"), axes, problems)
     if problems:
         raise SweepSpecError(problems)
     return SweepSpec(name=name, seed=seed, samples=samples, plant=plant, clock=clock,
                      timeout_s=None if timeout is None else float(timeout), base=tuple(base), axes=tuple(axes),
                      fields=tuple(fields), criteria=tuple(criteria), keep_worst=keep_worst, worst_by=worst_by,
                      worst=worst, min_pass_rate=None if min_rate is None else float(min_rate),
-                     group_by=group_by, baseline=baseline, source=source)
+                     group_by=group_by, baseline=baselines[0] if baselines else None, source=source,
+                     baselines=baselines)
 
 
 def _parse_summary(raw: Mapping[str, Any], axes: list[Axis],
-                   problems: list[tuple[str, str]]) -> tuple[tuple[str, ...], tuple[str, Any] | None]:
+                   problems: list[tuple[str, str]]) -> tuple[tuple[str, ...], tuple[tuple[str, Any], ...]]:
     for k in raw:
         if k not in ("group_by", "baseline"):
             problems.append((f"summary.{k}", "unknown key (known: group_by, baseline)"))
@@ -394,20 +398,33 @@ def _parse_summary(raw: Mapping[str, Any], axes: list[Axis],
         elif not by_name[g].is_grid and by_name[g].kind != "choice":
             problems.append(("summary.group_by", f"{g!r} is drawn from a continuous distribution; "
                                                  "group by grid or choice axes"))
-    baseline = raw.get("baseline")
-    if baseline is None:
-        return tuple(group_by), None
+    raw_baseline = raw.get("baseline")
+    listed = raw_baseline if isinstance(raw_baseline, list) else [] if raw_baseline is None else [raw_baseline]
+    baselines = []
+    for i, baseline in enumerate(listed):
+        where = "summary.baseline" if isinstance(raw_baseline, Mapping) else f"summary.baseline[{i}]"
+        parsed = _parse_baseline(baseline, by_name, group_by, where, problems)
+        if parsed is not None:
+            baselines.append(parsed)
+    return tuple(group_by), tuple(baselines)
+
+
+def _parse_baseline(baseline: Any, by_name: Mapping[str, Axis], group_by: list[str], where: str,
+                    problems: list[tuple[str, str]]) -> tuple[str, Any] | None:
+    """One ``{ axis = NAME, value = VALUE }`` of ``[summary] baseline``; ``None`` (and a problem) when bad."""
     if not isinstance(baseline, Mapping) or set(baseline) != {"axis", "value"}:
-        problems.append(("summary.baseline", "expected { axis = NAME, value = VALUE }"))
-        return tuple(group_by), None
+        problems.append((where, "expected { axis = NAME, value = VALUE } (or a list of them)"))
+        return None
     axis = by_name.get(baseline["axis"])
     if axis is None or not axis.is_grid:
-        problems.append(("summary.baseline.axis", f"expected the name of a grid axis, got {baseline['axis']!r}"))
+        problems.append((f"{where}.axis", f"expected the name of a grid axis, got {baseline['axis']!r}"))
     elif baseline["value"] not in axis.values:
-        problems.append(("summary.baseline.value", f"{baseline['value']!r} is not a value of axis {axis.name!r}"))
+        problems.append((f"{where}.value", f"{baseline['value']!r} is not a value of axis {axis.name!r}"))
     elif axis.name in group_by:
-        problems.append(("summary.baseline.axis", "the baseline's axis cannot also be in group_by"))
-    return tuple(group_by), (str(baseline["axis"]), baseline["value"])
+        problems.append((f"{where}.axis", "the baseline's axis cannot also be in group_by"))
+    else:
+        return str(baseline["axis"]), baseline["value"]
+    return None
 
 
 def load_spec(path: Path) -> SweepSpec:

@@ -175,7 +175,7 @@ def _axis_breakdown(spec: SweepSpec, table: Table, numeric: list[str]) -> dict[s
 
 
 def _groups(spec: SweepSpec, table: Table, numeric: list[str]) -> list[dict[str, Any]]:
-    names = list(spec.group_by) + ([spec.baseline[0]] if spec.baseline else [])
+    names = list(spec.group_by) + list(dict.fromkeys(a for a, _ in spec.baselines))
     if not names:
         return []
     keys = list(zip(*(map(format_value, table.axes[n]) for n in names), strict=True)) if len(table) else []
@@ -206,10 +206,21 @@ def _add_ratios(bucket: dict[str, list[float]], data: dict[str, np.ndarray], i: 
 
 
 def _paired(spec: SweepSpec, table: Table, numeric: list[str]) -> list[dict[str, Any]]:
-    """Each run's fields over its baseline partner's (same sample, same other grid values)."""
-    if spec.baseline is None or not len(table):
+    """Each run's fields over its partner's at each baseline (same sample, same other grid values), in turn.
+
+    With several baselines, a baseline's ratios are grouped by ``group_by``
+    and the other baselines' axes too (each entry says its ``baseline``).
+    """
+    if not len(table):
         return []
-    b_axis, b_value = spec.baseline
+    return [entry for baseline in spec.baselines for entry in _paired_to(spec, table, numeric, baseline)]
+
+
+def _paired_to(spec: SweepSpec, table: Table, numeric: list[str], baseline: tuple[str, Any]
+               ) -> list[dict[str, Any]]:
+    """Each run's fields over its partner's at ``baseline``, grouped (see :func:`_paired`)."""
+    b_axis, b_value = baseline
+    by = [*spec.group_by, *dict.fromkeys(a for a, _ in spec.baselines if a != b_axis)]
     grid = [a.name for a in spec.grid_axes if a.name != b_axis]
     bkey = format_value(b_value)
     data = {f: table.numeric(f) for f in numeric}
@@ -222,12 +233,14 @@ def _paired(spec: SweepSpec, table: Table, numeric: list[str]) -> list[dict[str,
         j = partner.get((table.samples[i], *_cells(table, i, grid)))
         if format_value(value) == bkey or j is None:
             continue
-        gkey = (*_cells(table, i, spec.group_by), format_value(value))
-        labels[gkey] = {**{g: table.axes[g][i] for g in spec.group_by}, b_axis: value}
+        gkey = (*_cells(table, i, by), format_value(value))
+        labels[gkey] = {**{g: table.axes[g][i] for g in by}, b_axis: value}
         _add_ratios(groups.setdefault(gkey, {f: [] for f in numeric}), data, i, j)
     order = [tuple(format_value(v) for v in combo) for combo in itertools.product(
-        *(_categories(spec.axis(n), table.axes[n]) for n in (*spec.group_by, b_axis)))]
-    return [{"values": labels[g], "ratios": {f: percentiles(r) for f, r in groups[g].items()}}
+        *(_categories(spec.axis(n), table.axes[n]) for n in (*by, b_axis)))]
+    several = len(spec.baselines) > 1
+    return [{"values": labels[g], "ratios": {f: percentiles(r) for f, r in groups[g].items()},
+             **({"baseline": {"axis": b_axis, "value": b_value}} if several else {})}
             for g in order if g in groups]
 
 

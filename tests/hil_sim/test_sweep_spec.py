@@ -188,3 +188,39 @@ def test_percentiles_skip_missing_values() -> None:
     p = percentiles([1.0, 2.0, 3.0, 4.0, 5.0, math.nan])
     # numpy's linear interpolation: p50 of 1..5 is 3, p25 is 2.
     assert p["n"] == 5 and p["p50"] == 3.0 and p["p25"] == 2.0 and p["max"] == 5.0
+
+
+def test_summary_baseline_may_list_several_and_a_bad_one_is_named_by_its_index() -> None:
+    axes = [{"name": "model", "sets": {"nominal": {}, "perturbed": {}}},
+            {"name": "pose", "sets": {"off": {}, "on": {}}}]
+    s = spec(axes=axes, summary={"baseline": [{"axis": "model", "value": "nominal"},
+                                              {"axis": "pose", "value": "off"}]})
+    assert s.baselines == (("model", "nominal"), ("pose", "off")) and s.baseline == ("model", "nominal")
+    with pytest.raises(SweepSpecError) as exc:
+        spec(axes=axes, summary={"baseline": [{"axis": "model", "value": "nominal"},
+                                              {"axis": "pose", "value": "sideways"}]})
+    assert keys_of(exc) == ["summary.baseline[1].value"]
+
+
+def test_paired_ratios_are_taken_against_each_baseline_in_turn() -> None:
+    from hil_sim.sweep.summary import Table, summarise
+
+    axes = [{"name": "model", "sets": {"nominal": {}, "perturbed": {}}},
+            {"name": "pose", "sets": {"off": {}, "on": {}}}]
+    s = spec(axes=axes, fields=["tracking.rms_cross_track_error_m"],
+             summary={"baseline": [{"axis": "model", "value": "nominal"}, {"axis": "pose", "value": "off"}]})
+    # One sample, four runs: nominal/off 1, perturbed/off 8, nominal/on 1, perturbed/on 2.
+    cells = [("nominal", "off", 1.0), ("perturbed", "off", 8.0), ("nominal", "on", 1.0), ("perturbed", "on", 2.0)]
+    t = Table(ids=[str(i) for i in range(4)], samples=[0] * 4,
+              axes={"model": [m for m, _, _ in cells], "pose": [p for _, p, _ in cells]},
+              fields={"tracking.rms_cross_track_error_m": [v for _, _, v in cells]},
+              passed=[True] * 4, errors=[""] * 4, wall_s=[1.0] * 4)
+    paired = summarise(s, t, planned=4)["paired"]
+    got = {(p["baseline"]["axis"], tuple(p["values"].items())): p["ratios"]["tracking.rms_cross_track_error_m"]["p50"]
+           for p in paired}
+    # Against the nominal twin: perturbed/off 8/1, perturbed/on 2/1; against odometry only: nominal/on 1/1,
+    # perturbed/on 2/8.
+    assert got == {("model", (("pose", "off"), ("model", "perturbed"))): 8.0,
+                   ("model", (("pose", "on"), ("model", "perturbed"))): 2.0,
+                   ("pose", (("model", "nominal"), ("pose", "on"))): 1.0,
+                   ("pose", (("model", "perturbed"), ("pose", "on"))): 0.25}
