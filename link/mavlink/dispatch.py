@@ -37,8 +37,8 @@ The rooms
 - :mod:`~link.mavlink.param_handlers`: the PARAM_* protocol;
 - :mod:`~link.mavlink.guided_handlers`: SET_POSITION_TARGET_LOCAL_NED;
 - :mod:`~link.mavlink.pose_handlers`: ODOMETRY, VISION_POSITION_ESTIMATE (external poses);
-- :mod:`~link.mavlink.stream_handlers`: telemetry streams and the commands about them
-  (a REQUEST_DATA_STREAM handler for ArduPilot's stream groups would go there).
+- :mod:`~link.mavlink.stream_handlers`: telemetry streams, the commands about them, and
+  REQUEST_DATA_STREAM (ArduPilot's stream groups).
 """
 
 from __future__ import annotations
@@ -85,6 +85,8 @@ HANDLERS: dict[str, Handler] = {
     # external poses (a companion computer's visual odometry, motion capture)
     "ODOMETRY": pose.on_odometry,
     "VISION_POSITION_ESTIMATE": pose.on_vision_position_estimate,
+    # telemetry rates by ArduPilot's stream groups
+    "REQUEST_DATA_STREAM": stream.on_request_data_stream,
 }
 
 ANSWERS: dict[int, Answer] = {
