@@ -214,6 +214,26 @@ class LocalisationSection(TypedDict):
     sources: NotRequired[dict[str, dict[str, object]]]
 
 
+class CommandsSection(TypedDict):
+    """``report.json``'s ``commands`` (the bench's): the wheel commands' second difference while tracking."""
+
+    second_difference_p50_radps: float | None
+    second_difference_p99_radps: float | None
+    second_difference_max_radps: float | None
+    second_differences: int
+    after_s: float
+
+
+class GeometryErrorSection(TypedDict):
+    """``report.json``'s ``geometry_error`` (the bench's, with fusion on): learnt over true geometry, less 1."""
+
+    wheel_radius_left: float
+    wheel_radius_right: float
+    wheel_radius_worst: float
+    track_width: float
+    track_width_abs: float
+
+
 class RunReport(TypedDict):
     """Everything ``report.json`` holds, in the order it is written."""
 
@@ -246,6 +266,8 @@ class RunReport(TypedDict):
     wall_time_s: NotRequired[float]
     mavlink: NotRequired[dict[str, Any]]
     localisation: NotRequired[LocalisationSection]
+    commands: NotRequired[CommandsSection]
+    geometry_error: NotRequired[GeometryErrorSection]
     config: dict[str, Any]
     outputs: list[str]
 
