@@ -7,8 +7,11 @@ harness to every run, each a section of ``report.json`` for the studies
 - :class:`CommandFigures` (``commands``): the wheel commands' second
   difference ``|c[k+1] - 2 c[k] + c[k-1]|`` (rad/s, either wheel) over the
   cycles that tracked the reference from ``after_s`` on (the start's re-join
-  left out): p50, p99, max. A correction stepped into the pose shows here
-  first;
+  left out): p50, p99, max; and the p99 again over the differences whose
+  three commands share one law (``..._one_law``): the paper's controller
+  switches between its full and its compensated law (Eq. (17)), and each
+  switch is a step of its own that dominates the p99 of a 60 s run. A
+  correction stepped into the pose shows in both;
 - :class:`GeometryError` (``geometry_error``, with ``[localisation]`` on):
   the geometry the fusion learnt over the true one, less 1: each wheel's
   radius against its *rolling* radius (the emulated radius times ``1 -
@@ -41,21 +44,28 @@ class CommandFigures:
     def __init__(self, after_s: float = AFTER_S) -> None:
         self.after_s = after_s
         self._last: list[tuple[float, float]] = []
+        self._laws: list[str] = []
         self._d2: list[float] = []
+        self._d2_one_law: list[float] = []
 
     def on_cycle(self, cycle: CycleRecord) -> TruthColumns | None:
         """Note the cycle's command when it tracked the reference (a gap restarts the differences)."""
         st = cycle.status
         cmd = (st.wheel_left_cmd_radps, st.wheel_right_cmd_radps)
         if cycle.t_run_s < self.after_s or st.ref_k < 0 or not all(map(math.isfinite, cmd)):
-            self._last = []
+            self._last, self._laws = [], []
             return None
         last = self._last
         last.append(cmd)
+        self._laws.append(st.law)
         if len(last) == 3:
             a, b, c = last
-            self._d2 += [abs(a[i] - 2.0 * b[i] + c[i]) for i in (0, 1)]
+            d2 = [abs(a[i] - 2.0 * b[i] + c[i]) for i in (0, 1)]
+            self._d2 += d2
+            if len(set(self._laws)) == 1:
+                self._d2_one_law += d2
             last.pop(0)
+            self._laws.pop(0)
         return None
 
     def on_end(self, trace_path: Path) -> Mapping[str, object]:
@@ -64,6 +74,7 @@ class CommandFigures:
         return {"commands": {"second_difference_p50_radps": percentile(d2, 50.0),
                              "second_difference_p99_radps": percentile(d2, 99.0),
                              "second_difference_max_radps": max(d2) if d2 else None,
+                             "second_difference_p99_one_law_radps": percentile(self._d2_one_law, 99.0),
                              "second_differences": len(d2), "after_s": self.after_s}}
 
 

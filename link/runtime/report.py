@@ -220,6 +220,7 @@ class CommandsSection(TypedDict):
     second_difference_p50_radps: float | None
     second_difference_p99_radps: float | None
     second_difference_max_radps: float | None
+    second_difference_p99_one_law_radps: float | None
     second_differences: int
     after_s: float
 
