@@ -34,8 +34,10 @@ from firmware_model.supervisor_io import OperatorRequests
 from hil_sim.calibration_observer import CalibrationCheck
 from hil_sim.errors import SimError
 from hil_sim.plants import EmulatedPlant, IdealPlant, ProcessEmulatedPlant
+from hil_sim.pose_link import emulated_pose_sources
 from hil_sim.run_config import RunConfig
 from hil_sim.sensors import emulated_sensors
+from hil_sim.study_figures import CommandFigures, GeometryError
 from hil_sim.truth import TruthRecorder, TruthSource
 from link.bus import parse_spec
 from link.canlog import FrameTap
@@ -211,6 +213,8 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
         sensors = make_sensors(config, port)
         if gcs is not None and sensors.gps is not None:
             gcs.endpoint.set_gps(sensors.gps)
+        # The external pose (with [localisation] on): the emulated source's, or a real companion's.
+        poses, pose_observers = emulated_pose_sources(config, port, scheduler.now_s, gcs)
     except BaseException:
         for part in (port, gcs, recorder):
             if part is not None:
@@ -219,11 +223,14 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
     observers = _observers(config, port, recorder)
     if config.calibration_fit:   # after the truth: it fits the trace the truth was filled into
         observers += (CalibrationCheck(config, loop.estimate),)
+    # The bench's own figures of the run: its commands' roughness, the learnt geometry against the true.
+    observers += (CommandFigures(), GeometryError(config, loop.estimate, emulated=options.plant != "ideal"))
     try:
         runner = Runner(
             config, port, loop=loop, scheduler=scheduler, gcs=gcs,
             operator=operator if operator is not None else ScriptedOperator(options.operator_script),
-            observers=observers, pose_sources=sensors.pose_sources, yaw_rate_sources=sensors.yaw_rate_sources,
+            observers=observers + pose_observers, pose_sources=(*sensors.pose_sources, *poses),
+            yaw_rate_sources=sensors.yaw_rate_sources,
             options=RunnerOptions(out_dir=out_dir, plant=options.plant,
                                   bus=options.bus if options.plant != "ideal" else None, seed=config.seed,
                                   progress=options.progress, events=options.events,

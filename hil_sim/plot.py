@@ -123,9 +123,12 @@ def run_figure(trace_path: Path, reference: Reference, timing: TimingLog | None,
 #: any other row only where its columns hold values (the truth: bench runs).
 PATH_SERIES: tuple[tuple[str, str, str, str, str, float, bool], ...] = (
     ("x1_m", "x2_m", "robot (true)", "C0", "-", 1.3, False),
-    ("x1_est_m", "x2_est_m", "robot (estimated: odometry)", "C1", "--", 0.9, True),
-    # Localisation (issue 26): the wheel odometry's own pose and the fused pose are rows here.
+    ("x1_est_m", "x2_est_m", "robot (estimated: {estimate})", "C1", "--", 0.9, True),
+    # With [localisation] on the estimate is the fused pose, and the wheel odometry goes on beside it.
+    ("x1_odom_m", "x2_odom_m", "robot (wheel odometry alone)", "C2", ":", 0.8, False),
 )
+#: The rows of :data:`PATH_SERIES` drawn only when the estimate is fused (else they repeat the estimate).
+FUSED_ONLY = frozenset({"x1_odom_m"})
 
 
 def _path_panel(ax: Any, rows: list[dict[str, str]], reference: Reference, geographic: bool) -> None:
@@ -138,11 +141,13 @@ def _path_panel(ax: Any, rows: list[dict[str, str]], reference: Reference, geogr
         ax.plot(*path_xy(x1d, x2d, geographic), color="0.5", lw=1.0, ls=(0, (4, 2)),
                 label="reference tracked (mission)", zorder=2)
     start: tuple[float, float] | None = None
+    fused = _any_finite(_col(rows, "position_sigma_m"))  # [localisation] on: the estimate is the fused pose
     for z, (c1, c2, label, color, style, width, needed) in enumerate(PATH_SERIES, start=3):
         a, b = _col(rows, c1), _col(rows, c2)
-        if not (needed or _any_finite(a)):
+        if not (needed or _any_finite(a)) or (c1 in FUSED_ONLY and not fused):
             continue
-        ax.plot(*path_xy(a, b, geographic), color=color, lw=width, ls=style, label=label, zorder=z)
+        ax.plot(*path_xy(a, b, geographic), color=color, lw=width, ls=style, zorder=z,
+                label=label.format(estimate="fused" if fused else "odometry"))
         if start is None:
             start = next(((x, y) for x, y in zip(a, b, strict=True) if math.isfinite(x)), None)
     if start is not None:

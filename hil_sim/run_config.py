@@ -4,7 +4,8 @@
 (what the robot runs with) with the keys that only the bench has:
 ``[emulator]`` (the emulated drives and robot), ``[emulator_gnss]`` and
 ``[emulator_imu]`` (its GNSS receiver and gyro), ``[faults]`` (fault
-injection), the top-level ``seed`` and ``calibration_fit`` (the geometry
+injection), ``[emulated_pose]`` (the true pose published as an external
+pose source), the top-level ``seed`` and ``calibration_fit`` (the geometry
 estimates checked against the truth at the run's end). It is loaded by the robot's loader
 (:func:`link.runtime.runtime_config.load_sections`): the defaults in code,
 then the user file and ``--set`` overrides; unknown keys are refused naming
@@ -20,6 +21,7 @@ from pathlib import Path
 from firmware_model.schema import section, sections_of, setting
 from hil_sim.emulator.emulator_config import EmulatorConfig
 from hil_sim.emulator.fault_config import FaultConfig
+from hil_sim.emulator.pose_config import EmulatedPoseConfig
 from hil_sim.emulator.sensor_config import EmulatorGnssConfig, EmulatorImuConfig
 from link.runtime.runtime_config import RuntimeConfig, dump_toml, load_sections, parse_override
 
@@ -34,6 +36,7 @@ class RunConfig(RuntimeConfig):
     emulator_gnss: EmulatorGnssConfig = section(EmulatorGnssConfig)
     emulator_imu: EmulatorImuConfig = section(EmulatorImuConfig)
     faults: FaultConfig = section(FaultConfig)
+    emulated_pose: EmulatedPoseConfig = section(EmulatedPoseConfig)
     seed: int = setting(
         1, lo=0, doc="Seeds the emulator's noise and the fault injection: a run with the same seed and "
                      "configuration is the same run.")

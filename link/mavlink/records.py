@@ -70,6 +70,32 @@ class StatusEvent:
     severity: Severity = Severity.INFO
 
 
+class EstimatorHealth(NamedTuple):
+    """The fusion's health as a ground station is shown it (EKF_STATUS_REPORT, SYS_STATUS's vision bit).
+
+    Attributes
+    ----------
+    position_sigma_m, heading_sigma_rad
+        The fused pose's standard deviations (the position's along its worst direction).
+    test_ratio
+        ``sqrt(NIS / gate)`` of the newest external pose judged: below 1 it
+        passed the gate (ArduPilot's innovation test ratio, which ground
+        stations colour green below 0.5 and red above 1); 0 before any.
+    absolute
+        An external pose was fused within the pose timeout: the position is
+        tied to the world, not only to the start (``POS_HORIZ_ABS``).
+    rejecting
+        Every external pose since some time was refused (``GPS_GLITCHING``,
+        ArduPilot's flag for a rejected position source).
+    """
+
+    position_sigma_m: float
+    heading_sigma_rad: float
+    test_ratio: float
+    absolute: bool
+    rejecting: bool
+
+
 class VehicleStatus(NamedTuple):
     """What the loop knows this cycle, as the endpoint reports it.
 
@@ -114,6 +140,8 @@ class VehicleStatus(NamedTuple):
     prearm_ok
         The pre-arm checks pass now (SYS_STATUS PREARM_CHECK health bit, what
         MAVSDK's ``is_armable`` reads); ``None`` when not known.
+    estimator
+        The fusion's health (``[localisation]`` on), ``None`` without fusion.
     """
 
     armed: bool = False
@@ -138,6 +166,48 @@ class VehicleStatus(NamedTuple):
     mission_reached_index: int | None = None
     events: tuple[StatusEvent, ...] = ()
     prearm_ok: bool | None = None
+    estimator: EstimatorHealth | None = None
+
+
+class ExternalPose(NamedTuple):
+    """An external pose as a link received it (ODOMETRY, VISION_POSITION_ESTIMATE), in the paper's frame.
+
+    Decoded by :mod:`link.mavlink.pose_handlers`: the message's frame is
+    converted (``x1`` north, ``x2`` east, ``theta`` from north towards east),
+    its clock is not (that is the runtime pose source's, which knows how the
+    source's clock relates to the robot's).
+
+    Attributes
+    ----------
+    received_s
+        Loop time of receipt.
+    time_usec
+        The source's stamp (its own clock), 0: none.
+    x1_m, x2_m, theta_rad
+        The pose; ``theta_rad`` ``None`` when the message carries no heading.
+    var_x1_m2, cov_x1x2_m2, var_x2_m2, var_theta_rad2
+        The covariance; NaN: unknown (the fusion then takes its configured one).
+    reset_counter
+        The source's frame number (MAVLink's ``reset_counter``; it changes when
+        the source restarts in a new frame).
+    quality
+        ODOMETRY's 0..100 quality (0 unknown); 0 for VISION_POSITION_ESTIMATE.
+    source
+        ``(system id, component id)`` of the sender.
+    """
+
+    received_s: float
+    time_usec: int
+    x1_m: float
+    x2_m: float
+    theta_rad: float | None
+    var_x1_m2: float
+    cov_x1x2_m2: float
+    var_x2_m2: float
+    var_theta_rad2: float
+    reset_counter: int
+    quality: int
+    source: tuple[int, int]
 
 
 # --- requests that need an answer (complete_command) ----------------------

@@ -231,8 +231,10 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
     from link.runtime.console import Console, console_level
     from link.runtime.drive_port import PortHooks, open_drive_port
     from link.runtime.gcs import GcsBridge
+    from link.runtime.mavlink_pose import open_pose_sources
     from link.runtime.operator import START_REQUEST, ScriptedOperator
     from link.runtime.parts import build_loop, load_reference
+    from link.runtime.ports import PoseSource
     from link.runtime.runner import Runner, RunnerOptions
     from link.runtime.runtime_config import load_config
     from link.runtime.scheduler import FixedRateScheduler
@@ -290,7 +292,9 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
         sensors = open_sensors(config)
         if gcs is not None and sensors.gps is not None:
             gcs.endpoint.set_gps(sensors.gps)
+        poses: tuple[PoseSource, ...] = ()
         try:
+            poses = open_pose_sources(config, gcs)   # with [localisation] on: the ground station's, the companion's
             port = open_drive_port(config, bus_spec, out_dir / "can.log", bitrate=bitrate,
                                    preflight_period_s=config.controller.period_s if config.drives.preflight else None,
                                    notify=lambda line: console.say("PREFLIGHT", line,
@@ -298,12 +302,13 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
                                    hooks=PortHooks(frame_tap=recorder.can_frame if recorder is not None else None))
         except BaseException:
             sensors.close()
-            if gcs is not None:
-                gcs.close()
+            for part in (*poses, gcs):
+                if part is not None:
+                    part.close()
             raise
         runner = Runner(config, port, loop=loop, gcs=gcs, console=console,
                         observers=(recorder,) if recorder is not None else (),
-                        pose_sources=sensors.pose_sources,
+                        pose_sources=(*sensors.pose_sources, *poses),
                         yaw_rate_sources=sensors.yaw_rate_sources,
                         scheduler=FixedRateScheduler(config.controller.period_s, config.loop),
                         operator=ScriptedOperator([(0.0, START_REQUEST)] if args.arm_auto else []),

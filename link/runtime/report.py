@@ -217,6 +217,7 @@ class LocalisationSection(TypedDict):
     late: int
     too_old: int
     invalid: int
+    frames_aligned: int
     nis_mean: float | None
     innovation_rms_m: float | None
     max_innovation_m: float
@@ -246,6 +247,25 @@ class CalibrationSection(TypedDict):
     online_left_error: float | None
     online_right_error: float | None
     online_track_error: float | None
+class CommandsSection(TypedDict):
+    """``report.json``'s ``commands`` (the bench's): the wheel commands' second difference while tracking."""
+
+    second_difference_p50_radps: float | None
+    second_difference_p99_radps: float | None
+    second_difference_max_radps: float | None
+    second_difference_p99_one_law_radps: float | None
+    second_differences: int
+    after_s: float
+
+
+class GeometryErrorSection(TypedDict):
+    """``report.json``'s ``geometry_error`` (the bench's, with fusion on): learnt over true geometry, less 1."""
+
+    wheel_radius_left: float
+    wheel_radius_right: float
+    wheel_radius_worst: float
+    track_width: float
+    track_width_abs: float
 
 
 class RunReport(TypedDict):
@@ -282,6 +302,8 @@ class RunReport(TypedDict):
     localisation: NotRequired[LocalisationSection]
     recording: NotRequired[dict[str, Any]]
     calibration: NotRequired[CalibrationSection]
+    commands: NotRequired[CommandsSection]
+    geometry_error: NotRequired[GeometryErrorSection]
     config: dict[str, Any]
     outputs: list[str]
 
@@ -366,7 +388,14 @@ def summary_table(report: RunReport) -> str:
     else:
         if report["tracking"] is not None:
             rows += _tracking_rows(report["tracking"], "")
-        rows += _tracking_rows(report["estimated_tracking"], " (estimated: odometry)")
+        loc = report.get("localisation")
+        rows += _tracking_rows(report["estimated_tracking"], f" (estimated: {'fused' if loc else 'odometry'})")
+        if loc:
+            g = loc["geometry"]
+            rows.append(("external poses fused / rejected / too late / received",
+                         f"{loc['fused']} / {loc['rejected']} / {loc['too_old']} / {loc['received']}; geometry "
+                         f"learnt r {g['wheel_radius_left_m']:.5g} / {g['wheel_radius_right_m']:.5g} m, "
+                         f"b {g['track_width_m']:.5g} m"))
     com, lim = report["commutation"], report["limits"]
     rows += [
         ("law switches (full / comp steps)",

@@ -30,6 +30,7 @@ from hil_sim.cli import main
 from hil_sim.run_config import load_config
 
 QUICK = [c.name for c in sim_cases(quick=True)]
+BASELINES = ["baseline_gcs_required", "baseline_enabled_enabled_pose_delay_s"]
 #: The quick rows again on CiA 402 drives (``NAME@cia402``), and the CANopen-only rows.
 QUICK_CIA402 = [c.name for c in family_cases(FAMILIES["cia402"], quick=True)]
 #: Their baseline: the CiA 402 family selected, with its encoder time-out (bench/faults_families.py).
@@ -51,9 +52,8 @@ def _row(data: dict[str, Any], name: str) -> dict[str, Any]:
 def test_quick_campaign_writes_json_and_a_table_row_per_case(campaign: tuple[int, dict[str, Any], Path]) -> None:
     rc, data, out = campaign
     names = [r["name"] for r in data["cases"]]
-    # Baselines: the default setup, the ground-station case's (the only quick case with a setup) and the
-    # CiA 402 family's.
-    assert sorted(names) == sorted({"baseline", "baseline_gcs_required", CIA402_BASELINE, *QUICK, *QUICK_CIA402})
+    # Baselines: the default setup, the ground-station case's, the external pose's and the CiA 402 family's.
+    assert sorted(names) == sorted({"baseline", *BASELINES, CIA402_BASELINE, *QUICK, *QUICK_CIA402})
     # Every quick bus and drive row is there on both families.
     assert {n.split("@")[0] for n in QUICK_CIA402} >= {n for n in QUICK if n in BUS_AND_DRIVE_ROWS}
     table = (out / "faults.md").read_text()
@@ -63,7 +63,7 @@ def test_quick_campaign_writes_json_and_a_table_row_per_case(campaign: tuple[int
                   and all(f["ok"] for f in data["fuzz"]) else 1)
 
 
-@pytest.mark.parametrize("name", ["baseline", "baseline_gcs_required", CIA402_BASELINE, *QUICK, *QUICK_CIA402])
+@pytest.mark.parametrize("name", ["baseline", *BASELINES, CIA402_BASELINE, *QUICK, *QUICK_CIA402])
 def test_case_passes_its_expectation(campaign: tuple[int, dict[str, Any], Path], name: str) -> None:
     row = _row(campaign[1], name)
     assert row["pass"], {k: v for k, v in row["checks"].items() if not v}
@@ -82,7 +82,7 @@ def test_every_stop_case_has_its_latency_and_both_bounds(campaign: tuple[int, di
               "duplicate_node"}
     cia402 = {f"{n}@cia402" for n in odrive & BUS_AND_DRIVE_ROWS} | {"nmt_stop@cia402", "node_reboot@cia402",
                                                                      "node_bus_off@cia402"}
-    assert {r["name"] for r in stops} == odrive | cia402
+    assert {r["name"] for r in stops} == odrive | cia402 | {"pose_lost"}
     for r in stops:
         st = r["stop"]
         assert st["latency_s"] is not None and st["latency_s"] > 0.0
