@@ -116,7 +116,7 @@ def test_gpsd_killed_mid_run_fires_the_pose_failsafe_and_the_outputs_stay_whole(
     out = tmp_path / "robot"
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{p.gcs}", source_system=255)
     # The gyro off: the GPS is the run's only external source, so when gpsd dies nothing comes.
-    args = _controller_args(p, out, "--duration", "14", "--set", "failsafe.pose_timeout_s=1.0", gyro=False)
+    args = _controller_args(p, out, "--duration", "14", gyro=False)   # pose_timeout_s 1.0 s, pose_action continue
     with gpsd_udp(p.gpsd, p.nmea, tmp_path) as gpsd:
         emu = _emulator(p, tmp_path, 90.0)
         try:
