@@ -250,7 +250,10 @@ def test_unsigned_wrongly_signed_or_replayed_commands_change_nothing_and_are_cou
     if how == "replayed":
         good = gcs(KEY)
         originals = [pack(good, LOOP_MESSAGES[i]) for i in indices]
-        v.feed(*originals)  # accepted once, by design
+        # Accepted once, by design. Three rounds: a command may wait a round behind the parameter sets
+        # (at most max_rx_bulk = 4 a round, arrival order kept on a signed link), and its IN_PROGRESS
+        # is due the round after it is taken; all of it is answered before the replay.
+        v.feed(*originals, steps=3)
         v.requests.clear()
         params_before = [v.endpoint.params.wire_value(i) for i in range(len(v.endpoint.params))]
         sections_before = v.store.sections

@@ -80,7 +80,7 @@ def test_the_benchs_configuration_is_the_robots_plus_its_own_sections() -> None:
     from hil_sim.run_config import SECTIONS, RunConfig
     from hil_sim.run_config import load_config as load_bench
 
-    assert set(SECTIONS) == set(RUNTIME_SECTIONS) | {"emulator", "emulator_gnss", "emulator_imu", "faults"}
+    assert set(SECTIONS) == set(RUNTIME_SECTIONS) | {"emulator", "emulator_gnss", "emulator_imu", "faults", "emulated_pose"}
     bench = load_bench(None, ["faults.drop_rate=0.3", "seed=4"])
     assert isinstance(bench, RuntimeConfig) and isinstance(bench, RunConfig)
     assert (bench.faults.drop_rate, bench.seed) == (0.3, 4)
