@@ -19,13 +19,10 @@ The phases run in one fixed order every cycle (as PX4's ``Run()``):
    FAILSAFE), zero or none;
 8. one frozen :class:`~firmware_model.status.StatusRecord` for the log.
 
-Each phase after the first is one method of :class:`FirmwareLoop` or one
-component it holds (``estimate``, ``_supervise``, ``_track`` for 4.-6. with
-the ``guided_follower``, ``_command``, ``_status_record``); what lives
-across cycles is in their named attributes.
-
-Time arrives as an argument (``now_s``): the same code runs in lockstep
-simulated time and on the monotonic clock. Nothing here does I/O.
+Each phase after the first is one method of :class:`FirmwareLoop` or one component it holds (``estimate``,
+``_supervise``, ``_track`` for 4.-6. with the ``guided_follower``, ``_command``, ``_status_record``); what
+lives across cycles is in their named attributes. Time arrives as an argument (``now_s``): the same code
+runs in lockstep simulated time and on the monotonic clock. Nothing here does I/O.
 """
 
 from __future__ import annotations
