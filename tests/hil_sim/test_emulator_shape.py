@@ -16,7 +16,9 @@ import pytest
 EMULATOR = Path(__file__).resolve().parents[2] / "hil_sim" / "emulator"
 #: The family-neutral modules of the emulator.
 NEUTRAL = ("core", "wheel", "wheel_stepped", "wheel_motion", "thermal", "robot", "path", "lockstep_bus",
-           "emulator_config", "fault_config")
+           "emulator_config", "fault_config",
+           # The robot's sensors beside the drives: GNSS receiver (NMEA), gyro, the external pose source.
+           "gnss", "gnss_live", "nmea", "imu", "sensor_config", "pose_source", "pose_config")
 #: What a family-neutral module must not import (a name, or any module under it).
 FAMILY = ("hil_sim.emulator.odrive", "link.odrive", "hil_sim.emulator.cia402", "link.cia402")
 
