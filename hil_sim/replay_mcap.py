@@ -21,6 +21,7 @@ from pathlib import Path
 import can
 
 from hil_sim.replay import ReplayCycle, ReplayResult
+from hil_sim.replay_input import LogFrames
 from link.runtime.recording import encode as enc
 from link.runtime.recording.channels import BY_TOPIC, MAP_FRAME, PLANE_FRAME, ROBOT_FRAME
 from link.runtime.recording.cycle_messages import CycleMessages, Message, Trail
@@ -81,14 +82,15 @@ def write_replay_mcap(result: ReplayResult, log_path: Path, config: RuntimeConfi
                     metadata={"difftrack.run": {"command": "replay", "log": Path(log_path).name},
                               "difftrack.config": config_metadata(config.as_dict())})
     try:
-        with can.LogReader(str(log_path)) as reader:
-            frames = iter(reader)
-            first = next(frames, None)
-            t0 = float(first.timestamp) if first is not None else 0.0  # the replay's times are from this frame
-            chained = itertools.chain(() if first is None else (first,), frames)
-            # In time order; a frame before the cycle it begins (a tie keeps the frames' stream first).
-            for spec, t_ns, data in heapq.merge(_frames(chained), _cycles(result, t0), key=lambda m: m[1]):
-                sink.write(spec, t_ns, data, -1)
+        # Read as the replay read it (hil_sim.replay_input.LogFrames): a log unreadable part-way gives the
+        # frames before that point, as the replay's own outputs do.
+        frames = iter(LogFrames(Path(log_path)))
+        first = next(frames, None)
+        t0 = float(first.timestamp) if first is not None else 0.0  # the replay's times are from this frame
+        chained = itertools.chain(() if first is None else (first,), frames)
+        # In time order; a frame before the cycle it begins (a tie keeps the frames' stream first).
+        for spec, t_ns, data in heapq.merge(_frames(chained), _cycles(result, t0), key=lambda m: m[1]):
+            sink.write(spec, t_ns, data, -1)
     finally:
         sink.close()  # removes a file that got no message
     return path if path.exists() else None

@@ -57,7 +57,7 @@ def test_run_cli_ideal_sim_writes_report_and_trace_with_contract_names(tmp_path:
     assert [int(r["k"]) for r in rows] == list(range(len(rows)))
     assert report["status"] == {"outcome": "completed", "reason": "the reference's end was reached",
                                 "exit_code": 0, "progress": 1.0, "tracked_steps": report["steps"],
-                                "reference_steps": 60}
+                                "reference_steps": 60, "triggers": []}
     assert report["steps"] == sum(int(r["ref_k"]) >= 0 for r in rows) >= 60
 
 
