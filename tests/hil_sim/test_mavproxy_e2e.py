@@ -19,6 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "link"))
 from mavproxy_util import MavproxyProcess, free_udp_port, mavproxy_script  # noqa: E402
 
 from link.mavlink import LocalOrigin, MavlinkConfig  # noqa: E402
+from link.mavlink.param_table import DEFAULT_SPECS  # noqa: E402
 
 pytestmark = [pytest.mark.wall,
               pytest.mark.skipif(mavproxy_script() is None, reason="mavproxy.py not installed")]
@@ -54,7 +55,8 @@ def test_mavproxy_arms_flies_a_mission_in_auto_on_the_emulator_then_holds(tmp_pa
     idle = lambda: None  # noqa: E731 - the vehicle runs in its own process
     try:
         assert mp.wait_for(["online system 1", "Mode HOLD"], 30, idle), mp.output
-        assert mp.wait_for(["Received 26 parameters"], 30, idle), mp.output
+        # Every parameter of the table (the robot's default sections; the emulator runs the same).
+        assert mp.wait_for([f"Received {len(DEFAULT_SPECS)} parameters"], 30, idle), mp.output
         mark = mp.mark()
         mp.send("param set CTL_EPS 0.006")
         mp.send("param fetch CTL_EPS")
