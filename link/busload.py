@@ -41,7 +41,9 @@ def frame_bits_worst_case(data_bytes: int, *, extended_id: bool = False, remote:
     return stuffable + 13 + (stuffable - 1) // 4
 
 
-_BITS = {(ext, n): frame_bits_worst_case(n, extended_id=ext) for ext in (False, True) for n in range(9)}
+#: Worst-case bits by data length, 11-bit and 29-bit identifiers (counted for every frame).
+_BITS_STD = tuple(frame_bits_worst_case(n) for n in range(9))
+_BITS_EXT = tuple(frame_bits_worst_case(n, extended_id=True) for n in range(9))
 
 
 class BusTraffic:
@@ -57,7 +59,7 @@ class BusTraffic:
     @staticmethod
     def _size(msg: can.Message) -> tuple[int, int]:
         n = 0 if msg.is_remote_frame else min(8, len(msg.data))
-        return n, _BITS[(bool(msg.is_extended_id), n)]
+        return n, (_BITS_EXT if msg.is_extended_id else _BITS_STD)[n]
 
     def _stamp(self, now_s: float) -> None:
         if self.first_s is None:

@@ -20,6 +20,11 @@ Notes
   but compares with the first record only.)
 * ``.asc`` puts the date of the first timestamp in its header, ``.blf`` wall
   time in its file header; only ``.log`` is fully deterministic.
+* In batches (``write_through=False``, lockstep) a ``.log`` is written
+  without python-can's writer taking each record: the lines it would write
+  (:class:`link.candump.CandumpLines`, the same bytes) are kept and written
+  :data:`BATCH_RECORDS` at a time, and at :meth:`CanLogger.flush` and
+  :meth:`CanLogger.close`.
 """
 
 from __future__ import annotations
@@ -30,9 +35,14 @@ import threading
 from types import TracebackType
 
 import can
+from can.io.canutils import CanutilsLogWriter
 from can.io.generic import MessageWriter
 
+from link.candump import CandumpLines, candump_channel
 from link.errors import LinkError
+
+#: Records of a ``.log`` written in batches kept before they are written (about 40 kB of lines).
+BATCH_RECORDS = 1024
 
 
 class LogFormatError(LinkError, ValueError):
@@ -61,9 +71,12 @@ class CanLogger:
     ----------
     records_written
         Frames handed to the writer without error; each :meth:`write` call
-        adds at most one, so the count is exact (no duplicate, no drop).
+        adds at most one, so the count is exact (no duplicate, no drop). In
+        batches, the records of a batch count when the batch is written
+        (every one by :meth:`close`).
     write_errors
-        :meth:`write` calls whose writer raised (the frame is not in the file).
+        :meth:`write` calls whose writer raised (the frame is not in the file);
+        in batches, every record of a batch whose write raised.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, channel: str | int | None = None,
@@ -85,9 +98,15 @@ class CanLogger:
         self._last_s = -math.inf
         self.records_written = 0
         self.write_errors = 0
+        # In batches, a .log's lines (python-can's own writer's bytes), written BATCH_RECORDS at a time.
+        self._lines: list[str] | None = None
+        if not write_through and type(self._writer) is CanutilsLogWriter:
+            self._lines = []
+            self._candump = CandumpLines()
+            self._candump_channel = candump_channel(channel, self._writer.channel)
 
     def write(self, msg: can.Message, timestamp_s: float, *, is_rx: bool) -> bool:
-        """Append one record; return True when it was written.
+        """Append one record; return True when it was written (in batches: kept for the next batch).
 
         ``msg`` is not modified (a copy carries ``timestamp_s`` and ``is_rx``).
         Writer errors (disk full...) are counted in :attr:`write_errors`, not
@@ -107,6 +126,12 @@ class CanLogger:
             elif t == t:
                 self._last_s = t
             timestamp_s = t
+            lines = self._lines
+            if lines is not None:
+                lines.append(self._candump.line(msg, t, self._candump_channel, is_rx))
+                if len(lines) >= BATCH_RECORDS:
+                    self._write_lines()
+                return True
             record = self._scratch
             if record is None:
                 record = can.Message(
@@ -141,6 +166,20 @@ class CanLogger:
             self.records_written += 1
             return True
 
+    def _write_lines(self) -> None:
+        """Write the batch of lines kept (under the lock); count them written, or failed."""
+        lines = self._lines
+        if not lines:
+            return
+        n = len(lines)
+        try:
+            self._writer.file.write("".join(lines))  # type: ignore[attr-defined]  # a CanutilsLogWriter's
+        except (OSError, ValueError, TypeError):
+            self.write_errors += n
+        else:
+            self.records_written += n
+        lines.clear()
+
     def _flush_file(self) -> None:
         file = getattr(self._writer, "file", None)
         if file is not None and hasattr(file, "flush"):
@@ -150,6 +189,7 @@ class CanLogger:
         """Push buffered records to the file (where the writer supports it)."""
         with self._lock:
             if not self._closed:
+                self._write_lines()
                 self._flush_file()
 
     def close(self) -> None:
@@ -159,6 +199,7 @@ class CanLogger:
                 return
             self._closed = True
             try:
+                self._write_lines()
                 self._writer.stop()
             except (OSError, ValueError):
                 self.write_errors += 1

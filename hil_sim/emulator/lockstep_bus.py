@@ -1,8 +1,11 @@
 """The bench's in-process CAN bus for lockstep runs: python-can's ``virtual``, without its costs.
 
 :class:`LockstepBus` is a :class:`can.BusABC` (python-can's pattern: it
-implements ``send`` and ``_recv_internal``; ``recv``, filters, context
-management and ``shutdown`` are python-can's own). Handles opened on the
+implements ``send`` and ``_recv_internal``; filters, context management and
+``shutdown`` are python-can's own, and so is ``recv`` except for its two
+cases a lockstep drain meets every time: a frame waiting and no filter set,
+and nothing waiting with a zero timeout, answered at once, with python-can's
+own debug record of the frame when that level is on). Handles opened on the
 same channel in one process see each other's frames, as on python-can's
 ``virtual`` bus, with the same delivery guarantees: every other handle on the
 channel receives its own copy of each frame, in order, exactly once; the
@@ -19,7 +22,9 @@ What it leaves out is what a lockstep run pays for and never uses:
   and a condition only while a ``recv`` with a timeout waits;
 - ``virtual`` stamps each frame with ``time.time()`` unless
   ``preserve_timestamps``; here the sender's timestamp is kept (in lockstep
-  it is the simulated time the emulator sent the frame at).
+  it is the simulated time the emulator sent the frame at);
+- ``BusABC.recv`` reads the wall clock twice and looks at the filters for
+  every frame; here a drain's ``recv(timeout=0)`` takes the frame waiting.
 
 ``difftrack bench speed`` measures both buses per frame side by side; the
 bench's :class:`~hil_sim.plants.EmulatedPlant` uses this one in lockstep
@@ -29,6 +34,7 @@ only, and python-can's ``virtual`` in wall time. The bus contract suite
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections import deque
@@ -41,6 +47,9 @@ from can.bus import CanProtocol
 #: changed in place, when a handle joins or leaves: a ``send`` iterates a stable tuple.
 _channels: Final[dict[str, tuple[LockstepBus, ...]]] = {}
 _channels_lock: Final = threading.Lock()
+
+#: python-can's own logger of received frames (``BusABC.recv`` writes to it at RECV_LOGGING_LEVEL).
+_CAN_LOG: Final = logging.getLogger("can.bus")
 
 
 class LockstepBus(can.BusABC):
@@ -80,22 +89,40 @@ class LockstepBus(can.BusABC):
         can.CanOperationError
             This handle is shut down.
         """
-        self._check_open()
+        if not self._open:
+            self._check_open()
         channel = self.channel_id
         for peer in _channels.get(channel, ()):
             if peer is self and not self.receive_own_messages:
                 continue
-            copy = can.Message(
-                timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
-                is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                is_error_frame=msg.is_error_frame, channel=channel, dlc=msg.dlc,
-                data=None if msg.is_remote_frame else bytearray(msg.data), is_fd=msg.is_fd,
-                is_rx=peer is not self, bitrate_switch=msg.bitrate_switch,
-                error_state_indicator=msg.error_state_indicator)
+            # Positionally: timestamp, id, extended, remote, error, channel, dlc, data, fd, rx, brs, esi.
+            remote = msg.is_remote_frame
+            copy = can.Message(msg.timestamp, msg.arbitration_id, msg.is_extended_id, remote,
+                               msg.is_error_frame, channel, msg.dlc, None if remote else bytearray(msg.data),
+                               msg.is_fd, peer is not self, msg.bitrate_switch, msg.error_state_indicator)
             peer._queue.append(copy)
             if peer._waiting:
                 with peer._cond:
                     peer._cond.notify_all()
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """python-can's ``recv``; a frame waiting with no filter set, or none with ``timeout <= 0``, at once.
+
+        Raises
+        ------
+        can.CanOperationError
+            This handle is shut down.
+        """
+        if self._filters is None and self._open:
+            queue = self._queue
+            if queue:
+                msg = queue.popleft()
+                if _CAN_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
+                    _CAN_LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+                return msg
+            if timeout is not None and timeout <= 0.0:
+                return None
+        return super().recv(timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         self._check_open()

@@ -192,7 +192,7 @@ class Wheel(SteppedWheel):
         t_from = self._clock * h
         self._clock += n
         t_end = self._clock * h
-        if self.stepped:
+        if not self._exact or (self._pos_mode and self._driven):  # self.stepped, inline: every event
             self._dirty = True  # the plan, if any, is stale once stepped
             t = t_from
             p = self.pos_turns
@@ -228,8 +228,10 @@ class Wheel(SteppedWheel):
         dx, self.vel_turns_per_s, self.accel_turns_per_s2 = wheel_motion.at(
             ph[2], ph[3], ph[4], t_end - ph[0], self.cfg.vel_lag_tau_s)
         self.pos_turns = ph[5] + dx
-        if self._ramp is not None:
-            self.vel_setpoint_turns_per_s = self._ramp.at(t_end - self._plan_start_s)
+        ramp = self._ramp
+        if ramp is not None:  # Ramp.at, inline
+            t_ramp = t_end - self._plan_start_s
+            self.vel_setpoint_turns_per_s = ramp.target if t_ramp >= ramp.duration_s else ramp.sp0 + ramp.slope * t_ramp
         elif ph[2] != 0.0 and (self.vel_turns_per_s * ph[2] <= 0.0
                                or abs(self.vel_turns_per_s) <= 1e-12 * abs(ph[2])):
             self.vel_turns_per_s = self.accel_turns_per_s2 = 0.0  # coasting ends at rest, to rounding

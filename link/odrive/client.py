@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from enum import IntFlag
+from types import MappingProxyType
 
 import can
 
@@ -131,8 +132,12 @@ class DriveClient:
         self.heartbeat_period_s = heartbeat_period_s
         self._hb_window: deque[float] = deque()
         self._hb_last: tuple[float, bytes] | None = None
+        self._encoder_times: deque[float] = deque(maxlen=STREAM_MEMORY)
         self.stream_times: dict[Cmd, deque[float]] = {
-            Cmd.HEARTBEAT: deque(maxlen=STREAM_MEMORY), Cmd.GET_ENCODER_ESTIMATES: deque(maxlen=STREAM_MEMORY)}
+            Cmd.HEARTBEAT: deque(maxlen=STREAM_MEMORY), Cmd.GET_ENCODER_ESTIMATES: self._encoder_times}
+        # The newest encoder estimates as received (turns, turns/s), and their Decoded when there is one.
+        self._enc_raw: tuple[float, float] | None = None
+        self._enc_decoded: Decoded | None = None
         self._sdo_replies: deque[Decoded] = deque(maxlen=32)
         #: Receive times of the encoder frames since the last drain (the loop's phase lock reads them).
         self.encoder_arrivals: deque[float] = deque(maxlen=_ARRIVALS_KEPT)
@@ -202,20 +207,41 @@ class DriveClient:
                     and self._axis_state == AXIS_STATE_CLOSED_LOOP_CONTROL):
                 self._confirmed = True
         elif decoded.cmd == Cmd.GET_ENCODER_ESTIMATES:
-            self._enc_time_s = now_s
-            self.encoder_arrivals.append(now_s)
-            self._angle_rad = motor_to_wheel_radps(float(v["pos_estimate"]), self.gear_ratio,
-                                                   self.direction)
-            self._encoder_samples.append((now_s, self._angle_rad))
-            self._speed_radps = motor_to_wheel_radps(float(v["vel_estimate"]), self.gear_ratio,
-                                                     self.direction)
+            self._encoder(now_s, float(v["pos_estimate"]), float(v["vel_estimate"]))
+            self._enc_decoded = decoded
         elif decoded.cmd == Cmd.GET_BUS_VOLTAGE_CURRENT:
             self._bus_time_s = now_s
             self._bus_v = float(v["bus_voltage"])
             self._bus_a = float(v["bus_current"])
 
+    def encoder_estimates(self, now_s: float, pos_turns: float, vel_turns_per_s: float) -> None:
+        """Take one Get_Encoder_Estimates of this node received at ``now_s``, its values already checked.
+
+        What :meth:`handle` does with such a frame, for the receive path that
+        decodes it with the fixed-layout decoder
+        (:meth:`~link.odrive.codec.Codec.value_decoder`): no
+        :class:`Decoded` is built unless :meth:`latest` asks for it.
+        """
+        self._encoder_times.append(now_s)
+        self._encoder(now_s, pos_turns, vel_turns_per_s)
+        self._enc_decoded = None
+
+    def _encoder(self, now_s: float, pos_turns: float, vel_turns_per_s: float) -> None:
+        self._enc_time_s = now_s
+        self.encoder_arrivals.append(now_s)
+        self._enc_raw = (pos_turns, vel_turns_per_s)
+        self._angle_rad = motor_to_wheel_radps(pos_turns, self.gear_ratio, self.direction)
+        self._encoder_samples.append((now_s, self._angle_rad))
+        self._speed_radps = motor_to_wheel_radps(vel_turns_per_s, self.gear_ratio, self.direction)
+
     def latest(self, cmd: Cmd) -> Decoded | None:
         """Newest decoded frame of ``cmd`` from this drive (Get_Error, Get_Version...)."""
+        if cmd is Cmd.GET_ENCODER_ESTIMATES and self._enc_raw is not None:
+            if self._enc_decoded is None:  # taken by encoder_estimates: built once, when asked for
+                pos, vel = self._enc_raw
+                self._enc_decoded = Decoded(self.node_id, cmd, MappingProxyType(
+                    {"pos_estimate": pos, "vel_estimate": vel}), False)
+            return self._enc_decoded
         return self._latest.get(cmd)
 
     def feedback(self) -> DriveFeedback:

@@ -43,6 +43,11 @@ Typed encoders (struct-packed, checked against cantools in the tests)
     drive->host: ``heartbeat(node_id, axis_error, axis_state, *, ...)``,
     ``encoder_estimates(node_id, pos_turns, vel_turns_per_s)`` (hot path),
     ``bus_voltage_current(node_id, bus_voltage_v, bus_current_a)``.
+Fixed-layout decoders (the receive paths of every cycle)
+    ``value_decoder(node_id, cmd)``: the frame's compiled decoder, a payload of
+    its exact length to its checked values in DBC order (a tuple; no
+    dictionary, no DBC lookup per frame): what ``decode`` does for that frame,
+    without the :class:`Decoded` around it (:mod:`link.odrive.messages`).
 Introspection
     ``Codec.profile``, ``Codec.database`` (the cantools database),
     ``Codec.commands`` / ``Codec.host_commands`` (frozensets of :class:`Cmd`),
@@ -71,7 +76,7 @@ import cantools
 from cantools.database.can import Database as CanDatabase
 
 from link.errors import DecodeError, LinkError
-from link.odrive.messages import EMPTY_VALUES, FrameSpec, check_values, decode_payload, load_profile
+from link.odrive.messages import EMPTY_VALUES, FrameSpec, ValueDecoder, check_values, decode_payload, load_profile
 from link.odrive.protocol import CMD_IDS, DEFAULT_PROFILE, MAX_NODE_ID, PROFILES, Cmd, Decoded
 
 
@@ -133,6 +138,22 @@ class Codec:
     def fields(self, cmd: Cmd | str) -> tuple[str, ...]:
         """snake_case signal names of ``cmd`` (the keys of ``encode``/``decode``)."""
         return tuple(snake for _, snake in self._entry(0, cmd).names)
+
+    def value_decoder(self, node_id: int, cmd: Cmd | str) -> ValueDecoder:
+        """The compiled decoder of ``cmd``'s data frame of exactly :meth:`dlc` bytes (see the module docstring).
+
+        It raises :class:`~link.errors.DecodeError` where :meth:`decode`
+        would, with the same message.
+
+        Raises
+        ------
+        EncodeError
+            ``cmd`` has no fixed layout (a bit field, a scaled value) or is not this profile's.
+        """
+        entry = self._entry(node_id, cmd)
+        if entry.values is None:
+            raise EncodeError(f"{entry.cmd} has no fixed layout in {self.profile}")
+        return entry.values
 
     # ------------------------------------------------------------------ decode
     def decode(self, msg: can.Message) -> Decoded | None:
@@ -237,12 +258,14 @@ class Codec:
         """A frame of two little-endian float32 (the hot-path encoders, struct-packed)."""
         if not (math.isfinite(a) and math.isfinite(b)):
             raise EncodeError(f"{name} values must be finite, got {a!r}, {b!r}")
+        data = bytearray(8)  # the Message keeps a bytearray as it is (no copy)
         try:
-            data = _F32X2.pack(a, b)
+            _F32X2.pack_into(data, 0, a, b)
         except (OverflowError, struct.error) as exc:
             raise EncodeError(f"{name}: {exc}") from exc
-        return can.Message(arbitration_id=self._node(node_id) | cmd_id, data=data,
-                           is_extended_id=False)
+        # Positional (timestamp, id, extended, remote, error, channel, dlc, data): what the keywords
+        # would set, without binding them by name for every frame.
+        return can.Message(0.0, self._node(node_id) | cmd_id, False, False, False, None, 8, data)
 
     def set_axis_state(self, node_id: int, state: int) -> can.Message:
         """Set_Axis_State (0x07): requested AxisState."""

@@ -8,13 +8,22 @@ snake_case, which are real-valued, their legal sets and ranges, and a
 ``struct`` layout for every message whose signals are all byte-aligned (all
 but the heartbeat's bit fields), so that :func:`decode_payload` decodes those
 without cantools.
+
+Fixed-layout decoders
+    Each such layout also gets a decoder compiled once (:func:`value_decoder`,
+    ``FrameSpec.values``): a payload of the frame's length to its values in
+    DBC order, checked as :func:`check_values` checks them, with no
+    dictionary, no name and no DBC lookup per frame. The drive client's and
+    the emulator's receive paths decode the frames of every cycle with it
+    (:meth:`link.odrive.codec.Codec.value_decoder`); the tests check it
+    against cantools bit for bit.
 """
 
 from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -33,6 +42,12 @@ _NOT_REQUESTABLE: Final = frozenset({Cmd.HEARTBEAT, Cmd.TX_SDO})
 
 #: The values of a request or a payload-less command.
 EMPTY_VALUES: Final[Mapping[str, int | float]] = MappingProxyType({})
+
+#: The largest finite float32: a range of at least +-this on a float32 signal holds every finite value.
+FLOAT32_MAX: Final = 3.4028234663852886e38
+
+ValueDecoder = Callable[[bytes | bytearray], tuple[int | float, ...]]
+"""A fixed-layout payload to its checked values in DBC order (:func:`value_decoder`)."""
 
 
 def dbc_path(profile: str = DEFAULT_PROFILE) -> Path:
@@ -69,6 +84,8 @@ class FrameSpec:
     # The checks of check_values for the keys that have any, in DBC order (decode's fast path):
     # (snake name, real-valued, legal set or None, [min, max] or None).
     checks: tuple[tuple[str, bool, frozenset[int] | None, tuple[float, float] | None], ...] = ()
+    #: The fixed-layout decoder (:func:`value_decoder`); ``None`` without a layout.
+    values: ValueDecoder | None = None
 
 
 def frame_spec(msg: DbcMessage) -> FrameSpec:
@@ -87,9 +104,12 @@ def frame_spec(msg: DbcMessage) -> FrameSpec:
     snakes = tuple(snake for _, snake in names)
     checks = tuple((k, k in floats, choices.get(k), ranges.get(k)) for k in snakes
                    if k in floats or k in choices or k in ranges)
+    layout = _fast_layout(msg)
+    f32 = frozenset(s.name.lower() for s in msg.signals if s.is_float and s.length == 32)
     return FrameSpec(node_id, cmd, msg.length, host_to_drive,
-                  not host_to_drive and cmd not in _NOT_REQUESTABLE, msg, names, floats,
-                  MappingProxyType(choices), MappingProxyType(ranges), _fast_layout(msg), snakes, checks)
+                     not host_to_drive and cmd not in _NOT_REQUESTABLE, msg, names, floats,
+                     MappingProxyType(choices), MappingProxyType(ranges), layout, snakes, checks,
+                     None if layout is None else value_decoder(cmd, layout, snakes, checks, f32))
 
 
 def _legal_values(msg: DbcMessage) -> tuple[dict[str, frozenset[int]], dict[str, tuple[float, float]]]:
@@ -143,6 +163,72 @@ def _fast_layout(msg: DbcMessage) -> struct.Struct | None:
     return layout if layout.size == msg.length else None
 
 
+def value_decoder(cmd: Cmd, layout: struct.Struct, snakes: tuple[str, ...],
+                  checks: tuple[tuple[str, bool, frozenset[int] | None, tuple[float, float] | None], ...],
+                  float32: frozenset[str] = frozenset()) -> ValueDecoder:
+    """The decoder of one fixed layout: ``unpack``, then the checks of :func:`check_values`, compiled once.
+
+    ``snakes`` are the layout's fields in DBC order, ``checks`` their checks
+    (``FrameSpec.checks``), ``float32`` the fields that are float32. A range
+    of at least +-:data:`FLOAT32_MAX` on a float32 field cannot fail once the
+    value is finite (every finite float32 is inside), so only its finiteness
+    is checked; when that is every check and every field is such a float
+    (encoder estimates, setpoints), one ``all(map(isfinite, ...))``. A value
+    that fails is reported as :func:`check_values` reports it (the first
+    failing field in DBC order), and raised.
+
+    Raises (the decoder)
+    --------------------
+    DecodeError
+        A value the protocol does not allow.
+    """
+    unpack = layout.unpack
+    index = {k: i for i, k in enumerate(snakes)}
+    live = tuple((index[k], real, allowed,
+                  None if rng is not None and k in float32 and rng[0] <= -FLOAT32_MAX and rng[1] >= FLOAT32_MAX
+                  else rng) for k, real, allowed, rng in checks)
+
+    def refuse(values: tuple[int | float, ...]) -> DecodeError:
+        why = check_values_in_order(cmd, snakes, values, checks)
+        return DecodeError(why or f"{cmd}: refused")
+
+    if len(live) == len(snakes) and all(real and allowed is None and rng is None for _, real, allowed, rng in live):
+        isfinite = math.isfinite
+
+        def decode_finite(data: bytes | bytearray) -> tuple[int | float, ...]:
+            values: tuple[int | float, ...] = unpack(data)
+            if all(map(isfinite, values)):
+                return values
+            raise refuse(values)
+
+        return decode_finite
+    if not live:
+        return unpack  # struct's unpack: a tuple of the layout's numbers
+
+    def decode_checked(data: bytes | bytearray) -> tuple[int | float, ...]:
+        values: tuple[int | float, ...] = unpack(data)
+        for i, real, allowed, rng in live:
+            v = values[i]
+            if ((real and not math.isfinite(v)) or (allowed is not None and v not in allowed)
+                    or (rng is not None and not rng[0] <= v <= rng[1])):
+                raise refuse(values)
+        return values
+
+    return decode_checked
+
+
+def check_values_in_order(cmd: Cmd, snakes: tuple[str, ...], values: tuple[int | float, ...],
+                          checks: tuple[tuple[str, bool, frozenset[int] | None, tuple[float, float] | None], ...]
+                          ) -> str | None:
+    """Why the values of a layout (in DBC order) are illegal, or None: :func:`check_values`'s answer."""
+    by_name = dict(zip(snakes, values, strict=True))
+    for key, real, allowed, rng in checks:
+        why = violation(cmd, key, by_name[key], real, allowed, rng)
+        if why is not None:
+            return why
+    return None
+
+
 def check_values(spec: FrameSpec, values: Mapping[str, int | float]) -> str | None:
     """Return why ``values`` are illegal for ``spec``, or None if they are fine."""
     for key, val in values.items():
@@ -174,15 +260,10 @@ def decode_payload(spec: FrameSpec, data: bytes) -> Decoded:
     """
     if not spec.names:
         return Decoded(spec.node_id, spec.cmd, EMPTY_VALUES, False)
-    fast = spec.fast
-    if fast is not None:
-        values = dict(zip(spec.snakes, fast.unpack(data), strict=True))
-        # check_values over the keys that have a check only: the same order, the same answer.
-        for key, real, allowed, rng in spec.checks:
-            why = violation(spec.cmd, key, values[key], real, allowed, rng)
-            if why is not None:
-                raise DecodeError(why)
-        return Decoded(spec.node_id, spec.cmd, MappingProxyType(values), False)
+    decode = spec.values
+    if decode is not None:  # the fixed layout: unpack and its checks, compiled once
+        return Decoded(spec.node_id, spec.cmd, MappingProxyType(dict(zip(spec.snakes, decode(data), strict=True))),
+                       False)
     raw = spec.message.decode(data, decode_choices=False, scaling=True)
     assert isinstance(raw, Mapping)  # not a container message (none in our DBCs)
     numbers = cast(Mapping[str, int | float], raw)  # decode_choices=False: numbers only

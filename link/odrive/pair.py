@@ -156,7 +156,8 @@ class DrivePair:
         self.traffic = BusTraffic()
         self._requests = periodic_requests(drives, len(self.clients))
         self._rx = FrameReceiver(bus, self.codec, _own_nodes(self._by_node) if route is None else route,
-                                 times=self.rx_times, echoes=self._echoes, traffic=self.traffic, logger=logger)
+                                 times=self.rx_times, echoes=self._echoes, traffic=self.traffic, logger=logger,
+                                 fast=self._by_node if route is None else None)
         self.frames_tx = 0
         self.send_errors = 0
         self.setpoints_invalid = 0

@@ -9,6 +9,15 @@ drive's frame, handed to the client of its node with its receive time on the
 loop's time base (:class:`link.receive.ReceiveTimes`). Which client a node
 id means is the ``route`` the receiver is given: the pair's two wheels, or
 every node heard for the bus monitor. Nothing here raises into the loop.
+
+The frames of every cycle (each followed drive's Get_Encoder_Estimates, ``fast``)
+take a short path: a table by frame id, the frame's fixed-layout decoder
+(:meth:`~link.odrive.codec.Codec.value_decoder`) and
+:meth:`~link.odrive.client.DriveClient.encoder_estimates`, with the same
+counts, log record and feedback as the general path, and no :class:`Decoded`,
+no dictionary and no DBC lookup per frame. Anything else about such a frame
+(another length, RTR, an error or FD frame, a value the codec refuses) goes
+the general way.
 """
 
 from __future__ import annotations
@@ -19,8 +28,10 @@ import can
 
 from link.busload import BusTraffic
 from link.canlog import CanLogger
+from link.errors import DecodeError
 from link.odrive.client import DriveClient
 from link.odrive.codec import Codec
+from link.odrive.messages import ValueDecoder
 from link.odrive.protocol import MOTION_COMMANDS, Cmd, Decoded
 from link.receive import EchoMemory, ReceiveTimes
 
@@ -30,6 +41,9 @@ MAX_CONSECUTIVE_RX_ERRORS = 32
 
 Route = Callable[[int, bool], DriveClient | None]
 """``route(node_id, create) -> client``: the client of a node (``create``: a drive sent the frame)."""
+
+#: Standard (11-bit) frame ids: the size of the fast path's table.
+_STANDARD_IDS = 0x800
 
 
 class FrameReceiver:
@@ -44,13 +58,24 @@ class FrameReceiver:
     times, echoes, traffic, logger
         Shared with the sending side: receive and log times, the frames sent
         (to recognise their echoes), the bus load counts, the frame log.
+    fast
+        The clients ``route`` always answers for their node, by node id
+        (the pair's two drives): their encoder estimates take the short path
+        (see the module docstring). Empty: every frame goes the general way.
     """
 
     def __init__(self, bus: can.BusABC, codec: Codec, route: Route, *, times: ReceiveTimes,
-                 echoes: EchoMemory, traffic: BusTraffic, logger: CanLogger | None) -> None:
+                 echoes: EchoMemory, traffic: BusTraffic, logger: CanLogger | None,
+                 fast: dict[int, DriveClient] | None = None) -> None:
         self.bus = bus
         self.codec = codec
         self.route = route
+        # Frame id -> (client, decoder) of the followed drives' encoder estimates (the short path).
+        self._encoders: list[tuple[DriveClient, ValueDecoder] | None] = [None] * _STANDARD_IDS
+        self._encoder_dlc = codec.dlc(Cmd.GET_ENCODER_ESTIMATES)
+        for node_id, client in (fast or {}).items():
+            self._encoders[codec.frame_id(node_id, Cmd.GET_ENCODER_ESTIMATES)] = (
+                client, codec.value_decoder(node_id, Cmd.GET_ENCODER_ESTIMATES))
         self.times = times
         self.echoes = echoes
         self.traffic = traffic
@@ -98,21 +123,40 @@ class FrameReceiver:
             return None, True
 
     def _receive(self, msg: can.Message, now_s: float, wall_s: float | None) -> None:
+        if not msg.is_extended_id:
+            fast = self._encoders[msg.arbitration_id & 0x7FF]
+            if (fast is not None and len(msg.data) == self._encoder_dlc
+                    and not (msg.is_remote_frame or msg.is_error_frame or msg.is_fd)):
+                try:
+                    pos, vel = fast[1](msg.data)
+                except DecodeError:
+                    pass  # refused: the general path counts it, logs it and says why
+                else:
+                    age = self._received(msg, now_s, wall_s)
+                    t = self.times.feedback_time(age, now_s, wall_s)
+                    if t is not None:
+                        fast[0].encoder_estimates(t, pos, vel)
+                    return
         decoded, rejected = self._decode(msg)
         from_host = decoded is not None and (decoded.is_request
                                              or decoded.cmd in self.codec.host_commands)
         if from_host and self.echoes.take_echo(msg):  # our own frame, looped back by the bus
             self.frames_echo += 1
             return
+        age = self._received(msg, now_s, wall_s)
+        if not self._unusable(msg, decoded, rejected) and decoded is not None:
+            self._dispatch(decoded, from_host, msg, age, now_s, wall_s)
+
+    def _received(self, msg: can.Message, now_s: float, wall_s: float | None) -> float:
+        """Count and log a frame taken from the bus (not an echo); its age on the bus's clock (NaN: no
+        clock or no stamp), once for the log and the feedback."""
         self.frames_rx += 1
         self.traffic.received(msg, now_s)
         ts = msg.timestamp
-        # Its age on the bus's clock, once for the log and the feedback (NaN: no clock or no stamp).
         age = self.times.age_s(wall_s, ts)
         if self.logger is not None:
             self.logger.write(msg, self.times.received_log_time(ts, age, now_s), is_rx=True)
-        if not self._unusable(msg, decoded, rejected) and decoded is not None:
-            self._dispatch(decoded, from_host, msg, age, now_s, wall_s)
+        return age
 
     def _dispatch(self, decoded: Decoded, from_host: bool, msg: can.Message, age: float, now_s: float,
                   wall_s: float | None) -> None:

@@ -7,6 +7,13 @@ by :class:`~hil_sim.emulator.odrive.telemetry.ODriveTelemetry`), and the other
 commands, each one row of :data:`DRIVE_COMMANDS` (the addressed drive alone)
 or :data:`NODE_COMMANDS` (the node: the board, its configuration, its clock).
 It acts at the node's current tick and never raises on bad input.
+
+The setpoint of every cycle (Set_Input_Vel to one of the node's drives) is
+decoded with its fixed-layout decoder
+(:meth:`~link.odrive.codec.Codec.value_decoder`, a table by frame id built
+once) instead of :meth:`~link.odrive.codec.Codec.decode`: the same counts,
+hook and watchdog feed, without a :class:`~link.odrive.protocol.Decoded`;
+any other such frame (another length, a value refused) goes the general way.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from hil_sim.emulator.odrive.codes import PROFILE_06
 from hil_sim.emulator.odrive.endpoints import ENTER_DFU, REBOOT, ODriveEndpoints
 from link.errors import DecodeError
 from link.odrive import Cmd, Decoded
+from link.odrive.messages import ValueDecoder
 
 __all__ = ["DRIVE_COMMANDS", "NODE_COMMANDS", "ODriveCommands"]
 
@@ -31,7 +39,13 @@ Values = Mapping[str, int | float]
 
 
 class ODriveCommands(ODriveEndpoints):
-    """The host->drive side of the emulated ODrive node (see the module docstring)."""
+    """The host->drive side of the emulated ODrive node (see the module docstring).
+
+    ``_input_vel_decoders`` (set by the node's constructor): by standard frame
+    id, the Set_Input_Vel decoder of the node's drive with that id, else ``None``.
+    """
+
+    _input_vel_decoders: list[ValueDecoder | None]
 
     def _handle(self, msg: can.Message) -> None:
         """Handle one received frame at the current tick; never raises on bad input."""
@@ -45,6 +59,17 @@ class ODriveCommands(ODriveEndpoints):
             return
         drive = self.drives[i]
         tick = self._tick
+        decode = self._input_vel_decoders[msg.arbitration_id]  # a node's id: a standard one
+        if decode is not None and len(msg.data) == 8 and not (msg.is_remote_frame or msg.is_fd):
+            try:
+                vel, torque_ff = decode(msg.data)
+            except DecodeError:
+                pass  # refused: the general path counts it
+            else:
+                stats.frames_rx += 1
+                self._hook_rx(msg)
+                drive.frame_received(tick, is_setpoint=self._input_vel(i, vel, torque_ff))
+                return
         try:
             dec = self.codec.decode(msg)
         except DecodeError:
@@ -80,14 +105,7 @@ class ODriveCommands(ODriveEndpoints):
         """Set_Input_Vel / Set_Input_Pos / Set_Input_Torque; False when refused (not finite)."""
         drive, v = self.drives[i], dec.values
         if dec.cmd is Cmd.SET_INPUT_VEL:
-            if not drive.set_input_vel(v["input_vel"], v["input_torque_ff"]):
-                return False
-            last = self._last_cmd_tick[i]
-            self.stats.set_input_vel_frames[i] += 1
-            if last is not None:
-                self.stats.command_intervals_s[i].append((self._tick - last) * self._h)
-            self._last_cmd_tick[i] = self._tick
-            return True
+            return self._input_vel(i, v["input_vel"], v["input_torque_ff"])
         if dec.cmd is Cmd.SET_INPUT_POS:
             return drive.set_input_pos(float(v["input_pos"]), float(v["vel_ff"]))
         torque = float(v["input_torque"])
@@ -95,6 +113,17 @@ class ODriveCommands(ODriveEndpoints):
             drive.rejected_inputs += 1
             return False
         drive.input_torque_nm = torque
+        return True
+
+    def _input_vel(self, i: int, vel_turns_per_s: float, torque_ff_nm: float) -> bool:
+        """Set_Input_Vel to drive ``i``; False when refused (not finite)."""
+        if not self.drives[i].set_input_vel(vel_turns_per_s, torque_ff_nm):
+            return False
+        last = self._last_cmd_tick[i]
+        self.stats.set_input_vel_frames[i] += 1
+        if last is not None:
+            self.stats.command_intervals_s[i].append((self._tick - last) * self._h)
+        self._last_cmd_tick[i] = self._tick
         return True
 
     def _command(self, i: int, dec: Decoded) -> bool:

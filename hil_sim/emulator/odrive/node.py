@@ -31,7 +31,7 @@ from hil_sim.emulator.odrive.telemetry import period_ticks
 from hil_sim.emulator.robot import RobotBody
 from hil_sim.emulator.thermal import Thermal
 from link.drives_config import DrivesConfig
-from link.odrive import get_codec, sdo
+from link.odrive import Cmd, get_codec, sdo
 
 __all__ = ["EmulatorNode"]
 
@@ -98,6 +98,10 @@ class EmulatorNode(ODriveCommands):
         self.codec = get_codec(drives_cfg.profile)
         self.node_ids = list(drives_cfg.node_ids)
         self._index = {nid: i for i, nid in enumerate(self.node_ids)}
+        self._input_vel_decoders = [None] * 0x800
+        for nid in self.node_ids:
+            self._input_vel_decoders[self.codec.frame_id(nid, Cmd.SET_INPUT_VEL)] = self.codec.value_decoder(
+                nid, Cmd.SET_INPUT_VEL)
         self._thermal = (Thermal(emulator_cfg), Thermal(emulator_cfg))
         self._offline_until = [None, None]  # a rebooting drive is off the bus until
         self._reboot_ticks = max(1, math.ceil(emulator_cfg.reboot_duration_s / h - 1e-9))

@@ -64,7 +64,12 @@ class ODriveTelemetry(EmulatorCore[DriveAxis, EmulatorStats]):
 
     def _cyclic_rescheduled(self) -> None:
         """The earliest tick a cyclic frame is due (call after any change of :attr:`_next_cyclic`)."""
-        self._frames_due = min((t for row in self._next_cyclic for t in row if t is not None), default=2**62)
+        due = 2**62
+        for row in self._next_cyclic:
+            for t in row:
+                if t is not None and t < due:
+                    due = t
+        self._frames_due = due
 
     def _protocol_events(self, tick: int) -> None:
         """A rebooted drive back on the bus; the cyclic frames due at ``tick``."""
@@ -76,22 +81,26 @@ class ODriveTelemetry(EmulatorCore[DriveAxis, EmulatorStats]):
                     offline[i] = None  # back on the bus after the reboot
         if self._frames_due > tick:
             return  # no cyclic frame due at this tick
-        # Kind by kind, left then right: the order frames of one tick go out in.
+        # Kind by kind, left then right: the order frames of one tick go out in. The earliest tick
+        # due next is found on the way (sending a frame changes no schedule).
+        earliest = 2**62
         for row, periods, send in zip(self._next_cyclic, self._periods, self._cyclic_senders, strict=True):
             for i in (0, 1):
                 due = row[i]
-                if due is not None and due <= tick:
-                    row[i] = self._next_due(due, periods[i], tick)
+                if due is None:
+                    continue
+                if due <= tick:
+                    period = periods[i]
+                    assert period is not None
+                    due += period
+                    while due <= tick:
+                        due += period
+                    row[i] = due
                     if offline[i] is None:
                         send(i)
-        self._cyclic_rescheduled()
-
-    @staticmethod
-    def _next_due(due: int, period: int | None, tick: int) -> int:
-        assert period is not None
-        while due <= tick:
-            due += period
-        return due
+                if due < earliest:
+                    earliest = due
+        self._frames_due = earliest
 
     # ------------------------------------------------------------------ the frames
 
