@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Protocol, cast, runtime_checkable
 
 from firmware_model.controllers import CONTROLLERS
 from firmware_model.errors import ParameterError
+from firmware_model.records import fast_init
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from collections.abc import Callable
@@ -41,6 +42,7 @@ LAW_FULL = "full"
 LAW_COMPLEMENTARY = "complementary"
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class ControlOutput:
     """Result of one controller step; every float is finite.

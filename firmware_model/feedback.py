@@ -10,11 +10,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from firmware_model.records import fast_init
+
 AXIS_STATE_UNDEFINED = 0
 AXIS_STATE_IDLE = 1
 AXIS_STATE_CLOSED_LOOP_CONTROL = 8
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class DriveFeedback:
     """Newest feedback of one drive (one wheel).

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from firmware_model.records import fast_init
 from firmware_model.robot_config import RobotConfig
 
 _isfinite = math.isfinite
@@ -41,6 +42,7 @@ def wheels_to_body(left_radps: float, right_radps: float,
     return 0.5 * (d_left + d_right), (d_right - d_left) / robot.track_width_m
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class LimitedWheels:
     """Output of :meth:`WheelLimiter.limit`.

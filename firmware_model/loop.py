@@ -48,6 +48,7 @@ from firmware_model.lag import LagCompensator
 from firmware_model.latency import EstimatorConfig
 from firmware_model.missions import Mission, mission_reference
 from firmware_model.odometry import EncoderOdometry
+from firmware_model.records import fast_init
 from firmware_model.reference import Reference
 from firmware_model.robot_config import RobotConfig
 from firmware_model.scenario_config import ScenarioConfig
@@ -68,6 +69,7 @@ _NAN = math.nan
 Pose = tuple[float, float, float]
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class LoopInputs(CycleInputs):
     """Everything one cycle reads, taken without blocking by the caller.
@@ -92,6 +94,7 @@ class LoopInputs(CycleInputs):
     external_poses: tuple[PoseMeasurement, ...] = ()
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class LoopOutputs:
     """What the caller must do after the cycle: drive action, wheel command."""

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from firmware_model.records import fast_init
 from firmware_model.supervisor_io import State
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class StatusRecord:
     """The frozen state of one cycle, for the trace, telemetry and report.

@@ -16,6 +16,7 @@ import enum
 from dataclasses import dataclass
 
 from firmware_model.feedback import DriveFeedback
+from firmware_model.records import fast_init
 
 SIDES = ("left", "right")
 
@@ -97,6 +98,7 @@ class OperatorRequests:
 NO_REQUESTS = OperatorRequests()
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class CycleInputs:
     """What one cycle takes in, without blocking, before anything is computed.
@@ -131,6 +133,7 @@ class CycleInputs:
     requests: OperatorRequests = NO_REQUESTS
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class SupervisorInput(CycleInputs):
     """Everything the supervisor reads in one cycle: :class:`CycleInputs`, then the command streamed.
@@ -172,6 +175,7 @@ class Event:
                 "reason": self.reason, "triggers": list(self.triggers)}
 
 
+@fast_init  # built every cycle (firmware_model.records)
 @dataclass(frozen=True, slots=True)
 class SupervisorOutput:
     """The supervisor's decision for one cycle."""

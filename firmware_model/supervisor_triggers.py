@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from firmware_model.failsafe_config import ENCODER_FROZEN_EPSILON_RAD, FailsafeConfig
 from firmware_model.feedback import AXIS_STATE_CLOSED_LOOP_CONTROL, DriveFeedback
@@ -95,9 +95,12 @@ class FrozenEncoderWatch:
         return self._frozen_s
 
 
-@dataclass(frozen=True, slots=True)
-class DriveView:
-    """One drive as a per-drive check sees it in one cycle."""
+class DriveView(NamedTuple):
+    """One drive as a per-drive check sees it in one cycle (read by name only).
+
+    A ``NamedTuple``, not a frozen dataclass: two are built every cycle, and
+    a frozen dataclass's ``__init__`` costs several times as much.
+    """
 
     config: FailsafeConfig
     now_s: float
@@ -244,7 +247,8 @@ ROBOT_CHECKS: tuple[tuple[str, RobotCheck], ...] = (
 
 def _views(config: FailsafeConfig, inp: SupervisorInput, require_closed_loop: bool,
            encoder_frozen_s: tuple[float, float]) -> list[DriveView]:
-    return [DriveView(config, inp.now_s, side, fb, frozen, require_closed_loop)
+    now = inp.now_s
+    return [DriveView(config, now, side, fb, frozen, require_closed_loop)
             for side, fb, frozen in zip(SIDES, inp.drives, encoder_frozen_s, strict=False)]
 
 
@@ -283,10 +287,12 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
     ``encoder_frozen_<side>`` is not reported while ``encoder_stale_<side>``
     is: estimates that stopped coming are stale, not frozen.
     """
+    # One view per drive for this cycle, shared by the drive and the bus checks (the bus checks read
+    # neither the frozen time nor the closed-loop requirement).
+    views = _views(config, inp, require_closed_loop, encoder_frozen_s)
     out: list[Trigger] = [(f"{name}_{d.side}", detail)
-                          for d in _views(config, inp, require_closed_loop, encoder_frozen_s)
-                          for name, check in DRIVE_CHECKS if (detail := check(d)) is not None]
-    out.extend(bus_integrity_triggers(config, inp))
+                          for d in views for name, check in DRIVE_CHECKS if (detail := check(d)) is not None]
+    out.extend(_bus_triggers(views))
     out.extend((name, detail) for name, check in ROBOT_CHECKS if (detail := check(config, inp)) is not None)
     return out
 
@@ -298,7 +304,10 @@ def bus_integrity_triggers(config: FailsafeConfig, inp: SupervisorInput) -> list
     node id, each make the wheels obey more than one source: recent evidence
     of either (within its window) is a trigger.
     """
-    views = _views(config, inp, False, (0.0, 0.0))
+    return _bus_triggers(_views(config, inp, False, (0.0, 0.0)))
+
+
+def _bus_triggers(views: list[DriveView]) -> list[Trigger]:
     return [(f"{name}_{d.side}", detail)
             for name, check in BUS_CHECKS for d in views if (detail := check(d)) is not None]
 
