@@ -181,8 +181,8 @@ class EncoderEstimate:
         """Integrate the encoder samples since the last cycle; their ``(time, dphi_l, dphi_r)`` for the fusion."""
         left, right = drives
         increments: list[Increment] = []
-        if any(fb.heartbeat_time_s is None or not now - fb.heartbeat_time_s <= self._reorigin_silence_s
-               for fb in (left, right)):
+        silence, t_l, t_r = self._reorigin_silence_s, left.heartbeat_time_s, right.heartbeat_time_s
+        if t_l is None or not now - t_l <= silence or t_r is None or not now - t_r <= silence:
             self._reorigin_pending = True  # a drive went silent: it may come back rebooted
         if enc_t is None or enc_t == self._last_encoder_time:
             return increments

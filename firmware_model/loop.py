@@ -346,14 +346,17 @@ class FirmwareLoop:
         sensor_age = _NAN if enc_t is None else now - enc_t
         est = self.estimate
         o1, o2, oth = est.odometry.pose
-        sigma_pos, sigma_th = est.uncertainty()
-        g = est.geometry()
-        geometry = (_NAN, _NAN, _NAN) if g is None else (g.wheel_radius_left_m, g.wheel_radius_right_m,
-                                                         g.track_width_m)
+        if est.fusion is None:  # nothing fused: no uncertainty, no learnt geometry (NaN)
+            sigma_pos = sigma_th = r_left = r_right = track_width = _NAN
+        else:
+            sigma_pos, sigma_th = est.uncertainty()
+            g = est.fusion.geometry
+            r_left, r_right, track_width = g.wheel_radius_left_m, g.wheel_radius_right_m, g.track_width_m
         return StatusRecord(
             self._k, now, state, track.law, track.ref_k, x1, x2, th, ref_pose[0], ref_pose[1], ref_pose[2],
             track.e1_full, track.e2_full, track.e1_comp, u1, u2, cmd_l, cmd_r, track.demanded_peak_radps,
-            track.saturated, track.fallback, sensor_age, o1, o2, oth, sigma_pos, sigma_th, *geometry)
+            track.saturated, track.fallback, sensor_age, o1, o2, oth, sigma_pos, sigma_th, r_left, r_right,
+            track_width)
 
     # -- missions and parameters, applied between two cycles ----------------------
 

@@ -42,7 +42,13 @@ from firmware_model.supervisor_io import (
     SupervisorInput,
     SupervisorOutput,
 )
-from firmware_model.supervisor_triggers import FrozenEncoderWatch, failsafe_triggers, prearm_failures, stale
+from firmware_model.supervisor_triggers import (
+    FrozenEncoderWatch,
+    active_checks,
+    failsafe_triggers,
+    prearm_failures,
+    stale,
+)
 
 
 class Supervisor:
@@ -61,6 +67,7 @@ class Supervisor:
 
     def __init__(self, config: FailsafeConfig | None = None) -> None:
         self._cfg = config if config is not None else FailsafeConfig()
+        self._checks = active_checks(self._cfg)  # the triggers it has on: found once per configuration
         self._state = State.DISARMED
         self._selected = Mode.HOLD
         self._arming_started_s = 0.0
@@ -89,6 +96,7 @@ class Supervisor:
     def reconfigure(self, config: FailsafeConfig) -> None:
         """Use ``config`` from the next :meth:`step` on (a parameter change between cycles)."""
         self._cfg = config
+        self._checks = active_checks(config)
 
     @property
     def encoder_frozen_s(self) -> tuple[float, float]:
@@ -149,7 +157,7 @@ class Supervisor:
                 action, motion, triggers = self._step_arming(inp)
             else:
                 action, motion, triggers = self._step_armed(inp)
-        return SupervisorOutput(self._state, action, motion, triggers, tuple(self._events))
+        return SupervisorOutput(self._state, action, motion, triggers, tuple(self._events) if self._events else ())
 
     def _select(self, mode: Mode) -> None:
         if mode is not self._selected:
@@ -209,7 +217,7 @@ class Supervisor:
         req = inp.requests
         if req.mode is not None:
             self._select(req.mode)
-        found = failsafe_triggers(self._cfg, inp, require_closed_loop=False)
+        found = failsafe_triggers(self._cfg, inp, require_closed_loop=False, checks=self._checks)
         names = tuple(n for n, _ in found)
         if found:
             self._go(State.DISARMED, "arming failed: " + "; ".join(d for _, d in found), names)
@@ -270,8 +278,8 @@ class Supervisor:
     def _step_armed(self, inp: SupervisorInput) -> tuple[DriveAction, Motion, tuple[str, ...]]:
         req = inp.requests
         found = failsafe_triggers(self._cfg, inp, require_closed_loop=True,
-                                  encoder_frozen_s=self._frozen_watch.frozen_s)
-        names = tuple(n for n, _ in found)
+                                  encoder_frozen_s=self._frozen_watch.frozen_s, checks=self._checks)
+        names = tuple([n for n, _ in found]) if found else ()
         if self._state is State.FAILSAFE:
             if names != self._failsafe_names:
                 self._failsafe_names = names

@@ -69,6 +69,6 @@ def wheel_command(output: SupervisorOutput, controller_radps: tuple[float, float
         return None
     if motion is Motion.ZERO:
         return (0.0, 0.0)
-    if motion is Motion.FOLLOW and all(math.isfinite(w) for w in controller_radps):
+    if motion is Motion.FOLLOW and math.isfinite(controller_radps[0]) and math.isfinite(controller_radps[1]):
         return (float(controller_radps[0]), float(controller_radps[1]))
     return ramp_to_zero(previous_radps, dt_s, max_wheel_accel_radps2)

@@ -9,6 +9,9 @@ pairs, evaluated in their order: :data:`DRIVE_CHECKS` per drive,
 :data:`BUS_CHECKS` (a second master, a duplicate node id) and
 :data:`ROBOT_CHECKS` (overruns, battery, GCS link); :func:`failsafe_triggers`
 runs them all, :func:`prearm_failures` adds what arming needs besides.
+The checks a setting switches off (:data:`SWITCHES`) are left out once per
+configuration (:func:`active_checks`, what the supervisor runs every cycle),
+not tested and skipped every cycle.
 :class:`FrozenEncoderWatch` keeps the history behind ``encoder_frozen_<side>``.
 Pure: time is an argument. The table of triggers is in ``docs/supervisor.md``.
 """
@@ -22,6 +25,8 @@ from typing import NamedTuple
 from firmware_model.failsafe_config import ENCODER_FROZEN_EPSILON_RAD, FailsafeConfig
 from firmware_model.feedback import AXIS_STATE_CLOSED_LOOP_CONTROL, DriveFeedback
 from firmware_model.supervisor_io import SIDES, SupervisorInput
+
+_isfinite = math.isfinite
 
 Trigger = tuple[str, str]
 """A failsafe trigger: (stable name such as ``heartbeat_lost_left``, human-readable detail)."""
@@ -119,16 +124,20 @@ RobotCheck = Callable[[FailsafeConfig, SupervisorInput], str | None]
 """A check of the whole robot's input: the detail of its trigger, or ``None``."""
 
 
+# The checks below test "not stale" inline (stale()'s comparison, NaN included: a NaN age is stale),
+# and the bus checks "seen within the window" (a NaN age reads as recent): they run for both drives
+# every cycle.
+
 def _heartbeat_lost(d: DriveView) -> str | None:
     hb, t = d.config.heartbeat_timeout_s, d.feedback.heartbeat_time_s
-    if hb is None or not stale(d.now_s, t, hb):
+    if hb is None or (t is not None and d.now_s - t <= hb):
         return None
     return f"{d.side} drive heartbeat {_age(d.now_s, t)} (limit {hb} s)"
 
 
 def _encoder_is_stale(d: DriveView) -> bool:
-    enc = d.config.encoder_timeout_s
-    return enc is not None and stale(d.now_s, d.feedback.encoder_time_s, enc)
+    enc, t = d.config.encoder_timeout_s, d.feedback.encoder_time_s
+    return enc is not None and (t is None or not d.now_s - t <= enc)
 
 
 def _encoder_stale(d: DriveView) -> str | None:
@@ -142,7 +151,7 @@ def _encoder_frozen(d: DriveView) -> str | None:
     """Not while stale: estimates that stopped coming are stale, not frozen."""
     limit = d.config.encoder_frozen_timeout_s
     # 1e-9 s: a duration of whole periods equal to the limit trips whatever the rounding.
-    if limit is None or _encoder_is_stale(d) or not d.frozen_s >= limit - 1e-9:
+    if limit is None or not d.frozen_s >= limit - 1e-9 or _encoder_is_stale(d):
         return None
     return (f"{d.side} wheel angle unchanged for {d.frozen_s:.3f} s while commanded above "
             f"{d.config.encoder_frozen_min_cmd_radps} rad/s (limit {limit} s)")
@@ -150,7 +159,8 @@ def _encoder_frozen(d: DriveView) -> str | None:
 
 def _encoder_invalid(d: DriveView) -> str | None:
     """Always on: no setting makes a NaN estimate usable."""
-    if math.isfinite(d.feedback.wheel_angle_rad) and math.isfinite(d.feedback.wheel_speed_radps):
+    fb = d.feedback
+    if _isfinite(fb.wheel_angle_rad) and _isfinite(fb.wheel_speed_radps):
         return None
     return f"{d.side} encoder estimates are not finite"
 
@@ -183,14 +193,9 @@ def _ago(now_s: float, time_s: float | None) -> str:
     return "never" if time_s is None else f"{now_s - time_s:.3f} s ago"
 
 
-def _recent(now_s: float, time_s: float | None, window_s: float) -> bool:
-    """Seen within ``window_s`` of ``now_s``; a NaN time (not comparable) reads as recent."""
-    return time_s is not None and not (now_s - time_s > window_s)
-
-
 def _second_master(d: DriveView) -> str | None:
     window, t = d.config.second_master_window_s, d.feedback.foreign_command_time_s
-    if window is None or not _recent(d.now_s, t, window):
+    if window is None or t is None or d.now_s - t > window:  # not seen within the window
         return None
     return (f"{d.side} drive received a command this controller did not send "
             f"{_ago(d.now_s, t)} (window {window} s): another master on the bus")
@@ -198,7 +203,7 @@ def _second_master(d: DriveView) -> str | None:
 
 def _duplicate_node(d: DriveView) -> str | None:
     window, t = d.config.duplicate_node_window_s, d.feedback.duplicate_node_time_s
-    if window is None or not _recent(d.now_s, t, window):
+    if window is None or t is None or d.now_s - t > window:  # not seen within the window
         return None
     return (f"{d.side} drive's node id answered at more than 1.5x its heartbeat rate "
             f"{_ago(d.now_s, t)} (window {window} s): two drives on one node id")
@@ -245,6 +250,40 @@ ROBOT_CHECKS: tuple[tuple[str, RobotCheck], ...] = (
 )
 
 
+#: The checks a setting switches off: name -> whether it is on in a configuration. Read once per
+#: configuration (:func:`active_checks`); a check not named here is always evaluated.
+SWITCHES: dict[str, Callable[[FailsafeConfig], bool]] = {
+    "heartbeat_lost": lambda c: c.heartbeat_timeout_s is not None,
+    "encoder_stale": lambda c: c.encoder_timeout_s is not None,
+    "encoder_frozen": lambda c: c.encoder_frozen_timeout_s is not None,
+    "drive_error": lambda c: c.drive_fault_check,
+    "drive_not_closed_loop": lambda c: c.drive_fault_check,
+    "second_master": lambda c: c.second_master_window_s is not None,
+    "duplicate_node": lambda c: c.duplicate_node_window_s is not None,
+    "overruns": lambda c: c.max_consecutive_overruns is not None,
+    "battery_low": lambda c: c.battery_low_v is not None,
+    "gcs_lost": lambda c: c.gcs_required,
+}
+
+
+class ActiveChecks(NamedTuple):
+    """The rows of :data:`DRIVE_CHECKS`, :data:`BUS_CHECKS` and :data:`ROBOT_CHECKS` a configuration has on."""
+
+    drive: tuple[tuple[str, DriveCheck], ...]
+    bus: tuple[tuple[str, DriveCheck], ...]
+    robot: tuple[tuple[str, RobotCheck], ...]
+
+
+def active_checks(config: FailsafeConfig) -> ActiveChecks:
+    """The checks ``config`` has on (:data:`SWITCHES`), in their tables' order: work done once per configuration."""
+    def on(name: str) -> bool:
+        switch = SWITCHES.get(name)
+        return switch is None or bool(switch(config))
+
+    return ActiveChecks(tuple(r for r in DRIVE_CHECKS if on(r[0])), tuple(r for r in BUS_CHECKS if on(r[0])),
+                        tuple(r for r in ROBOT_CHECKS if on(r[0])))
+
+
 def _views(config: FailsafeConfig, inp: SupervisorInput, require_closed_loop: bool,
            encoder_frozen_s: tuple[float, float]) -> list[DriveView]:
     now = inp.now_s
@@ -254,7 +293,8 @@ def _views(config: FailsafeConfig, inp: SupervisorInput, require_closed_loop: bo
 
 def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
                       require_closed_loop: bool,
-                      encoder_frozen_s: tuple[float, float] = (0.0, 0.0)) -> list[Trigger]:
+                      encoder_frozen_s: tuple[float, float] = (0.0, 0.0),
+                      checks: ActiveChecks | None = None) -> list[Trigger]:
     """Evaluate every failsafe trigger against one cycle's input.
 
     Parameters
@@ -271,6 +311,9 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
         command above ``encoder_frozen_min_cmd_radps``
         (:attr:`FrozenEncoderWatch.frozen_s`); zeros (the default) never
         trigger ``encoder_frozen_<side>``.
+    checks
+        :func:`active_checks` of ``config``, computed once by a caller that
+        runs every cycle; ``None``: computed here.
 
     Returns
     -------
@@ -289,11 +332,12 @@ def failsafe_triggers(config: FailsafeConfig, inp: SupervisorInput, *,
     """
     # One view per drive for this cycle, shared by the drive and the bus checks (the bus checks read
     # neither the frozen time nor the closed-loop requirement).
+    active = checks if checks is not None else active_checks(config)
     views = _views(config, inp, require_closed_loop, encoder_frozen_s)
     out: list[Trigger] = [(f"{name}_{d.side}", detail)
-                          for d in views for name, check in DRIVE_CHECKS if (detail := check(d)) is not None]
-    out.extend(_bus_triggers(views))
-    out.extend((name, detail) for name, check in ROBOT_CHECKS if (detail := check(config, inp)) is not None)
+                          for d in views for name, check in active.drive if (detail := check(d)) is not None]
+    out.extend(_bus_triggers(views, active.bus))
+    out.extend((name, detail) for name, check in active.robot if (detail := check(config, inp)) is not None)
     return out
 
 
@@ -304,12 +348,12 @@ def bus_integrity_triggers(config: FailsafeConfig, inp: SupervisorInput) -> list
     node id, each make the wheels obey more than one source: recent evidence
     of either (within its window) is a trigger.
     """
-    return _bus_triggers(_views(config, inp, False, (0.0, 0.0)))
+    return _bus_triggers(_views(config, inp, False, (0.0, 0.0)), BUS_CHECKS)
 
 
-def _bus_triggers(views: list[DriveView]) -> list[Trigger]:
+def _bus_triggers(views: list[DriveView], rows: tuple[tuple[str, DriveCheck], ...]) -> list[Trigger]:
     return [(f"{name}_{d.side}", detail)
-            for name, check in BUS_CHECKS for d in views if (detail := check(d)) is not None]
+            for name, check in rows for d in views if (detail := check(d)) is not None]
 
 
 def prearm_failures(config: FailsafeConfig, inp: SupervisorInput) -> list[str]:

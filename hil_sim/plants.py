@@ -102,13 +102,13 @@ class IdealPlant:
         self._t = now_s
         self._truth = TruthSample(*self.true_pose, *self.wheel_speeds_radps)
         state = AXIS_STATE_CLOSED_LOOP_CONTROL if self._armed else AXIS_STATE_IDLE
-        fb = [DriveFeedback(heartbeat_time_s=now_s, axis_state=state, axis_error=0,
-                            closed_loop_confirmed=self._armed, arm_request_time_s=self._arm_request_s,
-                            encoder_time_s=now_s, wheel_angle_rad=self._angles[i],
-                            wheel_speed_radps=self.wheel_speeds_radps[i],
-                            bus_time_s=now_s, bus_voltage_v=24.0, bus_current_a=0.0)
-              for i in (0, 1)]
-        return fb[0], fb[1]
+        armed, arm_s, angles, speeds = self._armed, self._arm_request_s, self._angles, self.wheel_speeds_radps
+        return (DriveFeedback(heartbeat_time_s=now_s, axis_state=state, axis_error=0, closed_loop_confirmed=armed,
+                              arm_request_time_s=arm_s, encoder_time_s=now_s, wheel_angle_rad=angles[0],
+                              wheel_speed_radps=speeds[0], bus_time_s=now_s, bus_voltage_v=24.0, bus_current_a=0.0),
+                DriveFeedback(heartbeat_time_s=now_s, axis_state=state, axis_error=0, closed_loop_confirmed=armed,
+                              arm_request_time_s=arm_s, encoder_time_s=now_s, wheel_angle_rad=angles[1],
+                              wheel_speed_radps=speeds[1], bus_time_s=now_s, bus_voltage_v=24.0, bus_current_a=0.0))
 
     def act(self, now_s: float, action: DriveAction, wheel_cmd: tuple[float, float] | None) -> None:
         """Apply the drive action and hold the wheel command until the next cycle."""

@@ -12,6 +12,7 @@ from fm_supervisor import bad_input as _bad
 from firmware_model.failsafe_config import FailsafeConfig
 from firmware_model.supervisor import Supervisor
 from firmware_model.supervisor_io import DriveAction, Mode, Motion, State
+from firmware_model.supervisor_triggers import BUS_CHECKS, DRIVE_CHECKS, ROBOT_CHECKS, SWITCHES, active_checks
 
 ALL_ON = FailsafeConfig(encoder_timeout_s=0.05, heartbeat_timeout_s=0.35, drive_fault_check=True,
                         max_consecutive_overruns=3, battery_low_v=20.0, gcs_required=True,
@@ -112,3 +113,27 @@ def test_battery_voltage_nan_reads_as_low():
     t = now + DT
     bad = dataclasses.replace(closed(t, T0), bus_voltage_v=math.nan)
     assert sup.step(inp(t, (bad, closed(t, T0)))).triggers == ("battery_low",)
+
+
+def test_switches_name_only_rows_of_the_trigger_tables():
+    # A misspelt name in SWITCHES would leave its check always on: every name must be a table row.
+    rows = {name for name, _ in (*DRIVE_CHECKS, *BUS_CHECKS, *ROBOT_CHECKS)}
+    assert set(SWITCHES) <= rows
+
+
+@pytest.mark.parametrize("name", sorted(DISABLED))
+def test_active_checks_leave_out_exactly_what_a_setting_switches_off(name):
+    cfg = dataclasses.replace(ALL_ON, **DISABLED[name])
+    off = {n for n, switch in SWITCHES.items() if not switch(cfg)}
+    active = active_checks(cfg)
+    kept = {n for n, _ in (*active.drive, *active.bus, *active.robot)}
+    every = {n for n, _ in (*DRIVE_CHECKS, *BUS_CHECKS, *ROBOT_CHECKS)}
+    assert name in off and kept == every - off
+
+
+def test_reconfigure_switches_a_trigger_off_and_back_on():
+    sup, now = _arm_all_on(Mode.AUTO)
+    sup.reconfigure(dataclasses.replace(ALL_ON, battery_low_v=None))
+    assert sup.step(_bad("battery_low", now + DT)).triggers == ()
+    sup.reconfigure(ALL_ON)
+    assert sup.step(_bad("battery_low", now + 2 * DT)).triggers == ("battery_low",)
