@@ -60,8 +60,10 @@ from hil_sim.bench.speed_report import markdown
 FULL_STACK_PERIODS = (0.01, 0.05)
 TARGET_FULL_STACK_CPS = 5000.0
 TARGET_COMPUTE_MEDIAN_US = 50.0
-#: The full stack's time per cycle over the controller's with the exact plant, at most.
-TARGET_FULL_STACK_RATIO = 3.0
+#: The full stack's time per cycle over the firmware loop's alone with the exact plant, at most (issue 31).
+TARGET_FULL_OVER_LOOP = 2.0
+#: The firmware loop's time per cycle over the controller's alone with the exact plant, at most (issue 31).
+TARGET_LOOP_OVER_CONTROLLER = 2.0
 
 
 def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
@@ -108,7 +110,8 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
                  "steps_per_run": steps, "repeats": repeats, "full_stack_duration_s": duration,
                  "targets": {"full_stack_cycles_per_s": TARGET_FULL_STACK_CPS,
                              "controller_compute_median_us": TARGET_COMPUTE_MEDIAN_US,
-                             "full_stack_over_controller": TARGET_FULL_STACK_RATIO}},
+                             "full_stack_over_firmware_loop": TARGET_FULL_OVER_LOOP,
+                             "firmware_loop_over_controller": TARGET_LOOP_OVER_CONTROLLER}},
         "controller_compute": compute,
         "full_stack": stack,
         "drive_families": families,
@@ -133,8 +136,10 @@ def run(args: argparse.Namespace) -> int:
     """``difftrack bench speed``."""
     doc = run_bench(Path(args.out), quick=args.quick, progress=not args.no_progress)
     worst = max(doc["controller_compute"], key=lambda c: c["compute_median_us"])
-    ratios = ", ".join(f"{s['full_stack_over_controller']:.1f}x at T = {s['period_s']} s" for s in doc["full_stack"])
-    print(f"bench speed: slowest controller median {worst['compute_median_us']:.1f} us ({worst['controller']}), "
-          f"full stack over controller with the exact plant {ratios}; "
-          f"results in {args.out}/speed.md, speed.json")
+    ratios = "; ".join(f"T = {s['period_s']} s: full stack / firmware loop {s['full_stack_over_firmware_loop']:.2f}x "
+                       f"(paired {s['paired']['full_stack_over_firmware_loop']:.2f}x), firmware loop / controller "
+                       f"{s['firmware_loop_over_controller']:.2f}x (paired "
+                       f"{s['paired']['firmware_loop_over_controller']:.2f}x)" for s in doc["full_stack"])
+    print(f"bench speed: slowest controller median {worst['compute_median_us']:.1f} us ({worst['controller']}); "
+          f"{ratios}; results in {args.out}/speed.md, speed.json")
     return 0

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import cProfile
 import gc
-import math
 import shutil
+import statistics
 import tempfile
 import time
 from collections.abc import Sequence
@@ -208,13 +208,15 @@ def full_stack(period_s: float, duration_s: float, repeats: int) -> dict[str, An
 
     The four run interleaved, ``repeats`` times each; each figure is the best
     run (the least disturbed by whatever else the machine is doing), and the
-    ratios are of those figures, all from this one process. One more
-    full-stack run, with a timer around each part of the cycle, says where
-    its time goes.
+    ratios are of those figures, all from this one process. Beside them, for
+    a loaded machine: each loop's median over the rounds, and the paired
+    ratios (``paired``: the median over the rounds of one round's ratio, the
+    two loops run one after the other). One more full-stack run, with a
+    timer around each part of the cycle, says where its time goes.
     """
     cfg = full_stack_config(period_s, duration_s)
     tmp = Path(tempfile.mkdtemp(prefix="difftrack-speed-"))
-    best = dict.fromkeys(("controller", "loop", "stack", "harness"), math.inf)
+    rounds: dict[str, list[float]] = {k: [] for k in ("controller", "loop", "stack", "harness")}
     counts: dict[str, int] = {}
     timers = StackTimers()
     try:
@@ -224,10 +226,11 @@ def full_stack(period_s: float, duration_s: float, repeats: int) -> dict[str, An
                                         ("stack", full_stack_loop(cfg, tmp / f"loop{i}")),
                                         ("harness", _harness_once(cfg, tmp / f"harness{i}"))):
                 counts[key] = cycles
-                best[key] = min(best[key], wall / cycles)
+                rounds[key].append(wall / cycles)
         parts_cycles, _ = full_stack_loop(cfg, tmp / "parts", timers=timers)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    best = {k: min(v) for k, v in rounds.items()}
     us = {k: v * 1e6 for k, v in best.items()}
     return {"period_s": period_s, "repeats": repeats, "cycles": counts["stack"],
             "wall_s": best["stack"] * counts["stack"], "cycles_per_s": 1.0 / best["stack"],
@@ -239,10 +242,20 @@ def full_stack(period_s: float, duration_s: float, repeats: int) -> dict[str, An
             "full_stack_over_controller": us["stack"] / us["controller"],
             "firmware_loop_over_controller": us["loop"] / us["controller"],
             "harness_over_full_stack": us["harness"] / us["stack"],
+            "full_stack_over_firmware_loop": us["stack"] / us["loop"],
+            "median_us": {k: statistics.median(v) * 1e6 for k, v in rounds.items()},
+            "rounds_us": {k: [x * 1e6 for x in v] for k, v in rounds.items()},
+            "paired": {"full_stack_over_firmware_loop": _paired(rounds["stack"], rounds["loop"]),
+                       "firmware_loop_over_controller": _paired(rounds["loop"], rounds["controller"])},
             "parts_us": {"emulator": timers.emulator_s / parts_cycles * 1e6,
                          "drive port sense": timers.sense_s / parts_cycles * 1e6,
                          "firmware loop step": timers.step_s / parts_cycles * 1e6,
                          "drive port act": timers.act_s / parts_cycles * 1e6}}
+
+
+def _paired(num: list[float], den: list[float]) -> float:
+    """The median over the rounds of one round's ratio ``num / den`` (both measured in that round)."""
+    return statistics.median(a / b for a, b in zip(num, den, strict=True))
 
 
 def _harness_once(cfg: RunConfig, out_dir: Path) -> tuple[int, float]:

@@ -42,30 +42,50 @@ def _stack(doc: dict[str, Any]) -> list[str]:
            "codec, the in-process bus, `can.log`, the emulated drives and robot); the whole harness "
            "(plus the trace, the truth, the metrics and the report).", "",
            "| T (s) | emulator sub-steps / cycle | controller + exact plant (us) | firmware loop + exact plant "
-           "(us) | full stack (us) | whole harness (us) | full stack / controller | firmware loop / controller "
-           "| harness / full stack | full stack (cycles/s) |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "(us) | full stack (us) | whole harness (us) | full stack / firmware loop | firmware loop / controller "
+           "| full stack / controller | harness / full stack | full stack (cycles/s) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in doc["full_stack"]:
         out.append(f"| {s['period_s']} | {s['emulator_substeps_per_cycle']} | {s['controller_exact_us']:.1f} | "
                    f"{s['firmware_loop_exact_us']:.1f} | {s['full_stack_us']:.1f} | {s['harness_us']:.1f} | "
-                   f"**{s['full_stack_over_controller']:.2f}x** | {s['firmware_loop_over_controller']:.2f}x | "
-                   f"{s['harness_over_full_stack']:.2f}x | {s['cycles_per_s']:.0f} |")
+                   f"**{s['full_stack_over_firmware_loop']:.2f}x** | **{s['firmware_loop_over_controller']:.2f}x** | "
+                   f"{s['full_stack_over_controller']:.2f}x | {s['harness_over_full_stack']:.2f}x | "
+                   f"{s['cycles_per_s']:.0f} |")
+    out += _medians(doc)
     out += ["", "Where a full-stack cycle's time goes (one more run, a timer around each part; us per cycle):", "",
             "| T (s) | " + " | ".join(doc["full_stack"][0]["parts_us"]) + " |",
             "|---|" + "---|" * len(doc["full_stack"][0]["parts_us"])]
     for s in doc["full_stack"]:
         out.append(f"| {s['period_s']} | " + " | ".join(f"{v:.1f}" for v in s["parts_us"].values()) + " |")
-    limit = tgt["full_stack_over_controller"]
-    worst = max(doc["full_stack"], key=lambda s: s["full_stack_over_controller"])
-    ratios = ", ".join(f"{s['full_stack_over_controller']:.2f}x at T = {s['period_s']} s" for s in doc["full_stack"])
-    out += ["", f"Target: full stack at most {limit:g}x the controller with the exact plant per cycle, at every "
-            f"period: {_met(worst['full_stack_over_controller'] <= limit)} ({ratios})."]
+    for key, what in (("full_stack_over_firmware_loop", "full stack at most {:g}x the firmware loop alone"),
+                      ("firmware_loop_over_controller", "firmware loop at most {:g}x the controller alone")):
+        limit = tgt[key]
+        ok = all(s[key] <= limit for s in doc["full_stack"])
+        ratios = ", ".join(f"{s[key]:.2f}x at T = {s['period_s']} s (paired {s['paired'][key]:.2f}x)"
+                           for s in doc["full_stack"])
+        out += ["", f"Target: {what.format(limit)} with the exact plant per cycle, at every period "
+                f"(best of the rounds): {_met(ok)} ({ratios})."]
     best = max(doc["full_stack"], key=lambda s: s["cycles_per_s"])
     cps = tgt["full_stack_cycles_per_s"]
     ok = best["cycles_per_s"] >= cps
     out += ["", f"Target: at least {cps:.0f} cycles/s on one core: {_met(ok)} (best {best['cycles_per_s']:.0f} "
             f"cycles/s at T = {best['period_s']} s" + ("" if ok else f", {cps / best['cycles_per_s']:.1f}x short")
             + ").", ""]
+    return out
+
+
+def _medians(doc: dict[str, Any]) -> list[str]:
+    """Each loop's median over the rounds and the paired ratios (one round's two loops side by side)."""
+    out = ["", "The same rounds on a loaded machine: each loop's median over the rounds (us per cycle), and the "
+           "paired ratios (the median over the rounds of one round's ratio, its two loops run one after the "
+           "other):", "",
+           "| T (s) | controller | firmware loop | full stack | harness | full stack / firmware loop (paired) "
+           "| firmware loop / controller (paired) |", "|---|---|---|---|---|---|---|"]
+    for s in doc["full_stack"]:
+        m, p = s["median_us"], s["paired"]
+        out.append(f"| {s['period_s']} | {m['controller']:.1f} | {m['loop']:.1f} | {m['stack']:.1f} | "
+                   f"{m['harness']:.1f} | {p['full_stack_over_firmware_loop']:.2f}x | "
+                   f"{p['firmware_loop_over_controller']:.2f}x |")
     return out
 
 

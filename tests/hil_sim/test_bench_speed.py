@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 from hil_sim.bench.speed import FULL_STACK_PERIODS
@@ -32,6 +33,13 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
         # The ratios are of the per-cycle figures of the same run.
         assert s["full_stack_over_controller"] == s["full_stack_us"] / s["controller_exact_us"]
         assert s["harness_over_full_stack"] == s["harness_us"] / s["full_stack_us"]
+        assert s["full_stack_over_firmware_loop"] == s["full_stack_us"] / s["firmware_loop_exact_us"]
+        # The best of the rounds is their minimum, no more than their median; a round of one
+        # (--quick) makes the paired ratio that round's ratio, the best's.
+        for key, figure in (("stack", "full_stack_us"), ("loop", "firmware_loop_exact_us")):
+            assert s[figure] == min(s["rounds_us"][key]) <= s["median_us"][key]
+        assert len(s["rounds_us"]["stack"]) == 1
+        assert math.isclose(s["paired"]["full_stack_over_firmware_loop"], s["full_stack_over_firmware_loop"])
         assert set(s["parts_us"]) == {"emulator", "drive port sense", "firmware loop step", "drive port act"}
         assert all(v > 0.0 for v in s["parts_us"].values())
     # The full stack on each drive family at each period, the same loop against each family's drives.
@@ -66,7 +74,8 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
         assert all(0.0 <= x <= 1.0 for x in shares) and abs(sum(shares) - 1.0) < 1e-6  # every own second booked once
     md = (tmp_path / "speed.md").read_text()
     assert "Target: median below 50 us" in md and "Target: at least 5000 cycles/s" in md
-    assert "Target: full stack at most 3x the controller with the exact plant" in md
+    assert "Target: full stack at most 2x the firmware loop alone with the exact plant" in md
+    assert "Target: firmware loop at most 2x the controller alone with the exact plant" in md
 
 
 def test_codec_fast_layout_decodes_exactly_as_cantools() -> None:
