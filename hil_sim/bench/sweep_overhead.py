@@ -10,12 +10,12 @@ one single-threaded worker process each):
    :func:`hil_sim.sweep.core.run_sweep` on one worker (plan, fan-out,
    ``results.csv``, summary; no plots). Both are warm (imports done, one run
    first), the cluster's start is timed apart. Overhead = engine / sequential
-   - 1 (target at most 5 %), per run = their difference over the runs. Each
+   - 1 (target at most 3 %), per run = their difference over the runs. Each
    is timed :data:`ROUNDS` times, alternating. The figures compare the best
    round of each (on a shared machine other processes only ever add time,
    and they hurt two workers more than one); the medians are reported beside.
 2. **Speed-up** of two workers over one on the same sweep (target at least
-   1.7x on this two-core machine): the best 1-worker time over the best
+   1.8x on this two-core machine): the best 1-worker time over the best
    2-worker time.
 3. **Client memory** over a sweep of :data:`MEMORY_RUNS` short runs (ideal
    plant, 0.2 s) on a ``dask scheduler`` and two ``dask worker`` processes
@@ -56,8 +56,8 @@ from link.runtime.report import write_json
 ROUNDS = 5
 OVERHEAD_SAMPLES = 30  # x 2 periods = 60 runs
 MEMORY_RUNS = 10_000
-TARGET_OVERHEAD = 0.05
-TARGET_SPEEDUP = 1.7
+TARGET_OVERHEAD = 0.03  # issue 31 (was 5 %)
+TARGET_SPEEDUP = 1.8  # issue 31 (was 1.7x)
 QUICK = {"rounds": 1, "samples": 4, "memory_runs": 300}
 
 

@@ -22,6 +22,15 @@ result as it arrives, so the client holds O(workers) tasks, never the whole
 sweep. A worker that dies costs only its tasks: the scheduler reschedules
 them on the others (after ``distributed.scheduler.allowed-failures`` deaths
 of the same task it gives up, and the task's failure is reported).
+
+On a cluster, items go in batches (issue 31): one task runs a few items one
+after the other on its worker and returns each one's result (or the
+exception it raised), so the cost of a task (submission, scheduling,
+collection) is paid once per batch. The first tasks carry one item each; a
+batch then holds as many items as fill about :data:`BATCH_TARGET_S` of the
+worker's time at the mean item time measured so far (at most
+:data:`MAX_BATCH`). An item that raises is reported alone; a task lost
+outright (a worker lost too often) reports each of its items as failed.
 """
 
 from __future__ import annotations
@@ -31,7 +40,9 @@ import ctypes
 import functools
 import importlib.util
 import logging
+import math
 import os
+import pickle
 import threading
 import time
 import uuid
@@ -48,6 +59,10 @@ __all__ = ["ENV_SCHEDULER", "Engine", "EngineError", "EngineOptions", "add_engin
 ENV_SCHEDULER = "DIFFTRACK_SCHEDULER"
 #: How long to wait for a remote scheduler to answer and for its first worker.
 CONNECT_TIMEOUT_S = 30.0
+#: Worker time a batch of items aims at: long beside a task's own cost (a few ms), short beside a sweep.
+BATCH_TARGET_S = 0.5
+#: Items in one task, at most.
+MAX_BATCH = 64
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -244,34 +259,38 @@ class Engine(Generic[T, R]):
         as_completed: Any = importlib.import_module("distributed").as_completed
         client = self._client
         source = iter(items)
-        pending: dict[Any, T] = {}
+        pending: dict[Any, list[T]] = {}
         done = as_completed(loop=client.loop)
         limit = self.options.in_flight_per_thread * self.threads() + 1
         next_check = time.monotonic() + 2.0
         seq = 0
+        timing = _BatchSize()
 
         def submit_one() -> bool:
             nonlocal seq
-            item = next(source, _END)
-            if item is _END:
+            batch = [item for item in (next(source, _END) for _ in range(timing.size())) if item is not _END]
+            if not batch:
                 return False
             seq += 1
-            fut = client.submit(fn, item, key=f"{self.label}-{key(item)}-{self._token}-{seq}", pure=False)
-            pending[fut] = item
+            fut = client.submit(_run_batch, fn, batch, key=f"{self.label}-{key(batch[0])}-{self._token}-{seq}",
+                                pure=False)
+            pending[fut] = batch
             done.add(fut)
-            return True
+            return len(batch) == timing.size()
 
         while len(pending) < limit and submit_one():
             pass
         try:
             for fut in done:
-                item = pending.pop(fut)
+                batch = pending.pop(fut)
                 try:
-                    res = fut.result()
+                    outcomes: list[tuple[bool, Any, float]] = fut.result()
                 except Exception as exc:  # noqa: BLE001 - reported through on_failure
-                    res = on_failure(item, exc)
+                    outcomes = [(False, exc, math.nan)] * len(batch)
                 fut.release()
-                yield item, res
+                for item, (ok, value, seconds) in zip(batch, outcomes, strict=True):
+                    timing.took(seconds)
+                    yield item, (value if ok else on_failure(item, value))
                 if time.monotonic() >= next_check:  # workers may have joined or left
                     limit = self.options.in_flight_per_thread * self.threads() + 1
                     next_check = time.monotonic() + 2.0
@@ -329,6 +348,49 @@ class Engine(Generic[T, R]):
 def _apply_indexed(fn: Callable[[Any], Any], pair: tuple[int, Any]) -> tuple[int, Any]:
     """``(i, fn(item))``: what :meth:`Engine.map` sends to a worker."""
     return pair[0], fn(pair[1])
+
+
+class _BatchSize:
+    """How many items the next task carries: one until an item's time is known, then about
+    :data:`BATCH_TARGET_S` of work at the mean item time (1 to :data:`MAX_BATCH`)."""
+
+    def __init__(self) -> None:
+        self._total_s = 0.0
+        self._timed = 0
+
+    def took(self, seconds: float) -> None:
+        """One item's time on its worker (NaN: not known, a lost task)."""
+        if seconds == seconds:
+            self._total_s += seconds
+            self._timed += 1
+
+    def size(self) -> int:
+        """Items for the next task."""
+        if self._timed == 0:
+            return 1
+        mean = self._total_s / self._timed
+        return 1 if mean >= BATCH_TARGET_S else min(MAX_BATCH, max(1, int(BATCH_TARGET_S / max(mean, 1e-6))))
+
+
+def _run_batch(fn: Callable[[Any], Any], batch: list[Any]) -> list[tuple[bool, Any, float]]:
+    """On a worker: ``fn`` on each item in turn, ``(ok, result or exception, seconds)`` for each."""
+    out: list[tuple[bool, Any, float]] = []
+    for item in batch:
+        t0 = time.perf_counter()
+        try:
+            out.append((True, fn(item), time.perf_counter() - t0))
+        except Exception as exc:  # noqa: BLE001 - the client reports it through on_failure
+            out.append((False, _picklable(exc), time.perf_counter() - t0))
+    return out
+
+
+def _picklable(exc: Exception) -> Exception:
+    """``exc``, or a RuntimeError saying what it was when it cannot travel back to the client."""
+    try:
+        pickle.dumps(exc)
+    except Exception:  # noqa: BLE001 - any failure to pickle
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+    return exc
 
 
 class _EndType:
