@@ -117,14 +117,12 @@ class LoopOutputs:
 class _Tracking(NamedTuple):
     """What the track phase hands to the command and status phases, for one cycle.
 
-    Frozen like the other records, but a ``NamedTuple``: it is built every
-    following cycle, and a frozen dataclass's ``__init__`` costs about four
-    times as much (1.3 vs 0.3 us here). Read by name only.
+    Frozen like the other records, but a ``NamedTuple``: it is built every following cycle, and a frozen
+    dataclass's ``__init__`` costs about four times as much (1.3 vs 0.3 us here). Read by name only.
 
-    ``law`` is ``"none"`` when nothing was tracked (:data:`_NOT_TRACKING`).
-    ``ref_k`` is the reference step tracked (-1: not the AUTO reference);
-    ``wheel_cmd_radps`` the controller's limited (left, right) command, used
-    only in FOLLOW; ``u1_mps``, ``u2_radps`` its body speeds.
+    ``law`` is ``"none"`` when nothing was tracked (:data:`_NOT_TRACKING`). ``ref_k`` is the reference step
+    tracked (-1: not the AUTO reference); ``wheel_cmd_radps`` the controller's limited (left, right)
+    command, used only in FOLLOW; ``u1_mps``, ``u2_radps`` its body speeds.
     """
 
     law: str
@@ -422,9 +420,8 @@ class FirmwareLoop:
     def install_mission(self, planned: PlannedMission | None) -> None:
         """Follow ``planned`` in AUTO (``None`` clears it) at O(1), between two cycles.
 
-        In AUTO the new path starts at once, at its step 0 (from where the
-        robot is: a path planned a moment ago is joined like any other). The
-        controller adopts what was prepared for it (if it no longer
+        In AUTO the new path starts at once, at its step 0 (from where the robot is: a path planned a moment
+        ago is joined like any other). The controller adopts what was prepared for it (if it no longer
         :meth:`fits`, it derives it at its first step, in the cycle)."""
         self.mission_pending = False
         if planned is None:
@@ -458,12 +455,9 @@ class FirmwareLoop:
 
     @property
     def mission_reached_index(self) -> int | None:
-        """Highest waypoint reached in the running mission (None otherwise).
-
-        Judged by the tracked step (the controller's, re-timed when the path
-        is slowed), not the reference clock, which runs ahead of the robot
-        whenever time scaling slows it.
-        """
+        """Highest waypoint reached in the running mission (None otherwise): judged by the tracked step (the
+        controller's, re-timed when the path is slowed), not the reference clock, which runs ahead of the
+        robot whenever time scaling slows it."""
         if self.mission is None or self._ref_k < 0 or self.reference is not self.mission.reference:
             return None
         return self.mission.reached_index(int(self._tracked_prev))
