@@ -68,12 +68,13 @@ def test_a_gain_change_on_a_long_mission_is_switched_in_without_an_o_of_n_cycle_
     _survey(rig)
     _steps_until(rig, lambda: rig.loop.mission is not None and not rig.loop.mission_pending, after=50)
     old = rig.loop.controller
-    rate_before = old._rate  # type: ignore[attr-defined]
     rig.gcs.send(M.MAVLink_param_set_message(1, 1, b"CTL_POLE_C1", 0.71, M.MAV_PARAM_TYPE_REAL32))
     calls = _steps_until(rig, lambda: rig.loop.controller is not old, after=0)
     assert max(calls) < CYCLE_CALLS_MAX, max(calls)
-    # The new controller continued the old one's reference clock at its rate (on the straight leg, 1: the
-    # path's own pace). A restart from rest (before) set the rate to 0, the path a ramp-up ahead.
+    # The new controller continued the old one's reference clock at its rate, as the old one left it at its
+    # last cycle (the clock still ramps up towards the path's pace: how many cycles the build on the worker
+    # takes moves the rate, not the continuity). A restart from rest (before) set the rate to 0.
+    rate_before = old._rate  # type: ignore[attr-defined]
     assert rate_before > 0.5
     assert rig.loop.controller._rate == pytest.approx(rate_before, abs=0.05)  # type: ignore[attr-defined]
     assert [p.param_id for p in rig.gcs.of_type("PARAM_VALUE")][-1] == "CTL_POLE_C1"
