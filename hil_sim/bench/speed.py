@@ -7,6 +7,9 @@ Measured, on one core (one process, no workers), on the default scenario
   period (``time.perf_counter_ns``), in closed loop with the wheel limiter
   and the exact plant (6) at T = 0.05 s; median and p99 in microseconds,
   and the lockstep throughput of that loop (cycles/s);
+- **estimator compute**: the estimate phase per cycle with ``[localisation]``
+  on and an external pose at 10 Hz, beside the controller's in the same
+  rounds, and their ratio (target 1.0: :mod:`hil_sim.bench.speed_estimator`);
 - **full stack**, at T = 0.01 and 0.05 s, per cycle, four loops run
   interleaved in this process (best of 3 each): the controller alone with
   the exact plant (the target's denominator), the firmware loop
@@ -51,6 +54,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hil_sim.bench.speed_estimator import TARGET_ESTIMATOR_OVER_CONTROLLER, estimator_compute
 from hil_sim.bench.speed_families import family_costs
 from hil_sim.bench.speed_loops import CONTROLLERS, controller_compute, full_stack
 from hil_sim.bench.speed_plant import bus_costs, integration_accuracy, physics_per_interval
@@ -82,6 +86,8 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
     for name in CONTROLLERS:
         say(f"controller compute: {name}")
         compute.append(controller_compute(name, steps=steps, repeats=repeats))
+    say("estimator compute")
+    estimator = estimator_compute(steps=steps, repeats=repeats)
     stack = []
     for T in FULL_STACK_PERIODS:
         say(f"full stack, T = {T} s")
@@ -114,8 +120,10 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
                  "targets": {"full_stack_cycles_per_s": TARGET_FULL_STACK_CPS,
                              "controller_compute_median_us": TARGET_COMPUTE_MEDIAN_US,
                              "full_stack_over_firmware_loop": TARGET_FULL_OVER_LOOP,
-                             "firmware_loop_over_controller": TARGET_LOOP_OVER_CONTROLLER}},
+                             "firmware_loop_over_controller": TARGET_LOOP_OVER_CONTROLLER,
+                             "estimator_over_controller": TARGET_ESTIMATOR_OVER_CONTROLLER}},
         "controller_compute": compute,
+        "estimator_compute": estimator,
         "full_stack": stack,
         "drive_families": families,
         "bus_per_frame": buses,
@@ -145,6 +153,9 @@ def run(args: argparse.Namespace) -> int:
                        f"(paired {s['paired']['full_stack_over_firmware_loop']:.2f}x), firmware loop / controller "
                        f"{s['firmware_loop_over_controller']:.2f}x (paired "
                        f"{s['paired']['firmware_loop_over_controller']:.2f}x)" for s in doc["full_stack"])
+    est = doc["estimator_compute"]
     print(f"bench speed: slowest controller median {worst['compute_median_us']:.1f} us ({worst['controller']}); "
+          f"estimator median {est['estimate']['median_us']:.1f} us, "
+          f"{est['estimator_over_controller']:.2f}x the controller's {est['controller_compute']['median_us']:.1f} us; "
           f"{ratios}; results in {args.out}/speed.md, speed.json")
     return 0

@@ -43,47 +43,59 @@ CONTROLLERS: dict[str, tuple[str, ...]] = {
     "pure_pursuit": ("controller.law=pure_pursuit",),
     "dfl": ("controller.law=dfl",),
 }
-def _percentile(sorted_values: Sequence[float], p: float) -> float:
+def percentile(sorted_values: Sequence[float], p: float) -> float:
     """Nearest-rank percentile of an ascending list."""
     n = len(sorted_values)
     i = min(n - 1, max(0, -(-int(p * n) // 100) - 1)) if p < 100 else n - 1
     return sorted_values[i]
 
 
-def controller_compute(name: str, *, steps: int, repeats: int) -> dict[str, Any]:
-    """Compute time per step of one controller, and its lockstep throughput with the exact plant."""
+def controller_samples(name: str, *, steps: int) -> tuple[list[int], int, int]:
+    """One closed-loop run of a controller with the limiter and the exact plant at T = 0.05 s.
+
+    Returns each step's compute (``step`` + limiter + ``applied``, ns), the
+    run's wall time (ns) and its cycles.
+    """
     cfg = load_config(None, [*CONTROLLERS[name], "controller.period_s=0.05",
                              f"scenario.duration_s={steps * 0.05}"])
     T = cfg.controller.period_s
     ref = load_reference(cfg)
     samples: list[int] = []
+    perf = time.perf_counter_ns
+    ctrl = make_controller(cfg.controller, cfg.robot)
+    limiter = WheelLimiter.from_robot(cfg.robot)
+    pose = start_pose(cfg, ref)
+    ctrl.reset(*pose)
+    gc.collect()
+    t_loop = perf()
+    for k in range(ref.n_steps):
+        t0 = perf()
+        out = ctrl.step(k, pose[0], pose[1], pose[2], ref)
+        wl, wr = body_to_wheels(out.u1_mps, out.u2_radps, cfg.robot)
+        lim = limiter.limit(wl, wr, T)
+        u1, u2 = wheels_to_body(lim.left_radps, lim.right_radps, cfg.robot)
+        t1 = perf()
+        ctrl.applied(u1, u2)
+        t2 = perf()
+        samples.append((t1 - t0) - 0 + (t2 - t1))
+        pose = exact_step(pose[0], pose[1], pose[2], u1, u2, T)
+    return samples, perf() - t_loop, ref.n_steps
+
+
+def controller_compute(name: str, *, steps: int, repeats: int) -> dict[str, Any]:
+    """Compute time per step of one controller, and its lockstep throughput with the exact plant."""
+    samples: list[int] = []
     loop_ns = 0
     cycles = 0
-    perf = time.perf_counter_ns
     for _ in range(repeats):
-        ctrl = make_controller(cfg.controller, cfg.robot)
-        limiter = WheelLimiter.from_robot(cfg.robot)
-        pose = start_pose(cfg, ref)
-        ctrl.reset(*pose)
-        gc.collect()
-        t_loop = perf()
-        for k in range(ref.n_steps):
-            t0 = perf()
-            out = ctrl.step(k, pose[0], pose[1], pose[2], ref)
-            wl, wr = body_to_wheels(out.u1_mps, out.u2_radps, cfg.robot)
-            lim = limiter.limit(wl, wr, T)
-            u1, u2 = wheels_to_body(lim.left_radps, lim.right_radps, cfg.robot)
-            t1 = perf()
-            ctrl.applied(u1, u2)
-            t2 = perf()
-            samples.append((t1 - t0) - 0 + (t2 - t1))
-            pose = exact_step(pose[0], pose[1], pose[2], u1, u2, T)
-        loop_ns += perf() - t_loop
-        cycles += ref.n_steps
+        run, wall_ns, n = controller_samples(name, steps=steps)
+        samples.extend(run)
+        loop_ns += wall_ns
+        cycles += n
     samples.sort()
     return {"controller": name, "steps": len(samples),
-            "compute_median_us": _percentile(samples, 50) / 1e3,
-            "compute_p99_us": _percentile(samples, 99) / 1e3,
+            "compute_median_us": percentile(samples, 50) / 1e3,
+            "compute_p99_us": percentile(samples, 99) / 1e3,
             "compute_max_us": samples[-1] / 1e3,
             "lockstep_exact_plant_cycles_per_s": cycles / (loop_ns / 1e9)}
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from hil_sim.bench.speed_estimator import estimator_markdown
 from hil_sim.bench.speed_families import family_markdown
 
 
@@ -153,6 +154,8 @@ def markdown(doc: dict[str, Any]) -> str:
            "one process, one core; timings depend on the machine and its load, ratios measured in one run "
            "carry over).", ""]
     out += _compute(doc)
+    if "estimator_compute" in doc:
+        out += estimator_markdown(doc["estimator_compute"])
     out += _stack(doc)
     out += family_markdown(doc.get("drive_families", []))
     out += _buses(doc)

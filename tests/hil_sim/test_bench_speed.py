@@ -22,6 +22,15 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
         assert c["steps"] > 0
         assert 0.0 < c["compute_median_us"] <= c["compute_p99_us"] <= c["compute_max_us"]
         assert c["lockstep_exact_plant_cycles_per_s"] > 0.0
+    est = doc["estimator_compute"]
+    # 60 cycles of reference at T = 0.05 s with a 10 Hz pose: poses came, on about every other cycle.
+    assert est["cycles"] >= 60 and 0 < est["cycles_with_pose"] <= est["poses"]
+    assert est["cycles_with_pose"] < est["cycles"]
+    for phase in (est["estimate"], est["controller_compute"]):
+        assert 0.0 < phase["median_us"] <= phase["p99_us"] <= phase["max_us"]
+    assert est["estimator_over_controller"] == est["estimate"]["median_us"] / est["controller_compute"]["median_us"]
+    assert est["met"] == (est["estimator_over_controller"] <= est["target"] == 1.0)
+    assert est["replay_matches_loop"] is True  # the timed estimate computed what the loop's own did
     assert [s["period_s"] for s in doc["full_stack"]] == list(FULL_STACK_PERIODS)
     for s in doc["full_stack"]:
         # 1 s of reference at T plus arming: at least the reference's steps ran.
@@ -73,6 +82,7 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
         shares = [g["own_share"] for g in p["by_component"]]
         assert all(0.0 <= x <= 1.0 for x in shares) and abs(sum(shares) - 1.0) < 1e-6  # every own second booked once
     md = (tmp_path / "speed.md").read_text()
+    assert "Target: the estimate's median at most 1x the controller's" in md
     assert "Target: median below 50 us" in md and "Target: at least 5000 cycles/s" in md
     assert "Target: full stack at most 2x the firmware loop alone with the exact plant" in md
     assert "Target: firmware loop at most 2x the controller alone with the exact plant" in md
