@@ -21,6 +21,7 @@ enter). Plain floats and :mod:`math`: this runs for every encoder sample.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 State = tuple[float, float, float, float, float, float]
 
@@ -62,6 +63,34 @@ def step(s: State, dphi_left_rad: float, dphi_right_rad: float) -> State:
     return (x1 + chord * math.cos(g), x2 + chord * math.sin(g), th + dth, rl, rr, b)
 
 
+def advance(s: State, samples: Iterable[tuple[float, float, float]]) -> State:
+    """``s`` after each ``(time, dphi_left, dphi_right)`` of ``samples`` in turn: :func:`step` for each, inline.
+
+    The same arithmetic in the same order as :func:`step` (the same floats),
+    without two calls and a tuple per sample: this runs for every encoder
+    sample, and again for each one a late measurement replays.
+    """
+    x1, x2, th, rl, rr, b = s
+    cos, sin = math.cos, math.sin
+    for _, dphi_left, dphi_right in samples:
+        dl = rl * dphi_left
+        dr = rr * dphi_right
+        d = 0.5 * (dl + dr)
+        dth = (dr - dl) / b
+        u = 0.5 * dth
+        if -_SERIES < u < _SERIES:
+            u2 = u * u
+            c = 1.0 - u2 / 6.0 * (1.0 - u2 / 20.0 * (1.0 - u2 / 42.0))
+        else:
+            c = sin(u) / u
+        g = th + 0.5 * dth
+        chord = d * c
+        x1 = x1 + chord * cos(g)
+        x2 = x2 + chord * sin(g)
+        th = th + dth
+    return (x1, x2, th, rl, rr, b)
+
+
 def jacobians(s: State, dphi_left_rad: float, dphi_right_rad: float
               ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The non-trivial entries of ``F = ds+/ds`` and ``G = ds+/d(dphi_left, dphi_right)``.
@@ -91,20 +120,20 @@ def jacobians(s: State, dphi_left_rad: float, dphi_right_rad: float
     # (0, -dtheta/b) for b, (r_l/2, -r_l/b) for dphi_left and (r_r/2, r_r/b) for dphi_right.
     ib = 1.0 / b
     ddc = d * dc
-
-    def x1(dd: float, ddth: float) -> float:
-        return (dd * c + ddc * ddth) * cg - 0.5 * csg * ddth
-
-    def x2(dd: float, ddth: float) -> float:
-        return (dd * c + ddc * ddth) * sg + 0.5 * ccg * ddth
-
+    hcsg, hccg = 0.5 * csg, 0.5 * ccg
     hl, tl = 0.5 * dphi_left_rad, -dphi_left_rad * ib
     hr, tr = 0.5 * dphi_right_rad, dphi_right_rad * ib
     tb = -dth * ib
     il, jl = 0.5 * rl, -rl * ib
     ir, jr = 0.5 * rr, rr * ib
-    F_rows = (-csg, x1(hl, tl), x1(hr, tr), x1(0.0, tb),
-              ccg, x2(hl, tl), x2(hr, tr), x2(0.0, tb),
+    # dd c + d c' ddth for each (dd, ddth) above (inline: this runs every cycle and for each replayed node).
+    ql = hl * c + ddc * tl
+    qr = hr * c + ddc * tr
+    qb = 0.0 * c + ddc * tb
+    qil = il * c + ddc * jl
+    qir = ir * c + ddc * jr
+    F_rows = (-csg, ql * cg - hcsg * tl, qr * cg - hcsg * tr, qb * cg - hcsg * tb,
+              ccg, ql * sg + hccg * tl, qr * sg + hccg * tr, qb * sg + hccg * tb,
               tl, tr, tb)
-    G_rows = (x1(il, jl), x1(ir, jr), x2(il, jl), x2(ir, jr), jl, jr)
+    G_rows = (qil * cg - hcsg * jl, qir * cg - hcsg * jr, qil * sg + hccg * jl, qir * sg + hccg * jr, jl, jr)
     return F_rows, G_rows
