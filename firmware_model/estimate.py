@@ -298,8 +298,7 @@ class EncoderEstimate:
         """``(position sigma along its worst direction, heading sigma)`` of the fused pose; NaN without fusion."""
         if self.fusion is None:
             return _NAN, _NAN
-        p = self.fusion.covariance
-        return self.fusion.position_sigma_m(), math.sqrt(max(float(p[2, 2]), 0.0))
+        return self.fusion.position_sigma_m(), self.fusion.heading_sigma_rad()
 
     def geometry(self) -> Geometry | None:
         """The geometry the fusion integrates with now (``None`` without fusion)."""

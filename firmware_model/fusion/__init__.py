@@ -4,7 +4,8 @@
   radius per wheel and the track width as states) and its Jacobians;
 - :mod:`~firmware_model.fusion.filter`: :class:`PoseFusion`, the extended Kalman filter
   (late measurements fused at their stamp and replayed, innovation gate, geometry states),
-  its history (:mod:`~firmware_model.fusion.history`), updates (:mod:`~firmware_model.fusion.update`),
+  its history (:mod:`~firmware_model.fusion.history`), covariance in plain floats
+  (:mod:`~firmware_model.fusion.covariance`), updates (:mod:`~firmware_model.fusion.update`),
   inputs and verdicts (:mod:`~firmware_model.fusion.measurements`), tuning
   (:mod:`~firmware_model.fusion.tuning`);
 - :mod:`~firmware_model.fusion.gyro`: a yaw-rate gyro's samples, their integral, and the

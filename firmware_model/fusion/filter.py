@@ -23,11 +23,13 @@ robot:
   :attr:`PoseFusion.geometry` and saved as a calibration the next run starts
   from.
 
-Plain floats for the per-sample mean; numpy for the covariance (6 x 6, or
-8 x 8 with a gyro), which is propagated once per cycle over the cycle's net
-wheel increments (the covariance need not be as exact as the mean). The
-updates' equations are in :mod:`firmware_model.fusion.update`. Time arrives
-as an argument; nothing here reads a clock.
+Plain floats throughout: the per-sample mean, and the covariance (6 x 6, or
+8 x 8 with a gyro; :mod:`firmware_model.fusion.covariance`: at this size
+numpy's cost per call is most of the work), which is propagated once per
+cycle over the cycle's net wheel increments (the covariance need not be as
+exact as the mean). The updates' equations are in
+:mod:`firmware_model.fusion.update`. Time arrives as an argument; nothing
+here reads a clock.
 """
 
 from __future__ import annotations
@@ -37,10 +39,9 @@ from collections import deque
 from collections.abc import Iterable, Sequence
 from typing import cast
 
-import numpy as np
-
+from firmware_model.fusion.covariance import Array, Matrix, as_array, diagonal, propagate
 from firmware_model.fusion.gyro import BIAS, GyroIntegrator, HeadingIncrement, YawRateSample
-from firmware_model.fusion.history import Array, Increment, Node, Update, Vec, split
+from firmware_model.fusion.history import Increment, Node, Update, Vec, split
 from firmware_model.fusion.measurements import (
     FUSED,
     INVALID,
@@ -51,7 +52,7 @@ from firmware_model.fusion.measurements import (
     Geometry,
     PoseMeasurement,
 )
-from firmware_model.fusion.motion import State, jacobians, step
+from firmware_model.fusion.motion import State, advance, jacobians
 from firmware_model.fusion.tuning import FusionTuning, GyroTuning
 from firmware_model.fusion.update import heading_update, pose_update
 
@@ -107,29 +108,31 @@ class PoseFusion:
                 g.sigma_right_m or tu.initial_radius_sigma_rel * g.wheel_radius_right_m,
                 g.sigma_track_m or tu.initial_track_sigma_rel * g.track_width_m)
 
-    def _initial_covariance(self) -> Array:
+    def _initial_covariance(self) -> Matrix:
         tu = self.tuning
         sp, sh = tu.initial_position_sigma_m, tu.initial_heading_sigma_rad
         diag = [sp * sp, sp * sp, sh * sh, *(s * s for s in self._geometry_sigma)]
         if tu.gyro is None:
-            return np.diag(diag)
-        p = np.diag([*diag, tu.gyro.initial_bias_sigma_radps ** 2, sh * sh])
-        p[2, 7] = p[7, 2] = sh * sh   # the clone is the heading at start
+            return diagonal(diag)
+        p = diagonal([*diag, tu.gyro.initial_bias_sigma_radps ** 2, sh * sh])
+        p[2][7] = p[7][2] = sh * sh   # the clone is the heading at start
         return p
 
     def reset(self, pose: tuple[float, float, float], t_s: float) -> None:
         """Put the robot at ``pose`` at ``t_s``: the pose's uncertainty restarts, the geometry (and bias) kept."""
         gyro = self.tuning.gyro is not None
         self._x = (*pose, *self._x[3:6], *((self._x[BIAS], pose[2]) if gyro else ()))
-        p = self._p.copy()
-        p[:3, :] = 0.0
-        p[:, :3] = 0.0
+        p = [[0.0, 0.0, 0.0, *row[3:]] for row in self._p]
+        p[0] = [0.0] * len(p)
+        p[1] = [0.0] * len(p)
+        p[2] = [0.0] * len(p)
         tu = self.tuning
-        p[0, 0] = p[1, 1] = tu.initial_position_sigma_m ** 2
-        p[2, 2] = tu.initial_heading_sigma_rad ** 2
+        p[0][0] = p[1][1] = tu.initial_position_sigma_m ** 2
+        p[2][2] = tu.initial_heading_sigma_rad ** 2
         if gyro:
-            p[7, :] = p[2, :]
-            p[:, 7] = p[:, 2]
+            p[7] = list(p[2])
+            for row in p:
+                row[7] = row[2]
         self._p = p
         self._t = t_s
         self._clone_t = t_s
@@ -153,26 +156,31 @@ class PoseFusion:
 
     @property
     def covariance(self) -> Array:
-        """The 6 x 6 covariance of ``(x1, x2, theta, r_left, r_right, b)`` (a copy)."""
-        return self._p[:6, :6].copy()
+        """The 6 x 6 covariance of ``(x1, x2, theta, r_left, r_right, b)`` (a copy, a numpy array)."""
+        return as_array(self._p, 6)
 
     @property
     def geometry(self) -> Geometry:
         """The geometry the odometry is integrated with now, and its standard deviations."""
         p, x = self._p, self._x
         return Geometry(x[3], x[4], x[5],
-                        math.sqrt(max(p[3, 3], 0.0)), math.sqrt(max(p[4, 4], 0.0)), math.sqrt(max(p[5, 5], 0.0)))
+                        math.sqrt(max(p[3][3], 0.0)), math.sqrt(max(p[4][4], 0.0)), math.sqrt(max(p[5][5], 0.0)))
 
     @property
     def gyro_bias(self) -> tuple[float, float] | None:
         """The gyro's bias and its standard deviation (rad/s); ``None`` without a gyro."""
         if self.tuning.gyro is None:
             return None
-        return self._x[BIAS], math.sqrt(max(float(self._p[BIAS, BIAS]), 0.0))
+        return self._x[BIAS], math.sqrt(max(float(self._p[BIAS][BIAS]), 0.0))
+
+    def heading_sigma_rad(self) -> float:
+        """The heading's standard deviation (rad)."""
+        return math.sqrt(max(self._p[2][2], 0.0))
 
     def position_sigma_m(self) -> float:
         """The standard deviation along the position's worst direction (m)."""
-        a, b, c = self._p[0, 0], self._p[0, 1], self._p[1, 1]
+        p = self._p
+        a, b, c = p[0][0], p[0][1], p[1][1]
         half_tr = 0.5 * (a + c)
         return math.sqrt(max(half_tr + math.sqrt(max(0.25 * (a - c) ** 2 + b * b, 0.0)), 0.0))
 
@@ -206,47 +214,26 @@ class PoseFusion:
 
     def _advance(self, x: Vec, samples: Sequence[Increment]) -> Vec:
         """``x`` after the wheel increments ``samples`` (the arc of each), the geometry kept in bounds."""
-        s = cast(State, x[:6])
-        for _, dl, dr in samples:
-            s = step(s, dl, dr)
-        return self._clamped((*s, *x[6:]))
+        return self._clamped((*advance(cast(State, x[:6]), samples), *x[6:]))
 
-    def _propagate(self, p: Array, x0: Vec, samples: Sequence[Increment], t0_s: float) -> Array:
+    def _propagate(self, p: Matrix, x0: Vec, samples: Sequence[Increment], t0_s: float) -> Matrix:
         """``F P F^T + G Sigma G^T + Q`` over the net increments of ``samples`` from ``x0`` at ``t0_s``."""
         dl = 0.0
         dr = 0.0
         for smp in samples:
             dl += smp[1]
             dr += smp[2]
-        (f02, f03, f04, f05, f12, f13, f14, f15, f23, f24, f25), g = jacobians(cast(State, x0[:6]), dl, dr)
-        f = np.eye(len(x0))
-        f[0, 2:6] = (f02, f03, f04, f05)
-        f[1, 2:6] = (f12, f13, f14, f15)
-        f[2, 3:6] = (f23, f24, f25)
-        out: Array = f @ p @ f.T
-        # G Sigma G^T with Sigma = diag(var_left, var_right): the wheels' increments are independent.
+        f, g = jacobians(cast(State, x0[:6]), dl, dr)
         tu = self.tuning
         q = tu.wheel_noise_rad * tu.wheel_noise_rad
-        vl = tu.wheel_slip_var_per_rad * abs(dl) + q
-        vr = tu.wheel_slip_var_per_rad * abs(dr) + q
-        g0l, g0r, g1l, g1r, g2l, g2r = g
-        a = g0l * vl
-        b = g0r * vr
-        c = g1l * vl
-        d = g1r * vr
-        e = g2l * vl
-        h = g2r * vr
-        m01 = a * g1l + b * g1r
-        m02 = a * g2l + b * g2r
-        m12 = c * g2l + d * g2r
-        out[:3, :3] += ((a * g0l + b * g0r, m01, m02), (m01, c * g1l + d * g1r, m12), (m02, m12, e * g2l + h * g2r))
+        out = propagate(p, f, g, tu.wheel_slip_var_per_rad * abs(dl) + q, tu.wheel_slip_var_per_rad * abs(dr) + q)
         if tu.learn_geometry and tu.geometry_walk_per_sqrt_m > 0.0:
             w2 = tu.geometry_walk_per_sqrt_m ** 2 * 0.5 * abs(x0[3] * dl + x0[4] * dr)
-            out[3, 3] += w2 * x0[3] * x0[3]
-            out[4, 4] += w2 * x0[4] * x0[4]
-            out[5, 5] += w2 * x0[5] * x0[5]
+            out[3][3] += w2 * x0[3] * x0[3]
+            out[4][4] += w2 * x0[4] * x0[4]
+            out[5][5] += w2 * x0[5] * x0[5]
         if tu.gyro is not None:
-            out[BIAS, BIAS] += tu.gyro.bias_walk ** 2 * max(samples[-1][0] - t0_s, 0.0)
+            out[BIAS][BIAS] += tu.gyro.bias_walk ** 2 * max(samples[-1][0] - t0_s, 0.0)
         return out
 
     def _clamped(self, x: Vec) -> Vec:
@@ -317,7 +304,7 @@ class PoseFusion:
                 return i
         return None
 
-    def _state_at(self, node: Node, t_s: float) -> tuple[list[Increment], list[Increment], Vec, Array]:
+    def _state_at(self, node: Node, t_s: float) -> tuple[list[Increment], list[Increment], Vec, Matrix]:
         before, after = split(node, t_s)
         if not before:
             return before, after, node.x0, node.p0
@@ -398,7 +385,7 @@ class PoseFusion:
     # ----- the history --------------------------------------------------------------------------
 
     def _commit(self, index: int, t_m: float, before: list[Increment], after: list[Increment],
-                x: Vec, p: Array, update: Update) -> None:
+                x: Vec, p: Matrix, update: Update) -> None:
         """Put the state fused at ``t_m`` (in node ``index``) into the history and replay to now."""
         nodes = self._nodes
         node = nodes[index]
@@ -429,7 +416,7 @@ class PoseFusion:
         if nodes[-1].samples:
             self._push(self._t)
 
-    def _refuse(self, updates: Sequence[Update], x: Vec, p: Array) -> tuple[Vec, Array]:
+    def _refuse(self, updates: Sequence[Update], x: Vec, p: Matrix) -> tuple[Vec, Matrix]:
         """A node's own fusions made again on the replayed state (gated once already: not again)."""
         for u in updates:
             result = pose_update(x, p, u) if isinstance(u, PoseMeasurement) else heading_update(x, p, u)

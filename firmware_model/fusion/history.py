@@ -14,13 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-import numpy.typing as npt
-
+from firmware_model.fusion.covariance import Matrix
 from firmware_model.fusion.gyro import HeadingIncrement
 from firmware_model.fusion.measurements import PoseMeasurement
 
-Array = npt.NDArray[np.float64]
 #: The whole state: pose, geometry, and (with a gyro) its bias and the cloned heading.
 Vec = tuple[float, ...]
 #: One encoder sample: ``(time_s, dphi_left_rad, dphi_right_rad)``, the increments since the previous sample.
@@ -35,7 +32,7 @@ class Node:
 
     t0_s: float
     x0: Vec
-    p0: Array
+    p0: Matrix
     samples: list[Increment]
     updates: list[Update] = field(default_factory=list)
 

@@ -1,23 +1,22 @@
 """The fusion's Kalman updates: an external pose, and a gyro's heading increment.
 
 Both act on the whole state ``x`` (6 entries, or 8 with a gyro: see
-:mod:`firmware_model.fusion.gyro`) and its covariance ``P``; neither clamps
-the geometry (the filter does). Each returns the new state and covariance,
-the innovation and its normalised square, or ``None`` when the innovation's
-covariance cannot be inverted.
+:mod:`firmware_model.fusion.gyro`) and its covariance ``P`` (rows of plain
+floats, symmetric: :mod:`firmware_model.fusion.covariance`); neither clamps
+the geometry (the filter does). Each returns the new state and covariance
+(symmetric: its upper half computed, the lower mirrored), the innovation
+and its normalised square, or ``None`` when the innovation's covariance
+cannot be inverted.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-import numpy.typing as npt
-
+from firmware_model.fusion.covariance import Matrix
 from firmware_model.fusion.gyro import BIAS, CLONE, HeadingIncrement
 from firmware_model.fusion.measurements import PoseMeasurement
 
-Array = npt.NDArray[np.float64]
 Vec = tuple[float, ...]
 _TWO_PI = 2.0 * math.pi
 _TH = 2
@@ -28,47 +27,67 @@ def wrap(a: float) -> float:
     return (a + math.pi) % _TWO_PI - math.pi
 
 
-def pose_update(x: Vec, p: Array, m: PoseMeasurement) -> tuple[Vec, Array, tuple[float, float, float], float] | None:
+def _inverse(m: PoseMeasurement, p: Matrix) -> tuple[float, ...] | None:
+    """``S^-1 = (H P H^T + R)^-1`` by its cofactors, as 9 entries row by row (``None``: singular).
+
+    Without a heading ``H`` selects the position: ``S`` is 2 x 2 and its
+    inverse is padded with zeros to 3 x 3 (the heading's gain is then 0).
+    """
+    a, b, d = p[0][0] + m.var_x1_m2, p[0][1] + m.cov_x1x2_m2, p[1][1] + m.var_x2_m2
+    if m.theta_rad is None:
+        det = a * d - b * b
+        if det == 0.0:
+            return None
+        return (d / det, -b / det, 0.0, -b / det, a / det, 0.0, 0.0, 0.0, 0.0)
+    c, e, f = p[0][2], p[1][2], p[2][2] + m.var_theta_rad2
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    if det == 0.0:
+        return None
+    return (c00 / det, c01 / det, c02 / det, c01 / det, c11 / det, c12 / det, c02 / det, c12 / det, c22 / det)
+
+
+def pose_update(x: Vec, p: Matrix, m: PoseMeasurement) -> tuple[Vec, Matrix, tuple[float, float, float], float] | None:
     """The update of ``(x, p)`` by the pose ``m``: ``(x+, P+, innovation, nis)``.
 
     ``H`` selects the position (and the heading, when measured): the first
-    ``n`` states, so ``P H^T`` and ``H P H^T`` are slices of ``P``.
+    two or three states, so ``P H^T`` and ``H P H^T`` are rows and a block of
+    ``P``; ``K = P H^T S^-1``, ``x+ = x + K y``, ``P+ = P - K H P``.
     """
-    y: tuple[float, ...]
-    if m.theta_rad is None:
-        n = 2
-        y = (m.x1_m - x[0], m.x2_m - x[1])
-        r = np.array(((m.var_x1_m2, m.cov_x1x2_m2), (m.cov_x1x2_m2, m.var_x2_m2)))
-    else:
-        n = 3
-        y = (m.x1_m - x[0], m.x2_m - x[1], wrap(m.theta_rad - x[2]))
-        r = np.array(((m.var_x1_m2, m.cov_x1x2_m2, 0.0), (m.cov_x1x2_m2, m.var_x2_m2, 0.0),
-                      (0.0, 0.0, m.var_theta_rad2)))
-    try:
-        s_inv = np.linalg.inv(p[:n, :n] + r)
-    except np.linalg.LinAlgError:
+    inv = _inverse(m, p)
+    if inv is None:
         return None
-    yv = np.array(y)
-    w = s_inv @ yv
-    nis = float(yv @ w)
-    gain = p[:, :n] @ s_inv
-    dx = (p[:, :n] @ w).tolist()
-    p_new = p - gain @ p[:n, :]          # (I - K H) P
-    p_new = 0.5 * (p_new + p_new.T)
-    innovation = (y[0], y[1], y[2]) if len(y) == 3 else (y[0], y[1], math.nan)
-    return tuple(a + d for a, d in zip(x, dx, strict=True)), p_new, innovation, nis
+    i00, i01, i02, i10, i11, i12, i20, i21, i22 = inv
+    y0, y1 = m.x1_m - x[0], m.x2_m - x[1]
+    y2 = 0.0 if m.theta_rad is None else wrap(m.theta_rad - x[2])
+    w0, w1, w2 = i00 * y0 + i01 * y1 + i02 * y2, i10 * y0 + i11 * y1 + i12 * y2, i20 * y0 + i21 * y1 + i22 * y2
+    nis = y0 * w0 + y1 * w1 + y2 * w2
+    p0, p1, p2 = p[0], p[1], p[2]
+    # Row i of P H^T is (P[0][i], P[1][i], P[2][i]) (P is symmetric): its gain row and its state's step.
+    gains = [(a * i00 + b * i10 + c * i20, a * i01 + b * i11 + c * i21, a * i02 + b * i12 + c * i22)
+             for a, b, c in zip(p0, p1, p2, strict=True)]
+    x_new = tuple(v + (a * w0 + b * w1 + c * w2) for v, a, b, c in zip(x, p0, p1, p2, strict=True))
+    n = len(p)
+    p_new: Matrix = []
+    for i, (k0, k1, k2) in enumerate(gains):
+        ri = p[i]
+        p_new.append([p_new[j][i] for j in range(i)]
+                     + [ri[j] - (k0 * p0[j] + k1 * p1[j] + k2 * p2[j]) for j in range(i, n)])
+    innovation = (y0, y1, math.nan if m.theta_rad is None else y2)
+    return x_new, p_new, innovation, nis
 
 
-def reclone(x: Vec, p: Array) -> tuple[Vec, Array]:
+def reclone(x: Vec, p: Matrix) -> tuple[Vec, Matrix]:
     """(G5): the cloned heading re-taken from the heading now."""
-    p = p.copy()
-    p[CLONE, :] = p[_TH, :]
-    p[:, CLONE] = p[:, _TH]
-    p[CLONE, CLONE] = p[_TH, _TH]
-    return (*x[:CLONE], x[_TH]), p
+    q = [list(row) for row in p]
+    q[CLONE] = list(q[_TH])
+    for row in q:
+        row[CLONE] = row[_TH]
+    return (*x[:CLONE], x[_TH]), q
 
 
-def heading_update(x: Vec, p: Array, inc: HeadingIncrement) -> tuple[Vec, Array, float, float] | None:
+def heading_update(x: Vec, p: Matrix, inc: HeadingIncrement) -> tuple[Vec, Matrix, float, float] | None:
     """(G2)-(G4): the update of ``(x, p)`` by a heading increment, then (G5); ``(x+, P+, y, nis)``.
 
     An increment without a measurement (``z_rad`` ``None``) only re-clones.
@@ -77,14 +96,16 @@ def heading_update(x: Vec, p: Array, inc: HeadingIncrement) -> tuple[Vec, Array,
         x_new, p_new = reclone(x, p)
         return x_new, p_new, math.nan, math.nan
     dt = inc.dt_s
-    ph = p[:, _TH] + dt * p[:, BIAS] - p[:, CLONE]                    # P H^T
+    ph = [r[_TH] + dt * r[BIAS] - r[CLONE] for r in p]                 # P H^T
     s = float(ph[_TH] + dt * ph[BIAS] - ph[CLONE]) + inc.var_rad2      # H P H^T + R
     if not (math.isfinite(s) and s > 0.0):
         return None
     y = wrap(inc.z_rad - (x[_TH] - x[CLONE] + x[BIAS] * dt))
-    k = ph / s
-    p_new = p - np.outer(k, ph)                                      # P - K S K^T
-    p_new = 0.5 * (p_new + p_new.T)
-    dx = (k * y).tolist()
-    x_new, p_new = reclone(tuple(a + d for a, d in zip(x, dx, strict=True)), p_new)
+    k = [v / s for v in ph]
+    n = len(p)
+    upper: Matrix = []                                                 # P - K S K^T
+    for i, ki in enumerate(k):
+        ri = p[i]
+        upper.append([upper[j][i] for j in range(i)] + [ri[j] - ki * ph[j] for j in range(i, n)])
+    x_new, p_new = reclone(tuple(a + ki * y for a, ki in zip(x, k, strict=True)), upper)
     return x_new, p_new, y, y * y / s
