@@ -249,16 +249,14 @@ class EncoderEstimate:
             # Each wheel's speed is taken as constant between two updates (an arc); at one update
             # a period a hard acceleration within it bends that arc, so every sample of the stream
             # is integrated: each must follow plausibly from the one before, as the newest must.
-            prev = last
-            collect = self.fusion is not None   # the fusion takes the increments; odometry alone needs none
-            for t, a_l, a_r in timed_samples_between(left.encoder_samples, right.encoder_samples,
-                                                     last, t_last, vmax):
-                self.odometry.update(a_l, a_r)
-                if collect:
-                    increments.append((t, a_l - prev[0], a_r - prev[1]))
-                prev = (a_l, a_r)
-            if collect:
-                increments.append((enc_t, angles[0] - prev[0], angles[1] - prev[1]))
+            pairs = timed_samples_between(left.encoder_samples, right.encoder_samples, last, t_last, vmax)
+            self.odometry.update_many(pairs)
+            if self.fusion is not None:   # the fusion takes the increments; odometry alone needs none
+                p_l, p_r = last
+                for t, a_l, a_r in pairs:
+                    increments.append((t, a_l - p_l, a_r - p_r))
+                    p_l, p_r = a_l, a_r
+                increments.append((enc_t, angles[0] - p_l, angles[1] - p_r))
         self._last_encoder_time = enc_t
         self._last_angles = angles
         self.odometry.update(*angles)

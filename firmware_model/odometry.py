@@ -19,7 +19,7 @@ one formula; heading stays continuous (not wrapped).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 from firmware_model.plant import psi
 
@@ -133,6 +133,31 @@ class EncoderOdometry:
                                    self.wheel_radius_right_m)
         return self._pose
 
+    def update_many(self, samples: Iterable[tuple[float, float, float]]) -> Pose:
+        """:meth:`update` with the counters of each ``(time, left, right)`` of ``samples`` in turn.
+
+        The same arithmetic in the same order (the same pose), in one call
+        for a cycle's samples: this runs for every encoder sample.
+        """
+        m, k = self.counter_modulus, self.rad_per_unit
+        r, b, r_right = self.wheel_radius_m, self.track_width_m, self.wheel_radius_right_m
+        last = self._last
+        x1, x2, th = self._pose
+        for _, left, right in samples:
+            if not (_isfinite(left) and _isfinite(right)):
+                self.rejected += 1
+                continue
+            if last is not None:
+                if m is None:
+                    dl, dr = (left - last[0]) * k, (right - last[1]) * k
+                else:
+                    dl, dr = wrapped_delta(left, last[0], m) * k, wrapped_delta(right, last[1], m) * k
+                x1, x2, th = integrate_arc(x1, x2, th, dl, dr, r, b, r_right)
+            last = (left, right)
+        self._last = last
+        self._pose = (x1, x2, th)
+        return self._pose
+
 
 Sample = tuple[float, float]
 
@@ -209,11 +234,16 @@ def timed_samples_between(left: Sequence[Sample], right: Sequence[Sample], last:
     after ``t_last``, each a :func:`plausible_increment` from the one before (from ``last`` for the
     first); ``[]`` if one is not (a corrupt sample: the newest alone is integrated then)."""
     pairs = paired_samples(left, right, t_last)
-    prev, t_prev = last, t_last
+    if max_wheel_speed_radps is None:
+        return pairs
+    # plausible_increment inline (the same arithmetic): this runs for every encoder sample.
+    two_v = 2.0 * max_wheel_speed_radps
+    (p_l, p_r), t_prev = last, t_last
     for t, a_l, a_r in pairs:
-        if not plausible_increment(prev, t_prev, (a_l, a_r), t, max_wheel_speed_radps):
+        allowed = two_v * max(t - t_prev, 0.01) + 0.05
+        if not (abs(a_l - p_l) <= allowed and abs(a_r - p_r) <= allowed):
             return []
-        prev, t_prev = (a_l, a_r), t
+        p_l, p_r, t_prev = a_l, a_r, t
     return pairs
 
 

@@ -164,3 +164,24 @@ def test_integrating_every_sample_follows_a_hard_start_that_one_arc_per_period_m
     assert once.pose[2] == pytest.approx(th) and every.pose[2] == pytest.approx(th)   # heading: counts
     assert err_once > 5e-4 and err_every < 0.01 * err_once   # 0.82 mm against 2.2 um
 
+
+
+@pytest.mark.parametrize("modulus, right_radius", [(None, None), (2**32, None), (1.0, 0.051)])
+def test_update_many_is_update_of_each_sample_in_turn_bit_for_bit(modulus: float | None,
+                                                                  right_radius: float | None) -> None:
+    # The batch is the per-sample loop written once: the same pose to the last bit, the same
+    # rejections (a NaN sample is refused and counted, the next good one carries its increment),
+    # whatever the counter's wrap and with a radius per wheel.
+    counts = [0.0, 0.3, 0.7, math.nan, 1.2, 1.9, 2.05]
+    if modulus is not None:
+        counts = [c % modulus if math.isfinite(c) else c for c in counts]
+    samples = [(0.01 * i, c, 0.8 * c) for i, c in enumerate(counts)]
+    one = EncoderOdometry(R, B, counter_modulus=modulus, wheel_radius_right_m=right_radius)
+    many = EncoderOdometry(R, B, counter_modulus=modulus, wheel_radius_right_m=right_radius)
+    for _, left, right in samples:
+        one.update(left, right)
+    assert many.update_many(samples) == one.pose
+    assert many.rejected == one.rejected == 1
+    one.update(2.5, 2.0)
+    many.update(2.5, 2.0)
+    assert many.pose == one.pose
