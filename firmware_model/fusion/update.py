@@ -69,6 +69,8 @@ def pose_update(x: Vec, p: Matrix, m: PoseMeasurement) -> tuple[Vec, Matrix, tup
              for a, b, c in zip(p0, p1, p2, strict=True)]
     x_new = tuple(v + (a * w0 + b * w1 + c * w2) for v, a, b, c in zip(x, p0, p1, p2, strict=True))
     n = len(p)
+    if n == 6:
+        return x_new, _downdate6(p, gains), (y0, y1, math.nan if m.theta_rad is None else y2), nis
     p_new: Matrix = []
     for i, (k0, k1, k2) in enumerate(gains):
         ri = p[i]
@@ -76,6 +78,40 @@ def pose_update(x: Vec, p: Matrix, m: PoseMeasurement) -> tuple[Vec, Matrix, tup
                      + [ri[j] - (k0 * p0[j] + k1 * p1[j] + k2 * p2[j]) for j in range(i, n)])
     innovation = (y0, y1, math.nan if m.theta_rad is None else y2)
     return x_new, p_new, innovation, nis
+
+
+def _downdate6(p: Matrix, gains: list[tuple[float, float, float]]) -> Matrix:
+    """``P - K H P`` of a 6 x 6 ``P`` (no gyro), its upper half written out and mirrored: the loop of
+    :func:`pose_update`, the same sums in the same order."""
+    (p00, p01, p02, p03, p04, p05), (_, p11, p12, p13, p14, p15), (_, _, p22, p23, p24, p25) = p[0], p[1], p[2]
+    p33, p34, p35 = p[3][3:]
+    p44, p45 = p[4][4:]
+    p55 = p[5][5]
+    (a0, b0, c0), (a1, b1, c1), (a2, b2, c2), (a3, b3, c3), (a4, b4, c4), (a5, b5, c5) = gains
+    q00 = p00 - (a0 * p00 + b0 * p01 + c0 * p02)
+    q01 = p01 - (a0 * p01 + b0 * p11 + c0 * p12)
+    q02 = p02 - (a0 * p02 + b0 * p12 + c0 * p22)
+    q03 = p03 - (a0 * p03 + b0 * p13 + c0 * p23)
+    q04 = p04 - (a0 * p04 + b0 * p14 + c0 * p24)
+    q05 = p05 - (a0 * p05 + b0 * p15 + c0 * p25)
+    q11 = p11 - (a1 * p01 + b1 * p11 + c1 * p12)
+    q12 = p12 - (a1 * p02 + b1 * p12 + c1 * p22)
+    q13 = p13 - (a1 * p03 + b1 * p13 + c1 * p23)
+    q14 = p14 - (a1 * p04 + b1 * p14 + c1 * p24)
+    q15 = p15 - (a1 * p05 + b1 * p15 + c1 * p25)
+    q22 = p22 - (a2 * p02 + b2 * p12 + c2 * p22)
+    q23 = p23 - (a2 * p03 + b2 * p13 + c2 * p23)
+    q24 = p24 - (a2 * p04 + b2 * p14 + c2 * p24)
+    q25 = p25 - (a2 * p05 + b2 * p15 + c2 * p25)
+    q33 = p33 - (a3 * p03 + b3 * p13 + c3 * p23)
+    q34 = p34 - (a3 * p04 + b3 * p14 + c3 * p24)
+    q35 = p35 - (a3 * p05 + b3 * p15 + c3 * p25)
+    q44 = p44 - (a4 * p04 + b4 * p14 + c4 * p24)
+    q45 = p45 - (a4 * p05 + b4 * p15 + c4 * p25)
+    q55 = p55 - (a5 * p05 + b5 * p15 + c5 * p25)
+    return [[q00, q01, q02, q03, q04, q05], [q01, q11, q12, q13, q14, q15],
+            [q02, q12, q22, q23, q24, q25], [q03, q13, q23, q33, q34, q35],
+            [q04, q14, q24, q34, q44, q45], [q05, q15, q25, q35, q45, q55]]
 
 
 def reclone(x: Vec, p: Matrix) -> tuple[Vec, Matrix]:
