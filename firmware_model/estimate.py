@@ -85,6 +85,8 @@ def floored(m: PoseMeasurement, cfg: LocalisationConfig) -> PoseMeasurement:
         rho = cov / math.sqrt(m.var_x1_m2 * m.var_x2_m2) if ok else 0.0
         cov = max(-0.99, min(0.99, rho)) * math.sqrt(vx * vy)
     vth = var(m.var_theta_rad2, cfg.default_heading_sigma_rad, cfg.min_heading_sigma_rad)
+    if vx == m.var_x1_m2 and vy == m.var_x2_m2 and cov == m.cov_x1x2_m2 and vth == m.var_theta_rad2:
+        return m   # nothing raised or filled in (a new record of the same values costs as much as the rest)
     return PoseMeasurement(m.t_s, m.x1_m, m.x2_m, m.theta_rad, vx, cov, vy, vth)
 
 

@@ -405,7 +405,8 @@ class PoseFusion:
         for j in range(start, len(nodes)):
             n = nodes[j]
             if j > start:
-                x, p = self._refuse(n.updates, x, p)
+                if n.updates:
+                    x, p = self._refuse(n.updates, x, p)
                 n.x0, n.p0 = x, p
             if n.samples:
                 x0 = x

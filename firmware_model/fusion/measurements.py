@@ -51,10 +51,10 @@ class PoseMeasurement:
 
     def finite(self) -> bool:
         """Whether every value that will be used is finite, and the variances positive."""
-        vals = [self.t_s, self.x1_m, self.x2_m, self.var_x1_m2, self.cov_x1x2_m2, self.var_x2_m2]
+        vals: tuple[float, ...] = (self.t_s, self.x1_m, self.x2_m, self.var_x1_m2, self.cov_x1x2_m2, self.var_x2_m2)
         if self.theta_rad is not None:
-            vals += [self.theta_rad, self.var_theta_rad2]
-        if not all(math.isfinite(v) for v in vals):
+            vals += (self.theta_rad, self.var_theta_rad2)
+        if not all(map(math.isfinite, vals)):
             return False
         det = self.var_x1_m2 * self.var_x2_m2 - self.cov_x1x2_m2 ** 2
         return self.var_x1_m2 > 0 and self.var_x2_m2 > 0 and det > 0 and (
