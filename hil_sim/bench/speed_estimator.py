@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from firmware_model.estimate import newest_encoder_time
+from firmware_model.estimate import EncoderEstimate, newest_encoder_time
 from firmware_model.loop import LoopInputs
 from firmware_model.supervisor_io import NO_REQUESTS
 from hil_sim.bench.speed_loops import controller_samples, full_stack_config, percentile
@@ -86,10 +86,17 @@ def record_inputs(cfg: RunConfig, out_dir: Path) -> list[Recorded]:
     return recorded
 
 
-def _estimate_samples(cfg: RunConfig, recorded: list[Recorded], samples: list[int], pose_cycle: list[bool]) -> bool:
+def _estimate_samples(cfg: RunConfig, recorded: list[Recorded], samples: list[int], pose_cycle: list[bool], *,
+                      fusion: bool = True) -> bool:
     """One round: the recorded inputs through a fresh estimate phase, each call timed (ns, appended to
-    ``samples``; ``pose_cycle``: whether a pose came with it). Returns whether every pose was the loop's."""
-    est = build_loop(cfg, load_reference(cfg)).estimate
+    ``samples``; ``pose_cycle``: whether a pose came with it). Returns whether every pose was the loop's.
+
+    ``fusion`` false: the estimate phase with ``[localisation]`` off (the odometry alone; the poses
+    are not looked at, and the poses are not compared).
+    """
+    reference = load_reference(cfg)
+    est = (build_loop(cfg, reference).estimate if fusion else
+           EncoderEstimate(cfg.robot, start_pose(cfg, reference), cfg.estimator, cfg.controller.period_s))
     robot = cfg.robot
     perf = time.perf_counter_ns
     prev_now: float | None = None
@@ -105,7 +112,7 @@ def _estimate_samples(cfg: RunConfig, recorded: list[Recorded], samples: list[in
         t1 = perf()
         samples.append(t1 - t0)
         pose_cycle.append(bool(inp.external_poses))
-        same = same and est.pose == loop_pose
+        same = same and (not fusion or est.pose == loop_pose)
     return same
 
 
@@ -124,11 +131,13 @@ def estimator_compute(*, steps: int, repeats: int) -> dict[str, Any]:
         shutil.rmtree(tmp, ignore_errors=True)
     est: list[int] = []
     ctrl: list[int] = []
+    odometry: list[int] = []
     with_pose: list[bool] = []
     same = True
     for _ in range(repeats):
         ctrl.extend(controller_samples("paper+improved", steps=steps)[0])
         same = _estimate_samples(cfg, recorded, est, with_pose) and same
+        _estimate_samples(cfg, recorded, odometry, [], fusion=False)
     e, c = _stats(est), _stats(ctrl)
     posed = [s for s, p in zip(est, with_pose, strict=True) if p]
     plain = [s for s, p in zip(est, with_pose, strict=True) if not p]
@@ -136,7 +145,7 @@ def estimator_compute(*, steps: int, repeats: int) -> dict[str, Any]:
     return {"controller": "paper+improved", "period_s": _PERIOD_S, "pose_rate_hz": 10.0, "repeats": repeats,
             "cycles": len(recorded), "cycles_with_pose": sum(1 for r in recorded if r[0].external_poses),
             "poses": sum(len(r[0].external_poses) for r in recorded),
-            "estimate": e, "controller_compute": c,
+            "estimate": e, "controller_compute": c, "odometry_alone": _stats(odometry),
             "estimate_with_pose_median_us": _stats(posed)["median_us"] if posed else None,
             "estimate_without_pose_median_us": _stats(plain)["median_us"] if plain else None,
             "estimator_over_controller": ratio, "target": TARGET_ESTIMATOR_OVER_CONTROLLER,
@@ -145,7 +154,7 @@ def estimator_compute(*, steps: int, repeats: int) -> dict[str, Any]:
 
 def estimator_markdown(row: dict[str, Any]) -> list[str]:
     """The section of ``speed.md``: the estimate phase beside the controller."""
-    e, c = row["estimate"], row["controller_compute"]
+    e, c, o = row["estimate"], row["controller_compute"], row["odometry_alone"]
     posed, plain = row["estimate_with_pose_median_us"], row["estimate_without_pose_median_us"]
     split = ("" if posed is None or plain is None else
              f" Median of the cycles a pose came with: {posed:.1f} us; of the others: {plain:.1f} us.")
@@ -159,5 +168,7 @@ def estimator_markdown(row: dict[str, Any]) -> list[str]:
             "| phase | median (us) | p99 (us) | max (us) |", "|---|---|---|---|",
             f"| estimate | {e['median_us']:.1f} | {e['p99_us']:.1f} | {e['max_us']:.0f} |",
             f"| controller ({row['controller']}) | {c['median_us']:.1f} | {c['p99_us']:.1f} | {c['max_us']:.0f} |",
+            f"| estimate, [localisation] off (the odometry alone) | {o['median_us']:.1f} | {o['p99_us']:.1f} | "
+            f"{o['max_us']:.0f} |",
             "", f"Target: the estimate's median at most {row['target']:g}x the controller's: "
             f"{'met' if row['met'] else 'MISSED'} ({row['estimator_over_controller']:.2f}x).{split}", ""]

@@ -26,7 +26,7 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
     # 60 cycles of reference at T = 0.05 s with a 10 Hz pose: poses came, on about every other cycle.
     assert est["cycles"] >= 60 and 0 < est["cycles_with_pose"] <= est["poses"]
     assert est["cycles_with_pose"] < est["cycles"]
-    for phase in (est["estimate"], est["controller_compute"]):
+    for phase in (est["estimate"], est["controller_compute"], est["odometry_alone"]):
         assert 0.0 < phase["median_us"] <= phase["p99_us"] <= phase["max_us"]
     assert est["estimator_over_controller"] == est["estimate"]["median_us"] / est["controller_compute"]["median_us"]
     assert est["met"] == (est["estimator_over_controller"] <= est["target"] == 1.0)
