@@ -85,6 +85,8 @@ def floored(m: PoseMeasurement, cfg: LocalisationConfig) -> PoseMeasurement:
         rho = cov / math.sqrt(m.var_x1_m2 * m.var_x2_m2) if ok else 0.0
         cov = max(-0.99, min(0.99, rho)) * math.sqrt(vx * vy)
     vth = var(m.var_theta_rad2, cfg.default_heading_sigma_rad, cfg.min_heading_sigma_rad)
+    if vx == m.var_x1_m2 and vy == m.var_x2_m2 and cov == m.cov_x1x2_m2 and vth == m.var_theta_rad2:
+        return m   # nothing raised or filled in (a new record of the same values costs as much as the rest)
     return PoseMeasurement(m.t_s, m.x1_m, m.x2_m, m.theta_rad, vx, cov, vy, vth)
 
 
@@ -249,16 +251,14 @@ class EncoderEstimate:
             # Each wheel's speed is taken as constant between two updates (an arc); at one update
             # a period a hard acceleration within it bends that arc, so every sample of the stream
             # is integrated: each must follow plausibly from the one before, as the newest must.
-            prev = last
-            collect = self.fusion is not None   # the fusion takes the increments; odometry alone needs none
-            for t, a_l, a_r in timed_samples_between(left.encoder_samples, right.encoder_samples,
-                                                     last, t_last, vmax):
-                self.odometry.update(a_l, a_r)
-                if collect:
-                    increments.append((t, a_l - prev[0], a_r - prev[1]))
-                prev = (a_l, a_r)
-            if collect:
-                increments.append((enc_t, angles[0] - prev[0], angles[1] - prev[1]))
+            pairs = timed_samples_between(left.encoder_samples, right.encoder_samples, last, t_last, vmax)
+            self.odometry.update_many(pairs)
+            if self.fusion is not None:   # the fusion takes the increments; odometry alone needs none
+                p_l, p_r = last
+                for t, a_l, a_r in pairs:
+                    increments.append((t, a_l - p_l, a_r - p_r))
+                    p_l, p_r = a_l, a_r
+                increments.append((enc_t, angles[0] - p_l, angles[1] - p_r))
         self._last_encoder_time = enc_t
         self._last_angles = angles
         self.odometry.update(*angles)
@@ -298,8 +298,7 @@ class EncoderEstimate:
         """``(position sigma along its worst direction, heading sigma)`` of the fused pose; NaN without fusion."""
         if self.fusion is None:
             return _NAN, _NAN
-        p = self.fusion.covariance
-        return self.fusion.position_sigma_m(), math.sqrt(max(float(p[2, 2]), 0.0))
+        return self.fusion.position_sigma_m(), self.fusion.heading_sigma_rad()
 
     def geometry(self) -> Geometry | None:
         """The geometry the fusion integrates with now (``None`` without fusion)."""
