@@ -145,6 +145,8 @@ class CanLogger:
                 lines.append(self._candump.line(msg, t, self._candump_channel, is_rx))
                 if len(lines) >= BATCH_RECORDS:
                     self._write_lines()
+                if self._tap is not None:  # the tap sees each record as it is kept, as written through
+                    self._tap(msg, timestamp_s, is_rx)
                 return True
             record = self._scratch
             if record is None:
