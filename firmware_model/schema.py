@@ -27,7 +27,7 @@ import json
 import math
 import types
 import typing
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -361,11 +361,18 @@ def value_violations(k: Key, value: Any, key: str) -> Violations:
             for i, v in enumerate(value) if not isinstance(v, (tuple, list)) and not scalar_ok(v, k.setting)]
 
 
-def violations(section: Any) -> Violations:
-    """Every violation of ``section``'s declared keys and of its ``RULES``, each naming its key."""
+def violations(section: Any, only: Collection[str] | None = None) -> Violations:
+    """Every violation of ``section``'s declared keys and of its ``RULES``, each naming its key.
+
+    ``only``: the keys to check, the others known valid (a copy of a valid
+    section with ``only`` changed: :func:`~firmware_model.schema_toml.replace_checked`);
+    every rule is checked still.
+    """
     out: Violations = []
     bad: set[str] = set()
     for k in keys_of(type(section)):
+        if only is not None and k.name not in only:
+            continue
         found = value_violations(k, getattr(section, k.name), k.name)
         if found:
             bad.add(k.name)

@@ -119,6 +119,31 @@ def test_replace_checked_validates_the_copy() -> None:
         replace_checked(_Probe(), "probe", {"gain": 0.0})
 
 
+def _constructed(changes: dict[str, object]) -> _Probe | tuple[tuple[str, str], ...]:
+    """What the constructor makes of the defaults with ``changes``: the section, or its violations."""
+    try:
+        return dataclasses.replace(_Probe(), **changes)  # type: ignore[arg-type]
+    except ParameterError as exc:
+        return tuple((f"probe.{key}", message) for key, message in exc.violations)
+
+
+@pytest.mark.parametrize("changes", [
+    {"gain": 0.25}, {"gain": 0.0}, {"pair": (0.1, 2.0)}, {"ids": (1, -1)}, {"limit_s": None},
+    {"high": 0.05}, {"low": 0.95, "high": 0.05}, {"low": "x"}, {"gain": 2.0, "high": 0.0, "count": 0},
+    {"mode": "b", "sign": -1, "on": False, "delay": "auto"},
+])
+def test_replace_checked_checks_only_what_changed_and_finds_what_the_constructor_finds(
+        changes: dict[str, object]) -> None:
+    # The defaults are valid, so only the changed keys and the rules can be wrong: the copy (or its
+    # refusal, every violation named with the section) is the constructor's. (Python values, which the
+    # TOML conversion keeps as they are.)
+    try:
+        got: object = replace_checked(_Probe(), "probe", changes)
+    except ParameterError as exc:
+        got = exc.violations
+    assert got == _constructed(changes)
+
+
 @pytest.mark.parametrize("x, text", [(0.001, "0.001"), (1e6, "1e6"), (1e-5, "1e-5"), (10, "10"),
                                      (-35.363262, "-35.363262"), (2**63 - 1, "9223372036854775807")])
 def test_bounds_are_written_short_and_exact(x: float, text: str) -> None:

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 
 import pytest
+from gcs_rig import calls_in
 from hypothesis import given
 from hypothesis import strategies as st
 from mavproxy_util import default_sections
 
+from firmware_model.controller_config import ControllerConfig
 from firmware_model.errors import ParameterError
+from firmware_model.schema import keys_of
 from link.mavlink.param_table import (
     DEFAULT_SPECS,
     MAV_PARAM_TYPE_INT32,
@@ -155,6 +159,46 @@ def test_updated_sections_rebuilds_tuple_element_and_validates() -> None:
     assert new["robot"] is sections["robot"]
     with pytest.raises(ParameterError):
         updated_sections(sections, {"controller.poles_comp_2[2]": 0.0})
+
+
+def _by_constructor(sections: dict[str, object], key: str, value: object) -> object:
+    """The section ``key`` belongs to with ``value`` built by its constructor, or its violations."""
+    section, rest = key.split(".")
+    name, _, index = rest.partition("[")
+    old = sections[section]
+    if index:
+        elements = list(getattr(old, name))
+        elements[int(index[:-1])] = value
+        value = tuple(elements)
+    try:
+        return dataclasses.replace(old, **{name: value})  # type: ignore[call-overload]
+    except ParameterError as exc:
+        return tuple((f"{section}.{k}", message) for k, message in exc.violations)
+
+
+@pytest.mark.parametrize("spec", DEFAULT_SPECS, ids=lambda s: s.name)
+def test_updated_sections_takes_or_refuses_each_parameter_as_the_sections_constructor_does(spec: ParamSpec) -> None:
+    # Only the changed key and the section's rules are checked (the rest were valid): the same section,
+    # or the same refusal, as building it again whole. Values around and beyond the wire range.
+    sections = default_sections()
+    for value in (spec.minimum, spec.maximum, 0.0, -1.0, 0.5, 1e9, None):  # (floats, as the table decodes them)
+        if isinstance(value, float) and not math.isfinite(value):
+            continue
+        try:
+            got: object = updated_sections(sections, {spec.key: value})[spec.key.split(".")[0]]
+        except ParameterError as exc:
+            got = exc.violations
+        assert got == _by_constructor(sections, spec.key, value), (spec.name, value)
+
+
+def test_one_parameter_set_checks_its_key_and_the_rules_not_the_whole_section() -> None:
+    # Function calls, a cost measure free of the clock. Copying the section is about 3 calls a field
+    # (fields(), getattr, setattr); decoding the key, checking it and the two rules of [controller] a few
+    # dozen. Validating every key again, as before, was about 24 calls a key (1,116 for [controller]).
+    store = SectionStore(default_sections())
+    n_keys = len(keys_of(ControllerConfig))
+    assert calls_in(lambda: store.apply({"controller.switch_epsilon": 0.11})) < 4 * n_keys + 60
+    assert store.sections["controller"].switch_epsilon == 0.11
 
 
 def test_read_key_unknown_element_raises() -> None:
