@@ -17,7 +17,9 @@ handed to the sinks: ``run.mcap``
   the cycle sleeps until its next deadline, so that it does not take the
   interpreter's lock from a running cycle (woken at once, it would take it
   at the cycle's next system call, the trace's write, and the cycle would
-  wait for it), and it gives the lock back after each cycle's messages.
+  wait for it); it gives the lock back after each record, and stops
+  writing before the next cycle starts (:data:`WINDOW_END`), the rest left
+  for the next wake.
   The thread is started with the recorder, before the loop's scheduling
   policy (``[loop] sched_fifo_priority``) is applied, so it runs at the
   ordinary policy. The queue is bounded (:data:`MAX_BACKLOG`): a writer that
@@ -41,7 +43,6 @@ from __future__ import annotations
 import collections
 import logging
 import math
-import queue
 import sys
 import threading
 import time
@@ -62,6 +63,8 @@ log = logging.getLogger("difftrack.runtime")
 MAX_BACKLOG = 200_000
 #: Simulated time: the queue is written when it holds this many records (a few hundred cycles and their frames).
 LOCKSTEP_BATCH = 5_000
+#: Wall time: a wake's writing ends this many half periods after its start (0.9 T after the cycle's start).
+WINDOW_END = 0.8
 _NAN = math.nan
 _CYCLE, _CAN, _MAV = 0, 1, 2
 
@@ -117,7 +120,9 @@ class Recorder:
                                       reference_every_s=REFERENCE_EVERY_S if "live" in self._sinks else None)
         self._items: collections.deque[tuple[Any, ...]] = collections.deque()
         self._max = max_backlog if wall else sys.maxsize
-        self._wake: queue.SimpleQueue[float | None] = queue.SimpleQueue()
+        #: Wall time: when the writer writes next (half a period after the newest cycle's start).
+        self._due_s: float | None = None
+        self._stop = threading.Event()
         self._truth: TruthColumns | None = None
         self._k = 0
         self.dropped = 0
@@ -145,7 +150,7 @@ class Recorder:
         self._truth = truth
 
     def on_cycle(self, cycle: CycleRecord) -> TruthColumns | None:
-        """Queue the cycle and wake the writer; no truth of its own (``None``).
+        """Queue the cycle and note when the writer writes it; no truth of its own (``None``).
 
         The queue's bound is kept here, once a cycle (the taps only append):
         a queue the writer has let grow past it is emptied, its records
@@ -163,7 +168,7 @@ class Recorder:
              right.wheel_speed_radps if right.encoder_time_s is not None else _NAN),
             (cycle.position_error_est_m, cycle.cross_track_error_est_m), truth, cycle.reference)))
         if self._thread is not None:
-            self._wake.put(cycle.status.t_s + self._half_period_s)
+            self._due_s = cycle.status.t_s + self._half_period_s  # (the writer's wake: no system call here)
         elif len(items) >= LOCKSTEP_BATCH:
             self._drain()
         return None
@@ -176,21 +181,40 @@ class Recorder:
     # -- the writer thread -------------------------------------------------------------------------------------
 
     def _run(self) -> None:
-        """The wall-time writer: each wake, half a period after its cycle, the queue written."""
-        wake = self._wake
-        while True:
-            due = wake.get()
-            if due is not None:
-                delay = due - time.monotonic()
-                if delay > 0.0:
-                    time.sleep(delay)
-            self._drain(yield_each_cycle=True)
-            if due is None:
-                return
+        """The wall-time writer: half a period after each cycle's start, the queue written until the window's end.
 
-    def _drain(self, *, yield_each_cycle: bool = False) -> None:
+        The writer keeps its own time (the cycle only notes its start, :attr:`_due_s`): a cycle that woke it
+        (a queue's put) handed a loaded machine's scheduler a moment to run something else before the cycle.
+        """
+        stop, half = self._stop, self._half_period_s
+        done_s = -math.inf  # the wake of the last window written
+        while not stop.is_set():
+            due = self._due_s
+            if due is None or due <= done_s:  # no cycle since: until the next one's, about a period on
+                stop.wait(max(done_s + 2.0 * half - time.monotonic(), 0.2 * half))
+                continue
+            delay = due - time.monotonic()
+            if delay > 0.0 and stop.wait(delay):
+                break
+            done_s = due
+            self._drain(until_s=due + WINDOW_END * half)
+        self._drain()
+
+    def _drain(self, *, until_s: float = math.inf) -> None:
+        """Write the queue; wall time: up to ``until_s`` (monotonic), the interpreter's lock given back after each item.
+
+        A wake's window ends before the next cycle starts: a writer still busy
+        then holds the interpreter's lock for up to its switch interval (5 ms)
+        each time the cycle wants it back. Under a flood of PARAM_SETs (each
+        one two packets to record), a writer behind its queue made cycles of
+        T = 10 ms overrun 60 to 150 times in 12 s, against 7 or 8 with no recording.
+        What is left waits for the next wake.
+        """
         items, encoder = self._items, self._encoder
+        timed = until_s < math.inf
         while True:
+            if timed and time.monotonic() >= until_s:
+                return
             try:
                 item = items.popleft()
             except IndexError:  # empty (or emptied by a cycle that found it over its bound)
@@ -202,8 +226,6 @@ class Recorder:
                 if kind == _CYCLE:
                     self._write(encoder.cycle(item[1]), self._k)
                     self._k += 1
-                    if yield_each_cycle:
-                        time.sleep(0)  # the interpreter's lock to a cycle that woke meanwhile
                 elif kind == _CAN:
                     self._write((encoder.can_frame(*item[1:]),), -1)
                 else:
@@ -211,6 +233,8 @@ class Recorder:
             except Exception:  # noqa: BLE001 - off the cycle: counted and logged, the run goes on
                 self.write_errors += 1
                 log.exception("run.mcap / live view: cannot record (the recording stops here; the run goes on)")
+            if timed:
+                time.sleep(0)  # the interpreter's lock to a cycle that woke meanwhile
 
     def _write(self, messages: Sequence[Message], k: int) -> None:
         """Each message to each working sink; a sink that fails is dropped (counted, logged), the others go on."""
@@ -233,7 +257,7 @@ class Recorder:
             return
         self._closed = True
         if self._thread is not None:
-            self._wake.put(None)
+            self._stop.set()
             self._thread.join()
         else:
             self._drain()
