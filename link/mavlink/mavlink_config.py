@@ -129,11 +129,11 @@ class MavlinkConfig(Section):
         8192, unit="B", lo=280,
         doc="Incoming bytes taken per service() call (at most one datagram more); the rest wait. With "
             "`max_rx_messages` this bounds the work any input can cause in one cycle.")
-    # 4: 8 PARAM_SETs a cycle made cycles of about 9 ms (p90, the bridge stepped on a loaded two-core machine;
-    # each validates its whole section), over T/2 at T = 10 ms; 4 a cycle at 100 Hz (400/s) and a 1024-datagram
-    # backlog still absorb a 500/s flood of 10 s (1000 waiting at its end).
+    # 8: at 100 Hz 800/s, above a 500/s flood, whose sets are then all answered while it lasts (4 a cycle, 400/s,
+    # left 1000 waiting at its end). A set checks its key and its section's rules only (about 40 us); 8 a cycle
+    # made 9 ms cycles (p90) while each validated its whole section.
     max_rx_bulk: int = setting(
-        4, lo=1,
+        8, lo=1,
         doc="Parameter and mission messages (PARAM_SET, PARAM_REQUEST_*, MISSION_*) handled per service() call, "
             "within `max_rx_messages`; the rest wait in the backlog, behind nothing: heartbeats, commands and "
             "mode changes are handled first.")

@@ -251,7 +251,7 @@ def test_unsigned_wrongly_signed_or_replayed_commands_change_nothing_and_are_cou
         good = gcs(KEY)
         originals = [pack(good, LOOP_MESSAGES[i]) for i in indices]
         # Accepted once, by design. Three rounds: a command may wait a round behind the parameter sets
-        # (at most max_rx_bulk = 4 a round, arrival order kept on a signed link), and its IN_PROGRESS
+        # (at most max_rx_bulk a round, arrival order kept on a signed link), and its IN_PROGRESS
         # is due the round after it is taken; all of it is answered before the replay.
         v.feed(*originals, steps=3)
         v.requests.clear()
