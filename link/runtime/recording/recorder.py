@@ -206,8 +206,9 @@ class Recorder:
         A wake's window ends before the next cycle starts: a writer still busy
         then holds the interpreter's lock for up to its switch interval (5 ms)
         each time the cycle wants it back. Under a flood of PARAM_SETs (each
-        one two packets to record), a writer behind its queue made cycles of
-        T = 10 ms overrun 60 to 150 times in 12 s, against 7 or 8 with no recording.
+        one two packets to record) the T = 10 ms loop overran 29 to 86 times in
+        12 s while the writer was woken from the cycle and wrote to its queue's
+        end (7 or 8 times with no recording).
         What is left waits for the next wake.
         """
         items, encoder = self._items, self._encoder
