@@ -217,8 +217,9 @@ class Supervisor:
             self._select(req.mode)
         if req.arm:
             failures = prearm_failures(self._cfg, inp)
-            if failures:
-                self._note("arming refused: " + "; ".join(failures))
+            if failures:  # the triggers among the reasons are named too, as a failsafe's are
+                named = [t for t in failsafe_triggers(self._cfg, inp, require_closed_loop=False) if t[1] in failures]
+                self._note("arming refused: " + "; ".join(failures), named)
             else:
                 self._arming_started_s = inp.now_s
                 self._go(State.ARMING, "operator arm; pre-arm checks passed")
