@@ -26,7 +26,7 @@ from link.bus import log_channel, open_bus, parse_spec, rx_clock_for
 from link.canlog import CanLogger, FrameTap
 from link.drives_config import DrivesConfig
 from link.odrive import DrivePair, PreflightError, PreflightResult, run_preflight
-from link.runtime.drive_port import BusWrapper, PortHooks
+from link.runtime.drive_port import BusWrapper, PortHooks, port_report, shut_port
 from link.runtime.ports import Feedback
 
 if TYPE_CHECKING:
@@ -183,14 +183,8 @@ class BusDrives:
 
     def report(self) -> dict[str, object]:
         """The ``can`` counters (the drive client's and the log's)."""
-        out: dict[str, object] = {"can": {**self.drives.counters(), "log_records": self.logger.records_written,
-                                          "log_write_errors": self.logger.write_errors,
-                                          **self.drives.traffic.counters()}}
-        if self.preflight is not None:
-            out["preflight"] = self.preflight.as_dict()
-        if self._extra_report is not None:
-            out.update(self._extra_report())
-        return out
+        return port_report(self.drives.counters(), self.drives.traffic.counters(), self.logger,
+                           preflight=self.preflight, extra_report=self._extra_report)
 
     def command_intervals_s(self) -> list[float] | None:
         """Not measured here: only the drives see when setpoints arrive."""
@@ -205,11 +199,7 @@ class BusDrives:
         if self._closed:
             return
         self._closed = True
-        self.logger.close()
-        try:
-            self.bus.shutdown()
-        except Exception:  # noqa: BLE001 - shutting down, nothing to do about it
-            pass
+        shut_port(self.logger, self.bus)
 
 
 def open_port(config: RuntimeConfig, bus_spec: str, log_path: Path, *, lockstep: bool, bitrate: int | None,

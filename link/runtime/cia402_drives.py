@@ -33,7 +33,7 @@ from link.cia402.config import Cia402Setup
 from link.cia402.pair import Cia402Pair
 from link.cia402.preflight import run_preflight
 from link.preflight_result import PreflightError, PreflightResult
-from link.runtime.drive_port import PortHooks
+from link.runtime.drive_port import PortHooks, port_report, shut_port
 from link.runtime.ports import Feedback
 
 if TYPE_CHECKING:
@@ -239,15 +239,8 @@ class Cia402Drives:
     def report(self) -> dict[str, object]:
         """The ``can`` counters and the ``cia402`` section (and the pre-flight, when it ran)."""
         d = self.drives
-        out: dict[str, object] = {
-            "can": {**d.counters(), "log_records": self.logger.records_written,
-                    "log_write_errors": self.logger.write_errors, **d.traffic.counters()},
-            "cia402": d.cia402_section()}
-        if self.preflight is not None:
-            out["preflight"] = self.preflight.as_dict()
-        if self._extra_report is not None:
-            out.update(self._extra_report())
-        return out
+        return port_report(d.counters(), d.traffic.counters(), self.logger, preflight=self.preflight,
+                           extra_report=self._extra_report, cia402=d.cia402_section())
 
     def command_intervals_s(self) -> list[float] | None:
         """Not measured here: only the drives see when setpoints arrive."""
@@ -262,11 +255,7 @@ class Cia402Drives:
         if self._closed:
             return
         self._closed = True
-        self.logger.close()
-        try:
-            self.bus.shutdown()
-        except Exception:  # noqa: BLE001 - shutting down, nothing to do about it
-            pass
+        shut_port(self.logger, self.bus)
 
 
 def open_port(config: RuntimeConfig, bus_spec: str, log_path: Path, *, lockstep: bool, bitrate: int | None,

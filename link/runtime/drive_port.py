@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import can
 
-from link.canlog import FrameTap
+from link.canlog import CanLogger, FrameTap
 from link.errors import LinkError
 
 if TYPE_CHECKING:
@@ -65,6 +65,33 @@ class PortHooks:
     extra_report: Callable[[], Mapping[str, object]] | None = None
     settle: Callable[[float], None] | None = None
     frame_tap: FrameTap | None = None
+
+
+class _AsDict(Protocol):
+    def as_dict(self) -> dict[str, object]: ...
+
+
+def port_report(counters: Mapping[str, object], traffic: Mapping[str, object], logger: CanLogger, *,
+                preflight: _AsDict | None, extra_report: Callable[[], Mapping[str, object]] | None,
+                **sections: object) -> dict[str, object]:
+    """A drive port's report: the ``can`` counters (the client's, the log's, the traffic's), the family's own
+    ``sections``, the pre-flight when it ran, then the bench's sections (:attr:`PortHooks.extra_report`)."""
+    out: dict[str, object] = {"can": {**counters, "log_records": logger.records_written,
+                                      "log_write_errors": logger.write_errors, **traffic}, **sections}
+    if preflight is not None:
+        out["preflight"] = preflight.as_dict()
+    if extra_report is not None:
+        out.update(extra_report())
+    return out
+
+
+def shut_port(logger: CanLogger, bus: can.BusABC) -> None:
+    """Flush and close a port's ``can.log``, then shut its bus (and any wrapper) down."""
+    logger.close()
+    try:
+        bus.shutdown()
+    except Exception:  # noqa: BLE001 - shutting down, nothing to do about it
+        pass
 
 
 class PortFactory(Protocol):
