@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import collections
 import math
 import struct
 import tempfile
@@ -22,6 +21,7 @@ from typing import Any
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from memory_transport import MemoryTransport
 from pymavlink.dialects.v20 import all as M
 
 from firmware_model.controller_config import ControllerConfig
@@ -30,35 +30,10 @@ from firmware_model.robot_config import RobotConfig
 from hil_sim.bench.fuzz_mavlink import loop_changing_messages
 from link.mavlink import MavlinkConfig, MavlinkEndpoint, ParameterTable, SectionStore, VehicleStatus
 from link.mavlink.signing import signing_timestamp
-from link.mavlink.transport import Transport
 
 KEY = bytes(range(1, 33))
 OTHER_KEY = bytes(range(101, 133))
 WALL0 = 1.7e9
-
-
-class MemoryTransport(Transport):
-    """Datagrams in, packets out, in memory."""
-
-    datagrams = True
-
-    def __init__(self) -> None:
-        self.inbox: collections.deque[bytes] = collections.deque()
-        self.outbox: list[bytes] = []
-        self.dropped = 0
-
-    def receive(self, max_chunks: int) -> list[bytes]:
-        out = []
-        while self.inbox and len(out) < max_chunks:
-            out.append(self.inbox.popleft())
-        return out
-
-    def write(self, buf: bytes) -> bool:
-        self.outbox.append(bytes(buf))
-        return True
-
-    def close(self) -> None:
-        self.inbox.clear()
 
 
 class Vehicle:

@@ -8,11 +8,11 @@ clock.
 
 from __future__ import annotations
 
-import collections
 import math
 from typing import Any
 
 import pytest
+from memory_transport import MemoryTransport
 from pymavlink.dialects.v20 import all as mavlink2  # type: ignore[import-untyped]
 
 from firmware_model.controller_config import ControllerConfig
@@ -22,7 +22,6 @@ from firmware_model.robot_config import RobotConfig
 from link.mavlink import MavlinkConfig, MavlinkEndpoint, ParameterTable, VehicleStatus
 from link.mavlink.companion import CompanionLink
 from link.mavlink.signing import signing_timestamp
-from link.mavlink.transport import Transport
 from link.runtime.mavlink_pose import EndpointFeed, MavlinkPoseSource
 
 M = mavlink2
@@ -30,30 +29,6 @@ NAN21 = [math.nan] * 21
 KEY = bytes(range(1, 33))
 WALL0 = 1.7e9
 SECTIONS = {"controller": ControllerConfig(), "robot": RobotConfig(), "failsafe": FailsafeConfig()}
-
-
-class MemoryTransport(Transport):
-    """Datagrams in, packets out, in memory."""
-
-    datagrams = True
-
-    def __init__(self) -> None:
-        self.inbox: collections.deque[bytes] = collections.deque()
-        self.outbox: list[bytes] = []
-        self.dropped = 0
-
-    def receive(self, max_chunks: int) -> list[bytes]:
-        out = []
-        while self.inbox and len(out) < max_chunks:
-            out.append(self.inbox.popleft())
-        return out
-
-    def write(self, buf: bytes) -> bool:
-        self.outbox.append(bytes(buf))
-        return True
-
-    def close(self) -> None:
-        self.inbox.clear()
 
 
 def _sender(system: int = 1, component: int = 197, key: bytes | None = None) -> Any:
