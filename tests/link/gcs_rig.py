@@ -8,6 +8,7 @@ bridge's tests.
 
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Callable
 from dataclasses import replace
@@ -70,6 +71,10 @@ def calls_in(work: Callable[[], None]) -> int:
     """Python and C function calls ``work`` makes in this thread: a cost measure free of the clock.
 
     (A worker thread's calls are not seen: ``sys.setprofile`` is this thread's.)
+    The garbage collector is off while ``work`` runs, after a collection:
+    finalizers of earlier tests' objects are not ``work``'s calls. (Twice this
+    count never returned in a long-lived test process; a finalizer run under
+    the profiler was the one thing in it that was not ``work``'s own.)
     """
     count = 0
 
@@ -78,11 +83,14 @@ def calls_in(work: Callable[[], None]) -> int:
         if event in ("call", "c_call"):
             count += 1
 
+    gc.collect()
+    gc.disable()
     sys.setprofile(seen)
     try:
         work()
     finally:
         sys.setprofile(None)
+        gc.enable()
     return count
 
 

@@ -191,6 +191,7 @@ def test_updated_sections_takes_or_refuses_each_parameter_as_the_sections_constr
         assert got == _by_constructor(sections, spec.key, value), (spec.name, value)
 
 
+@pytest.mark.timeout(60)  # a count that never returns fails here, not after the suite's 10 minutes
 def test_one_parameter_set_checks_its_key_and_the_rules_not_the_whole_section() -> None:
     # Function calls, a cost measure free of the clock. Copying the section is about 3 calls a field
     # (fields(), getattr, setattr); decoding the key, checking it and the two rules of [controller] a few
