@@ -13,22 +13,29 @@ from pathlib import Path
 
 import pytest
 
-from hil_sim.bench.speed_recording import VARIANTS, recording_cost, recording_markdown
+from hil_sim.bench.speed_recording import CONTROL, VARIANTS, recording_cost, recording_markdown
 from hil_sim.commands.bench import build_parser
 
 
 def test_the_speed_rows_measure_each_way_against_no_recording() -> None:
     row = recording_cost(0.05, 1.0, 1)
-    assert row["period_s"] == 0.05 and set(row["variants"]) == set(VARIANTS) == {"off", "mcap", "mcap+live"}
+    assert row["period_s"] == 0.05 and set(VARIANTS) == {"off", "mcap", "mcap+live"}
+    assert set(row["variants"]) == {*VARIANTS, CONTROL}
+    assert row["spread_pct"] == row["variants"][CONTROL]["cpu_change_pct"]
     for name, v in row["variants"].items():
         assert v["cpu_p50_us"] > 0.0 and v["compute_p50_us"] > 0.0 and v["per_cycle_us"] > 0.0
         # Each change is of this way's figure over the figures without a recording, of the same run.
         off = row["variants"]["off"]
         assert v["cpu_change_pct"] == pytest.approx(100.0 * (v["cpu_p50_us"] / off["cpu_p50_us"] - 1.0))
         assert (v["cpu_change_pct"] == 0.0) == (name == "off")
-    assert isinstance(row["met"], bool)
+        # The recorder's own time on the cycle: timed only where there is a recorder, a small part of the cycle.
+        assert ("recorder_p50_us" in v) == (name in ("mcap", "mcap+live"))
+        if "recorder_p50_us" in v:
+            assert 0.0 < v["recorder_p50_us"] <= v["recorder_p99_us"] < v["cpu_p50_us"]
+            assert v["recorder_share_pct"] == pytest.approx(100.0 * v["recorder_p50_us"] / off["cpu_p50_us"])
+    assert isinstance(row["met"], bool) and isinstance(row["recorder_met"], bool)
     table = recording_markdown([row])
-    assert sum(line.startswith("| 0.05 s |") for line in table) == len(VARIANTS)
+    assert sum(line.startswith("| 0.05 s |") for line in table) == len(VARIANTS) + 1
 
 
 @pytest.mark.wall
