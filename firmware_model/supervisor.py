@@ -173,6 +173,8 @@ class Supervisor:
         Nothing else changes: the loop goes on tracking its estimate, which
         without external poses is the wheel odometry with the geometry learnt.
         """
+        if inp.pose_time_s is None and not self._pose_warned:
+            return  # fusion off and nothing announced: no pose check can fire (each needs a pose time)
         found = pose_warnings(self._cfg, inp)
         names = tuple(n for n, _ in found)
         if names == self._pose_warned:

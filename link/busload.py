@@ -56,31 +56,27 @@ class BusTraffic:
         self.first_s: float | None = None
         self.last_s: float | None = None
 
-    @staticmethod
-    def _size(msg: can.Message) -> tuple[int, int]:
-        n = 0 if msg.is_remote_frame else min(8, len(msg.data))
-        return n, (_BITS_EXT if msg.is_extended_id else _BITS_STD)[n]
+    # sent and received run for every frame: _size and _stamp inline (the same arithmetic).
 
-    def _stamp(self, now_s: float) -> None:
+    def sent(self, msg: can.Message, now_s: float) -> None:
+        """Count a frame sent at ``now_s``."""
+        n = 0 if msg.is_remote_frame else min(8, len(msg.data))
+        self.frames_tx += 1
+        self.data_bytes_tx += n
+        self.wire_bits_tx += (_BITS_EXT if msg.is_extended_id else _BITS_STD)[n]
         if self.first_s is None:
             self.first_s = now_s
         self.last_s = now_s
 
-    def sent(self, msg: can.Message, now_s: float) -> None:
-        """Count a frame sent at ``now_s``."""
-        n, bits = self._size(msg)
-        self.frames_tx += 1
-        self.data_bytes_tx += n
-        self.wire_bits_tx += bits
-        self._stamp(now_s)
-
     def received(self, msg: can.Message, now_s: float) -> None:
         """Count a frame received at ``now_s`` (not an echo of our own)."""
-        n, bits = self._size(msg)
+        n = 0 if msg.is_remote_frame else min(8, len(msg.data))
         self.frames_rx += 1
         self.data_bytes_rx += n
-        self.wire_bits_rx += bits
-        self._stamp(now_s)
+        self.wire_bits_rx += (_BITS_EXT if msg.is_extended_id else _BITS_STD)[n]
+        if self.first_s is None:
+            self.first_s = now_s
+        self.last_s = now_s
 
     @property
     def span_s(self) -> float:

@@ -41,6 +41,12 @@ class CandumpLines:
 
     def __init__(self) -> None:
         self.last_timestamp: float | None = None
+        # The classic frames of every cycle, their text in pieces kept: the newest timestamp's
+        # "(...) " (the frames of one tick share it), and " <channel> <id>#" per id and direction.
+        self._stamp_value = 0.0
+        self._stamp_text = ""
+        self._heads_channel = ""
+        self._heads: dict[int, str] = {}
 
     def line(self, msg: can.Message, timestamp: float, channel: str, is_rx: bool) -> str:
         """The line of ``msg`` stamped ``timestamp`` on ``channel`` (its direction ``is_rx``), newline included."""
@@ -50,8 +56,19 @@ class CandumpLines:
             timestamp = self.last_timestamp
         error = msg.is_error_frame
         if not (error or msg.is_extended_id or msg.is_remote_frame or msg.is_fd):  # every cycle's frames
-            return f"({timestamp:f}) {channel} {msg.arbitration_id:03X}#{msg.data.hex().upper()}" + (
-                " R\n" if is_rx else " T\n")
+            # The same text as f"({timestamp:f}) {channel} {id:03X}#{data}" + " R\n" / " T\n", its
+            # pieces kept. A zero is formatted each time (0.0 and -0.0 are equal, their texts are not).
+            if timestamp != self._stamp_value or not timestamp:
+                self._stamp_value = timestamp
+                self._stamp_text = f"({timestamp:f})"
+            if channel != self._heads_channel:
+                self._heads_channel = channel
+                self._heads = {}
+            key = msg.arbitration_id << 1 | is_rx
+            head = self._heads.get(key)
+            if head is None:
+                head = self._heads[key] = f" {channel} {msg.arbitration_id:03X}#"
+            return self._stamp_text + head + msg.data.hex().upper() + (" R\n" if is_rx else " T\n")
         if error:
             head, eol = _ERROR_ID, "\n"
         else:

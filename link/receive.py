@@ -139,6 +139,21 @@ class ReceiveTimes:
         self.stale += 1
         return None
 
+    def stamp(self, timestamp: object, now_s: float, wall_s: float | None) -> tuple[float | None, float]:
+        """A received frame's (:meth:`feedback_time`, :meth:`received_log_time`), its age from
+        :meth:`age_s`: what the receive path asks of a frame whose feedback it uses, in one call.
+
+        The same values and counts as the three calls; the case of every
+        frame of a lockstep run (a plausible age, no ``log_clock``) without them.
+        """
+        if wall_s is not None and self.log_clock is None and type(timestamp) is float:
+            age = wall_s - timestamp
+            if 0.0 <= age <= self.max_rx_age_s:
+                t = now_s - age  # feedback_time's; received_log_time's too (age 0: now_s - 0.0 is now_s)
+                return t, t
+        age = self.age_s(wall_s, timestamp)
+        return self.feedback_time(age, now_s, wall_s), self.received_log_time(timestamp, age, now_s)
+
     def received_log_time(self, timestamp: object, age_s: float, now_s: float) -> float:
         """The time a received frame's log record carries; counts nothing.
 

@@ -394,7 +394,7 @@ class EmulatorCore(Generic[AxisT, StatsT]):
 
     def _send(self, msg: can.Message) -> None:
         """Send ``msg`` stamped with the node's time; a python-can error is counted, never raised."""
-        t = self.time_s
+        t = self._tick * self._h  # time_s, inline: every frame
         msg.timestamp = self.timestamp_offset_s + t
         msg.is_rx = False
         try:

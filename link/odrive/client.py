@@ -230,9 +230,11 @@ class DriveClient:
         self._enc_time_s = now_s
         self.encoder_arrivals.append(now_s)
         self._enc_raw = (pos_turns, vel_turns_per_s)
-        self._angle_rad = motor_to_wheel_radps(pos_turns, self.gear_ratio, self.direction)
-        self._encoder_samples.append((now_s, self._angle_rad))
-        self._speed_radps = motor_to_wheel_radps(vel_turns_per_s, self.gear_ratio, self.direction)
+        # motor_to_wheel_radps inline (the same arithmetic in the same order): every encoder frame.
+        d, g = self.direction, self.gear_ratio
+        angle = self._angle_rad = d * pos_turns * TWO_PI / g
+        self._encoder_samples.append((now_s, angle))
+        self._speed_radps = d * vel_turns_per_s * TWO_PI / g
 
     def latest(self, cmd: Cmd) -> Decoded | None:
         """Newest decoded frame of ``cmd`` from this drive (Get_Error, Get_Version...)."""

@@ -262,9 +262,11 @@ class Codec:
             _F32X2.pack_into(data, 0, a, b)
         except (OverflowError, struct.error) as exc:
             raise EncodeError(f"{name}: {exc}") from exc
+        # _node's check inline for a plain int (any other type takes _node: the same answer or error).
+        node = node_id << 5 if type(node_id) is int and 0 <= node_id <= MAX_NODE_ID else self._node(node_id)
         # Positional (timestamp, id, extended, remote, error, channel, dlc, data): what the keywords
         # would set, without binding them by name for every frame.
-        return can.Message(0.0, self._node(node_id) | cmd_id, False, False, False, None, 8, data)
+        return can.Message(0.0, node | cmd_id, False, False, False, None, 8, data)
 
     def set_axis_state(self, node_id: int, state: int) -> can.Message:
         """Set_Axis_State (0x07): requested AxisState."""

@@ -224,6 +224,15 @@ def value_decoder(cmd: Cmd, layout: struct.Struct, snakes: tuple[str, ...],
 
     if len(live) == len(snakes) and all(real and allowed is None and rng is None for _, real, allowed, rng in live):
         isfinite = math.isfinite
+        if len(snakes) == 2:  # encoder estimates, setpoints: two floats, two calls (no map, no all)
+
+            def decode_finite_pair(data: bytes | bytearray) -> tuple[int | float, ...]:
+                values: tuple[int | float, ...] = unpack(data)
+                if isfinite(values[0]) and isfinite(values[1]):
+                    return values
+                raise refuse(values)
+
+            return decode_finite_pair
 
         def decode_finite(data: bytes | bytearray) -> tuple[int | float, ...]:
             values: tuple[int | float, ...] = unpack(data)

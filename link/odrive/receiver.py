@@ -138,9 +138,12 @@ class FrameReceiver:
                     pos, vel = fast[1](msg.data)
                 except DecodeError:
                     pass  # refused: the general path counts it, logs it and says why
-                else:
-                    age = self._received(msg, now_s, wall_s)
-                    t = self.times.feedback_time(age, now_s, wall_s)
+                else:  # what _received and feedback_time do, with the times in one call
+                    self.frames_rx += 1
+                    self.traffic.received(msg, now_s)
+                    t, log_t = self.times.stamp(msg.timestamp, now_s, wall_s)
+                    if self.logger is not None:
+                        self.logger.write(msg, log_t, is_rx=True)
                     if t is not None:
                         fast[0].encoder_estimates(t, pos, vel)
                     return
