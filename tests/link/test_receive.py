@@ -66,3 +66,33 @@ def test_receive_times_log_on_the_bus_stamp_only_when_it_is_the_log_clock():
 def test_receive_times_refuse_a_max_age_that_is_not_finite_and_positive(bad: float):
     with pytest.raises(ValueError, match="max_rx_age_s"):
         ReceiveTimes(None, None, bad)
+
+
+def _three_calls(times: ReceiveTimes, timestamp: object, now_s: float,
+                 wall_s: float | None) -> tuple[float | None, float]:
+    """What the receive path asked before ``stamp``: the age, the feedback time, the log time."""
+    age = times.age_s(wall_s, timestamp)
+    return times.feedback_time(age, now_s, wall_s), times.received_log_time(timestamp, age, now_s)
+
+
+@pytest.mark.parametrize("log_clock", [None, "rx", "other"])
+def test_receive_times_stamp_gives_the_three_calls_values_and_counts(log_clock: str | None):
+    # Ages around every boundary of feedback_time and received_log_time (0, -1 ms, max age 0.5 s),
+    # a frame without a clock, NaN and infinite stamps, an int stamp: stamp() and the three calls
+    # agree on both times and on the suspect and stale counts.
+    clock = [10.0]
+
+    def rx() -> float:
+        return clock[0]
+
+    def other() -> float:
+        return 99.0
+
+    logs = {None: None, "rx": rx, "other": other}[log_clock]
+    one, three = ReceiveTimes(rx, logs, 0.5), ReceiveTimes(rx, logs, 0.5)
+    stamps: list[object] = [10.0, 9.9, 9.5, 9.4999, 9.0, 10.0005, 10.001, 10.0011, 10.5, math.nan, math.inf, 10, None]
+    for wall in (10.0, None):
+        for ts in stamps:
+            assert one.stamp(ts, 2.0, wall) == _three_calls(three, ts, 2.0, wall), (wall, ts)
+    assert (one.suspect, one.stale) == (three.suspect, three.stale)
+    assert one.stale > 0 and one.suspect > 0  # the grid reached both counts
