@@ -21,6 +21,10 @@ Measured, on one core (one process, no workers), on the default scenario
   trace, the truth, the metrics); their ratios;
 - **bus per frame**: python-can's ``virtual`` (with and without
   ``preserve_timestamps``) against the bench's lockstep bus;
+- **the floor**: the least a frame costs through python-can's ``Message``
+  and the lockstep bus, times the frames a cycle carries, and the emulated
+  physics' least per cycle, against what the full stack's ratio target
+  allows beyond the firmware loop (:mod:`hil_sim.bench.speed_floor`);
 - **emulator integration**: the closed-form integration and 1 ms sub-steps
   against a 0.1 ms sub-step reference (position difference over a run), and
   the emulator's time per cycle with each; the physics alone per interval
@@ -56,8 +60,9 @@ from typing import Any
 
 from hil_sim.bench.speed_estimator import TARGET_ESTIMATOR_OVER_CONTROLLER, estimator_compute
 from hil_sim.bench.speed_families import family_costs
-from hil_sim.bench.speed_loops import CONTROLLERS, controller_compute, full_stack
-from hil_sim.bench.speed_plant import bus_costs, integration_accuracy, physics_per_interval
+from hil_sim.bench.speed_floor import floor_budget
+from hil_sim.bench.speed_loops import CONTROLLERS, controller_compute, full_stack, full_stack_config
+from hil_sim.bench.speed_plant import bus_costs, frame_floor, integration_accuracy, physics_per_interval
 from hil_sim.bench.speed_profile import peak_memory, profile_full_stack
 from hil_sim.bench.speed_recording import recording_cost, recording_markdown
 from hil_sim.bench.speed_report import markdown
@@ -98,12 +103,16 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
         families.append(family_costs(T, duration, repeats=1 if quick else 3))
     say("bus per frame")
     buses = bus_costs(2_000 if quick else 20_000, 1 if quick else 3)
+    say("a frame at the floor")
+    floor = frame_floor(2_000 if quick else 50_000, 1 if quick else 5)
     integration = []
     for T in FULL_STACK_PERIODS:
         say(f"emulator integration, T = {T} s")
         integration.append(integration_accuracy(T, duration))
     say("emulator physics per interval")
     physics = physics_per_interval(50 if quick else 500)
+    encoder_period_s = full_stack_config(FULL_STACK_PERIODS[0], duration).emulator.encoder_period_s
+    budget = floor_budget(stack, floor, physics, encoder_period_s, TARGET_FULL_OVER_LOOP)
     say("peak memory")
     memory = peak_memory(duration)
     say("profile")
@@ -127,6 +136,8 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
         "full_stack": stack,
         "drive_families": families,
         "bus_per_frame": buses,
+        "frame_floor": floor,
+        "floor": budget,
         "emulator_integration": integration,
         "physics_per_interval": physics,
         "memory": memory,
@@ -154,8 +165,12 @@ def run(args: argparse.Namespace) -> int:
                        f"{s['firmware_loop_over_controller']:.2f}x (paired "
                        f"{s['paired']['firmware_loop_over_controller']:.2f}x)" for s in doc["full_stack"])
     est = doc["estimator_compute"]
+    floors = "; ".join(f"T = {f['period_s']} s: floor {f['floor_us']:.1f} us a cycle ({f['frames_per_cycle']:.1f} "
+                       f"frames x {f['frame_logged_floor_us']:.2f} us + {f['physics_floor_us']:.1f} us physics), "
+                       f"{f['floor_over_allowed']:.2f}x the {f['allowed_us']:.1f} us the "
+                       f"{TARGET_FULL_OVER_LOOP:g}x target allows" for f in doc["floor"])
     print(f"bench speed: slowest controller median {worst['compute_median_us']:.1f} us ({worst['controller']}); "
           f"estimator median {est['estimate']['median_us']:.1f} us, "
           f"{est['estimator_over_controller']:.2f}x the controller's {est['controller_compute']['median_us']:.1f} us; "
-          f"{ratios}; results in {args.out}/speed.md, speed.json")
+          f"{ratios}; {floors}; results in {args.out}/speed.md, speed.json")
     return 0

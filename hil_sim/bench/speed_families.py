@@ -18,16 +18,10 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from hil_sim.bench.speed_loops import StackTimers, full_stack_config, full_stack_loop
+from hil_sim.bench.speed_loops import StackTimers, full_stack_config, full_stack_loop, log_frames
 from hil_sim.drive_families import FAMILIES
 
 __all__ = ["family_costs", "family_markdown"]
-
-
-def _frames(log: Path) -> int:
-    """Frames in a ``can.log`` (one record a line, both ways)."""
-    with open(log, encoding="utf-8") as fh:
-        return sum(1 for line in fh if line.strip())
 
 
 def family_costs(period_s: float, duration_s: float, repeats: int) -> list[dict[str, Any]]:
@@ -45,7 +39,7 @@ def family_costs(period_s: float, duration_s: float, repeats: int) -> list[dict[
             timers = StackTimers()
             cycles, _ = full_stack_loop(cfg, tmp / f"{name}-parts", timers=timers)
             rows.append({"drives": name, "period_s": period_s, "cycles": cycles, "full_stack_us": best[name] * 1e6,
-                         "can_frames_per_cycle": _frames(tmp / f"{name}-parts" / "can.log") / cycles,
+                         "can_frames_per_cycle": log_frames(tmp / f"{name}-parts" / "can.log") / cycles,
                          "parts_us": {"emulator": timers.emulator_s / cycles * 1e6,
                                       "drive port sense": timers.sense_s / cycles * 1e6,
                                       "firmware loop step": timers.step_s / cycles * 1e6,

@@ -129,6 +129,12 @@ def controller_exact_loop(cfg: RunConfig) -> tuple[int, float]:
     return ref.n_steps, time.perf_counter() - t0
 
 
+def log_frames(log: Path) -> int:
+    """Frames in a ``can.log`` (one record a line, both ways)."""
+    with open(log, encoding="utf-8") as fh:
+        return sum(1 for line in fh if line.strip())
+
+
 @dataclass
 class StackTimers:
     """Where a full-stack cycle's time goes, summed over a run (s): the emulator
@@ -224,7 +230,8 @@ def full_stack(period_s: float, duration_s: float, repeats: int) -> dict[str, An
     a loaded machine: each loop's median over the rounds, and the paired
     ratios (``paired``: the median over the rounds of one round's ratio, the
     two loops run one after the other). One more full-stack run, with a
-    timer around each part of the cycle, says where its time goes.
+    timer around each part of the cycle, says where its time goes, and its
+    ``can.log`` how many frames a cycle carries.
     """
     cfg = full_stack_config(period_s, duration_s)
     tmp = Path(tempfile.mkdtemp(prefix="difftrack-speed-"))
@@ -240,6 +247,7 @@ def full_stack(period_s: float, duration_s: float, repeats: int) -> dict[str, An
                 counts[key] = cycles
                 rounds[key].append(wall / cycles)
         parts_cycles, _ = full_stack_loop(cfg, tmp / "parts", timers=timers)
+        frames = log_frames(tmp / "parts" / "can.log")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     best = {k: min(v) for k, v in rounds.items()}
@@ -254,6 +262,7 @@ def full_stack(period_s: float, duration_s: float, repeats: int) -> dict[str, An
             "full_stack_over_controller": us["stack"] / us["controller"],
             "firmware_loop_over_controller": us["loop"] / us["controller"],
             "harness_over_full_stack": us["harness"] / us["stack"],
+            "can_frames_per_cycle": frames / parts_cycles,
             "full_stack_over_firmware_loop": us["stack"] / us["loop"],
             "median_us": {k: statistics.median(v) * 1e6 for k, v in rounds.items()},
             "rounds_us": {k: [x * 1e6 for x in v] for k, v in rounds.items()},

@@ -2,6 +2,9 @@
 
 - :func:`bus_costs`: python-can's ``virtual`` (with and without
   ``preserve_timestamps``) against the bench's lockstep bus, per frame;
+- :func:`frame_floor`: the least a frame of a cycle costs through
+  python-can's ``Message`` and the lockstep bus (encode, send, receive,
+  decode; and its ``can.log`` line);
 - :func:`integration_accuracy`: the closed-form integration and 1 ms
   sub-steps against a 0.1 ms sub-step reference, and the emulator's time per
   cycle with each;
@@ -15,6 +18,7 @@ import dataclasses
 import math
 import random
 import shutil
+import struct
 import tempfile
 import time
 from pathlib import Path
@@ -30,6 +34,7 @@ from hil_sim.emulator.odrive.codes import AXIS_STATE_CLOSED_LOOP_CONTROL
 from hil_sim.emulator.robot import RobotBody
 from hil_sim.harness import RunOptions
 from hil_sim.harness import run as harness_run
+from link.candump import CandumpLines
 from link.runtime.trace import read_trace
 
 
@@ -67,6 +72,50 @@ def bus_costs(frames: int, repeats: int) -> list[dict[str, Any]]:
             b.shutdown()
         rows.append({"bus": name, "send_recv_us": best_pair * 1e6, "recv_empty_us": best_empty * 1e6})
     return rows
+
+
+_F32X2 = struct.Struct("<ff")
+
+
+def frame_floor(frames: int, repeats: int) -> dict[str, float]:
+    """The least one frame of a cycle costs through python-can's ``Message`` and the lockstep bus (us, best
+    of ``repeats``).
+
+    ``frame_us``: two float32 packed into a fresh :class:`can.Message`
+    (built positionally, as the codec's hot path builds it), ``send`` on one
+    :class:`LockstepBus` handle, ``recv(timeout=0)`` on another, the payload
+    unpacked and its values checked finite: what every encoder estimate or
+    setpoint needs, and nothing else (no drive state, no counts, no
+    dispatch). The frames come in pairs stamped alike, as both drives'
+    encoder estimates of one tick are. ``logged_us``: the same and the frame's ``can.log`` line
+    (:class:`~link.candump.CandumpLines`, kept for a batch), as the client
+    logs every frame it takes or sends.
+    """
+    a, b = LockstepBus("speed-floor"), LockstepBus("speed-floor")
+    isfinite = math.isfinite
+    best = {"frame_us": math.inf, "logged_us": math.inf}
+    try:
+        for _ in range(repeats):
+            for key in best:
+                lines: list[str] = []
+                candump = CandumpLines() if key == "logged_us" else None
+                t0 = time.perf_counter()
+                for k in range(frames):
+                    data = bytearray(8)
+                    _F32X2.pack_into(data, 0, 0.5 * k, 1.5)
+                    a.send(can.Message(0.01 * (k // 2), 0x029, False, False, False, None, 8, data))
+                    got = b.recv(timeout=0.0)
+                    assert got is not None
+                    pos, vel = _F32X2.unpack(got.data)
+                    if not (isfinite(pos) and isfinite(vel)):
+                        raise AssertionError("a finite frame came back not finite")
+                    if candump is not None:
+                        lines.append(candump.line(got, got.timestamp, "vcan0", True))
+                best[key] = min(best[key], (time.perf_counter() - t0) / frames * 1e6)
+    finally:
+        a.shutdown()
+        b.shutdown()
+    return best
 
 
 #: The integrations compared: (label, overrides). The last is the reference.

@@ -10,6 +10,7 @@ from typing import Any
 
 from hil_sim.bench.speed_estimator import estimator_markdown
 from hil_sim.bench.speed_families import family_markdown
+from hil_sim.bench.speed_floor import floor_markdown
 
 
 def _met(ok: bool) -> str:
@@ -160,6 +161,7 @@ def markdown(doc: dict[str, Any]) -> str:
     out += family_markdown(doc.get("drive_families", []))
     out += _buses(doc)
     out += _integration(doc)
+    out += floor_markdown(doc.get("floor", []), doc["meta"]["targets"]["full_stack_over_firmware_loop"])
     out += ["## Peak memory (full stack, T = 0.01 s)", "",
             f"- tracemalloc peak: {doc['memory']['tracemalloc_peak_bytes'] / 1e6:.2f} MB "
             f"(allocated by Python during the run)",

@@ -56,6 +56,22 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
     for rows in doc["drive_families"]:
         assert all(r["full_stack_us"] > 0.0 and r["can_frames_per_cycle"] > 0.0 for r in rows)
         assert rows[0]["over_odrive"] == 1.0 and all(v > 0.0 for r in rows for v in r["parts_us"].values())
+    # The floor: a frame's least cost (its log line on top), times the frames the full stack's can.log
+    # carried per cycle, and one physics interval per 10 ms encoder frame (T / 0.01 s intervals).
+    floor = doc["frame_floor"]
+    assert 0.0 < floor["frame_us"] < floor["logged_us"]
+    physics_10ms = next(r["us_per_interval"] for r in doc["physics_per_interval"]
+                        if r["integration"] == "exact" and r["interval_s"] == 0.01)
+    assert [f["period_s"] for f in doc["floor"]] == list(FULL_STACK_PERIODS)
+    for f, s in zip(doc["floor"], doc["full_stack"], strict=True):
+        assert f["frames_per_cycle"] == s["can_frames_per_cycle"] > 0.0
+        assert f["frames_floor_us"] == f["frames_per_cycle"] * floor["logged_us"]
+        assert f["physics_intervals"] == round(s["period_s"] / 0.01)
+        assert f["physics_floor_us"] == f["physics_intervals"] * physics_10ms
+        assert f["floor_us"] == f["frames_floor_us"] + f["physics_floor_us"]
+        assert f["allowed_us"] == (2.0 - 1.0) * s["firmware_loop_exact_us"]  # the 2x target beyond the loop
+        assert f["target_below_floor"] == (f["floor_us"] > f["allowed_us"])
+        assert f["beyond_loop_us"] == s["full_stack_us"] - s["firmware_loop_exact_us"]
     buses = {b["bus"] for b in doc["bus_per_frame"]}
     assert len(buses) == 3 and all(b["send_recv_us"] > 0.0 for b in doc["bus_per_frame"])
     assert [b["period_s"] for b in doc["emulator_integration"]] == list(FULL_STACK_PERIODS)
@@ -86,6 +102,8 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
     assert "Target: median below 50 us" in md and "Target: at least 5000 cycles/s" in md
     assert "Target: full stack at most 2x the firmware loop alone with the exact plant" in md
     assert "Target: firmware loop at most 2x the controller alone with the exact plant" in md
+    assert "## The floor under the full stack / firmware loop target (2x)" in md
+    assert all(f"- T = {f['period_s']} s: " in md for f in doc["floor"])
 
 
 def test_codec_fast_layout_decodes_exactly_as_cantools() -> None:
