@@ -78,6 +78,17 @@ class BusTraffic:
             self.first_s = now_s
         self.last_s = now_s
 
+    def received_classic(self, frames: int, data_bytes: int, now_s: float) -> None:
+        """Count ``frames`` received at ``now_s``, each a classic data frame of ``data_bytes`` with an
+        11-bit identifier: what as many :meth:`received` calls count."""
+        n = min(8, data_bytes)
+        self.frames_rx += frames
+        self.data_bytes_rx += frames * n
+        self.wire_bits_rx += frames * _BITS_STD[n]
+        if self.first_s is None:
+            self.first_s = now_s
+        self.last_s = now_s
+
     @property
     def span_s(self) -> float:
         """From the first counted frame to the last (0 before two)."""

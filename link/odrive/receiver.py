@@ -14,7 +14,7 @@ The frames of every cycle (each followed drive's Get_Encoder_Estimates, ``fast``
 take a short path: a table by frame id, the frame's fixed-layout decoder
 (:meth:`~link.odrive.codec.Codec.value_decoder`) and
 :meth:`~link.odrive.client.DriveClient.encoder_estimates`, with the same
-counts, log record and feedback as the general path, and no :class:`Decoded`,
+counts (the bus load's once per drain), log record and feedback as the general path, and no :class:`Decoded`,
 no dictionary and no DBC lookup per frame. Anything else about such a frame
 (another length, RTR, an error or FD frame, a value the codec refuses) goes
 the general way.
@@ -77,6 +77,7 @@ class FrameReceiver:
         # Frame id -> (client, decoder) of the followed drives' encoder estimates (the short path).
         self._encoders: list[tuple[DriveClient, ValueDecoder] | None] = [None] * _STANDARD_IDS
         self._encoder_dlc = codec.dlc(Cmd.GET_ENCODER_ESTIMATES)
+        self._fast_taken = 0  # short-path frames of this drain, not yet in the bus load
         for node_id, client in (fast or {}).items():
             self._encoders[codec.frame_id(node_id, Cmd.GET_ENCODER_ESTIMATES)] = (
                 client, codec.value_decoder(node_id, Cmd.GET_ENCODER_ESTIMATES))
@@ -105,21 +106,29 @@ class FrameReceiver:
         """
         taken = budget = errors_in_row = 0
         wall = self.times.wall_s()
-        while budget < max_frames:
-            budget += 1
-            try:
-                msg = self.bus.recv(timeout=0.0)
-            except (can.CanError, OSError):
-                self.rx_errors += 1
-                errors_in_row += 1
-                if errors_in_row >= MAX_CONSECUTIVE_RX_ERRORS:
+        try:
+            while budget < max_frames:
+                budget += 1
+                try:
+                    msg = self.bus.recv(timeout=0.0)
+                except (can.CanError, OSError):
+                    self.rx_errors += 1
+                    errors_in_row += 1
+                    if errors_in_row >= MAX_CONSECUTIVE_RX_ERRORS:
+                        break
+                    continue
+                if msg is None:
                     break
-                continue
-            if msg is None:
-                break
-            errors_in_row = 0
-            taken += 1
-            self._receive(msg, now_s, wall)
+                errors_in_row = 0
+                taken += 1
+                self._receive(msg, now_s, wall)
+        finally:
+            # The short path's frames, counted in the bus load once per drain (each at now_s, as one
+            # by one: the same counts and span).
+            fast = self._fast_taken
+            if fast:
+                self._fast_taken = 0
+                self.traffic.received_classic(fast, self._encoder_dlc, now_s)
         return taken
 
     def _decode(self, msg: can.Message) -> tuple[Decoded | None, bool]:
@@ -140,7 +149,7 @@ class FrameReceiver:
                     pass  # refused: the general path counts it, logs it and says why
                 else:  # what _received and feedback_time do, with the times in one call
                     self.frames_rx += 1
-                    self.traffic.received(msg, now_s)
+                    self._fast_taken += 1  # the bus load: counted at the end of the drain
                     t, log_t = self.times.stamp(msg.timestamp, now_s, wall_s)
                     if self.logger is not None:
                         self.logger.write(msg, log_t, is_rx=True)

@@ -56,3 +56,19 @@ def test_no_counters_or_no_span_give_no_figure():
     assert bus_load_section({"frames_tx": 1}, DrivesConfig()) is None  # a port that does not count bits
     empty = bus_load_section({**BusTraffic().counters(), "frames_tx": 0, "frames_rx": 0}, DrivesConfig())
     assert empty is not None and empty["total_fraction"] is None
+
+
+@pytest.mark.parametrize("data_bytes", [0, 1, 8])
+def test_received_classic_counts_what_as_many_received_calls_count(data_bytes: int):
+    # The drive client's short path counts a drain's encoder frames at once: 5 frames of n bytes,
+    # an earlier frame at 1.0 s, the drain at 2.0 s; every counter and the span as 5 calls give them.
+    one_by_one, batched = BusTraffic(), BusTraffic()
+    first = can.Message(arbitration_id=0x01, data=b"\x00" * 8, is_extended_id=False)
+    for t in (one_by_one, batched):
+        t.received(first, 1.0)
+    frame = can.Message(arbitration_id=0x29, data=b"\x00" * data_bytes, is_extended_id=False)
+    for _ in range(5):
+        one_by_one.received(frame, 2.0)
+    batched.received_classic(5, data_bytes, 2.0)
+    assert vars(batched) == vars(one_by_one)
+    assert batched.span_s == 1.0
