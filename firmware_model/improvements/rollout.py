@@ -41,7 +41,7 @@ import math
 from collections.abc import Sequence
 
 from firmware_model.improvements.rejoin import path_frame
-from firmware_model.kinematics import WheelLimiter, body_to_wheels, wheels_to_body
+from firmware_model.kinematics import WheelLimiter, wheels_to_body
 from firmware_model.plant import exact_step
 from firmware_model.reference import Reference
 from firmware_model.robot_config import RobotConfig
@@ -66,6 +66,8 @@ ALONG_WEIGHT = 0.1
 
 _sin = math.sin
 _cos = math.cos
+_remainder = math.remainder
+_TWO_PI = 2.0 * math.pi
 
 
 class Rollout:
@@ -81,29 +83,36 @@ class Rollout:
         self.handover: int | None = None
 
 
-def _errors(reference: Reference, s: float, x: float, y: float, th: float
-            ) -> tuple[float, float, float, float, float]:
-    """``(xe, ye, the, vr, wr)``: Kanayama's errors in the robot frame and the path's speeds at ``s``."""
-    px, py, pth, L, kappa = path_frame(reference, s)
-    T = reference.period_s
-    dx, dy = px - x, py - y
-    c, sn = _cos(th), _sin(th)
-    return (c * dx + sn * dy, -sn * dx + c * dy, math.remainder(pth - th, 2.0 * math.pi),
-            L / T, kappa * L / T)
+Frame = tuple[float, float, float, float, float]
 
 
 def path_errors(reference: Reference, s: float, x: float, y: float, th: float) -> tuple[float, float, float]:
     """``(along, lateral, heading)`` errors of a pose from the path point at clock ``s``."""
-    px, py, pth, _, _ = path_frame(reference, s)
+    return _frame_errors(path_frame(reference, s), x, y, th)
+
+
+def _frame_errors(frame: Frame, x: float, y: float, th: float) -> tuple[float, float, float]:
+    """``(along, lateral, heading)`` errors of a pose from the path point ``frame``."""
+    px, py, pth, _, _ = frame
     c, sn = _cos(pth), _sin(pth)
     ex, ey = x - px, y - py
     return (ex * c + ey * sn, -ex * sn + ey * c, math.remainder(th - pth, 2.0 * math.pi))
 
 
+def path_frames(reference: Reference, clocks: Sequence[float]) -> list[Frame]:
+    """The path's frame (:func:`~firmware_model.improvements.rejoin.path_frame`) at each of ``clocks``.
+
+    Made once for a set of candidates on the same clocks: every candidate
+    reads the same path points, which were most of a rollout's cost.
+    """
+    return [path_frame(reference, c) for c in clocks]
+
+
 def roll_out(reference: Reference, gains: tuple[float, float, float], clocks: Sequence[float],
              pose: Pose, wheels: tuple[float, float], *, step_s: float,
              robot: RobotConfig, margin: float, steer_speed_mps: float,
-             stop_at_handover: bool, cost_bound: float = math.inf) -> Rollout:
+             stop_at_handover: bool, cost_bound: float = math.inf,
+             frames: Sequence[Frame] | None = None) -> Rollout:
     """Drive the exact model (6) from ``pose`` along ``clocks`` with Kanayama's policy.
 
     Parameters
@@ -132,38 +141,57 @@ def roll_out(reference: Reference, gains: tuple[float, float, float], clocks: Se
     cost_bound
         Give up (``handover`` None) once the score exceeds it: a candidate
         already worse than the best so far.
+    frames
+        The path's frames at ``clocks`` (:func:`path_frames`), when already
+        made; otherwise made here, each once, as the rollout reaches it.
     """
     kx, ky, kth = gains
     vmax, amax = robot.max_wheel_speed_radps, robot.max_wheel_accel_radps2
     lim = WheelLimiter(None if vmax is None else margin * vmax, None if amax is None else margin * amax)
     lim.reset(*wheels)
+    limit = lim.limit
     out = Rollout()
     r_wheel, half_b = robot.wheel_radius_m, 0.5 * robot.track_width_m
+    r_left, r_right = robot.radii_m
     w_cap = None if vmax is None else margin * vmax
     v_prev = 0.0
     x, y, th = pose
     out.clocks.append(clocks[0])
     out.poses.append(pose)
+    add_clock, add_pose, add_command = out.clocks.append, out.poses.append, out.commands.append
     dt = step_s
+    T = reference.period_s
+    here = frames[0] if frames is not None else path_frame(reference, clocks[0])
+    # One step per period: the errors (_errors), the policy, the limiter in the
+    # wheels' coordinates (body_to_wheels, wheels_to_body), the exact model (6)
+    # and the score (_frame_errors), written out here with the same operations
+    # in the same order (the rollout is most of a re-join's cost; the results
+    # are those of the functions, to the bit).
     for j in range(len(clocks) - 1):
-        xe, ye, the, vr, wr = _errors(reference, clocks[j], x, y, th)
+        px, py, pth, L, kappa = here
+        dx, dy = px - x, py - y
+        c, sn = _cos(th), _sin(th)
+        xe, ye, the = c * dx + sn * dy, -sn * dx + c * dy, _remainder(pth - th, _TWO_PI)
+        vr = L / T
         v = vr * _cos(the) + kx * xe
-        vs = max(vr, steer_speed_mps)
-        w = wr + vs * (ky * ye + kth * _sin(the))
+        w = kappa * L / T + max(vr, steer_speed_mps) * (ky * ye + kth * _sin(the))
         if w_cap is not None and j > 0:
             # The governor also checks this period's turn rate against the last
             # period's speed ((|u1| + |w2_next| b/2) / R, governor.budget_excess).
             cap = max(0.0, (w_cap - abs(v_prev) / r_wheel) * r_wheel / half_b)
             w = min(max(w, -cap), cap)
-        wl, wrr = body_to_wheels(v, w, robot)
-        limited = lim.limit(wl, wrr, dt)
+        limited = limit((v - w * half_b) / r_left, (v + w * half_b) / r_right, dt)
         v, w2 = wheels_to_body(limited.left_radps, limited.right_radps, robot)
         v_prev = v
         x, y, th = exact_step(x, y, th, v, w2, dt)
-        out.commands.append((v, w2))
-        out.clocks.append(clocks[j + 1])
-        out.poses.append((x, y, th))
-        along, lat, dth = path_errors(reference, clocks[j + 1], x, y, th)
+        add_command((v, w2))
+        add_clock(clocks[j + 1])
+        add_pose((x, y, th))
+        here = frames[j + 1] if frames is not None else path_frame(reference, clocks[j + 1])
+        px, py, pth, _, _ = here
+        c, sn = _cos(pth), _sin(pth)
+        ex, ey = x - px, y - py
+        along, lat = ex * c + ey * sn, -ex * sn + ey * c
         out.cost += (lat * lat + ALONG_WEIGHT * along * along) * dt
         if out.cost > cost_bound:
             out.handover = None
@@ -171,7 +199,7 @@ def roll_out(reference: Reference, gains: tuple[float, float, float], clocks: Se
         if out.handover is not None and stop_at_handover:
             break                  # one step past the hand-over: the merge's committed heading
         if (out.handover is None and j >= 1 and abs(lat) < HANDOVER_M and abs(along) < HANDOVER_M
-                and abs(dth) < HANDOVER_RAD):
+                and abs(_remainder(th - pth, _TWO_PI)) < HANDOVER_RAD):
             out.handover = j + 1
     return out
 
@@ -205,12 +233,14 @@ def best_rollout(reference: Reference, s0: float, s_next: float, pose: Pose,
     k_sc = max(1, round(SCORE_STEP_S / T))
     h = k_sc * T
     n_sc = max(3, math.ceil(HORIZON_S / h))
-    best: tuple[float, tuple[float, float, float]] | None = None
     sc_clocks = rollout_clocks(s0, s_next, n_sc, float(k_sc))
+    sc_frames = path_frames(reference, sc_clocks)
+
+    best: tuple[float, tuple[float, float, float]] | None = None
     for g in GAINS:
         r = roll_out(reference, g, sc_clocks, pose, wheels, step_s=h,
                      robot=robot, margin=margin, steer_speed_mps=steer_speed_mps,
-                     stop_at_handover=False, cost_bound=math.inf if best is None else best[0])
+                     stop_at_handover=False, cost_bound=math.inf if best is None else best[0], frames=sc_frames)
         if r.handover is None:
             continue
         if best is None or r.cost < best[0]:
