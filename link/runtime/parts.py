@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from firmware_model.controller_api import adopt_reference, prepare_reference
 from firmware_model.errors import ParameterError
 from firmware_model.loop import FirmwareLoop
 from firmware_model.reference import Pose, Reference, build_reference, initial_pose
@@ -99,6 +100,10 @@ def build_loop(config: RuntimeConfig, reference: Reference) -> FirmwareLoop:
     """
     loc = config.localisation
     geometry = read_calibration(Path(loc.calibration_path)) if loc.enabled and loc.calibration_path else None
-    return FirmwareLoop(config.robot, config.controller, config.failsafe, reference,
+    loop = FirmwareLoop(config.robot, config.controller, config.failsafe, reference,
                         start_pose(config, reference), estimator_cfg=config.estimator,
                         scenario_cfg=config.scenario, localisation_cfg=loc, geometry=geometry)
+    # What the controller derives from the whole reference (time scaling's rate caps, O(n): 2.4-2.6 ms for the
+    # 20 s figure-eight at T = 10 ms) before the first cycle, not in the first tracking one.
+    adopt_reference(loop.controller, prepare_reference(loop.controller, reference))
+    return loop

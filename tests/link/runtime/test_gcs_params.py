@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+from firmware_model.controller_api import held_reference
 from link.runtime.gcs_params import BUILD_GAP_S, ParameterSwitch
 from link.runtime.offcycle import OffCycle
 from link.runtime.parts import build_loop, load_reference
@@ -51,3 +52,13 @@ def test_in_lockstep_every_change_is_built_at_once_without_a_gap() -> None:
         switch.request({"controller": config.controller}, generation, 0.0)
         assert switch.poll(0.0) is not None
     assert switch.builds == 3 and switch.switched_in == 3
+
+
+def test_the_loop_is_built_holding_what_its_controller_derives_from_the_reference() -> None:
+    # Time scaling's rate caps are O(n) in the reference: derived when the loop is built, the first tracking
+    # cycle has nothing left to derive.
+    config = load_config(None, ["controller.period_s=0.01"])
+    reference = load_reference(config)
+    loop = build_loop(config, reference)
+    held = held_reference(loop.controller)
+    assert held is not None and held.reference is reference
