@@ -353,6 +353,11 @@ def process_cases(*, quick: bool = False) -> list[Case]:
                     "the run ends at its --duration",
              note="`difftrack controller --mavlink`, T = 50 ms; about 165,000 steps planned and prepared off the "
                   "cycle"),
+        Case("param_file_mavproxy", "MAVProxy `param load` of the gains, 1 % off and back, once a second in AUTO at "
+             "T = 10 ms", process=True,
+             expect="no failsafe, no drive watchdog trip; lateness p99 < 2T, max < the watchdog timeout, skipped "
+                    "slots <= 5 %; 8 loads, each changing all 9 gains, every set accepted; the path completes",
+             note="`difftrack controller --mavlink`; the ground station is MAVProxy, driven on its console"),
     ]
 
 

@@ -124,7 +124,8 @@ def controller_argv(bus: str, gcs_url: str, out_dir: Path, duration_s: float, ov
             "--out", str(out_dir), "--duration", str(duration_s), "--no-progress", *sets]
 
 
-def _emulator_config(out_dir: Path, overrides: tuple[str, ...]) -> tuple[Path, RunConfig]:
+def emulator_config(out_dir: Path, overrides: tuple[str, ...]) -> tuple[Path, RunConfig]:
+    """The run's configuration with ``overrides``, written to ``out_dir/run-config.toml`` for the emulator."""
     config = load_config(None, list(overrides))
     path = out_dir / "run-config.toml"
     path.write_text(dump_toml(config), encoding="utf-8")
@@ -150,7 +151,7 @@ def run_with_gcs(case: Case, out_dir: Path, script_of: Callable[[UdpGcs], GcsScr
     run that never gets there. ``done_text`` ``None``: the run is meant to end at ``cap_s`` (outcome
     ``duration``, exit 3), a path too long to fly in a bench run.
     """
-    cfg_path, config = _emulator_config(out_dir, overrides)
+    cfg_path, config = emulator_config(out_dir, overrides)
     bus = f"udp:{port}"
     c_dir = out_dir / "controller"
     gcs = UdpGcs()
@@ -182,14 +183,25 @@ def run_with_gcs(case: Case, out_dir: Path, script_of: Callable[[UdpGcs], GcsScr
         gcs.close()
         if isinstance(script, FloodScript):
             script.close()
-    return _judge(case, config, list(overrides), out_dir, c_dir, script, rc_ctl, rc_emu, stderr, t_done,
-                  until_cap=done_text is None)
+    return judge_row(case, config, list(overrides), out_dir, lambda report: _own_findings(script, report, out_dir),
+                     (rc_ctl, rc_emu), stderr, t_done, until_cap=done_text is None)
 
 
-def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c_dir: Path, script: GcsScript,
-           rc_ctl: int | None, rc_emu: int, stderr: tuple[str, ...], t_done: float | None, *,
-           until_cap: bool = False) -> dict[str, Any]:
-    """The row: what every ground-station case checks (exit, timing, no failsafe, logs), then the case's own."""
+#: A case's own figures and checks, from the controller's report (``None``: none was written).
+Findings = Callable[[dict[str, Any] | None], tuple[dict[str, Any], dict[str, bool]]]
+
+
+def judge_row(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, findings: Findings,
+              exits: tuple[int | None, int], stderr: tuple[str, ...], t_done: float | None, *,
+              until_cap: bool = False) -> dict[str, Any]:
+    """The row: what every ground-station case checks (exit, timing, no failsafe, logs), then the case's own.
+
+    The controller's outputs are in ``out_dir/controller``; ``exits`` are
+    the controller's and the emulator's exit codes; ``t_done`` when the
+    vehicle said the path was done (``None``: never).
+    """
+    rc_ctl, rc_emu = exits
+    c_dir = out_dir / "controller"
     report = load_json(c_dir / "report.json")
     rep = report or {}
     summary = load_json(out_dir / "emulator.json") or {}
@@ -215,7 +227,7 @@ def _judge(case: Case, config: RunConfig, overrides: list[str], out_dir: Path, c
     checks = {"no crash (a whole report, no traceback)": not crashed, ending[0]: ending[1],
               "no failsafe": not failsafes, "no drive watchdog trip": watchdog_trips == 0,
               **_timing_checks(rep, config)}
-    own_figures, own_checks = _own_findings(script, report, out_dir)
+    own_figures, own_checks = findings(report)
     row.update(own_figures)
     checks.update(own_checks)
     if not until_cap:

@@ -19,6 +19,7 @@ from hil_sim.campaign.cases import Case
 from hil_sim.campaign.controller_restart import run_controller_restart
 from hil_sim.campaign.emulator_restart import run_emulator_restart
 from hil_sim.campaign.gcs_cases import run_fragment_flood, run_mission_auto, run_param_flood, run_survey_auto
+from hil_sim.campaign.mavproxy_cases import run_param_file
 from hil_sim.campaign.process_rows import base_row, finish_row
 from hil_sim.campaign.procs import free_udp_ports
 from hil_sim.campaign.run_cases import run_killed, run_two_sigterms
@@ -30,7 +31,7 @@ CaseRunner = Callable[..., dict[str, Any]]
 RUNNERS: dict[str, CaseRunner] = {
     "controller_restart": run_controller_restart, "emulator_restart": run_emulator_restart,
     "mission_auto": run_mission_auto, "fragment_flood": run_fragment_flood, "param_flood": run_param_flood,
-    "survey_auto": run_survey_auto,
+    "survey_auto": run_survey_auto, "param_file_mavproxy": run_param_file,
     "run_killed": run_killed, "run_two_sigterms": run_two_sigterms,
 }
 
