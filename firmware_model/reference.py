@@ -57,8 +57,9 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from firmware_model.cross_track import Bounds, block_bounds, nearest_distance
 from firmware_model.errors import ParameterError
 from firmware_model.plant import psi
 from firmware_model.pose_csv import PoseTable, parse_pose_csv, unwrap_angles
@@ -121,6 +122,8 @@ class Reference:
     u1d: tuple[float, ...]
     u2d: tuple[float, ...]
     natural_duration_s: float | None = None
+    #: The discs of the cross-track search (:func:`~firmware_model.cross_track.block_bounds`), built at its first call.
+    _xte_bounds: Bounds | None = field(default=None, init=False, repr=False, compare=False)
 
     @classmethod
     def from_samples(cls, kind: str, period_s: float, n_steps: int, k_min: int,
@@ -198,33 +201,13 @@ class Reference:
         i_hint = k_hint - self.k_min
         i0 = min(max(i_hint - window, 0), last)
         i1 = min(max(i_hint + window, 0), last)
-        xs, ys = self.x1d, self.x2d
-        # The segment at the hint first (the robot is usually near it), so that
-        # far segments are skipped cheaply: if |PA|^2 > 2 (best + |AB|^2) then
-        # |PA| > sqrt(best) + |AB| (as (a + b)^2 <= 2 a^2 + 2 b^2) and every
-        # point of AB is farther than the best so far. The minimum, and so the
-        # result, is exactly that of the plain scan over the window.
-        best = math.inf
-        for j in (min(max(i_hint, i0), i1), *range(i0, i1 + 1)):
-            ax, ay = xs[j], ys[j]
-            dx, dy = xs[j + 1] - ax, ys[j + 1] - ay
-            px, py = x1 - ax, x2 - ay
-            den = dx * dx + dy * dy
-            if px * px + py * py > 2.000001 * (best + den):
-                continue
-            if den == 0.0:
-                t = 0.0
-            else:
-                t = (px * dx + py * dy) / den
-                if t < 0.0:
-                    t = 0.0
-                elif t > 1.0:
-                    t = 1.0
-            ex, ey = px - t * dx, py - t * dy
-            d2 = ex * ex + ey * ey
-            if d2 < best:
-                best = d2
-        return math.sqrt(best)
+        bounds = self._xte_bounds
+        if bounds is None:  # once per reference: a frozen record, the discs are a cache of its samples
+            bounds = block_bounds(self.x1d, self.x2d)
+            object.__setattr__(self, "_xte_bounds", bounds)
+        # The segment at the hint first, then the window; far segments and blocks of them skipped
+        # (firmware_model.cross_track): the result is exactly that of the plain scan over the window.
+        return nearest_distance(self.x1d, self.x2d, bounds, x1, x2, min(max(i_hint, i0), i1), i0, i1)
 
 
 def initial_pose(scenario: ScenarioConfig, reference: Reference) -> Pose:

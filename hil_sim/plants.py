@@ -59,7 +59,7 @@ from link.canlog import FrameTap
 from link.runtime.drive_port import BusWrapper, PortHooks, open_drive_port
 from link.runtime.ports import DriveIO, Feedback
 from link.runtime.report import DelaySection
-from link.runtime.timing import ArrivalSource
+from link.runtime.timing import is_arrival_source
 
 #: What a drive port writes into the run directory.
 _PORT_OUTPUTS = ("can.log",)
@@ -67,7 +67,7 @@ _PORT_OUTPUTS = ("can.log",)
 
 def _arrivals(port: DriveIO) -> list[tuple[int, float]]:
     """The port's encoder frames since the last call (its own list), for the loop's phase lock."""
-    return port.encoder_arrivals() if isinstance(port, ArrivalSource) else []
+    return port.encoder_arrivals() if is_arrival_source(port) else []
 
 
 class IdealPlant:

@@ -146,3 +146,22 @@ def test_timing_section_merges_emulator_figures_and_watchdog_trips():
 def test_timing_section_without_emulator_has_null_emulator_keys():
     section = timing_section(_filled(2), command_intervals_s=None, watchdog_trips=None)
     assert [section[k] for k in EMULATOR_KEYS] == [None, None, None]
+
+
+def test_is_arrival_source_answers_as_isinstance_for_a_class_an_instance_attribute_and_neither():
+    # The class check first, isinstance otherwise: the same answer for a port whose class has the
+    # method, one that carries it as an instance attribute, and one without it.
+    from link.runtime.timing import ArrivalSource, is_arrival_source
+
+    class WithMethod:
+        def encoder_arrivals(self) -> list[tuple[int, float]]:
+            return []
+
+    class Without:
+        pass
+
+    carried = Without()
+    carried.encoder_arrivals = list  # type: ignore[attr-defined]
+    for port in (WithMethod(), Without(), carried, object()):
+        assert is_arrival_source(port) == isinstance(port, ArrivalSource)
+    assert is_arrival_source(WithMethod()) and is_arrival_source(carried) and not is_arrival_source(Without())
