@@ -62,7 +62,13 @@ from hil_sim.bench.speed_estimator import TARGET_ESTIMATOR_OVER_CONTROLLER, esti
 from hil_sim.bench.speed_families import family_costs
 from hil_sim.bench.speed_floor import floor_budget
 from hil_sim.bench.speed_loops import CONTROLLERS, controller_compute, full_stack, full_stack_config
-from hil_sim.bench.speed_plant import bus_costs, frame_floor, integration_accuracy, physics_per_interval
+from hil_sim.bench.speed_plant import (
+    bus_costs,
+    frame_floor,
+    integration_accuracy,
+    physics_per_cycle,
+    physics_per_interval,
+)
 from hil_sim.bench.speed_profile import peak_memory, profile_full_stack
 from hil_sim.bench.speed_recording import recording_cost, recording_markdown
 from hil_sim.bench.speed_report import markdown
@@ -112,7 +118,9 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
     say("emulator physics per interval")
     physics = physics_per_interval(50 if quick else 500)
     encoder_period_s = full_stack_config(FULL_STACK_PERIODS[0], duration).emulator.encoder_period_s
-    budget = floor_budget(stack, floor, physics, encoder_period_s, TARGET_FULL_OVER_LOOP)
+    cycle_physics = ([] if encoder_period_s is None else
+                     [physics_per_cycle(T, encoder_period_s, 50 if quick else 500) for T in FULL_STACK_PERIODS])
+    budget = floor_budget(stack, floor, cycle_physics, TARGET_FULL_OVER_LOOP)
     say("peak memory")
     memory = peak_memory(duration)
     say("profile")
@@ -137,6 +145,7 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
         "drive_families": families,
         "bus_per_frame": buses,
         "frame_floor": floor,
+        "physics_per_cycle": cycle_physics,
         "floor": budget,
         "emulator_integration": integration,
         "physics_per_interval": physics,

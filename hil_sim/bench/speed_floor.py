@@ -10,10 +10,11 @@ bench measures, each in the same run:
   the least one frame costs through python-can's ``Message`` and the
   lockstep bus, its log line included
   (:func:`hil_sim.bench.speed_plant.frame_floor`);
-- the emulated wheels and robot: at least one interval between two events
-  per encoder frame period (the drives stream on that grid; a setpoint off
-  the grid adds events), each at the exact integration's cost per interval
-  of that length (:func:`hil_sim.bench.speed_plant.physics_per_interval`).
+- the emulated wheels and robot: a setpoint pair, both wheels moved to each
+  encoder frame event of the cycle (the drives stream on that grid; a
+  setpoint off the grid adds events) and the robot moved once, with the
+  exact integration and nothing else
+  (:func:`hil_sim.bench.speed_plant.physics_per_cycle`).
 
 Their sum against what the target allows says whether the target is
 reachable at all with frames on a python-can bus and the emulated physics;
@@ -23,44 +24,36 @@ loop's work on the stream's samples) is what a change can still cut.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 __all__ = ["floor_budget", "floor_markdown"]
 
 
-def _physics_interval_us(physics: list[dict[str, Any]], interval_s: float) -> float | None:
-    """The exact integration's cost of one interval of ``interval_s`` (us), if measured."""
-    for row in physics:
-        if row["integration"] == "exact" and abs(row["interval_s"] - interval_s) < 1e-12:
-            return float(row["us_per_interval"])
-    return None
-
-
 def floor_budget(stack: list[dict[str, Any]], floor: dict[str, float], physics: list[dict[str, Any]],
-                 encoder_period_s: float | None, target: float) -> list[dict[str, Any]]:
+                 target: float) -> list[dict[str, Any]]:
     """Per period of ``stack`` (:func:`~hil_sim.bench.speed_loops.full_stack` results): the floor and the allowance.
 
     ``floor`` is :func:`~hil_sim.bench.speed_plant.frame_floor`'s result,
-    ``physics`` :func:`~hil_sim.bench.speed_plant.physics_per_interval`'s,
-    ``encoder_period_s`` the emulated drives' encoder stream period
-    (``None``: no stream, no physics floor counted).
+    ``physics`` :func:`~hil_sim.bench.speed_plant.physics_per_cycle`'s at
+    each period of ``stack`` (a period without one counts no physics).
     """
-    interval_us = None if encoder_period_s is None else _physics_interval_us(physics, encoder_period_s)
+    by_period = {p["period_s"]: p for p in physics}
     rows = []
     for s in stack:
         frames = float(s["can_frames_per_cycle"])
         frames_us = frames * floor["logged_us"]
-        intervals = 0 if encoder_period_s is None else max(1, round(s["period_s"] / encoder_period_s))
-        physics_us = 0.0 if interval_us is None else intervals * interval_us
+        cycle = by_period.get(s["period_s"])
+        physics_us = 0.0 if cycle is None else float(cycle["us_per_cycle"])
         loop_us = float(s["firmware_loop_exact_us"])
         allowed_us = (target - 1.0) * loop_us
         total = frames_us + physics_us
         rows.append({"period_s": s["period_s"], "frames_per_cycle": frames, "frame_floor_us": floor["frame_us"],
                      "frame_logged_floor_us": floor["logged_us"], "frames_floor_us": frames_us,
-                     "physics_intervals": intervals, "physics_interval_us": interval_us, "physics_floor_us": physics_us,
-                     "floor_us": total, "firmware_loop_us": loop_us, "allowed_us": allowed_us,
-                     "beyond_loop_us": float(s["full_stack_us"]) - loop_us,
-                     "floor_over_allowed": total / allowed_us if allowed_us > 0 else float("inf"),
+                     "physics_intervals": 0 if cycle is None else int(cycle["intervals"]),
+                     "physics_floor_us": physics_us, "floor_us": total, "firmware_loop_us": loop_us,
+                     "allowed_us": allowed_us, "beyond_loop_us": float(s["full_stack_us"]) - loop_us,
+                     "floor_over_allowed": total / allowed_us if allowed_us > 0 else math.inf,
                      "target_below_floor": total > allowed_us})
     return rows
 
@@ -74,11 +67,11 @@ def floor_markdown(rows: list[dict[str, Any]], target: float) -> list[str]:
            f"The least one frame costs through python-can's `Message` and the lockstep bus (two float32 packed "
            f"into a fresh `Message`, `send`, `recv` on another handle, unpacked and checked): "
            f"{first['frame_floor_us']:.2f} us; with its `can.log` line kept for a batch: "
-           f"{first['frame_logged_floor_us']:.2f} us (best of the runs). The emulated wheels and robot need at "
-           "least one interval between two events per encoder frame period, each at the exact integration's cost "
-           "per interval (the physics table above). The target leaves the full stack, beyond the firmware loop's "
-           f"own time, {target - 1:g}x that time per cycle.", "",
-           "| T (s) | frames / cycle | frames at the floor (us) | physics intervals | physics at the floor (us) "
+           f"{first['frame_logged_floor_us']:.2f} us (best of the runs). The emulated wheels and robot need, per "
+           "cycle, a setpoint pair, both wheels moved to each encoder frame event (one per 10 ms stream period) and "
+           "the robot moved once, with the exact integration and nothing else (timed alone, best of 3). The target "
+           f"leaves the full stack, beyond the firmware loop's own time, {target - 1:g}x that time per cycle.", "",
+           "| T (s) | frames / cycle | frames at the floor (us) | encoder intervals | physics at the floor (us) "
            "| floor (us) | firmware loop (us) | the target allows beyond it (us) | floor / allowance "
            "| the full stack adds now (us) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -98,6 +91,6 @@ def floor_markdown(rows: list[dict[str, Any]], target: float) -> list[str]:
                        f"own work and the loop's work on the stream's samples (they take "
                        f"{r['beyond_loop_us'] - r['floor_us']:.1f} us now)")
         out.append(f"- T = {r['period_s']} s: {r['frames_per_cycle']:.1f} frames x "
-                   f"{r['frame_logged_floor_us']:.2f} us + {r['physics_intervals']} x "
-                   f"{(r['physics_interval_us'] or 0.0):.1f} us of physics; {verdict}.")
+                   f"{r['frame_logged_floor_us']:.2f} us + {r['physics_floor_us']:.1f} us of physics "
+                   f"({r['physics_intervals']} encoder intervals); {verdict}.")
     return [*out, ""]

@@ -5,6 +5,8 @@
 - :func:`frame_floor`: the least a frame of a cycle costs through
   python-can's ``Message`` and the lockstep bus (encode, send, receive,
   decode; and its ``can.log`` line);
+- :func:`physics_per_cycle`: the least emulated physics a full-stack cycle
+  needs (a setpoint pair, the wheels to each encoder event, the robot once);
 - :func:`integration_accuracy`: the closed-form integration and 1 ms
   sub-steps against a 0.1 ms sub-step reference, and the emulator's time per
   cycle with each;
@@ -160,6 +162,39 @@ def integration_accuracy(period_s: float, duration_s: float) -> dict[str, Any]:
     return {"period_s": period_s, "rows": rows,
             "exact_vs_substeps_1ms_max_m": max((math.hypot(a[0] - b[0], a[1] - b[1])
                                                 for a, b in zip(exact[:n], stepped[:n], strict=True)), default=0.0)}
+
+
+def physics_per_cycle(period_s: float, encoder_period_s: float, cycles: int) -> dict[str, Any]:
+    """The emulated physics one full-stack cycle needs at the least (us per cycle, best of 3).
+
+    What the node does per cycle without frames, events or bookkeeping, with
+    the exact integration on the bench's drives and geometry: a new setpoint
+    pair, both wheels moved to each of the cycle's encoder frame events (one
+    every ``encoder_period_s``: ``period_s / encoder_period_s`` intervals,
+    at least one) and the robot moved once along what they did (the
+    lockstep run reads the robot's pose once a cycle).
+    """
+    robot = full_stack_config(0.01, 1.0).robot
+    cfg = dataclasses.replace(EmulatorConfig(), integration="exact", closed_loop_entry_delay_s=0.0)
+    n = max(1, round(encoder_period_s / cfg.substep_s))
+    intervals = max(1, round(period_s / encoder_period_s))
+    scale = (2 * math.pi / 10.0, 2 * math.pi / 10.0)
+    best = math.inf
+    for _ in range(3):
+        drives = [DriveAxis(cfg, "odrive-0.6", random.Random(i), watchdog_timeout_s=None) for i in (0, 1)]
+        for d in drives:
+            d.request_state(AXIS_STATE_CLOSED_LOOP_CONTROL, 0)
+        body = RobotBody(robot, cfg, random.Random(2))
+        t0 = time.perf_counter()
+        for k in range(cycles):
+            drives[0].set_input_vel(1.0 + 0.05 * math.sin(0.1 * k), 0.0)
+            drives[1].set_input_vel(1.1 + 0.05 * math.cos(0.1 * k), 0.0)
+            for _ in range(intervals):
+                drives[0].advance(n)
+                drives[1].advance(n)
+            body.move(drives[0].take_motion(), drives[1].take_motion(), scale=scale, tau_s=cfg.vel_lag_tau_s)
+        best = min(best, (time.perf_counter() - t0) / cycles)
+    return {"period_s": period_s, "intervals": intervals, "us_per_cycle": best * 1e6}
 
 
 #: Interval lengths between two events the physics is timed over (s).

@@ -57,17 +57,15 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
         assert all(r["full_stack_us"] > 0.0 and r["can_frames_per_cycle"] > 0.0 for r in rows)
         assert rows[0]["over_odrive"] == 1.0 and all(v > 0.0 for r in rows for v in r["parts_us"].values())
     # The floor: a frame's least cost (its log line on top), times the frames the full stack's can.log
-    # carried per cycle, and one physics interval per 10 ms encoder frame (T / 0.01 s intervals).
+    # carried per cycle, and the physics of a cycle alone, one encoder interval per 10 ms of the period.
     floor = doc["frame_floor"]
     assert 0.0 < floor["frame_us"] < floor["logged_us"]
-    physics_10ms = next(r["us_per_interval"] for r in doc["physics_per_interval"]
-                        if r["integration"] == "exact" and r["interval_s"] == 0.01)
     assert [f["period_s"] for f in doc["floor"]] == list(FULL_STACK_PERIODS)
-    for f, s in zip(doc["floor"], doc["full_stack"], strict=True):
+    for f, s, p in zip(doc["floor"], doc["full_stack"], doc["physics_per_cycle"], strict=True):
         assert f["frames_per_cycle"] == s["can_frames_per_cycle"] > 0.0
         assert f["frames_floor_us"] == f["frames_per_cycle"] * floor["logged_us"]
-        assert f["physics_intervals"] == round(s["period_s"] / 0.01)
-        assert f["physics_floor_us"] == f["physics_intervals"] * physics_10ms
+        assert f["physics_intervals"] == p["intervals"] == round(s["period_s"] / 0.01)
+        assert f["physics_floor_us"] == p["us_per_cycle"] > 0.0
         assert f["floor_us"] == f["frames_floor_us"] + f["physics_floor_us"]
         assert f["allowed_us"] == (2.0 - 1.0) * s["firmware_loop_exact_us"]  # the 2x target beyond the loop
         assert f["target_below_floor"] == (f["floor_us"] > f["allowed_us"])
