@@ -90,7 +90,8 @@ def floor_markdown(rows: list[dict[str, Any]], target: float) -> list[str]:
                        f"leaves {r['allowed_us'] - r['floor_us']:.1f} us for the drive client's and the emulator's "
                        f"own work and the loop's work on the stream's samples (they take "
                        f"{r['beyond_loop_us'] - r['floor_us']:.1f} us now)")
+        plural = "" if r["physics_intervals"] == 1 else "s"
         out.append(f"- T = {r['period_s']} s: {r['frames_per_cycle']:.1f} frames x "
                    f"{r['frame_logged_floor_us']:.2f} us + {r['physics_floor_us']:.1f} us of physics "
-                   f"({r['physics_intervals']} encoder intervals); {verdict}.")
+                   f"({r['physics_intervals']} encoder interval{plural}); {verdict}.")
     return [*out, ""]
