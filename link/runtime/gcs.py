@@ -429,7 +429,11 @@ class GcsBridge:
             if len(self._log) == self._log.maxlen:
                 self.parameter_log_dropped += 1
             self._log.append(ParameterChange(t_s, self._names.get(key, key), key, old, new))
-            self._notice(f"parameter {self._names.get(key, key)} ({key}): {old!r} -> {new!r}")
+        # One console line per parameter, however many writes this switch-in took (a flood of 500 sets a
+        # second made about 160 lines in one cycle, each written and flushed within it).
+        for key, (old, new, writes) in _net_changes(taken).items():
+            more = f" (the last of {writes} writes)" if writes > 1 else ""
+            self._notice(f"parameter {self._names.get(key, key)} ({key}): {old!r} -> {new!r}{more}")
 
     # -- the console's words ------------------------------------------------------------
 
@@ -474,3 +478,12 @@ _ON_REQUEST: dict[type, Callable[[GcsBridge, Any, _Wanted], None]] = {
     GuidedSetpoint: GcsBridge._on_guided,
     MissionUploaded: GcsBridge._on_mission_uploaded,
 }
+
+
+def _net_changes(changes: list[tuple[str, Any, Any]]) -> dict[str, tuple[Any, Any, int]]:
+    """Each key's first old value, last new value and number of writes, in the order keys first changed."""
+    net: dict[str, tuple[Any, Any, int]] = {}
+    for key, old, new in changes:
+        first = net.get(key)
+        net[key] = (old, new, 1) if first is None else (first[0], new, first[2] + 1)
+    return net
