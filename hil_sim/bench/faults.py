@@ -178,21 +178,29 @@ def _run_tasks(tasks: list[Task], *, jobs: int, scheduler: str | None, progress:
 
 
 def _run_process_cases(cases: list[Case], runs: Path, *, quick: bool, progress: bool) -> list[dict[str, Any]]:
-    """The wall-time process cases, two at a time, each on a udp port of its own; their rows in order."""
+    """The wall-time process cases, two at a time, then those judged alone one by one; their rows in order.
+
+    Each runs on a udp port of its own.
+    """
     from hil_sim.campaign.process_run import run_process_case
     from hil_sim.campaign.procs import free_udp_ports
 
-    rows: list[dict[str, Any]] = []
     if not cases:
-        return rows
+        return []
+    ports = dict(zip((c.name for c in cases), free_udp_ports(len(cases)), strict=True))
+    done: dict[str, dict[str, Any]] = {}
+
+    def run(case: Case) -> None:
+        done[case.name] = row = run_process_case(case, runs / case.name, quick=quick, port=ports[case.name])
+        _say(progress, f"  {row['name']:<22} {'pass' if row['pass'] else 'FAIL'}")
+
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as threads:
-        ports = free_udp_ports(len(cases))
-        futures = [threads.submit(run_process_case, c, runs / c.name, quick=quick, port=p)
-                   for c, p in zip(cases, ports, strict=True)]
-        for fut in futures:
-            rows.append(fut.result())
-            _say(progress, f"  {rows[-1]['name']:<22} {'pass' if rows[-1]['pass'] else 'FAIL'}")
-    return rows
+        for fut in [threads.submit(run, c) for c in cases if not c.alone]:
+            fut.result()
+    for c in cases:
+        if c.alone:
+            run(c)
+    return [done[c.name] for c in cases]
 
 
 def _read_run(res: dict[str, Any]) -> dict[str, Any]:

@@ -101,6 +101,11 @@ class Case:
         The wheel commands after the fault must be as smooth as the
         baseline's (their largest second difference at most
         :data:`SMOOTH_FACTOR` times the baseline's over the same time).
+    alone
+        A process case judged on its timing at a short period (T = 10 ms):
+        run by itself, not beside another process case, as a robot's
+        controller has its computer (beside another on two cores the
+        PARAM_SET flood's loop overran 365 times; alone, once).
     """
 
     name: str
@@ -123,6 +128,7 @@ class Case:
     second_gcs: tuple[float, float] | None = None
     expect: str = ""
     note: str = ""
+    alone: bool = False
     warns: tuple[str, ...] = ()
     smooth: bool = False
 
@@ -343,6 +349,7 @@ def process_cases(*, quick: bool = False) -> list[Case]:
                     "file; exit 4 (or the second SIGTERM's once the report was out)",
              note="lockstep, 600 s at T = 0.01 s; the second signal lands while the run winds down"),
         Case("param_flood", "PARAM_SET flood 500/s for 10 s in AUTO at T = 10 ms (ground station)", process=True,
+             alone=True,
              expect="no failsafe (GCS lost, overruns or other), no drive watchdog trip; lateness p99 < 2T, max < "
                     "the watchdog timeout, skipped slots <= 5 %; every set answered or counted dropped; the path "
                     "completes",
@@ -354,7 +361,7 @@ def process_cases(*, quick: bool = False) -> list[Case]:
              note="`difftrack controller --mavlink`, T = 50 ms; about 165,000 steps planned and prepared off the "
                   "cycle"),
         Case("param_file_mavproxy", "MAVProxy `param load` of the gains, 1 % off and back, once a second in AUTO at "
-             "T = 10 ms", process=True,
+             "T = 10 ms", process=True, alone=True,
              expect="no failsafe, no drive watchdog trip; lateness p99 < 2T, max < the watchdog timeout, skipped "
                     "slots <= 5 %; 8 loads, each changing all 9 gains, every set accepted; the path completes",
              note="`difftrack controller --mavlink`; the ground station is MAVProxy, driven on its console"),
