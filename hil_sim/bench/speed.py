@@ -60,15 +60,9 @@ from typing import Any
 
 from hil_sim.bench.speed_estimator import TARGET_ESTIMATOR_OVER_CONTROLLER, estimator_compute
 from hil_sim.bench.speed_families import family_costs
-from hil_sim.bench.speed_floor import floor_budget
-from hil_sim.bench.speed_loops import CONTROLLERS, controller_compute, full_stack, full_stack_config
-from hil_sim.bench.speed_plant import (
-    bus_costs,
-    frame_floor,
-    integration_accuracy,
-    physics_per_cycle,
-    physics_per_interval,
-)
+from hil_sim.bench.speed_floor import measure_floor
+from hil_sim.bench.speed_loops import CONTROLLERS, controller_compute, full_stack
+from hil_sim.bench.speed_plant import bus_costs, integration_accuracy, physics_per_interval
 from hil_sim.bench.speed_profile import peak_memory, profile_full_stack
 from hil_sim.bench.speed_recording import recording_cost, recording_markdown
 from hil_sim.bench.speed_report import markdown
@@ -109,18 +103,14 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
         families.append(family_costs(T, duration, repeats=1 if quick else 3))
     say("bus per frame")
     buses = bus_costs(2_000 if quick else 20_000, 1 if quick else 3)
-    say("a frame at the floor")
-    floor = frame_floor(2_000 if quick else 50_000, 1 if quick else 5)
     integration = []
     for T in FULL_STACK_PERIODS:
         say(f"emulator integration, T = {T} s")
         integration.append(integration_accuracy(T, duration))
     say("emulator physics per interval")
     physics = physics_per_interval(50 if quick else 500)
-    encoder_period_s = full_stack_config(FULL_STACK_PERIODS[0], duration).emulator.encoder_period_s
-    cycle_physics = ([] if encoder_period_s is None else
-                     [physics_per_cycle(T, encoder_period_s, 50 if quick else 500) for T in FULL_STACK_PERIODS])
-    budget = floor_budget(stack, floor, cycle_physics, TARGET_FULL_OVER_LOOP)
+    say("the floor: a frame, a cycle's physics")
+    floor = measure_floor(stack, FULL_STACK_PERIODS, duration, quick=quick, target=TARGET_FULL_OVER_LOOP)
     say("peak memory")
     memory = peak_memory(duration)
     say("profile")
@@ -144,9 +134,7 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
         "full_stack": stack,
         "drive_families": families,
         "bus_per_frame": buses,
-        "frame_floor": floor,
-        "physics_per_cycle": cycle_physics,
-        "floor": budget,
+        **floor,
         "emulator_integration": integration,
         "physics_per_interval": physics,
         "memory": memory,

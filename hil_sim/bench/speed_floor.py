@@ -27,7 +27,22 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["floor_budget", "floor_markdown"]
+from hil_sim.bench.speed_loops import full_stack_config
+from hil_sim.bench.speed_plant import frame_floor, physics_per_cycle
+
+__all__ = ["floor_budget", "floor_markdown", "measure_floor"]
+
+
+def measure_floor(stack: list[dict[str, Any]], periods: tuple[float, ...], duration_s: float, *, quick: bool,
+                  target: float) -> dict[str, Any]:
+    """The floor's measurements and its budget against ``stack``: ``speed.json``'s ``frame_floor``,
+    ``physics_per_cycle`` (one per period; none without an encoder stream) and ``floor``."""
+    frame = frame_floor(2_000 if quick else 50_000, 1 if quick else 5)
+    encoder_period_s = full_stack_config(periods[0], duration_s).emulator.encoder_period_s
+    physics = ([] if encoder_period_s is None else
+               [physics_per_cycle(T, encoder_period_s, 50 if quick else 500) for T in periods])
+    return {"frame_floor": frame, "physics_per_cycle": physics,
+            "floor": floor_budget(stack, frame, physics, target)}
 
 
 def floor_budget(stack: list[dict[str, Any]], floor: dict[str, float], physics: list[dict[str, Any]],
