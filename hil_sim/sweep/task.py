@@ -14,6 +14,14 @@ instruction, which a lockstep run executes constantly; a run blocked in a
 C call would only see it when that call returns. ``RunTimeout`` is a
 ``BaseException``, so the runner's ``except Exception`` clauses (which keep
 a robot's loop alive) do not swallow it.
+
+A deadline that fired is never taken back with ``SetAsyncExc(thread, NULL)``:
+on CPython 3.11 that leaves the interpreter's "asynchronous exception
+pending" flag set for good (only a thread that takes a pending exception
+clears it), and then the whole process services the eval breaker at every
+check and, under ``sys.setprofile``, the first function called never starts
+(3.11 dispatches its RESUME again after each service): a hang. What is still
+pending is replaced by a marker that the run's thread takes at once.
 """
 
 from __future__ import annotations
@@ -47,6 +55,14 @@ class RunOutcome(TypedDict):
     wall_s: float
 
 
+class _Taken(BaseException):
+    """Replaces a fired :class:`RunTimeout` not raised yet, to be taken at once (see :meth:`_Deadline.finish`)."""
+
+
+def _nothing() -> None:
+    """A call: the interpreter looks for a pending asynchronous exception at every one."""
+
+
 class _Deadline:
     """State shared by the run's thread and its timer (under one lock)."""
 
@@ -64,10 +80,24 @@ class _Deadline:
             ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(self.thread_id), ctypes.py_object(RunTimeout))
 
     def finish(self) -> None:
+        """In the run's thread, once the block is over: the timer fires no more, and nothing stays pending.
+
+        A :class:`RunTimeout` that fired and is raised before the marker is
+        set (at any call from here on) ends the block as a timeout, as one
+        raised in the block does.
+        """
         with self.lock:
             self.finished = True
-            if self.fired:  # fired but maybe not delivered yet: take it back (NULL clears it)
-                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(self.thread_id), ctypes.c_void_p(0))
+            fired = self.fired
+        if not fired:
+            return
+        # Fired, maybe raised already. Whatever is pending is replaced by the marker, which this thread takes
+        # at the next check (right after this call): the interpreter's pending flag is cleared by the taking.
+        try:
+            ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(self.thread_id), ctypes.py_object(_Taken))
+            _nothing()
+        except _Taken:
+            pass
 
 
 @contextmanager
@@ -87,9 +117,11 @@ def deadline(timeout_s: float | None) -> Iterator[None]:
     try:
         yield
     finally:
-        state.finish()
-        timer.cancel()
-        timer.join()
+        try:
+            state.finish()
+        finally:
+            timer.cancel()
+            timer.join()
 
 
 def describe(exc: BaseException) -> str:

@@ -208,3 +208,20 @@ def test_a_worker_importing_the_run_code_opens_no_bus() -> None:
             "import hil_sim.bench.faults, hil_sim.campaign.simrun\n"
             "raise SystemExit(1 if opened else 0)")
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0
+
+
+def test_a_run_stopped_at_its_deadline_leaves_nothing_pending_and_a_profiled_call_returns() -> None:
+    # A deadline that fired used to be taken back with SetAsyncExc(thread, NULL), which on CPython 3.11
+    # leaves the interpreter's pending flag set: a later sys.setprofile'd call (the call counts of the
+    # MAVLink parameter tests) then never returned in the test process that had timed a run out. In a
+    # process of its own so that the old behaviour fails by its time-out here instead of hanging the suite.
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom hil_sim.sweep.task import RunTimeout, deadline\n"
+            "try:\n    with deadline(0.05):\n        while True:\n            pass\n"
+            "except RunTimeout:\n    pass\nelse:\n    raise SystemExit(2)\n"
+            "def f():\n    return 1\n"
+            "sys.setprofile(lambda *a: None)\nf()\nsys.setprofile(None)\nprint('returned')")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.strip() == "returned", done.stderr

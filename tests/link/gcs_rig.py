@@ -72,9 +72,10 @@ def calls_in(work: Callable[[], None]) -> int:
 
     (A worker thread's calls are not seen: ``sys.setprofile`` is this thread's.)
     The garbage collector is off while ``work`` runs, after a collection:
-    finalizers of earlier tests' objects are not ``work``'s calls. (Twice this
-    count never returned in a long-lived test process; a finalizer run under
-    the profiler was the one thing in it that was not ``work``'s own.)
+    finalizers of earlier tests' objects are not ``work``'s calls. (This count
+    once never returned in a test process that had timed a sweep run out: the
+    run's deadline left CPython 3.11's pending-exception flag set, see
+    :mod:`hil_sim.sweep.task`; the test in ``test_sweep_run.py`` guards it.)
     """
     count = 0
 
