@@ -18,11 +18,17 @@ from hil_sim.campaign.cases import process_cases
 from hil_sim.campaign.process_run import run_process_case
 from hil_sim.campaign.procs import free_udp_ports
 
+RESTART_CASES = ("emulator_restart", "controller_restart")
+
 
 @pytest.fixture(scope="module")
 def rows(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
     out = tmp_path_factory.mktemp("restart")
-    cases = process_cases(quick=True)
+    # The two restart cases only: process_cases() also lists the ground-station and `difftrack run` cases,
+    # which nothing here asserts (their own tests are test_campaign_gcs_cases.py, test_kill_udp_run.py,
+    # test_run_status.py); running them here cost a minute of the fixture.
+    cases = [c for c in process_cases(quick=True) if c.name in RESTART_CASES]
+    assert [c.name for c in cases] == list(RESTART_CASES)
     ports = free_udp_ports(len(cases))  # distinct: the two cases run side by side
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
         futures = {c.name: pool.submit(run_process_case, c, out / c.name, quick=True, port=p)
