@@ -31,10 +31,18 @@ import can
 from hil_sim.emulator.fault_config import FaultConfig, in_window
 from link.odrive import get_codec
 
-#: Set_Input_Vel is the same frame in both profiles.
-_FOREIGN_CODEC = get_codec("odrive-0.6")
 #: Heartbeat and Get_Encoder_Estimates command ids: what a second drive on the same ids sends.
 _GHOSTED_CMDS = frozenset({0x01, 0x09})
+
+
+def _foreign_set_input_vel(node_id: int, vel_turns_per_s: float) -> can.Message:
+    """Set_Input_Vel from a second master (the same frame in both profiles).
+
+    The codec is fetched at the first such frame, not at import: compiling its
+    DBC takes about a second, which a process that never sends one (a run
+    refused at its configuration, a plant without a bus) need not pay.
+    """
+    return get_codec("odrive-0.6").set_input_vel(node_id, vel_turns_per_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +70,7 @@ class WireFamily:
 #: The ODrive family: Set_Input_Vel from a second master, a second drive's heartbeat and encoder
 #: estimates, the node id in the identifier's top six bits (``id >> 5``).
 ODRIVE_WIRE = WireFamily(
-    "odrive", _FOREIGN_CODEC.set_input_vel,
+    "odrive", _foreign_set_input_vel,
     lambda m: (m.arbitration_id & 0x1F) in _GHOSTED_CMDS, lambda arb: arb >> 5)
 
 
