@@ -58,7 +58,9 @@ OVERHEAD_SAMPLES = 30  # x 2 periods = 60 runs
 MEMORY_RUNS = 10_000
 TARGET_OVERHEAD = 0.03  # issue 31 (was 5 %)
 TARGET_SPEEDUP = 1.8  # issue 31 (was 1.7x)
-QUICK = {"rounds": 1, "samples": 4, "memory_runs": 300}
+#: ``--quick``: the bench's structure, not its figures (the test suite runs it). 40 memory runs are a few
+#: seconds on the two workers and still sampled many times (every 0.2 s); 300 took half a minute.
+QUICK = {"rounds": 1, "samples": 4, "memory_runs": 40}
 
 
 def _spec(name: str, table: dict[str, Any]) -> SweepSpec:

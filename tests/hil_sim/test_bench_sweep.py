@@ -10,6 +10,7 @@ import json
 import statistics
 from pathlib import Path
 
+from hil_sim.bench.sweep_overhead import QUICK
 from hil_sim.cli import main
 
 
@@ -25,7 +26,7 @@ def test_quick_bench_sweep_writes_its_figures_from_its_timings(tmp_path: Path) -
     assert o["speedup_2_over_1"] == best["1 worker"] / best["2 workers"]
     assert o["speedup_of_medians"] == med["1 worker"] / med["2 workers"]
     # Every run of the memory sweep recorded, none failed; RSS sampled throughout.
-    assert m["recorded"] == m["runs"] == 300 and m["errors"] == 0
+    assert m["recorded"] == m["runs"] == QUICK["memory_runs"] and m["errors"] == 0
     assert m["rss_peak_mb"] >= m["rss_before_mb"] > 0 and len(m["samples"]) >= 2
     assert rc == (0 if all(doc["verdicts"].values()) else 1)
     md = (tmp_path / "sweep.md").read_text()
