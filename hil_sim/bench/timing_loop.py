@@ -16,6 +16,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from firmware_model.loop import FirmwareLoop, LoopInputs
+from firmware_model.supervisor_io import NO_REQUESTS, OperatorRequests, State
+from link.runtime.operator import START_REQUEST
+
 PERIOD_OVERRIDES: dict[float, tuple[str, ...]] = {
     0.001: ("emulator.encoder_period_s=0.001", "loop.sample_stream_period_s=0.001"),
 }
@@ -26,6 +30,42 @@ LOOP_KEYS = ("cycles", "overruns", "skipped_slots", "lateness_p50_s", "lateness_
              "sensor_age_p50_s", "sensor_age_p99_s", "sensor_age_max_s", "late_cycles", "late_worst_s",
              "command_interval_p50_s", "command_interval_p99_abs_error_s", "watchdog_trips")
 """The figures of a run's ``timing`` report a loop run keeps."""
+
+
+class ArmWhenReady:
+    """The loop run's operator: "arm, AUTO" at the first cycle, and again while the first ones are refused.
+
+    A run starts once both drives' heartbeats are heard. On a loaded machine
+    one drive's first encoder estimate can come a few cycles later, and the
+    arming at the first cycle is refused (``right encoder estimates never
+    received``); with nothing more to ask, the run then ended after that one
+    cycle. Here the request is repeated every ``retry_s`` while the
+    supervisor is still DISARMED, for ``patience_s`` at most; once it left
+    DISARMED (arming), nothing more is asked, so an arming that fails later
+    ends the run as before.
+    """
+
+    def __init__(self, *, patience_s: float = 1.0, retry_s: float = 0.02) -> None:
+        self.patience_s = patience_s
+        self.retry_s = retry_s
+        self._left_disarmed = False
+        self._t_run_s = 0.0
+        self._next_s = 0.0
+
+    @property
+    def pending(self) -> bool:
+        """Another request may still come (the run does not stop on DISARMED meanwhile)."""
+        return not self._left_disarmed and self._t_run_s <= self.patience_s
+
+    def requests(self, t_run_s: float, loop: FirmwareLoop, inputs: LoopInputs) -> OperatorRequests:
+        """"Arm, AUTO" at the first cycle and every ``retry_s`` after while still DISARMED, else none."""
+        self._t_run_s = t_run_s
+        if loop.supervisor.state is not State.DISARMED:
+            self._left_disarmed = True
+        if self._left_disarmed or t_run_s > self.patience_s or t_run_s < self._next_s - 1e-9:
+            return NO_REQUESTS
+        self._next_s = t_run_s + self.retry_s
+        return START_REQUEST
 
 
 def loop_config(overrides: list[str], period_s: float, cycles: int) -> Any:
@@ -69,7 +109,7 @@ def run_loop(config: Any, cycles: int, port: int, run_dir: Path, *, emulator_fif
                          progress=False, plot=False, max_duration_s=(cycles - 0.5) * period)
     with inherited_fifo(emulator_fifo) as emulator_policy:
         try:
-            result = run(config, options)
+            result = run(config, options, operator=ArmWhenReady())
         except SimError as exc:
             return {"error": str(exc), "emulator_policy": emulator_policy}
     t = result.report["timing"]

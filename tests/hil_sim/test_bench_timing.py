@@ -17,9 +17,11 @@ from pathlib import Path
 import pytest
 
 from hil_sim.bench.timing_cyclictest import cyclictest_command, parse_cyclictest
-from hil_sim.bench.timing_loop import inherited_fifo
+from hil_sim.bench.timing_loop import ArmWhenReady, inherited_fifo
 from hil_sim.commands.bench import build_parser
+from hil_sim.harness import RunOptions, run
 from hil_sim.latency_probe import Record, correlate, delay_stats
+from hil_sim.run_config import load_config
 from link.runtime.loop_config import LoopTimingConfig
 
 # ------------------------------------------------------------------ cyclictest
@@ -147,6 +149,29 @@ def test_correlate_groups_a_cycle_by_drive_when_each_setpoint_has_its_own_send_t
     got = correlate(fw, emu, (0, 1), substep_s=0.001)
     assert [(s.cycle_s, s.sensor_leg_s, s.total_s) for s in got] == [
         pytest.approx((1.0041, 0.0041, 0.006)), pytest.approx((1.0141, 0.0041, 0.006))]
+
+
+def test_the_loop_runs_operator_asks_again_while_the_first_arming_is_refused_and_not_once_armed(tmp_path: Path):
+    # What a loaded machine did to the quick bench: data of a drive not in yet at the first cycle. Here every
+    # frame from the drives is lost for the first 0.05 s (lockstep, the emulator on a virtual bus, T = 50 ms),
+    # so the arming at cycle 0 (and at 0.05 s, the window's end) is refused. Asked once, as the harness's
+    # default operator does, the run ends right there; the bench's operator asks again every 20 ms until
+    # the supervisor leaves DISARMED, then never again: one arming, and the run reaches its reference's end.
+    config = load_config(None, ["faults.drop_window_start_s=0.0", "faults.drop_window_duration_s=0.05",
+                                "faults.bus_directions=rx", "scenario.duration_s=1.0"])
+
+    def arming(out: str, operator: ArmWhenReady | None = None) -> tuple[list[str], dict]:
+        report = run(config, RunOptions(plant="realistic", clock="sim", bus=f"virtual:arm-{out}",
+                                        out_dir=tmp_path / out, progress=False, plot=False), operator=operator).report
+        asked = [e["reason"] for e in report["events"] if e["reason"].startswith(("arming refused", "operator arm"))]
+        return asked, report
+
+    once, report_once = arming("once")
+    assert len(once) == 1 and once[0].startswith("arming refused") and not report_once["completed"]
+    again, report_again = arming("again", operator=ArmWhenReady())
+    assert again[-1] == "operator arm; pre-arm checks passed" and again.count(again[-1]) == 1
+    assert all(r.startswith("arming refused") for r in again[:-1]) and len(again) >= 2
+    assert report_again["completed"]
 
 
 # ------------------------------------------------------------------ the quick bench, end to end
