@@ -1,8 +1,9 @@
 """The switch-in scenarios of ``test_gcs_switch_in.py``, run in a process of their own.
 
-``python gcs_switch_in_run.py survey|gains`` prints one JSON object: the
-function calls of each cycle in the loop's thread until the mission (or
-the new controller) was switched in, and what the test checks besides. Its
+``python gcs_switch_in_run.py`` prints one JSON object: for the survey and
+for the gain change made on it after, the function calls of each cycle in the
+loop's thread until the mission (the new controller) was switched in, and
+what the tests check besides. Its
 own process: the count is made with ``sys.setprofile`` in a rig whose
 worker thread plans beside the loop, which nothing else in the process
 may share (in the suite's process, after the bench's tests, one such
@@ -49,32 +50,29 @@ def _survey(rig: Rig) -> None:
     upload(rig, [(20.0 if i % 2 else -20.0, 2.0 * i) for i in range(1, 9)])
 
 
-def survey() -> dict[str, Any]:
+def survey_then_gains() -> dict[str, Any]:
+    """The survey switched in (``survey``), then a gain change on it (``gains``): one rig, one planning.
+
+    The gain change needs the long mission in AUTO, which is the survey's
+    scenario to its end: both are read from the one run.
+    """
     rig = _rig()
     try:
         _survey(rig)
-        calls = _steps_until(rig, lambda: rig.loop.mission is not None and not rig.loop.mission_pending)
+        calls = _steps_until(rig, lambda: rig.loop.mission is not None and not rig.loop.mission_pending, after=50)
         mission = rig.loop.mission
-        return {"calls": calls, "n_steps": mission.reference.n_steps if mission is not None else 0,
-                "state": rig.loop.supervisor.state.value}
-    finally:
-        rig.close()
-
-
-def gains() -> dict[str, Any]:
-    rig = _rig()
-    try:
-        _survey(rig)
-        _steps_until(rig, lambda: rig.loop.mission is not None and not rig.loop.mission_pending, after=50)
+        survey = {"calls": calls, "n_steps": mission.reference.n_steps if mission is not None else 0,
+                  "state": rig.loop.supervisor.state.value}
         old = rig.loop.controller
         rig.gcs.send(M.MAVLink_param_set_message(1, 1, b"CTL_POLE_C1", 0.71, M.MAV_PARAM_TYPE_REAL32))
         calls = _steps_until(rig, lambda: rig.loop.controller is not old, after=0)
         # The old controller's clock rate as it left it at its last cycle, and the new one's.
-        return {"calls": calls, "rate_old": old._rate, "rate_new": rig.loop.controller._rate,  # type: ignore[attr-defined]
-                "last_param": [p.param_id for p in rig.gcs.of_type("PARAM_VALUE")][-1]}
+        gains = {"calls": calls, "rate_old": old._rate, "rate_new": rig.loop.controller._rate,  # type: ignore[attr-defined]
+                 "last_param": [p.param_id for p in rig.gcs.of_type("PARAM_VALUE")][-1]}
+        return {"survey": survey, "gains": gains}
     finally:
         rig.close()
 
 
 if __name__ == "__main__":
-    sys.stdout.write(json.dumps({"survey": survey, "gains": gains}[sys.argv[1]]()) + "\n")
+    sys.stdout.write(json.dumps(survey_then_gains()) + "\n")

@@ -3,7 +3,7 @@
 The deployed bridge with its worker beside the loop (``background_planning``,
 as a wall-clock run has it), the real loop on the exact plant, stepped one
 cycle at a time (``gcs_rig.Rig``), in a process of its own
-(``gcs_switch_in_run.py``). Cost is counted in function calls made in the
+(``gcs_switch_in_run.py``, once for both tests). Cost is counted in function calls made in the
 loop's thread (``gcs_rig.calls_in``), not timed: what the controller
 derives from a whole reference (time scaling's rate caps) makes at least one
 call per sample, so a cycle that derived it for a 30,000-step mission would
@@ -29,24 +29,31 @@ CYCLE_CALLS_MAX = 10_000
 HERE = Path(__file__).resolve().parent
 
 
-def _scenario(name: str) -> dict[str, Any]:
+@pytest.fixture(scope="module")
+def scenarios() -> dict[str, dict[str, Any]]:
+    """Both scenarios, from one run of the script: the gain change is made on the survey once it is in AUTO.
+
+    (Run once for both tests: each took a process planning the same 70,000-step survey.)
+    """
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run([sys.executable, str(HERE / "gcs_switch_in_run.py"), name], capture_output=True,
+    done = subprocess.run([sys.executable, str(HERE / "gcs_switch_in_run.py")], capture_output=True,
                           text=True, timeout=240, env=env, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
-    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    result: dict[str, dict[str, Any]] = json.loads(done.stdout.strip().splitlines()[-1])
     return result
 
 
-def test_a_survey_uploaded_in_auto_is_installed_and_followed_without_an_o_of_n_cycle() -> None:
-    got = _scenario("survey")
+def test_a_survey_uploaded_in_auto_is_installed_and_followed_without_an_o_of_n_cycle(
+        scenarios: dict[str, dict[str, Any]]) -> None:
+    got = scenarios["survey"]
     assert got["n_steps"] > 3 * CYCLE_CALLS_MAX
     assert max(got["calls"]) < CYCLE_CALLS_MAX, max(got["calls"])
     assert got["state"] == "AUTO"
 
 
-def test_a_gain_change_on_a_long_mission_is_switched_in_without_an_o_of_n_cycle_and_keeps_the_clock() -> None:
-    got = _scenario("gains")
+def test_a_gain_change_on_a_long_mission_is_switched_in_without_an_o_of_n_cycle_and_keeps_the_clock(
+        scenarios: dict[str, dict[str, Any]]) -> None:
+    got = scenarios["gains"]
     assert max(got["calls"]) < CYCLE_CALLS_MAX, max(got["calls"])
     # The new controller continued the old one's reference clock at its rate, as the old one left it at its
     # last cycle (the clock still ramps up towards the path's pace: how many cycles the build on the worker
