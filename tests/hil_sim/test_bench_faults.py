@@ -29,6 +29,9 @@ from hil_sim.campaign.simrun import full_disk_check, run_sim
 from hil_sim.cli import main
 from hil_sim.run_config import load_config
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_bench_faults")
+
 QUICK = [c.name for c in sim_cases(quick=True)]
 BASELINES = ["baseline_gcs_required", "baseline_enabled_enabled_pose_delay_s"]
 #: The quick rows again on CiA 402 drives (``NAME@cia402``), and the CANopen-only rows.

@@ -18,6 +18,9 @@ from hil_sim.bench.tracking_plots import PLOT_DATA_FILE, QUICK_PLOT_CELLS
 from hil_sim.cli import main
 from hil_sim.commands.bench import build_parser
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_bench_tracking")
+
 KEYS = ("rms_position_error_m", "max_position_error_m", "final_position_error_m",
         "rms_cross_track_error_m", "max_cross_track_error_m", "final_cross_track_error_m",
         "settling_time_s", "peak_wheel_speed_radps", "peak_demanded_wheel_speed_radps",

@@ -15,6 +15,9 @@ from hil_sim.calibrate import main
 from hil_sim.harness import RunOptions, run
 from hil_sim.run_config import load_config
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_calibrate")
+
 R0, B0 = 0.05, 0.30
 #: The emulated robot: left wheel 0.5 % larger, track 2 % wider than the configuration says.
 MODEL_ERROR = ["emulator.wheel_radius_scale=[1.005,1.0]", "emulator.track_width_scale=1.02"]

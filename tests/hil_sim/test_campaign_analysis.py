@@ -17,6 +17,9 @@ from hil_sim.campaign.context import CaseContext
 from hil_sim.campaign.outputs import first_auto_entry, tracked_s_after
 from hil_sim.run_config import RunConfig, load_config
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_campaign_analysis")
+
 PERIOD_S = 0.05  # the shipped controller.period_s
 
 

@@ -11,6 +11,9 @@ from PIL import Image
 from hil_sim.cli import main
 from hil_sim.compare import labels_for
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_compare")
+
 
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:

@@ -28,6 +28,9 @@ from link.runtime.recording.channels import BY_TOPIC
 from link.runtime.recording.options import RecordingOptions
 from link.runtime.recording.schemas import SCHEMAS
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_mcap_run")
+
 OVERRIDES = ["scenario.duration_s=2.0"]
 
 

@@ -23,6 +23,9 @@ from hil_sim.trace_arrays import read_trace_arrays
 from link.runtime.parts import load_reference
 from link.runtime.report import read_report
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_plots_honest")
+
 SHORT = ["--set", "scenario.duration_s=2.0"]
 
 

@@ -13,6 +13,9 @@ import pytest
 from hil_sim.cli import main
 from hil_sim.trace_arrays import read_trace_arrays
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_replay")
+
 
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -19,6 +19,9 @@ import pytest
 
 from hil_sim.cli import main
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_replay_honest")
+
 #: What a refusal must not print: a traceback or an exception's name from inside a reader.
 RAW = re.compile(r"Traceback|Error:|Exception|struct\.|codec can't|unpack")
 

@@ -18,6 +18,9 @@ from hil_sim.campaign.cases import process_cases
 from hil_sim.campaign.process_run import run_process_case
 from hil_sim.campaign.procs import free_udp_ports
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_restart")
+
 RESTART_CASES = ("emulator_restart", "controller_restart")
 
 

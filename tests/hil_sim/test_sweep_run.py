@@ -21,6 +21,9 @@ from hil_sim.sweep.plan import Plan
 from hil_sim.sweep.results import ResultsError
 from hil_sim.sweep.spec import load_spec
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_sweep_run")
+
 HERE = EngineOptions(workers=0)
 
 SMALL = """

@@ -24,6 +24,9 @@ from typing import Any
 
 import pytest
 
+# The module fixture runs once per worker process: every test here on one worker (--dist loadgroup).
+pytestmark = pytest.mark.xdist_group("test_gcs_switch_in")
+
 #: Any cycle's calls stay below this; a cycle deriving the rate caps of a 30,000-step reference is above it.
 CYCLE_CALLS_MAX = 10_000
 HERE = Path(__file__).resolve().parent
