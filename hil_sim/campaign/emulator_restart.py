@@ -22,7 +22,7 @@ from hil_sim.campaign.framelog import (
     tx_frames,
 )
 from hil_sim.campaign.outputs import failsafe_events, first_auto_entry, read_truth, self_resumes
-from hil_sim.campaign.procs import Children, controller_argv, emulator_argv, max_ref_k, wait_until
+from hil_sim.campaign.procs import Children, back_in_auto_s, controller_argv, emulator_argv, max_ref_k, wait_until
 from hil_sim.campaign.restart import (
     RestartFindings,
     RestartRun,
@@ -36,6 +36,14 @@ from hil_sim.campaign.restart import (
 from hil_sim.campaign.witness import FrameKey
 
 _IDLE = 1  # ODrive AxisState
+#: The controller's cap on its run: it is stopped (SIGTERM) once it has tracked in AUTO again for
+#: :func:`_resumed_s` after the restart, however long the new emulator took to come up.
+_CONTROLLER_MAX_S = 60.0
+
+
+def _resumed_s(quick: bool) -> float:
+    """How long the controller tracks in AUTO again before it is stopped (the row's ``tracked_s_after``)."""
+    return 3.0 if quick else 6.0
 
 
 def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -> dict[str, Any]:
@@ -48,14 +56,18 @@ def run_emulator_restart(case: Case, out_dir: Path, *, quick: bool, port: int) -
         e1 = kids.start("emulator-1", emulator_argv(bus, cfg_path, out_dir, "emulator-1"))
         if not wait_until(lambda: (out_dir / "emulator-1.ready").exists(), 30.0, alive=(e1,)):
             return not_started(case, overrides, e1.stderr())
-        ctl = kids.start("controller", controller_argv(bus, cfg_path, c_dir, {}, 12.0 if quick else 16.0))
+        ctl = kids.start("controller", controller_argv(bus, cfg_path, c_dir, {}, _CONTROLLER_MAX_S))
         reached = wait_until(lambda: max_ref_k(c_dir / "trace.csv") >= kill_k, 60.0, alive=(ctl,))
         t_kill = kids.kill(e1)
         time.sleep(1.0)
         e2 = kids.start("emulator-2", emulator_argv(bus, cfg_path, out_dir, "emulator-2"))
         wait_until(lambda: (out_dir / "emulator-2.ready").exists(), 30.0, alive=(e2,))
         t_e2 = time.monotonic()
-        rc_c = kids.wait(ctl, 60.0)
+        # Until the controller has tracked again for a while, not for a fixed run: on a loaded machine the
+        # new emulator took 8.5 s to come up, and a 12 s run ended 0.15 s after the resume.
+        wait_until(lambda: back_in_auto_s(c_dir / "trace.csv") >= _resumed_s(quick), _CONTROLLER_MAX_S,
+                   alive=(ctl,), poll_s=0.1)
+        rc_c = kids.stop(ctl, timeout_s=20.0)
         rc_e2 = kids.stop(e2)
     run = RestartRun(case, config, overrides, out_dir, t_kill, kill_k, "controller reached the kill point", reached,
                      ((ctl.name, rc_c), (e2.name, rc_e2)), tuple(c.stderr() for c in kids.children),

@@ -167,3 +167,26 @@ def max_ref_k(trace_path: Path) -> int:
         except (KeyError, ValueError, TypeError):
             continue
     return best
+
+
+def back_in_auto_s(trace_path: Path) -> float:
+    """How long a trace being written has been in AUTO since it came back to it after leaving it (0: not yet)."""
+    try:
+        rows = read_trace(trace_path)
+    except (OSError, ValueError, KeyError):
+        return 0.0
+    was_auto = left = False
+    since: float | None = None
+    latest = 0.0
+    for r in rows:
+        auto = r.get("state") == "AUTO"
+        if not auto:
+            left, since = left or was_auto, None
+        elif left:
+            try:
+                latest = float(r["t_s"])
+            except (KeyError, ValueError, TypeError):
+                continue
+            since = latest if since is None else since
+        was_auto = was_auto or auto
+    return 0.0 if since is None else latest - since

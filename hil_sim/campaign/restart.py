@@ -16,7 +16,10 @@ run in :mod:`hil_sim.campaign.controller_restart` and :mod:`hil_sim.campaign.emu
     a new one starts on the same bus 1 s later (drives that rebooted: IDLE,
     error 0, counters at zero). The controller must detect the loss (encoder
     / heartbeat staleness), ramp its command to zero, hold while the new
-    drives report IDLE, and re-arm only on the operator's request.
+    drives report IDLE, and re-arm only on the operator's request. It is
+    stopped (SIGTERM) once it has tracked in AUTO again for 3 s (quick; 6 s),
+    not after a fixed run, so that a new emulator slow to come up on a loaded
+    machine leaves it the same time to resume.
 
 The loaded, shared machine these run on can stall a process for tens of
 milliseconds, so both widen the staleness limits (encoder 0.2 s, heartbeat

@@ -63,3 +63,22 @@ def test_restart_row_fails_logs_intact_when_the_killed_process_log_does_not_matc
 def test_restart_row_needs_the_wheels_to_turn_again_for_resumed(tmp_path: Path) -> None:
     run = replace(_run(tmp_path), truth=[(9.0, 0.0, 0.0, 0.0, 0.0, 0.0)])  # AUTO entered, nothing moved
     assert restart_row(run, _findings())["checks"]["resumed on command"] is False
+
+
+def test_back_in_auto_counts_only_the_stretch_after_auto_was_left_and_a_torn_or_missing_trace_is_zero(
+        tmp_path: Path) -> None:
+    from hil_sim.campaign.procs import back_in_auto_s
+
+    def trace(states: list[str], tail: str = "") -> Path:
+        path = tmp_path / "trace.csv"
+        path.write_text("t_s,state\n" + "".join(f"{0.5 * k!r},{s}\n" for k, s in enumerate(states)) + tail)
+        return path
+
+    # The first AUTO stretch (before the kill) is not a resume: 0 until AUTO comes back.
+    assert back_in_auto_s(trace(["DISARMED", "ARMING", "AUTO", "AUTO", "FAILSAFE", "DISARMED"])) == 0.0
+    # Back in AUTO at row 6 (3.0 s), the newest row 8 (4.0 s): 1.0 s; a torn last line is not read.
+    assert back_in_auto_s(trace(["DISARMED", "AUTO", "AUTO", "FAILSAFE", "DISARMED", "ARMING", "AUTO", "AUTO",
+                                 "AUTO"], tail="4.5,AU")) == 1.0
+    # Left again: the count starts over at the next return.
+    assert back_in_auto_s(trace(["AUTO", "FAILSAFE", "AUTO", "AUTO", "FAILSAFE", "AUTO"])) == 0.0
+    assert back_in_auto_s(tmp_path / "none.csv") == 0.0
