@@ -42,6 +42,9 @@ def _steps_until(rig: Rig, done: Any, *, after: int = 5) -> list[int]:
         calls.append(calls_in(lambda: rig.step(1)))
         if time.monotonic() - t0 > 60:
             raise SystemExit("never switched in")
+        # Paced at the period (not counted), as a wall-clock loop sleeps between its cycles: stepped back
+        # to back, the loop thread held the interpreter against the worker planning beside it.
+        time.sleep(0.01)
     return calls + [calls_in(lambda: rig.step(1)) for _ in range(after)]
 
 

@@ -122,6 +122,10 @@ def test_a_long_mission_uploaded_in_auto_is_planned_off_the_cycle_and_the_loop_g
             rig.step(1)
             cycle_s.append(time.perf_counter() - t)
             assert time.perf_counter() - t0 < 120, "the plan never arrived"
+            # Paced at the period, as a wall-clock loop sleeps between its cycles: stepped back to back
+            # the loop thread took the interpreter from the worker at its 0.1 ms switch interval, and the
+            # plan took 13-31 s (530,000 cycles) instead of about 1.4 s (117 cycles).
+            time.sleep(0.01)
         plan_s = time.perf_counter() - t0
         assert rig.loop.mission.reference.n_steps > 100_000
         # Meanwhile the loop cycled on (holding still in AUTO), each cycle far shorter than the plan.
