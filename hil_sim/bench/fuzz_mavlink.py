@@ -359,6 +359,12 @@ def fuzz_signing(n: int, seed: int) -> dict[str, Any]:
             bench.transport.push(data)
             if i % 16 == 15 or i == n - 1:
                 bench.service(res, requests)
+        # What the per-call budget for parameter and mission messages deferred is handled by the next
+        # calls (mavlink.max_rx_bulk): serviced until none waits, as a running loop would.
+        for _ in range(n):
+            if not bench.endpoint.counters.get("rx_backlog"):
+                break
+            bench.service(res, requests)
     finally:
         bench.endpoint.close()
     refused = bench.endpoint.mav.signing.reject_count - refused_before
