@@ -28,6 +28,7 @@ from typing import Any
 
 import can
 
+from firmware_model.robot_config import RobotConfig
 from hil_sim.bench.speed_loops import StackTimers, full_stack_config, full_stack_loop
 from hil_sim.emulator import DriveAxis
 from hil_sim.emulator.emulator_config import EmulatorConfig
@@ -164,6 +165,14 @@ def integration_accuracy(period_s: float, duration_s: float) -> dict[str, Any]:
                                                 for a, b in zip(exact[:n], stepped[:n], strict=True)), default=0.0)}
 
 
+def _closed_loop_pair(robot: RobotConfig, cfg: EmulatorConfig) -> tuple[list[DriveAxis], RobotBody]:
+    """Two emulated drives in closed-loop control (fixed seeds, no watchdog) and the robot they move."""
+    drives = [DriveAxis(cfg, "odrive-0.6", random.Random(i), watchdog_timeout_s=None) for i in (0, 1)]
+    for d in drives:
+        d.request_state(AXIS_STATE_CLOSED_LOOP_CONTROL, 0)
+    return drives, RobotBody(robot, cfg, random.Random(2))
+
+
 def physics_per_cycle(period_s: float, encoder_period_s: float, cycles: int) -> dict[str, Any]:
     """The emulated physics one full-stack cycle needs at the least (us per cycle, best of 3).
 
@@ -181,10 +190,7 @@ def physics_per_cycle(period_s: float, encoder_period_s: float, cycles: int) -> 
     scale = (2 * math.pi / 10.0, 2 * math.pi / 10.0)
     best = math.inf
     for _ in range(3):
-        drives = [DriveAxis(cfg, "odrive-0.6", random.Random(i), watchdog_timeout_s=None) for i in (0, 1)]
-        for d in drives:
-            d.request_state(AXIS_STATE_CLOSED_LOOP_CONTROL, 0)
-        body = RobotBody(robot, cfg, random.Random(2))
+        drives, body = _closed_loop_pair(robot, cfg)
         t0 = time.perf_counter()
         for k in range(cycles):
             drives[0].set_input_vel(1.0 + 0.05 * math.sin(0.1 * k), 0.0)
@@ -218,10 +224,7 @@ def physics_per_interval(intervals: int) -> list[dict[str, Any]]:
             n = round(length_s / cfg.substep_s)
             best = math.inf
             for _ in range(3):
-                drives = [DriveAxis(cfg, "odrive-0.6", random.Random(i), watchdog_timeout_s=None) for i in (0, 1)]
-                for d in drives:
-                    d.request_state(AXIS_STATE_CLOSED_LOOP_CONTROL, 0)
-                body = RobotBody(robot, cfg, random.Random(2))
+                drives, body = _closed_loop_pair(robot, cfg)
                 scale = (2 * math.pi / 10.0, 2 * math.pi / 10.0)
                 t0 = time.perf_counter()
                 for k in range(intervals):

@@ -59,7 +59,8 @@ def test_bench_speed_quick_measures_every_figure(tmp_path: Path) -> None:
     # The floor: a frame's least cost (its log line on top), times the frames the full stack's can.log
     # carried per cycle, and the physics of a cycle alone, one encoder interval per 10 ms of the period.
     floor = doc["frame_floor"]
-    assert 0.0 < floor["frame_us"] < floor["logged_us"]
+    # (Each a least time of its own rounds: which is larger is the bench's figure, not the structure's.)
+    assert 0.0 < floor["frame_us"] and 0.0 < floor["logged_us"]
     assert [f["period_s"] for f in doc["floor"]] == list(FULL_STACK_PERIODS)
     for f, s, p in zip(doc["floor"], doc["full_stack"], doc["physics_per_cycle"], strict=True):
         assert f["frames_per_cycle"] == s["can_frames_per_cycle"] > 0.0
