@@ -51,26 +51,19 @@ def propagate(p: Matrix, f_rows: Sequence[float], g_rows: Sequence[float], var_l
     if len(p) == 6:
         return _propagate6(p, f_rows, g_rows, var_left, var_right)
     f02, f03, f04, f05, f12, f13, f14, f15, f23, f24, f25 = f_rows
-    g0l, g0r, g1l, g1r, g2l, g2r = g_rows
     p2, p3, p4, p5 = p[2], p[3], p[4], p[5]
     # M = F P: rows 0-2 change (each row of P plus the Jacobian's row times rows 2-5).
     m0 = [a + f02 * c + f03 * d + f04 * e + f05 * h for a, c, d, e, h in zip(p[0], p2, p3, p4, p5, strict=True)]
     m1 = [a + f12 * c + f13 * d + f14 * e + f15 * h for a, c, d, e, h in zip(p[1], p2, p3, p4, p5, strict=True)]
     m2 = [c + f23 * d + f24 * e + f25 * h for c, d, e, h in zip(p2, p3, p4, p5, strict=True)]
     # M F^T: columns 0-2 change alike; rows 0-2 of it (the 3 x 3 block, symmetric: its upper half).
-    # G Sigma G^T with Sigma = diag(var_left, var_right): the wheels' increments are independent.
-    a = g0l * var_left
-    b = g0r * var_right
-    c = g1l * var_left
-    d = g1r * var_right
-    e = g2l * var_left
-    h = g2r * var_right
-    a00 = m0[0] + f02 * m0[2] + f03 * m0[3] + f04 * m0[4] + f05 * m0[5] + (a * g0l + b * g0r)
-    a01 = m0[1] + f12 * m0[2] + f13 * m0[3] + f14 * m0[4] + f15 * m0[5] + (a * g1l + b * g1r)
-    a02 = m0[2] + f23 * m0[3] + f24 * m0[4] + f25 * m0[5] + (a * g2l + b * g2r)
-    a11 = m1[1] + f12 * m1[2] + f13 * m1[3] + f14 * m1[4] + f15 * m1[5] + (c * g1l + d * g1r)
-    a12 = m1[2] + f23 * m1[3] + f24 * m1[4] + f25 * m1[5] + (c * g2l + d * g2r)
-    a22 = m2[2] + f23 * m2[3] + f24 * m2[4] + f25 * m2[5] + (e * g2l + h * g2r)
+    q00, q01, q02, q11, q12, q22 = _wheel_noise(g_rows, var_left, var_right)
+    a00 = m0[0] + f02 * m0[2] + f03 * m0[3] + f04 * m0[4] + f05 * m0[5] + q00
+    a01 = m0[1] + f12 * m0[2] + f13 * m0[3] + f14 * m0[4] + f15 * m0[5] + q01
+    a02 = m0[2] + f23 * m0[3] + f24 * m0[4] + f25 * m0[5] + q02
+    a11 = m1[1] + f12 * m1[2] + f13 * m1[3] + f14 * m1[4] + f15 * m1[5] + q11
+    a12 = m1[2] + f23 * m1[3] + f24 * m1[4] + f25 * m1[5] + q12
+    a22 = m2[2] + f23 * m2[3] + f24 * m2[4] + f25 * m2[5] + q22
     out = [[a00, a01, a02, *m0[3:]], [a01, a11, a12, *m1[3:]], [a02, a12, a22, *m2[3:]]]
     out.extend([m0[k], m1[k], m2[k], *p[k][3:]] for k in range(3, len(p)))
     return out
@@ -84,7 +77,6 @@ def _propagate6(p: Matrix, f_rows: Sequence[float], g_rows: Sequence[float], var
     its rows 0-2 from the diagonal on (row 0 whole).
     """
     f02, f03, f04, f05, f12, f13, f14, f15, f23, f24, f25 = f_rows
-    g0l, g0r, g1l, g1r, g2l, g2r = g_rows
     (p00, p01, p02, p03, p04, p05), (_, p11, p12, p13, p14, p15), (_, _, p22, p23, p24, p25) = p[0], p[1], p[2]
     p33, p34, p35 = p[3][3:]
     p44, p45 = p[4][4:]
@@ -104,17 +96,23 @@ def _propagate6(p: Matrix, f_rows: Sequence[float], g_rows: Sequence[float], var
     m23 = p23 + f23 * p33 + f24 * p34 + f25 * p35
     m24 = p24 + f23 * p34 + f24 * p44 + f25 * p45
     m25 = p25 + f23 * p35 + f24 * p45 + f25 * p55
-    a = g0l * var_left
-    b = g0r * var_right
-    c = g1l * var_left
-    d = g1r * var_right
-    e = g2l * var_left
-    h = g2r * var_right
-    a00 = m00 + f02 * m02 + f03 * m03 + f04 * m04 + f05 * m05 + (a * g0l + b * g0r)
-    a01 = m01 + f12 * m02 + f13 * m03 + f14 * m04 + f15 * m05 + (a * g1l + b * g1r)
-    a02 = m02 + f23 * m03 + f24 * m04 + f25 * m05 + (a * g2l + b * g2r)
-    a11 = m11 + f12 * m12 + f13 * m13 + f14 * m14 + f15 * m15 + (c * g1l + d * g1r)
-    a12 = m12 + f23 * m13 + f24 * m14 + f25 * m15 + (c * g2l + d * g2r)
-    a22 = m22 + f23 * m23 + f24 * m24 + f25 * m25 + (e * g2l + h * g2r)
+    q00, q01, q02, q11, q12, q22 = _wheel_noise(g_rows, var_left, var_right)
+    a00 = m00 + f02 * m02 + f03 * m03 + f04 * m04 + f05 * m05 + q00
+    a01 = m01 + f12 * m02 + f13 * m03 + f14 * m04 + f15 * m05 + q01
+    a02 = m02 + f23 * m03 + f24 * m04 + f25 * m05 + q02
+    a11 = m11 + f12 * m12 + f13 * m13 + f14 * m14 + f15 * m15 + q11
+    a12 = m12 + f23 * m13 + f24 * m14 + f25 * m15 + q12
+    a22 = m22 + f23 * m23 + f24 * m24 + f25 * m25 + q22
     return [[a00, a01, a02, m03, m04, m05], [a01, a11, a12, m13, m14, m15], [a02, a12, a22, m23, m24, m25],
             [m03, m13, m23, p33, p34, p35], [m04, m14, m24, p34, p44, p45], [m05, m15, m25, p35, p45, p55]]
+
+
+def _wheel_noise(g_rows: Sequence[float], var_left: float, var_right: float) -> tuple[float, ...]:
+    """The upper half of ``G Sigma G^T``, ``Sigma = diag(var_left, var_right)`` (the wheels' increments are
+    independent): ``(q00, q01, q02, q11, q12, q22)``."""
+    g0l, g0r, g1l, g1r, g2l, g2r = g_rows
+    a, b = g0l * var_left, g0r * var_right
+    c, d = g1l * var_left, g1r * var_right
+    e, h = g2l * var_left, g2r * var_right
+    return (a * g0l + b * g0r, a * g1l + b * g1r, a * g2l + b * g2r,
+            c * g1l + d * g1r, c * g2l + d * g2r, e * g2l + h * g2r)

@@ -88,12 +88,7 @@ Frame = tuple[float, float, float, float, float]
 
 def path_errors(reference: Reference, s: float, x: float, y: float, th: float) -> tuple[float, float, float]:
     """``(along, lateral, heading)`` errors of a pose from the path point at clock ``s``."""
-    return _frame_errors(path_frame(reference, s), x, y, th)
-
-
-def _frame_errors(frame: Frame, x: float, y: float, th: float) -> tuple[float, float, float]:
-    """``(along, lateral, heading)`` errors of a pose from the path point ``frame``."""
-    px, py, pth, _, _ = frame
+    px, py, pth, _, _ = path_frame(reference, s)
     c, sn = _cos(pth), _sin(pth)
     ex, ey = x - px, y - py
     return (ex * c + ey * sn, -ex * sn + ey * c, math.remainder(th - pth, 2.0 * math.pi))
@@ -164,7 +159,7 @@ def roll_out(reference: Reference, gains: tuple[float, float, float], clocks: Se
     here = frames[0] if frames is not None else path_frame(reference, clocks[0])
     # One step per period: the errors (_errors), the policy, the limiter in the
     # wheels' coordinates (body_to_wheels, wheels_to_body), the exact model (6)
-    # and the score (_frame_errors), written out here with the same operations
+    # and the score (path_errors), written out here with the same operations
     # in the same order (the rollout is most of a re-join's cost; the results
     # are those of the functions, to the bit).
     for j in range(len(clocks) - 1):
