@@ -209,7 +209,7 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
                                  packet_tap=recorder.mavlink_packet if recorder is not None else None)
         if port is None:
             port = make_plant(config, options, start_pose(config, loop.reference), out_dir, scheduler,
-                              frame_tap=recorder.can_frame if recorder is not None else None)
+                              frame_tap=recorder)
         sensors = make_sensors(config, port)
         if gcs is not None and sensors.gps is not None:
             gcs.endpoint.set_gps(sensors.gps)
@@ -230,7 +230,7 @@ def run(config: RunConfig, options: RunOptions, *, port: DriveIO | None = None,
             config, port, loop=loop, scheduler=scheduler, gcs=gcs,
             operator=operator if operator is not None else ScriptedOperator(options.operator_script),
             observers=observers + pose_observers, pose_sources=(*sensors.pose_sources, *poses),
-            yaw_rate_sources=sensors.yaw_rate_sources,
+            yaw_rate_sources=sensors.yaw_rate_sources, idle=recorder.idle if recorder is not None else None,
             options=RunnerOptions(out_dir=out_dir, plant=options.plant,
                                   bus=options.bus if options.plant != "ideal" else None, seed=config.seed,
                                   progress=options.progress, events=options.events,

@@ -32,8 +32,8 @@ from __future__ import annotations
 import math
 import os
 import threading
-from collections.abc import Callable
 from types import TracebackType
+from typing import Protocol
 
 import can
 from can.io.canutils import CanutilsLogWriter
@@ -50,12 +50,20 @@ class LogFormatError(LinkError, ValueError):
     """The log file suffix is not a format python-can can write."""
 
 
-FrameTap = Callable[[can.Message, float, bool], None]
-"""``tap(msg, timestamp_s, is_rx)``: sees each record written, with the time it was written with.
+class FrameTap(Protocol):
+    """What sees each record of the log as it is kept, with the time it was kept with (the run's recorder,
+    :class:`link.runtime.recording.recorder.Recorder`)."""
 
-``msg`` is the caller's: a tap that keeps anything of it copies it at once
-(the run's recorder, :class:`link.runtime.recording.recorder.Recorder`).
-"""
+    def can_frame(self, msg: can.Message, timestamp_s: float, is_rx: bool) -> None:
+        """A record written through, or an error frame in batches. ``msg`` is the caller's: a tap that keeps
+        anything of it copies it at once."""
+        ...
+
+    def can_line(self, line: str, dlc: int) -> None:
+        """A record kept for a batch (a ``.log`` in lockstep): its line, as the file will hold it, and its DLC
+        (which the line does not hold for a remote frame). The line is a new string, kept as it is; this is
+        the cheap way in, since the line is made for the file anyway."""
+        ...
 
 
 class CanLogger:
@@ -142,11 +150,16 @@ class CanLogger:
             timestamp_s = t
             lines = self._lines
             if lines is not None:
-                lines.append(self._candump.line(msg, t, self._candump_channel, is_rx))
+                line = self._candump.line(msg, t, self._candump_channel, is_rx)
+                lines.append(line)
                 if len(lines) >= BATCH_RECORDS:
                     self._write_lines()
-                if self._tap is not None:  # the tap sees each record as it is kept, as written through
-                    self._tap(msg, timestamp_s, is_rx)
+                tap = self._tap
+                if tap is not None:  # the tap sees each record as it is kept: its line (an error frame's
+                    if msg.is_error_frame:  # line holds neither its id nor its direction: the frame)
+                        tap.can_frame(msg, timestamp_s, is_rx)
+                    else:
+                        tap.can_line(line, msg.dlc)
                 return True
             record = self._scratch
             if record is None:
@@ -181,7 +194,7 @@ class CanLogger:
                 return False
             self.records_written += 1
             if self._tap is not None:
-                self._tap(msg, timestamp_s, is_rx)
+                self._tap.can_frame(msg, timestamp_s, is_rx)
             return True
 
     def _write_lines(self) -> None:

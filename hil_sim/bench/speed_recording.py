@@ -1,9 +1,9 @@
 """``difftrack bench speed``'s recording rows: what ``run.mcap`` and the live view cost a lockstep cycle.
 
 The whole harness (:func:`hil_sim.harness.run`: the full stack with the
-trace, the truth and the metrics) in lockstep, three ways interleaved
+trace, the truth and the metrics) in lockstep, four ways interleaved
 (:data:`VARIANTS`): no recording, ``run.mcap`` (the recorder on the
-observer hook and the ``can.log`` tap, its thread writing), and ``run.mcap``
+observer hook and the ``can.log`` tap, writing between cycles), ``run.mcap``
 with the live view (the SDK's server on 127.0.0.1 at a port the system
 picks, no client), and no recording again (:data:`CONTROL`: the same way
 twice, so the table shows how far two runs of one way differ on this
@@ -16,16 +16,16 @@ repetitions:
   scheduler's ``measure_compute``, ``time.perf_counter_ns``); what the
   recording adds to the cycle, queueing only (target: at most
   :data:`TARGET_COMPUTE_CHANGE_PCT` %, judged on the CPU time);
-- the run's time per cycle, wall clock, the writer thread's work included:
-  in simulated time nothing sleeps, so that work is not hidden in any
+- the run's time per cycle, wall clock, the writing included: in simulated
+  time nothing sleeps, so the writing between cycles is not hidden in any
   slack; this is what a lockstep run (a sweep's) pays for recording;
 - the recorder's own time on the cycle, timed around its calls there (the
   observer's ``on_cycle`` and the ``can.log`` tap's per frame), each cycle's
   summed, at the median and the 99th percentile: the queueing the cycle
-  pays, free of the run-to-run spread the first figure carries. (In
-  lockstep one cycle in :data:`~link.runtime.recording.recorder.LOCKSTEP_BATCH`
-  also writes the queue; the 99th percentile leaves it out, the wall time
-  per cycle has it.)
+  pays, free of the run-to-run spread the first figure carries. Its timers
+  (a call and two clock reads per frame) add about as much again as the
+  tap they time, so they run in runs of their own, one per repetition and
+  recording, not in the runs the first figure compares.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ from link.runtime.os_options import OptionReport
 from link.runtime.parts import build_loop, load_reference, start_pose
 from link.runtime.recording.options import NO_RECORDING, RecordingOptions, open_recorder
 from link.runtime.recording.recorder import Recorder
-from link.runtime.scheduler import Cycle, LockstepScheduler
+from link.runtime.scheduler import Cycle, Idle, LockstepScheduler
 from link.runtime.timing import TimingLog
 from link.runtime.trace import TruthColumns
 
@@ -98,7 +98,7 @@ class _CpuTimed:
     def now_s(self) -> float:
         return self.inner.now_s()
 
-    def run(self, cycle: Cycle, max_cycles: int | None = None) -> TimingLog:
+    def run(self, cycle: Cycle, max_cycles: int | None = None, idle: Idle | None = None) -> TimingLog:
         cpu, samples = time.thread_time_ns, self.cpu_ns
 
         def timed(now_s: float, k: int) -> bool:
@@ -107,16 +107,21 @@ class _CpuTimed:
             samples.append(cpu() - t0)
             return keep
 
-        return self.inner.run(timed, max_cycles)
+        return self.inner.run(timed, max_cycles, idle)
 
 
 class _RecorderTimer:
-    """The recorder's calls on the cycle, timed: each cycle's ``on_cycle`` plus its frames' taps (ns)."""
+    """The recorder's calls on the cycle, timed: each cycle's ``on_cycle`` plus its frames' taps (ns).
+
+    A :class:`~link.canlog.FrameTap` (``can.log``'s tap, each call passed on to the recorder's).
+    """
 
     def __init__(self, recorder: Recorder) -> None:
         self.per_cycle_ns: list[int] = []
         self._frames_ns = 0
-        clock, on_cycle, can_frame = time.perf_counter_ns, recorder.on_cycle, recorder.can_frame
+        self._recorder = recorder
+        self._clock = clock = time.perf_counter_ns
+        on_cycle = recorder.on_cycle
 
         def timed_cycle(cycle: CycleRecord) -> TruthColumns | None:
             t0 = clock()
@@ -125,27 +130,35 @@ class _RecorderTimer:
             self._frames_ns = 0
             return out
 
-        def timed_frame(msg: can.Message, timestamp_s: float, is_rx: bool) -> None:
-            t0 = clock()
-            can_frame(msg, timestamp_s, is_rx)
-            self._frames_ns += clock() - t0
-
         recorder.on_cycle = timed_cycle  # type: ignore[method-assign]  # the instance's, for this run only
-        self.can_frame = timed_frame
+
+    def can_frame(self, msg: can.Message, timestamp_s: float, is_rx: bool) -> None:
+        t0 = self._clock()
+        self._recorder.can_frame(msg, timestamp_s, is_rx)
+        self._frames_ns += self._clock() - t0
+
+    def can_line(self, line: str, dlc: int) -> None:
+        t0 = self._clock()
+        self._recorder.can_line(line, dlc)
+        self._frames_ns += self._clock() - t0
 
 
-def _once(period_s: float, duration_s: float, recording: RecordingOptions,
-          out_dir: Path) -> tuple[float, float, float, list[int]]:
-    """One lockstep harness run: median CPU and compute per cycle s, wall s per cycle, the recorder's ns per cycle."""
+def _once(period_s: float, duration_s: float, recording: RecordingOptions, out_dir: Path, *,
+          time_recorder: bool = False) -> tuple[float, float, float, list[int]]:
+    """One lockstep harness run: median CPU and compute per cycle s, wall s per cycle, the recorder's ns per cycle.
+
+    ``time_recorder``: time the recorder's calls on the cycle (:class:`_RecorderTimer`; its own calls
+    then add to the cycle's figures, so a run that times them is not one of the compared ones).
+    """
     cfg = full_stack_config(period_s, duration_s)
     reference = load_reference(cfg)
     loop = build_loop(cfg, reference)
     scheduler = _CpuTimed(LockstepScheduler(period_s, measure_compute=True))
     out_dir.mkdir(parents=True, exist_ok=True)
     recorder = open_recorder(cfg, out_dir, recording, wall=False, context={"command": "bench speed"})
-    timer = _RecorderTimer(recorder) if recorder is not None else None
+    timer = _RecorderTimer(recorder) if recorder is not None and time_recorder else None
     plant = EmulatedPlant(cfg, "virtual", start_pose(cfg, reference), out_dir, lockstep=True, clock=scheduler.now_s,
-                          frame_tap=timer.can_frame if timer is not None else None)
+                          frame_tap=timer if timer is not None else recorder)
     gc.collect()
     t0 = time.perf_counter()
     report = harness_run(cfg, RunOptions(plant="realistic", clock="sim", out_dir=out_dir, progress=False, plot=False),
@@ -167,9 +180,11 @@ def recording_cost(period_s: float, duration_s: float, repeats: int) -> dict[str
     try:
         for i in range(repeats):
             for name, recording in ways.items():
-                *figures, recorder_ns = _once(period_s, duration_s, recording, tmp / f"run{i}")
+                figures = _once(period_s, duration_s, recording, tmp / f"run{i}")[:3]
                 best[name] = [min(b, f) for b, f in zip(best[name], figures, strict=True)]
-                own.get(name, []).extend(recorder_ns)
+                shutil.rmtree(tmp / f"run{i}", ignore_errors=True)
+            for name in own:  # the recorder's own calls timed in runs of their own (the timers cost the cycle too)
+                own[name].extend(_once(period_s, duration_s, ways[name], tmp / f"run{i}", time_recorder=True)[3])
                 shutil.rmtree(tmp / f"run{i}", ignore_errors=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

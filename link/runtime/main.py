@@ -299,7 +299,7 @@ def run_controller(args: argparse.Namespace, *, after: Callable[[RunResult], Non
                                    preflight_period_s=config.controller.period_s if config.drives.preflight else None,
                                    notify=lambda line: console.say("PREFLIGHT", line,
                                                                    warning=not line.startswith("ok ")),
-                                   hooks=PortHooks(frame_tap=recorder.can_frame if recorder is not None else None))
+                                   hooks=PortHooks(frame_tap=recorder))
         except BaseException:
             sensors.close()
             for part in (*poses, gcs):

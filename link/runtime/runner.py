@@ -55,7 +55,7 @@ from link.runtime.ports import DriveIO, Feedback, PoseSource, Source, YawRateSou
 from link.runtime.report import RunReport, write_report
 from link.runtime.run_report import build_report
 from link.runtime.runtime_config import RuntimeConfig, dump_toml
-from link.runtime.scheduler import FixedRateScheduler, Scheduler
+from link.runtime.scheduler import FixedRateScheduler, Idle, Scheduler
 from link.runtime.timing import TimingLog, note_encoder_arrivals, write_timing_csv
 from link.runtime.trace import NO_TRUTH, TraceRow, TraceWriter
 
@@ -169,13 +169,18 @@ class Runner:
     yaw_rate_sources
         Where a gyro's samples come from (:class:`~link.runtime.ports.YawRateSource`),
         drained like the pose sources into the loop's ``yaw_rates``; default none.
+    idle
+        Work for the time between two cycles, outside their compute
+        (:data:`~link.runtime.scheduler.Idle`: the recorder's writing in
+        lockstep, :meth:`~link.runtime.recording.recorder.Recorder.idle`);
+        default none.
     """
 
     def __init__(self, config: RuntimeConfig, port: DriveIO, *, options: RunnerOptions, loop: FirmwareLoop,
                  scheduler: Scheduler | None = None, operator: Operator | None = None,
                  gcs: GcsBridge | None = None, observers: Sequence[CycleObserver] = (),
                  pose_sources: Sequence[PoseSource] = (), yaw_rate_sources: Sequence[YawRateSource] = (),
-                 console: Console | None = None) -> None:
+                 console: Console | None = None, idle: Idle | None = None) -> None:
         self.config = config
         self.port = port
         self.options = options
@@ -187,6 +192,7 @@ class Runner:
         self.observers = tuple(observers)
         self.pose_sources = tuple(pose_sources)
         self.yaw_rate_sources = tuple(yaw_rate_sources)
+        self.idle = idle
         self._wall = self.scheduler.clock_name == "wall"
         self._stop = threading.Event()
         self._signal_name: str | None = None
@@ -278,7 +284,7 @@ class Runner:
         wall_start = time.monotonic()
         clean = False
         try:
-            timing_log = self.scheduler.run(self.cycle, self.max_cycles())
+            timing_log = self.scheduler.run(self.cycle, self.max_cycles(), self.idle)
             clean = True
         finally:
             if not clean:

@@ -61,6 +61,11 @@ from link.runtime.timing import TimingLog
 Cycle = Callable[[float, int], bool]
 """``cycle(now_s, k) -> keep_going``: ``now_s`` is the measured time, ``k`` the slot index."""
 
+Idle = Callable[[], None]
+"""``idle()``: work for the time between two cycles, after a cycle's compute was taken and before the next
+starts (simulated time's stand-in for the sleep in which a wall-clock run's writer threads work: the
+recorder's writing, :meth:`link.runtime.recording.recorder.Recorder.idle`)."""
+
 Stall = Callable[[float, int], int]
 """``stall(now_s, k) -> slots``: how many slots the cycle of slot ``k`` (run at ``now_s``) over-ran.
 
@@ -109,7 +114,7 @@ class Scheduler(Protocol):
 
     def now_s(self) -> float: ...
 
-    def run(self, cycle: Cycle, max_cycles: int | None = None) -> TimingLog: ...
+    def run(self, cycle: Cycle, max_cycles: int | None = None, idle: Idle | None = None) -> TimingLog: ...
 
 
 # -- waiting for a deadline ------------------------------------------------------------
@@ -241,8 +246,10 @@ class FixedRateScheduler:
         """The scheduler's clock now, in s (the time base handed to cycles)."""
         return self._clock() / _NS
 
-    def run(self, cycle: Cycle, max_cycles: int | None = None) -> TimingLog:
+    def run(self, cycle: Cycle, max_cycles: int | None = None, idle: Idle | None = None) -> TimingLog:
         """Run ``cycle(now_s, k)`` once per slot until it returns False or ``max_cycles`` ran.
+
+        ``idle()`` runs between each two cycles, after the first's compute was taken, before the wait.
 
         Returns the run's :class:`~link.runtime.timing.TimingLog` (also kept as
         ``self.timing``); ``self.options_report`` says what was applied.
@@ -257,7 +264,7 @@ class FixedRateScheduler:
             applied.record("spin_s", spin, spin is not None, "operating-system options not applied")
         self.options_report = applied.report
         try:
-            self._loop(cycle, max_cycles, log)
+            self._loop(cycle, max_cycles, log, idle)
         finally:
             applied.restore()
             sync = log.sample_sync
@@ -273,7 +280,7 @@ class FixedRateScheduler:
         while clock() < deadline:
             pass
 
-    def _loop(self, cycle: Cycle, max_cycles: int | None, log: TimingLog) -> None:
+    def _loop(self, cycle: Cycle, max_cycles: int | None, log: TimingLog, idle: Idle | None) -> None:
         period, clock = self._period_ns, self._clock
         start = clock() + period
         self.start_s = start / _NS
@@ -283,13 +290,13 @@ class FixedRateScheduler:
                                          miss_cost_s=o.sample_miss_cost_s, slew_fraction=o.sample_slew_fraction)
         log.sample_sync = unlocked
         try:
-            self._run_grid(cycle, max_cycles, log, start, lock)
+            self._run_grid(cycle, max_cycles, log, start, lock, idle)
         finally:
             if lock is not None:
                 log.sample_sync = lock.summary(self.period_s)
 
     def _run_grid(self, cycle: Cycle, max_cycles: int | None, log: TimingLog, start: int,
-                  lock: PhaseLock | None) -> None:
+                  lock: PhaseLock | None, idle: Idle | None) -> None:
         period, clock = self._period_ns, self._clock
         slot = done = shift = 0
         overruns = _Overruns()
@@ -310,6 +317,8 @@ class FixedRateScheduler:
             done += 1
             if not keep:
                 break
+            if idle is not None and done != max_cycles:
+                idle()
             if lock is not None:  # the estimate only where it fits, and no deadline moved into the past
                 slack = start + (slot + 1) * period + shift - self._spin_ns - clock()
                 lock.observe(wake / _NS, log.encoder_arrivals, may_estimate=slack > ESTIMATE_SLACK_NS)
@@ -386,8 +395,9 @@ class LockstepScheduler:
             slew_fraction=o.sample_slew_fraction)
         return lock
 
-    def run(self, cycle: Cycle, max_cycles: int | None = None) -> TimingLog:
-        """Run ``cycle(now_s, k)`` for k = 0, 1, ... until it returns False or ``max_cycles`` ran."""
+    def run(self, cycle: Cycle, max_cycles: int | None = None, idle: Idle | None = None) -> TimingLog:
+        """Run ``cycle(now_s, k)`` for k = 0, 1, ... until it returns False or ``max_cycles`` ran; ``idle()``
+        between each two (outside both cycles' compute, as a wall-clock run's sleep)."""
         o = self._options
         log = TimingLog(_log_capacity(max_cycles, self._capacity), self.period_s, "sim",
                         late_fraction=0.1 if o is None else o.late_fraction)
@@ -413,6 +423,8 @@ class LockstepScheduler:
             done += 1
             if not keep or done == max_cycles:
                 break
+            if idle is not None:
+                idle()
             if self._stall is not None:
                 missed = self._stall(now, k)
                 self._k += missed

@@ -1,12 +1,16 @@
 """The recorder: a runner observer that queues each cycle; the queue is written off the cycle.
 
 :class:`Recorder` is a :class:`~link.runtime.observer.CycleObserver` and the
-tap of the run's two logs: :meth:`Recorder.can_frame` is ``can.log``'s
-(:class:`~link.canlog.CanLogger`'s ``tap``), :meth:`Recorder.mavlink_packet`
+tap of the run's two logs: it is ``can.log``'s (:class:`~link.canlog.CanLogger`'s
+``tap``: :meth:`Recorder.can_frame` for a record written through,
+:meth:`Recorder.can_line` for one kept for a batch), :meth:`Recorder.mavlink_packet`
 ``telemetry.tlog``'s (:class:`~link.mavlink.tlog.TlogWriter`'s ``tap``);
 the bench hands :meth:`Recorder.note_truth` to its truth recorder. On the
 cycle all of them only append a tuple of the cycle's own (frozen) objects to
-one queue, in the order they happen. The queue is turned, in that order,
+one queue, in the order they happen (in lockstep a frame's is its ``can.log``
+line, made for the file anyway: the cheapest record, and the least memory
+the queue holds on to, which is what a lockstep cycle pays most for; see
+docs/foxglove.md). The queue is turned, in that order,
 into messages (:class:`~link.runtime.recording.cycle_messages.CycleMessages`)
 handed to the sinks: ``run.mcap``
 (:class:`~link.runtime.recording.mcap_sink.McapSink`) and the live view
@@ -25,12 +29,17 @@ handed to the sinks: ``run.mcap``
   ordinary policy. The queue is bounded (:data:`MAX_BACKLOG`): a writer that
   cannot keep up (a stalled disk) loses records, counted, never the
   cycle's time.
-- **simulated time** (lockstep): there is no sleep to work in, and a thread
-  would only take turns with the loop. The queue is written in the cycle
-  that fills it to :data:`LOCKSTEP_BATCH` records (one cycle in some
-  hundreds pays for the others), and at the end: the cycle's compute is
-  unchanged at the median, the run's time grows by the writing, and the
-  file depends on the queue's order only (the same bytes every run).
+- **simulated time** (lockstep): a thread would only take turns with the
+  loop. The queue is written between two cycles (:meth:`Recorder.idle`,
+  the lockstep scheduler's stand-in for the sleep) once it holds
+  :data:`LOCKSTEP_BATCH` records, and at the end: the cycle's compute is
+  the queueing alone, the run's time grows by the writing, and the file
+  depends on the queue's order only (the same bytes every run). The batch
+  is small (a few dozen cycles at T = 0.05 s): a queue that holds on to
+  more of the cycles' objects makes every cycle slower, since each then
+  allocates in memory it has not touched lately (measured: docs/foxglove.md).
+  A run whose scheduler never calls :meth:`Recorder.idle` has its queue
+  written in the cycle that fills it to :data:`LOCKSTEP_MAX` records.
 
 A sink that fails (a full disk, the live view's server) is left out from
 there on, counted and logged; the other goes on. An error turning the queue
@@ -41,6 +50,7 @@ run goes on either way.
 from __future__ import annotations
 
 import collections
+import io
 import logging
 import math
 import sys
@@ -51,6 +61,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import can
+from can.io.canutils import CanutilsLogReader
 
 from link.runtime.observer import CycleRecord
 from link.runtime.recording.channels import ChannelSpec
@@ -61,12 +72,15 @@ log = logging.getLogger("difftrack.runtime")
 
 #: Wall time: at most this many records queued (about two minutes of a 100 Hz loop with its frames).
 MAX_BACKLOG = 200_000
-#: Simulated time: the queue is written when it holds this many records (a few hundred cycles and their frames).
-LOCKSTEP_BATCH = 5_000
+#: Simulated time: the queue is written between cycles once it holds this many records (about 35 cycles and
+#: their frames at T = 0.05 s).
+LOCKSTEP_BATCH = 500
+#: Simulated time without :meth:`Recorder.idle` called: the queue is written in the cycle that fills it to this.
+LOCKSTEP_MAX = 20_000
 #: Wall time: a wake's writing ends this many half periods after its start (0.9 T after the cycle's start).
 WINDOW_END = 0.8
 _NAN = math.nan
-_CYCLE, _CAN, _MAV = 0, 1, 2
+_CYCLE, _CAN, _MAV, _LINE = 0, 1, 2, 3
 
 
 class Sink(Protocol):
@@ -141,6 +155,14 @@ class Recorder:
         self._items.append((_CAN, timestamp_s, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
                             msg.is_error_frame, msg.dlc, bytes(msg.data), is_rx))
 
+    def can_line(self, line: str, dlc: int) -> None:
+        """``can.log``'s tap in batches (lockstep): one record's line and its DLC, kept as they are.
+
+        The line is made for the file anyway, so the cycle pays for one tuple; the writer reads the frame
+        back from it with python-can's own reader (its time is the log's, to the microsecond the line has).
+        """
+        self._items.append((_LINE, line, dlc))
+
     def mavlink_packet(self, unix_s: float, packet: bytes) -> None:
         """``telemetry.tlog``'s tap: one packet as logged."""
         self._items.append((_MAV, unix_s, bytes(packet)))
@@ -169,9 +191,15 @@ class Recorder:
             (cycle.position_error_est_m, cycle.cross_track_error_est_m), truth, cycle.reference)))
         if self._thread is not None:
             self._due_s = cycle.status.t_s + self._half_period_s  # (the writer's wake: no system call here)
-        elif len(items) >= LOCKSTEP_BATCH:
+        elif len(items) >= LOCKSTEP_MAX:
             self._drain()
         return None
+
+    def idle(self) -> None:
+        """Between two cycles (the scheduler's ``idle``): in simulated time, the queue written once it holds
+        :data:`LOCKSTEP_BATCH` records; in wall time nothing (the writer thread works in the loop's sleep)."""
+        if self._thread is None and len(self._items) >= LOCKSTEP_BATCH:
+            self._drain()
 
     def on_end(self, trace_path: Path) -> Mapping[str, object]:
         """Write what is queued, finish the sinks; the report's ``recording`` section."""
@@ -227,6 +255,8 @@ class Recorder:
                 if kind == _CYCLE:
                     self._write(encoder.cycle(item[1]), self._k)
                     self._k += 1
+                elif kind == _LINE:
+                    self._write(self._lines_read(item, items), -1)
                 elif kind == _CAN:
                     self._write((encoder.can_frame(*item[1:]),), -1)
                 else:
@@ -236,6 +266,17 @@ class Recorder:
                 log.exception("run.mcap / live view: cannot record (the recording stops here; the run goes on)")
             if timed:
                 time.sleep(0)  # the interpreter's lock to a cycle that woke meanwhile
+
+    def _lines_read(self, first: tuple[Any, ...], items: collections.deque[tuple[Any, ...]]) -> list[Message]:
+        """The CAN frames of ``first`` and the line records that follow it in ``items`` (taken from it)."""
+        taken = [first]
+        while items and items[0][0] == _LINE:
+            taken.append(items.popleft())
+        frames = CanutilsLogReader(io.StringIO("".join(line for _, line, _ in taken)))
+        can_frame = self._encoder.can_frame
+        return [can_frame(m.timestamp, m.arbitration_id, m.is_extended_id, m.is_remote_frame, m.is_error_frame, dlc,
+                          bytes(m.data), m.is_rx)
+                for m, (_, _, dlc) in zip(frames, taken, strict=True)]
 
     def _write(self, messages: Sequence[Message], k: int) -> None:
         """Each message to each working sink; a sink that fails is dropped (counted, logged), the others go on."""

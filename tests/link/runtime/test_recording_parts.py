@@ -21,6 +21,7 @@ from link.mavlink.tlog import TlogWriter
 from link.runtime.observer import CycleRecord
 from link.runtime.parts import build_loop, load_reference
 from link.runtime.recording import encode as enc
+from link.runtime.recording import recorder as recorder_module
 from link.runtime.recording.cycle_messages import SEGMENT_S, Trail
 from link.runtime.recording.errors import RecordingError
 from link.runtime.recording.live import live_every, parse_address
@@ -121,7 +122,7 @@ def _read(path: Path) -> list[tuple[str, dict[str, object]]]:
 def test_the_can_tap_records_each_frame_as_logged_and_copies_its_bytes(tmp_path: Path) -> None:
     rec = Recorder({"mcap": McapSink(tmp_path / "run.mcap", period_s=0.01)}, wall=False, period_s=0.01)
     msg = can.Message(arbitration_id=0x0D, data=bytearray(b"\x01\x02\x03\x04"), is_extended_id=False)
-    with CanLogger(tmp_path / "can.log", tap=rec.can_frame) as logger:
+    with CanLogger(tmp_path / "can.log", tap=rec) as logger:
         logger.write(msg, 1.5, is_rx=False)
         msg.data[0] = 0xFF  # the caller reuses its message: the record keeps what was logged
         logger.write(msg, 1.25, is_rx=True)  # earlier than the record before: logged at 1.5 (never backwards)
@@ -130,6 +131,30 @@ def test_the_can_tap_records_each_frame_as_logged_and_copies_its_bytes(tmp_path:
     assert [(f["data"], f["rx"], f["timestamp"]) for f in frames] == [
         ([1, 2, 3, 4], False, {"sec": 1, "nsec": 500_000_000}),
         ([255, 2, 3, 4], True, {"sec": 1, "nsec": 500_000_000})]
+
+
+def test_in_batches_the_can_tap_takes_each_records_line_and_the_frames_come_back_whole(tmp_path: Path) -> None:
+    # Lockstep: the tap is handed the line made for can.log and the DLC; the writer reads the frame back
+    # from the line with python-can's reader. A remote frame's DLC (not in the line) and an error frame
+    # (its line holds neither id nor direction: it is tapped as a frame) come back as they were logged.
+    rec = Recorder({"mcap": McapSink(tmp_path / "run.mcap", period_s=0.01)}, wall=False, period_s=0.01)
+    sent = [
+        (can.Message(arbitration_id=0x0D, data=bytearray(b"\x01\x02\x03\x04"), is_extended_id=False), 0.01, False),
+        (can.Message(arbitration_id=0x2C, is_remote_frame=True, dlc=8, is_extended_id=False), 0.02, False),
+        (can.Message(arbitration_id=0x2C, data=bytes(range(8)), is_extended_id=False), 0.02, True),
+        (can.Message(arbitration_id=0x123, is_error_frame=True, data=bytes(8), is_extended_id=False), 0.021, True),
+        (can.Message(arbitration_id=0x18FF50E5, data=b"\xaa", is_extended_id=True), 0.0300004, True),
+    ]
+    with CanLogger(tmp_path / "can.log", write_through=False, tap=rec) as logger:
+        for msg, t, rx in sent:
+            logger.write(msg, t, is_rx=rx)
+    rec.close()
+    frames = [m for topic, m in _read(tmp_path / "run.mcap") if topic == "/can"]
+    assert [(f["id"], f["extended"], f["remote"], f["error"], f["dlc"], f["data"], f["rx"]) for f in frames] == [
+        (m.arbitration_id, m.is_extended_id, m.is_remote_frame, m.is_error_frame, m.dlc,
+         [] if m.is_remote_frame else list(m.data), rx) for m, _, rx in sent]
+    # The frames' times are can.log's (microseconds: the error frame, tapped whole, has its own).
+    assert [f["timestamp"]["nsec"] for f in frames] == [10_000_000, 20_000_000, 20_000_000, 21_000_000, 30_000_000]
 
 
 def test_the_tlog_tap_records_each_packet_decoded_with_its_direction(tmp_path: Path) -> None:
@@ -169,6 +194,26 @@ def test_in_wall_time_a_queue_past_its_bound_is_emptied_and_counted_at_the_next_
     assert rec.dropped == 5
     topics = [topic for topic, _ in _read(tmp_path / "run.mcap")]
     assert "/can" not in topics and topics.count("/status") == 1
+
+
+def test_in_lockstep_the_queue_is_written_between_cycles_once_it_holds_a_batch(tmp_path: Path,
+                                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(recorder_module, "LOCKSTEP_BATCH", 4)
+    monkeypatch.setattr(recorder_module, "LOCKSTEP_MAX", 10)
+    rec = Recorder({"mcap": McapSink(tmp_path / "run.mcap", period_s=0.01)}, wall=False, period_s=0.01)
+    line = "(0.010000) vcan0 009#0000000000000000 R\n"
+    for _ in range(3):
+        rec.can_line(line, 8)
+    rec.idle()
+    assert rec.messages == 0  # 3 records: not a batch yet
+    rec.can_line(line, 8)
+    rec.idle()
+    assert rec.messages == 4  # a batch: written between the cycles
+    for _ in range(9):  # a scheduler that never calls idle: the cycle writes the queue at LOCKSTEP_MAX
+        rec.can_line(line, 8)
+    rec.on_cycle(_first_cycle())
+    assert rec.messages > 4 + 9
+    rec.close()
 
 
 def test_a_recording_that_got_no_message_leaves_no_file(tmp_path: Path) -> None:

@@ -292,3 +292,31 @@ def test_lockstep_stall_is_not_asked_after_the_last_cycle():
     asked.clear()
     LockstepScheduler(0.1, stall=stall).run(lambda now, k: k < 2, None)
     assert asked == [0]  # slot 2 returned False: no third question
+
+
+def test_idle_runs_between_two_cycles_outside_their_compute():
+    # wall clock: the idle's 3 ms (on the fake clock) are in no cycle's compute, and nothing runs after the last
+    clock = FakeClock()
+    sched = FixedRateScheduler(T, OFF, clock_ns=clock.read, sleep_until_ns=clock.sleep_until, apply_os_options=False)
+    seen: list[str] = []
+
+    def cycle(now_s: float, k: int) -> bool:
+        seen.append(f"cycle {k}")
+        clock.now += MS
+        return True
+
+    def idle() -> None:
+        seen.append("idle")
+        clock.now += 3 * MS
+
+    log = sched.run(cycle, 3, idle)
+    assert seen == ["cycle 0", "idle", "cycle 1", "idle", "cycle 2"]
+    assert log.series("compute_s") == pytest.approx([0.001] * 3) and log.overruns == 0
+    # lockstep: the same order; a cycle that returns False ends the run before any idle
+    seen.clear()
+    LockstepScheduler(0.1).run(lambda now, k: seen.append(f"cycle {k}") is None, 3, lambda: seen.append("idle"))
+    assert seen == ["cycle 0", "idle", "cycle 1", "idle", "cycle 2"]
+    seen.clear()
+    LockstepScheduler(0.1).run(lambda now, k: seen.append(f"cycle {k}") is None and k < 1, None,
+                               lambda: seen.append("idle"))
+    assert seen == ["cycle 0", "idle", "cycle 1"]
