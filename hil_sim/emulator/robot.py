@@ -25,6 +25,8 @@ from hil_sim.emulator.wheel_motion import Phase
 #: sin(d/2)/(d/2) is taken from its series 1 - d^2/24 (error < d^4/1920).
 _SMALL_TURN_RAD = 1e-2
 
+_TWO_PI = math.tau  # random.TWOPI, of random.gauss
+
 
 class RobotBody:
     """True planar pose of a differential-drive robot.
@@ -54,7 +56,8 @@ class RobotBody:
     """
 
     __slots__ = ("x_m", "y_m", "theta_rad", "speed_mps", "yaw_rate_radps", "distance_m",
-                 "wheel_radius_m", "track_width_m", "_k", "_slip", "_slip_noise", "_inv_b", "_rng")
+                 "wheel_radius_m", "track_width_m", "_k", "_slip", "_slip_noise", "_inv_b", "_rng",
+                 "_own_gauss")
 
     def __init__(self, robot_cfg: RobotConfig, emulator_cfg: EmulatorConfig, rng: random.Random,
                  initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
@@ -69,6 +72,8 @@ class RobotBody:
         self._k = (self.wheel_radius_m[0] * (1.0 - self._slip[0]), self.wheel_radius_m[1] * (1.0 - self._slip[1]))
         self._inv_b = 1.0 / self.track_width_m
         self._rng = rng
+        # random.Random's own gauss (not a subclass's): _ground_speeds may do its draws inline.
+        self._own_gauss = type(rng).gauss is random.Random.gauss
         self.x_m, self.y_m, self.theta_rad = (float(c) for c in initial_pose)
         self.speed_mps = 0.0
         self.yaw_rate_radps = 0.0
@@ -120,8 +125,11 @@ class RobotBody:
         Unicycle kinematics: ``v = (v_r + v_l) / 2``, ``w = (v_r - v_l) / b``;
         over ``h`` the heading turns by ``d = w h`` and the robot moves by the
         chord ``v h sin(d/2)/(d/2)`` in the direction ``theta + d/2``. The
-        loop works on locals: this is the emulator's hot path.
+        loop works on locals: this is the emulator's hot path. The wheels'
+        ground speeds (the slip model) come first, for every sub-step
+        (:meth:`_ground_speeds`).
         """
+        vls, vrs = self._ground_speeds(omega_left_radps, omega_right_radps, scale)
         x = self.x_m
         y = self.y_m
         th = self.theta_rad
@@ -130,21 +138,8 @@ class RobotBody:
         cos = math.cos
         sin = math.sin
         small = _SMALL_TURN_RAD
-        noise = self._slip_noise
-        g = self._rng.gauss
-        r0 = self.wheel_radius_m[0] * scale[0]
-        r1 = self.wheel_radius_m[1] * scale[1]
-        s0, s1 = self._slip
-        k0 = self._k[0] * scale[0]
-        k1 = self._k[1] * scale[1]
         v = w = 0.0
-        for wl, wr in zip(omega_left_radps, omega_right_radps, strict=True):
-            if noise:
-                vl = wl * r0 * (1.0 - (s0 + g(0.0, noise)))
-                vr = wr * r1 * (1.0 - (s1 + g(0.0, noise)))
-            else:
-                vl = wl * k0
-                vr = wr * k1
+        for vl, vr in zip(vls, vrs, strict=True):
             v = 0.5 * (vl + vr)
             w = (vr - vl) * inv_b
             d = w * h_s
@@ -164,3 +159,44 @@ class RobotBody:
         self.speed_mps = v
         self.yaw_rate_radps = w
         self.distance_m += dist
+
+    def _ground_speeds(self, omega_left_radps: list[float], omega_right_radps: list[float],
+                       scale: tuple[float, float]) -> tuple[list[float], list[float]]:
+        """The (left, right) wheels' ground speeds over each sub-step (m/s): ``omega r (1 - s)``.
+
+        The slip ``s`` is the wheel's mean slip plus, with ``slip_noise``, a
+        draw of ``rng.gauss(0.0, slip_noise)`` per wheel and sub-step, left
+        then right.
+        """
+        k0 = self._k[0] * scale[0]
+        k1 = self._k[1] * scale[1]
+        noise = self._slip_noise
+        if not noise:
+            return [wl * k0 for wl in omega_left_radps], [wr * k1 for wr in omega_right_radps]
+        r0 = self.wheel_radius_m[0] * scale[0]
+        r1 = self.wheel_radius_m[1] * scale[1]
+        s0, s1 = self._slip
+        rng = self._rng
+        vls: list[float] = []
+        vrs: list[float] = []
+        # gauss_next: random.Random's own, not in typeshed. A draw left over (another user), a subclass: one by one.
+        if rng.gauss_next is not None or not self._own_gauss:  # type: ignore[attr-defined]
+            g = rng.gauss
+            for wl, wr in zip(omega_left_radps, omega_right_radps, strict=True):
+                vls.append(wl * r0 * (1.0 - (s0 + g(0.0, noise))))
+                vrs.append(wr * r1 * (1.0 - (s1 + g(0.0, noise))))
+            return vls, vrs
+        # The same draws, inline (a Python call per draw is much of the emulator's cost). CPython's
+        # random.gauss (3.11 to 3.13), gauss_next empty, draws u1 = rng.random(), u2 = rng.random(),
+        # returns mu + z sigma for z = cos(2 pi u1) sqrt(-2 log(1 - u2)) and keeps the pair's twin,
+        # sin(2 pi u1) sqrt(-2 log(1 - u2)), in gauss_next; the next call returns mu + twin sigma and
+        # empties it. A sub-step's two draws are one pair: its operations in its order (mu = 0.0),
+        # so the same floats, and gauss_next empty after.
+        uniform = rng.random
+        cos, sin, log, sqrt = math.cos, math.sin, math.log, math.sqrt
+        for wl, wr in zip(omega_left_radps, omega_right_radps, strict=True):
+            x2pi = uniform() * _TWO_PI
+            g2rad = sqrt(-2.0 * log(1.0 - uniform()))
+            vls.append(wl * r0 * (1.0 - (s0 + (0.0 + cos(x2pi) * g2rad * noise))))
+            vrs.append(wr * r1 * (1.0 - (s1 + (0.0 + sin(x2pi) * g2rad * noise))))
+        return vls, vrs

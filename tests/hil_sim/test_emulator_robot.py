@@ -107,3 +107,58 @@ def test_slip_noise_is_seeded() -> None:
     assert final(1) != final(2)
     # Noise on both wheels makes the heading wander off zero.
     assert final(1)[2] != 0.0
+
+
+def _reference_run(b: RobotBody, rng: random.Random, omega_left: list[float], omega_right: list[float],
+                   h_s: float, scale: tuple[float, float]) -> tuple[float, ...]:
+    """RobotBody.run as it was with rng.gauss called per draw: (x, y, theta, v, w, distance)."""
+    x, y, th = b.pose
+    dist = 0.0
+    r0, r1 = b.wheel_radius_m[0] * scale[0], b.wheel_radius_m[1] * scale[1]
+    s0, s1 = b._slip
+    noise = b._slip_noise
+    inv_b = 1.0 / b.track_width_m
+    v = w = 0.0
+    for wl, wr in zip(omega_left, omega_right, strict=True):
+        vl = wl * r0 * (1.0 - (s0 + rng.gauss(0.0, noise)))
+        vr = wr * r1 * (1.0 - (s1 + rng.gauss(0.0, noise)))
+        v = 0.5 * (vl + vr)
+        w = (vr - vl) * inv_b
+        d = w * h_s
+        ds = v * h_s
+        chord = ds * (1.0 - d * d / 24.0) if -1e-2 < d < 1e-2 else ds * math.sin(0.5 * d) / (0.5 * d)
+        m = th + 0.5 * d
+        x += chord * math.cos(m)
+        y += chord * math.sin(m)
+        th += d
+        dist += abs(ds)
+    return (x, y, th, v, w, b.distance_m + dist)
+
+
+class _SubclassedRandom(random.Random):
+    def gauss(self, mu: float = 0.0, sigma: float = 1.0) -> float:
+        return super().gauss(mu, sigma)
+
+
+@pytest.mark.parametrize("draws_before", [0, 1, 2])
+@pytest.mark.parametrize("generator", [random.Random, _SubclassedRandom])
+def test_slip_noise_draws_are_those_of_random_gauss_bit_for_bit(draws_before: int,
+                                                                 generator: type[random.Random]) -> None:
+    # The inline draws (random.Random's own gauss, nothing left in gauss_next) and the one-by-one
+    # draws (a draw left over, a subclass) give the floats rng.gauss gives, and leave the generator
+    # in the state it leaves: compared with the loop that called it, to the bit.
+    cfg = EmulatorConfig(slip_noise=0.03, slip_ratio=(0.01, 0.02), wheel_radius_scale=(1.02, 0.99),
+                         track_width_scale=1.01)
+    feed = random.Random(5)
+    rng, twin = generator(11), generator(11)
+    for _ in range(draws_before):
+        rng.gauss()
+        twin.gauss()
+    b = RobotBody(ROBOT, cfg, rng, initial_pose=(0.3, -0.2, 0.7))
+    for n in (1, 7, 10, 33):
+        omega_left = [feed.uniform(-12.0, 12.0) for _ in range(n)]
+        omega_right = [feed.uniform(-12.0, 12.0) for _ in range(n)]
+        expected = _reference_run(b, twin, omega_left, omega_right, H, (0.9, 1.1))
+        b.run(omega_left, omega_right, H, scale=(0.9, 1.1))
+        assert (*b.pose, b.speed_mps, b.yaw_rate_radps, b.distance_m) == expected
+        assert rng.getstate() == twin.getstate()
