@@ -232,22 +232,34 @@ def means(motion: list[tuple[float, float, Phase]], tick0: int, n: int, h_s: flo
     (:meth:`~hil_sim.emulator.wheel.Wheel.take_motion`); the means are
     exact averages (displacement over a sub-step divided by its length),
     for consumers that need one speed per sub-step (slip noise is drawn per
-    sub-step).
+    sub-step). The position at each sub-step's end is that of the phase of
+    the first record ending at or after it, the start on the first record's.
     """
     out = [0.0] * n
     i = 0
     last = len(motion) - 1
-
-    def pos(t: float) -> float:
-        ph = motion[i][2]
-        return ph[5] + at(ph[2], ph[3], ph[4], t - ph[0], tau_s)[0]
-
-    prev = pos(tick0 * h_s)
+    ph = motion[0][2]
+    prev = ph[5] + at(ph[2], ph[3], ph[4], tick0 * h_s - ph[0], tau_s)[0]
+    # at()'s displacement, inline below (the emulator's hot path with slip noise): the same
+    # expression, so the same floats; (c2 tau) exp... is c2 * tau * exp... as at() groups it.
+    expm1 = math.expm1
+    tau = 1.0 if tau_s is None else tau_s
+    start, _, c0, c1, c2, p0 = ph
+    lag = c2 != 0.0 and tau_s is not None
+    c2_tau = c2 * tau
     for j in range(n):
         t = (tick0 + j + 1) * h_s
-        while i < last and motion[i][1] < t:
-            i += 1
-        here = pos(t)
+        if i < last and motion[i][1] < t:
+            while i < last and motion[i][1] < t:
+                i += 1
+            start, _, c0, c1, c2, p0 = motion[i][2]
+            lag = c2 != 0.0 and tau_s is not None
+            c2_tau = c2 * tau
+        dt = t - start
+        if lag:
+            here = p0 + (c0 * dt + 0.5 * c1 * dt * dt - c2_tau * expm1(-dt / tau))
+        else:
+            here = p0 + (c0 * dt + 0.5 * c1 * dt * dt)
         out[j] = (here - prev) / h_s
         prev = here
     return out

@@ -139,6 +139,48 @@ def test_phases_spanning_events_are_one_motion_record_and_evaluation_does_not_de
     assert (many.pos_turns, many.vel_turns_per_s) == pytest.approx((one.pos_turns, one.vel_turns_per_s), abs=1e-15)
 
 
+def _means_by_at(motion: list[tuple[float, float, wheel_motion.Phase]], tick0: int, n: int, h_s: float,
+                 tau_s: float | None) -> list[float]:
+    """wheel_motion.means as it was: each position through at(), on the phase of the first record
+    ending at or after it."""
+    out, i, last = [], 0, len(motion) - 1
+
+    def pos(t: float) -> float:
+        ph = motion[i][2]
+        return ph[5] + wheel_motion.at(ph[2], ph[3], ph[4], t - ph[0], tau_s)[0]
+
+    prev = pos(tick0 * h_s)
+    for j in range(n):
+        t = (tick0 + j + 1) * h_s
+        while i < last and motion[i][1] < t:
+            i += 1
+        here = pos(t)
+        out.append((here - prev) / h_s)
+        prev = here
+    return out
+
+
+@pytest.mark.parametrize("tau", [TAU, 0.0137, None])
+def test_sub_step_means_are_at_s_displacements_bit_for_bit(tau: float | None) -> None:
+    # Random contiguous records (lag phases, ramps, coasting: c2 = 0), over random intervals
+    # whose records change between sub-steps and on them: the inline displacement of means is at()'s.
+    rng = random.Random(3)
+    h = 1e-3
+    for _ in range(300):
+        tick0, n = rng.randrange(0, 50_000), rng.randrange(1, 40)
+        t, end = tick0 * h, (tick0 + n) * h
+        motion: list[tuple[float, float, wheel_motion.Phase]] = []
+        while t < end:
+            stop = min(end, t + rng.choice([rng.uniform(1e-4, 0.02), round(rng.uniform(1, 9)) * h]))
+            start = t - rng.uniform(0.0, 0.05)
+            c2 = rng.choice([0.0, rng.uniform(-2.0, 2.0)])
+            ph = (start, math.inf, rng.choice([0.0, rng.uniform(-5, 5)]), rng.choice([0.0, rng.uniform(-30, 30)]),
+                  c2, rng.choice([0.0, rng.uniform(-100, 100)]))
+            motion.append((t, stop, ph))
+            t = stop
+        assert wheel_motion.means(motion, tick0, n, h, tau) == _means_by_at(motion, tick0, n, h, tau)
+
+
 # ---------------------------------------------------------------- the robot's path
 
 ROBOT = RobotConfig(wheel_radius_m=0.05, track_width_m=0.30)
