@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import os
+import pathlib
 import threading
 from collections.abc import Callable
 from types import TracebackType
@@ -45,6 +46,10 @@ from link.errors import LinkError
 #: Records of a ``.log`` written in batches kept before they are written (about 40 kB of lines).
 BATCH_RECORDS = 1024
 
+#: The writer class :func:`can.Logger` chose for a suffix, where it is python-can's own (see
+#: :func:`_open_writer`).
+_OWN_WRITERS: dict[str, type[MessageWriter]] = {}
+
 
 class LogFormatError(LinkError, ValueError):
     """The log file suffix is not a format python-can can write."""
@@ -56,6 +61,28 @@ FrameTap = Callable[[can.Message, float, bool], None]
 ``msg`` is the caller's: a tap that keeps anything of it copies it at once
 (the run's recorder, :class:`link.runtime.recording.recorder.Recorder`).
 """
+
+
+def _open_writer(path: str) -> MessageWriter:
+    """``can.Logger(path)``: for a suffix it has already answered with one of python-can's own
+    writers in this process, that writer's class at once, as ``can.Logger`` makes it.
+
+    ``can.Logger`` (python-can 4.4 on) looks through every installed package's entry points
+    for writer plugins on each call: a few milliseconds per run of a sweep. A suffix's writer
+    does not change within a process: from 4.4 on a plugin never takes a suffix python-can's
+    own writer has, and before, the plugins were read once per process. So the class found the
+    first time is the class it would find again, and it is made as ``can.Logger`` makes it
+    (``cls(file=path)``). A plugin's writer, a compressed ``.gz`` log (``can.Logger`` wraps
+    the file), an unknown suffix (its ``ValueError``): ``can.Logger`` itself, every time.
+    """
+    suffix = pathlib.PurePath(path).suffix.lower()  # as can.Logger reads it
+    own = _OWN_WRITERS.get(suffix)
+    if own is not None:
+        return own(file=path)
+    writer = can.Logger(path)
+    if suffix != ".gz" and type(writer).__module__.startswith("can.io."):
+        _OWN_WRITERS[suffix] = type(writer)
+    return writer
 
 
 class CanLogger:
@@ -99,7 +126,7 @@ class CanLogger:
         self.channel = channel
         self.write_through = write_through
         try:
-            self._writer: MessageWriter = can.Logger(self.path)
+            self._writer: MessageWriter = _open_writer(self.path)
         except ValueError as exc:
             raise LogFormatError(f"cannot write a CAN log to {self.path!r}: {exc}") from exc
         self._lock = threading.Lock()

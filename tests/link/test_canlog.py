@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import gzip
+
 import can
 import pytest
 
@@ -106,3 +108,71 @@ def test_writer_error_is_counted_not_raised_and_not_counted_as_written(tmp_path)
     assert (log.records_written, log.write_errors) == (0, 1)
     log.close()
 
+
+
+# ---------------------------------------------------------------- the writer, as can.Logger chooses it
+
+def _counting_logger(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """A fresh cache of writers, and the paths can.Logger is called with from here on."""
+    from link import canlog
+
+    monkeypatch.setattr(canlog, "_OWN_WRITERS", {})
+    calls: list[str] = []
+    logger = can.Logger
+
+    def counting(path, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(str(path))
+        return logger(path, **kwargs)
+
+    monkeypatch.setattr(can, "Logger", counting)
+    return calls
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf", ".csv", ".trc", ".LOG"])
+def test_python_cans_own_writer_is_asked_of_can_logger_once_per_suffix(tmp_path, monkeypatch, suffix):
+    reference = can.Logger(str(tmp_path / f"ref{suffix}"))
+    reference.stop()
+    calls = _counting_logger(monkeypatch)
+    for name in ("a", "b", "c"):
+        with CanLogger(tmp_path / f"{name}{suffix}") as log:
+            assert type(log._writer) is type(reference)
+    # can.Logger (which looks through every entry point for plugins) for the first file only.
+    assert calls == [str(tmp_path / f"a{suffix}")]
+    # The writers made directly write what can.Logger's does (the deterministic formats).
+    if suffix.lower() == ".log":
+        _write(tmp_path / "d.log")
+        _write(tmp_path / "e.log")
+        assert (tmp_path / "d.log").read_bytes() == (tmp_path / "e.log").read_bytes()
+
+
+def test_compressed_plugin_and_unknown_suffixes_go_through_can_logger_every_time(tmp_path, monkeypatch):
+    calls = _counting_logger(monkeypatch)
+    for name in ("a", "b"):
+        _write(tmp_path / f"{name}.log.gz")
+    # Still compressed, every time (can.Logger wraps the file).
+    assert gzip.decompress((tmp_path / "b.log.gz").read_bytes()).splitlines()[0] == (
+        b"(0.000000) vcan0 02D#0000C03F00000000 T")
+    for _ in range(2):
+        with pytest.raises(LogFormatError):
+            CanLogger(tmp_path / "frames.xyz")
+    assert calls == [str(tmp_path / n) for n in ("a.log.gz", "b.log.gz", "frames.xyz", "frames.xyz")]
+
+
+def test_a_plugins_writer_is_asked_of_can_logger_every_time(tmp_path, monkeypatch):
+    from link import canlog
+
+    monkeypatch.setattr(canlog, "_OWN_WRITERS", {})
+    calls: list[str] = []
+
+    class PluginWriter(_FailingWriter):
+        pass
+
+    def plugin_logger(path, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(str(path))
+        return PluginWriter()
+
+    monkeypatch.setattr(can, "Logger", plugin_logger)
+    for name in ("a", "b"):
+        with CanLogger(tmp_path / f"{name}.plug") as log:
+            assert type(log._writer) is PluginWriter
+    assert len(calls) == 2
