@@ -14,9 +14,10 @@ squared distances, so the same float), looking at fewer segments:
   if ``|PA|^2 > 2 (best + |AB|^2)`` then ``|PA| > sqrt(best) + |AB|`` (as
   ``(a + b)^2 <= 2 a^2 + 2 b^2``), and every point of AB is farther than
   the best so far;
-- a whole block of :data:`BLOCK` segments is skipped when the disc that
-  holds it (:func:`block_bounds`, computed once per path) is farther than
-  the best so far, with a margin (a relative 1e-6 and 1e-9 m) far above the
+- a block of :data:`BLOCK` segments (or its part in the window, at either
+  end of it) is skipped when the disc that holds the block
+  (:func:`block_bounds`, computed once per path) is farther than the best
+  so far, with a margin (a relative 1e-6 and 1e-9 m) far above the
   rounding of the squared distances it stands for.
 
 A skipped segment is always farther than the best already found, so the
@@ -93,16 +94,13 @@ def nearest_distance(xs: Sequence[float], ys: Sequence[float], bounds: Bounds, x
     j = i0
     while j <= i1:
         block = j // BLOCK
-        end = block * BLOCK + BLOCK - 1
-        if j == block * BLOCK and end <= i1:  # a whole block in the window: skipped when its disc is far
-            cx, cy, r = bounds[block]
-            gx, gy = x1 - cx, x2 - cy
-            gap = math.sqrt(gx * gx + gy * gy) - r
-            if gap > 0.0 and gap > math.sqrt(best) * _REL + _ABS_M:
-                j = end + 1
-                continue
-        else:
-            end = min(end, i1)
-        best = _scan(xs, ys, x1, x2, j, end, best)
+        end = min(block * BLOCK + BLOCK - 1, i1)
+        # The block's segments in the window (all of it, or its part at either end of the window),
+        # skipped when its disc is far: they lie in it as the whole block does.
+        cx, cy, r = bounds[block]
+        gx, gy = x1 - cx, x2 - cy
+        gap = math.sqrt(gx * gx + gy * gy) - r
+        if not (gap > 0.0 and gap > math.sqrt(best) * _REL + _ABS_M):
+            best = _scan(xs, ys, x1, x2, j, end, best)
         j = end + 1
     return math.sqrt(best)
