@@ -26,6 +26,8 @@ from hil_sim.emulator.wheel_stepped import SteppedWheel
 
 __all__ = ["Wheel"]
 
+_TWO_PI = math.tau  # random.TWOPI, of random.gauss
+
 
 class Wheel(SteppedWheel):
     """A driven wheel in motor turns and sub-step ticks (see the module docstring).
@@ -68,13 +70,15 @@ class Wheel(SteppedWheel):
         "pos_offset_turns", "input_pos_turns", "input_vel_ff_turns_per_s", "pos_gain",
         "traj_vel_limit_turns_per_s", "traj_accel_limit_turns_per_s2", "traj_decel_limit_turns_per_s2",
         "_exact", "_ramp_rate", "_dirty", "_clock", "_plan", "_phase_i", "_plan_start_s", "_ramp",
-        "_motion", "_motion_phase", "_lag_band",
+        "_motion", "_motion_phase", "_lag_band", "_own_gauss",
     )
 
     def __init__(self, cfg: EmulatorConfig, rng: random.Random, *,
                  vel_ramp_rate_turns_per_s2: float | None = None) -> None:
         self.cfg = cfg
         self.rng = rng
+        # random.Random's own gauss (not a subclass's): encoder_estimates may draw its pair inline.
+        self._own_gauss = type(rng).gauss is random.Random.gauss
         h = cfg.substep_s
         self._h = h
         # Exact discretisation of a first-order lag with the input held over the sub-step.
@@ -336,10 +340,21 @@ class Wheel(SteppedWheel):
         pos = self.pos_turns - self.pos_offset_turns
         vel = self.vel_turns_per_s
         cpr = cfg.counts_per_turn
-        if cfg.encoder_pos_noise_counts:
-            pos += self.rng.gauss(0.0, cfg.encoder_pos_noise_counts) / (cpr or 1)
-        if cfg.encoder_vel_noise_turns_per_s:
-            vel += self.rng.gauss(0.0, cfg.encoder_vel_noise_turns_per_s)
+        pos_noise = cfg.encoder_pos_noise_counts
+        vel_noise = cfg.encoder_vel_noise_turns_per_s
+        rng = self.rng
+        if pos_noise and vel_noise and self._own_gauss and rng.gauss_next is None:  # type: ignore[attr-defined]
+            # The two rng.gauss(0.0, sigma) below, inline: one Box-Muller pair, as
+            # RobotBody._ground_speeds draws it (the same floats, gauss_next empty after).
+            x2pi = rng.random() * _TWO_PI
+            g2rad = math.sqrt(-2.0 * math.log(1.0 - rng.random()))
+            pos += (0.0 + math.cos(x2pi) * g2rad * pos_noise) / (cpr or 1)
+            vel += 0.0 + math.sin(x2pi) * g2rad * vel_noise
+        else:
+            if pos_noise:
+                pos += rng.gauss(0.0, pos_noise) / (cpr or 1)
+            if vel_noise:
+                vel += rng.gauss(0.0, vel_noise)
         if cpr is not None:
             pos = round(pos * cpr) / cpr
         return pos, vel

@@ -282,6 +282,40 @@ def test_encoder_noise_needs_counts_per_turn() -> None:
         EmulatorConfig(counts_per_turn=None, encoder_pos_noise_counts=1.0)
 
 
+class _SubclassedRandom(random.Random):
+    def gauss(self, mu: float = 0.0, sigma: float = 1.0) -> float:
+        return super().gauss(mu, sigma)
+
+
+@pytest.mark.parametrize("noise", [(1.5, 0.01), (2.0, 0.0), (0.0, 0.02), (0.0, 0.0)])
+@pytest.mark.parametrize("draws_before", [0, 1])
+@pytest.mark.parametrize("generator", [random.Random, _SubclassedRandom])
+def test_encoder_noise_is_that_of_random_gauss_bit_for_bit(noise: tuple[float, float], draws_before: int,
+                                                          generator: type[random.Random]) -> None:
+    # The pair drawn inline (both noises, random.Random's own gauss, nothing left in gauss_next) and
+    # the draws one by one (the rest): the floats of rng.gauss and the generator state it leaves.
+    pos_noise, vel_noise = noise
+    cfg = dataclasses.replace(EmulatorConfig(), encoder_pos_noise_counts=pos_noise,
+                              encoder_vel_noise_turns_per_s=vel_noise)
+    rng, twin = generator(4), generator(4)
+    for _ in range(draws_before):
+        rng.gauss()
+        twin.gauss()
+    d = DriveAxis(cfg, "odrive-0.6", rng, watchdog_timeout_s=None)
+    cpr = cfg.counts_per_turn
+    assert cpr is not None
+    feed = random.Random(9)
+    for _ in range(50):
+        d.pos_turns, d.vel_turns_per_s = feed.uniform(-50.0, 50.0), feed.uniform(-10.0, 10.0)
+        pos, vel = d.pos_turns - d.pos_offset_turns, d.vel_turns_per_s
+        if pos_noise:
+            pos += twin.gauss(0.0, pos_noise) / cpr
+        if vel_noise:
+            vel += twin.gauss(0.0, vel_noise)
+        assert d.encoder_estimates() == (round(pos * cpr) / cpr, vel)
+        assert rng.getstate() == twin.getstate()
+
+
 def test_bus_current_grows_with_speed_while_armed() -> None:
     d = armed(vel_lag_tau_s=None, accel_limit_turns_per_s2=None, bus_current_idle_a=0.1,
               bus_current_per_turn_per_s_a=0.5, bus_current_per_turn_per_s2_a=0.0)
