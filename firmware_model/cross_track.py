@@ -90,17 +90,20 @@ def nearest_distance(xs: Sequence[float], ys: Sequence[float], bounds: Bounds, x
 
     ``bounds`` is :func:`block_bounds` of ``xs, ys``. See the module docstring.
     """
+    sqrt = math.sqrt
     best = _scan(xs, ys, x1, x2, hint, hint, math.inf)
-    j = i0
-    while j <= i1:
-        block = j // BLOCK
-        end = min(block * BLOCK + BLOCK - 1, i1)
+    limit = sqrt(best) * _REL + _ABS_M  # a block whose disc is farther is skipped (kept with best)
+    for block in range(i0 // BLOCK, i1 // BLOCK + 1):
         # The block's segments in the window (all of it, or its part at either end of the window),
         # skipped when its disc is far: they lie in it as the whole block does.
         cx, cy, r = bounds[block]
         gx, gy = x1 - cx, x2 - cy
-        gap = math.sqrt(gx * gx + gy * gy) - r
-        if not (gap > 0.0 and gap > math.sqrt(best) * _REL + _ABS_M):
-            best = _scan(xs, ys, x1, x2, j, end, best)
-        j = end + 1
+        gap = sqrt(gx * gx + gy * gy) - r
+        if gap > 0.0 and gap > limit:
+            continue
+        start = block * BLOCK
+        found = _scan(xs, ys, x1, x2, start if start > i0 else i0, min(start + BLOCK - 1, i1), best)
+        if found < best:
+            best = found
+            limit = sqrt(best) * _REL + _ABS_M
     return math.sqrt(best)
