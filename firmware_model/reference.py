@@ -59,7 +59,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from firmware_model.cross_track import Bounds, block_bounds, nearest_distance
+from firmware_model.cross_track import Discs, discs, nearest_distance
 from firmware_model.errors import ParameterError
 from firmware_model.plant import psi
 from firmware_model.pose_csv import PoseTable, parse_pose_csv, unwrap_angles
@@ -122,8 +122,8 @@ class Reference:
     u1d: tuple[float, ...]
     u2d: tuple[float, ...]
     natural_duration_s: float | None = None
-    #: The discs of the cross-track search (:func:`~firmware_model.cross_track.block_bounds`), built at its first call.
-    _xte_bounds: Bounds | None = field(default=None, init=False, repr=False, compare=False)
+    #: The discs of the cross-track search (:func:`~firmware_model.cross_track.discs`), built at its first call.
+    _xte_bounds: Discs | None = field(default=None, init=False, repr=False, compare=False)
 
     @classmethod
     def from_samples(cls, kind: str, period_s: float, n_steps: int, k_min: int,
@@ -203,7 +203,7 @@ class Reference:
         i1 = min(max(i_hint + window, 0), last)
         bounds = self._xte_bounds
         if bounds is None:  # once per reference: a frozen record, the discs are a cache of its samples
-            bounds = block_bounds(self.x1d, self.x2d)
+            bounds = discs(self.x1d, self.x2d)
             object.__setattr__(self, "_xte_bounds", bounds)
         # The segment at the hint first, then the window; far segments and blocks of them skipped
         # (firmware_model.cross_track): the result is exactly that of the plain scan over the window.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import random
 
-from firmware_model.cross_track import BLOCK, block_bounds, nearest_distance
+from firmware_model.cross_track import BLOCK, GROUP, discs, nearest_distance
 from firmware_model.reference import build_reference
 from firmware_model.scenario_config import ScenarioConfig
 
@@ -26,7 +26,7 @@ def _plain(xs: tuple[float, ...], ys: tuple[float, ...], x1: float, x2: float, i
 
 def _check(xs: tuple[float, ...], ys: tuple[float, ...], rng: random.Random, points: int, spread_m: float) -> int:
     """Random points around random samples, random windows and hints: equal floats; the checks made."""
-    bounds = block_bounds(xs, ys)
+    bounds = discs(xs, ys)
     last = len(xs) - 2
     for _ in range(points):
         k = rng.randrange(len(xs))
@@ -58,16 +58,17 @@ def test_blocks_give_the_plain_scans_distance_on_repeated_points_and_far_coordin
     xs[40] = xs[41]
     ys[40] = ys[41]
     _check(tuple(xs), tuple(ys), rng, 400, 0.02)
-    bounds = block_bounds(xs, ys)
+    bounds = discs(xs, ys)
     assert nearest_distance(xs, ys, bounds, xs[100], ys[100], 3, 0, len(xs) - 2) == 0.0
 
 
-def test_every_block_disc_holds_its_segments():
-    # The skip's premise: each sample of a block (both ends of each of its segments) inside its disc.
+def test_every_block_and_group_disc_holds_its_segments():
+    # The skip's premise: each sample of a block or a group (both ends of each of its segments) inside its disc.
     ref = build_reference(ScenarioConfig(kind="figure8", duration_s=20.0), 0.05)
-    bounds = block_bounds(ref.x1d, ref.x2d)
-    assert len(bounds) == math.ceil((len(ref.x1d) - 1) / BLOCK)
+    blocks, groups = discs(ref.x1d, ref.x2d)
+    assert len(blocks) == math.ceil((len(ref.x1d) - 1) / BLOCK)
+    assert len(groups) == math.ceil((len(ref.x1d) - 1) / (BLOCK * GROUP))
     for j in range(len(ref.x1d) - 1):
-        cx, cy, r = bounds[j // BLOCK]
-        for i in (j, j + 1):
-            assert math.hypot(ref.x1d[i] - cx, ref.x2d[i] - cy) <= r
+        for cx, cy, r in (blocks[j // BLOCK], groups[j // (BLOCK * GROUP)]):
+            for i in (j, j + 1):
+                assert math.hypot(ref.x1d[i] - cx, ref.x2d[i] - cy) <= r
