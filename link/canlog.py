@@ -111,9 +111,9 @@ class CanLogger:
         :meth:`close`); a process killed mid-run loses at most the newest
         batch, which a re-run of the same seed reproduces bit for bit.
     tap
-        Called with every record written (:data:`FrameTap`): the run's
-        recording takes its CAN channel from the log here, the frames as
-        logged; ``None``: nothing.
+        Sees every record kept (:class:`FrameTap`: the frame written
+        through, or in batches its line): the run's recording takes its CAN
+        channel from the log here, the frames as logged; ``None``: nothing.
 
     Attributes
     ----------

@@ -68,6 +68,8 @@ from hil_sim.bench.speed_recording import recording_cost, recording_markdown
 from hil_sim.bench.speed_report import markdown
 
 FULL_STACK_PERIODS = (0.01, 0.05)
+#: Repetitions of the recording rows (best of): two runs of one way differ here by more than the 3 % target.
+RECORDING_REPEATS = 21
 TARGET_FULL_STACK_CPS = 5000.0
 TARGET_COMPUTE_MEDIAN_US = 50.0
 #: The full stack's time per cycle over the firmware loop's alone with the exact plant, at most (issue 31).
@@ -116,7 +118,7 @@ def run_bench(out_dir: Path, *, quick: bool, progress: bool) -> dict[str, Any]:
     say("profile")
     profiles = [profile_full_stack(T, duration, 25) for T in FULL_STACK_PERIODS]
     say("recording (run.mcap, live view)")
-    recording = [recording_cost(T, duration, 1 if quick else 5) for T in FULL_STACK_PERIODS]
+    recording = [recording_cost(T, duration, 1 if quick else RECORDING_REPEATS) for T in FULL_STACK_PERIODS]
     if progress:
         sys.stderr.write("\n")
     doc = {
