@@ -69,6 +69,8 @@ MAX_BATCH = 64
 T = TypeVar("T")
 R = TypeVar("R")
 log = logging.getLogger(__name__)
+#: In this process, a stop (Ctrl-C, SIGTERM) lets the running task end by itself for up to this long.
+STOP_GRACE_S = 2.0
 
 
 class EngineError(SimError):
@@ -316,8 +318,8 @@ class Engine(Generic[T, R]):
             try:
                 res = fut.result()
             except BaseException as exc:
-                if not isinstance(exc, Exception):  # Ctrl-C here: stop the task on the helper thread too
-                    self._interrupt_helper()
+                if not isinstance(exc, Exception):  # Ctrl-C or SIGTERM here: the helper's task stops too
+                    self._stop_helper(fut)
                     raise
                 res = on_failure(item, exc)
             yield item, res
@@ -328,6 +330,18 @@ class Engine(Generic[T, R]):
             return fn(item)
         finally:
             self._helper = None
+
+    def _stop_helper(self, fut: concurrent.futures.Future[R]) -> None:
+        """The helper's task ended by itself within :data:`STOP_GRACE_S`, or else interrupted.
+
+        A task interrupted at an arbitrary instruction can leave what it was opening unclosed (a bus
+        not shut down, reported when it is collected), and an interrupt raised while it starts a thread
+        lands in that thread instead (a new thread's state carries its starter's id until it runs, and
+        ``PyThreadState_SetAsyncExc`` takes the newest match): so a task that ends soon is let end.
+        """
+        concurrent.futures.wait([fut], timeout=STOP_GRACE_S)
+        if not fut.done():
+            self._interrupt_helper()
 
     def _interrupt_helper(self) -> None:
         """Raise ``KeyboardInterrupt`` in the task running on the helper thread (Ctrl-C on the main thread)."""
