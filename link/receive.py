@@ -9,6 +9,9 @@ family on the same kind of bus.
     ``udp_multicast`` does) deliver copies of what this node sent: the
     memory recognises such a copy, identical to a frame just sent, so the
     client neither logs nor dispatches it.
+:func:`drain_bus`
+    A poll's frames taken without blocking, within a budget, a failing
+    ``recv`` counted (:data:`MAX_CONSECUTIVE_RX_ERRORS` in a row end it).
 :class:`ReceiveTimes`
     The time a received frame is stamped with on the loop's time base, from
     the clock python-can stamps frames on (``rx_clock``), and the time its
@@ -21,7 +24,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from typing import Final
+from typing import Any, Final
 
 import can
 
@@ -29,6 +32,9 @@ import can
 ECHO_MEMORY: Final = 128
 #: How far in the future a timestamp may be and still count as "arrived after the clock was read".
 _EARLY_S: Final = 1e-3
+
+#: ``recv`` calls raising in a row that end a drain (a failing bus: the next poll tries again).
+MAX_CONSECUTIVE_RX_ERRORS: Final = 32
 
 FrameKey = tuple[int, bool, int, bytes]
 """(id, remote, DLC, data): what makes two frames the same frame."""
@@ -171,3 +177,31 @@ class ReceiveTimes:
     def sent_log_time(self, now_s: float) -> float:
         """The time a sent frame's log record carries: ``now_s``, or ``log_clock`` when there is one."""
         return now_s if self.log_clock is None else self.log_clock()
+
+
+def drain_bus(bus: can.BusABC, max_frames: int, receive: Callable[[can.Message, float, Any], None], now_s: float,
+              wall: Any) -> tuple[int, int]:
+    """Take up to ``max_frames`` frames from ``bus`` without blocking, each handed to ``receive(msg, now_s, wall)``.
+
+    A ``recv`` that raises (``can.CanError``, ``OSError``) uses one frame of
+    the budget and is counted; only :data:`MAX_CONSECUTIVE_RX_ERRORS` in a
+    row end the drain early. Returns (frames taken, ``recv`` errors).
+    """
+    taken = budget = errors = errors_in_row = 0
+    recv = bus.recv
+    while budget < max_frames:
+        budget += 1
+        try:
+            msg = recv(timeout=0.0)
+        except (can.CanError, OSError):
+            errors += 1
+            errors_in_row += 1
+            if errors_in_row >= MAX_CONSECUTIVE_RX_ERRORS:
+                break
+            continue
+        if msg is None:
+            break
+        errors_in_row = 0
+        taken += 1
+        receive(msg, now_s, wall)
+    return taken, errors

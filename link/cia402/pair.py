@@ -47,10 +47,9 @@ from link.cia402.config import Cia402Setup
 from link.cia402.pdo import configured_maps, project_maps
 from link.cia402.units import UnitError
 from link.errors import LinkError
+from link.receive import drain_bus
 
 _ECHO_MEMORY = 128
-#: A drain gives up after this many ``recv`` errors in a row.
-MAX_CONSECUTIVE_RX_ERRORS = 32
 #: Frames older than this (by their receive stamp) are logged but not used.
 MAX_RX_AGE_S = 0.5
 
@@ -144,23 +143,9 @@ class Cia402Pair:
     # ------------------------------------------------------------------ rx
     def poll(self, now_s: float) -> int:
         """Drain up to ``max_frames_per_poll`` frames without blocking; the number taken from the bus."""
-        taken = budget = errors_in_row = 0
-        wall = self.rx_clock() if self.rx_clock is not None else None
-        while budget < self.max_frames_per_poll:
-            budget += 1
-            try:
-                msg = self.bus.recv(timeout=0.0)
-            except (can.CanError, OSError):
-                self.rx_errors += 1
-                errors_in_row += 1
-                if errors_in_row >= MAX_CONSECUTIVE_RX_ERRORS:
-                    break
-                continue
-            if msg is None:
-                break
-            errors_in_row = 0
-            taken += 1
-            self._receive(msg, now_s, wall)
+        taken, errors = drain_bus(self.bus, self.max_frames_per_poll, self._receive, now_s,
+                                  self.rx_clock() if self.rx_clock is not None else None)
+        self.rx_errors += errors
         return taken
 
     @staticmethod

@@ -59,8 +59,8 @@ from link.odrive.protocol import (
     ODriveError06,
     ProcedureResult,
 )
-from link.odrive.receiver import MAX_CONSECUTIVE_RX_ERRORS
 from link.preflight_result import PreflightError, PreflightResult
+from link.receive import MAX_CONSECUTIVE_RX_ERRORS
 
 __all__ = [
     "CMD_IDS",

@@ -192,7 +192,7 @@ class DrivePair:
         frame or a datagram it cannot unpack) is counted in ``rx_errors``,
         uses one frame of the budget, and the drain goes on, so a flood of
         them cannot keep the feedback behind it from being read; only
-        :data:`~link.odrive.receiver.MAX_CONSECUTIVE_RX_ERRORS` errors in a
+        :data:`~link.receive.MAX_CONSECUTIVE_RX_ERRORS` errors in a
         row (a failing bus) end the drain early.
 
         Each frame's feedback is stamped with its receive time on the loop's

@@ -34,11 +34,7 @@ from link.odrive.client import DriveClient
 from link.odrive.codec import Codec
 from link.odrive.messages import ValueDecoder
 from link.odrive.protocol import MOTION_COMMANDS, Cmd, Decoded
-from link.receive import EchoMemory, ReceiveTimes
-
-#: A drain gives up after this many ``recv`` errors in a row (a bus that fails every call,
-#: not a flood of error frames between good ones); what waits is read in the next poll.
-MAX_CONSECUTIVE_RX_ERRORS = 32
+from link.receive import EchoMemory, ReceiveTimes, drain_bus
 
 #: Address frames kept for the tools that ask (64 drives' answers, and some).
 ADDRESSES_KEPT = 128
@@ -101,27 +97,12 @@ class FrameReceiver:
         """Take up to ``max_frames`` frames without blocking; the number taken.
 
         A ``recv`` that raises is counted in ``rx_errors`` and uses one frame
-        of the budget; only :data:`MAX_CONSECUTIVE_RX_ERRORS` in a row end the
+        of the budget; only :data:`~link.receive.MAX_CONSECUTIVE_RX_ERRORS` in a row end the
         drain early.
         """
-        taken = budget = errors_in_row = 0
-        wall = self.times.wall_s()
         try:
-            while budget < max_frames:
-                budget += 1
-                try:
-                    msg = self.bus.recv(timeout=0.0)
-                except (can.CanError, OSError):
-                    self.rx_errors += 1
-                    errors_in_row += 1
-                    if errors_in_row >= MAX_CONSECUTIVE_RX_ERRORS:
-                        break
-                    continue
-                if msg is None:
-                    break
-                errors_in_row = 0
-                taken += 1
-                self._receive(msg, now_s, wall)
+            taken, errors = drain_bus(self.bus, max_frames, self._receive, now_s, self.times.wall_s())
+            self.rx_errors += errors
         finally:
             # The short path's frames, counted in the bus load once per drain (each at now_s, as one
             # by one: the same counts and span).
